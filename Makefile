@@ -26,7 +26,7 @@ book: $(STAMP)
 	$(BIN)/jupyter-book build . -W -n --keep-going
 
 lint: $(STAMP)
-	$(BIN)/ruff check refrig tests
+	$(BIN)/ruff check refrig tests bench
 
 # The chapters are MyST Markdown notebooks; nbval collects only .ipynb, so jupytext converts every
 # chapter listed in _toc.yml into the git-ignored $(NBVAL_DIR)/ first. One pytest run then takes
@@ -35,7 +35,7 @@ lint: $(STAMP)
 # non-zero if any failed (pytest's "no tests collected" is exit code 5, a failure too).
 test: $(STAMP)
 	@status=0; \
-	echo "== ruff"; $(BIN)/ruff check refrig tests || status=1; \
+	echo "== ruff"; $(BIN)/ruff check refrig tests bench || status=1; \
 	echo "== chapters -> $(NBVAL_DIR)/"; rm -rf $(NBVAL_DIR); \
 	$(BIN)/python .ci/chapters_to_ipynb.py $(NBVAL_DIR) || status=1; \
 	echo "== pytest"; \

@@ -12,9 +12,9 @@ import argparse
 import sys
 import time
 
-from refrig.controllers import import_object, make_controller
-from refrig.runner import run_closed_loop
-from refrig.scenario import load_scenario
+from refrig.benchmark.runner import run_closed_loop
+from refrig.benchmark.scenario import load_scenario
+from refrig.control.protocol import import_object, make_controller
 
 
 def main(argv=None) -> int:
@@ -22,7 +22,7 @@ def main(argv=None) -> int:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--controller", default="c1")
     parser.add_argument("--scenario", default="pid2018")
-    parser.add_argument("--plant", default="refrig.plant:PlantSimulator")
+    parser.add_argument("--plant", default="refrig.plant.model:PlantSimulator")
     parser.add_argument("--min-speed", type=float, default=500.0)
     args = parser.parse_args(argv)
 

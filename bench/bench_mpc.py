@@ -4,12 +4,12 @@ Usage: ``python bench/bench_mpc.py [--qp-solver osqp] [--solver qp] [--repeat 3]
 
 1. Step time: the RMPC runs the 1400-s scenario's reference schedule in closed loop on its own
    prediction model (sampled exactly), so that only the controller costs time. One step is
-   everything :meth:`refrig.mpc.RMPC.step` does: observer update, conditional integral, QP (or
+   everything :meth:`refrig.control.mpc.RMPC.step` does: observer update, conditional integral, QP (or
    NLP) solve, bookkeeping. Prints the median, 90th percentile and maximum over the run (the
    fastest of ``--repeat`` runs) and the median time inside the solver alone.
 2. Scenario run: if the identified model exists (``data/models/identified_4th_order.json``) or
    ``--plant`` is given, the RMPC runs the scenario on the plant re-creation through
-   :func:`refrig.runner.run_closed_loop`; prints the wall time and the speed factor against
+   :func:`refrig.benchmark.runner.run_closed_loop`; prints the wall time and the speed factor against
    real time (simulated time over wall time), and how much of the wall time the controller took.
 
 The model is the identified one if it exists, else a synthetic 4th-order 2x2 model (said in the
@@ -25,11 +25,11 @@ import time
 
 import numpy as np
 
-from refrig.lti import LinearModel
-from refrig.mpc import RMPC, load_default_model
-from refrig.observer import zoh_discretize
-from refrig.scenario import load_scenario
-from refrig.signals import U0, Y0
+from refrig.benchmark.scenario import load_scenario
+from refrig.control.lti import LinearModel
+from refrig.control.mpc import RMPC, load_default_model
+from refrig.control.observer import zoh_discretize
+from refrig.plant.signals import U0, Y0
 
 
 def synthetic_model() -> LinearModel:
@@ -93,8 +93,8 @@ def main(argv=None) -> int:
     ok &= median_ms <= args.max_median_ms
 
     if args.plant or not model.meta.get("synthetic", False):
-        from refrig.plant import PlantSimulator
-        from refrig.runner import run_closed_loop
+        from refrig.benchmark.runner import run_closed_loop
+        from refrig.plant.model import PlantSimulator
 
         sim = PlantSimulator()
         ctrl = RMPC(**kwargs)

@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from refrig.plant import D_NOMINAL, U_NOMINAL, PlantSimulator, default_plant
+from refrig.plant.model import D_NOMINAL, U_NOMINAL, PlantSimulator, default_plant
 
 
 def staircase(n: int, seed: int, half_width=(3.0, 1.0)) -> np.ndarray:

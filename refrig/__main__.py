@@ -2,7 +2,7 @@
 
 import sys
 
-from refrig.cli import main
+from refrig.cli.main import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from refrig.control.pid import DecentralizedPID, simc_pi
 from refrig.errors import ValidRegionError
-from refrig.pid import DecentralizedPID, simc_pi
-from refrig.signals import D0, U0, U_MAX, U_MIN, Y0
+from refrig.plant.signals import D0, U0, U_MAX, U_MIN, Y0
 
 #: Process gains (rows y1 °C, y2 K; columns Av %, N Hz), time constants (s), delays (samples).
 K_FAKE = np.array([[-0.03, -0.25], [-0.40, 0.60]])

@@ -1,11 +1,12 @@
-"""refrig.analysis: closed forms against hand formulas, and the plant helpers at known points."""
+"""refrig.plant.analysis: closed forms against hand formulas, and the plant helpers at known points."""
 
 from itertools import pairwise
 
 import numpy as np
 import pytest
 
-from refrig.analysis import (
+from refrig.benchmark.scenario import load_scenario
+from refrig.plant.analysis import (
     Segment,
     energy_balance_error,
     reachability,
@@ -16,8 +17,7 @@ from refrig.analysis import (
     time_constants_s,
     valve_for_superheat,
 )
-from refrig.plant import D_NOMINAL, U_NOMINAL, Y_TARGET, default_plant
-from refrig.scenario import load_scenario
+from refrig.plant.model import D_NOMINAL, U_NOMINAL, Y_TARGET, default_plant
 
 # --- closed forms -------------------------------------------------------------------------------
 

@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 from fakes import K_FAKE, FakeFOPDTPlant, fake_simc_gains
 
-from refrig.baselines import (
+from refrig.benchmark.baselines import (
     Baseline,
     TuningRule,
     dumps_toml,
@@ -16,10 +16,10 @@ from refrig.baselines import (
     tune_c1,
     tune_c2,
 )
-from refrig.controllers import ControllerError
-from refrig.pid import static_decoupler
-from refrig.runner import run_closed_loop
-from refrig.scenario import load_scenario
+from refrig.benchmark.runner import run_closed_loop
+from refrig.benchmark.scenario import load_scenario
+from refrig.control.pid import static_decoupler
+from refrig.control.protocol import ControllerError
 
 RULE = TuningRule(tau_c_factor=3.0)
 
@@ -91,7 +91,7 @@ def test_toml_writer_round_trip():
 
 
 def test_decoupled_step_size_and_rga():
-    from refrig.baselines import decoupled_step_size, rga
+    from refrig.benchmark.baselines import decoupled_step_size, rga
 
     # The input moving most relative to its step (N: 0.84 / 2 > 0.115 / 5) moves by its step.
     dv = decoupled_step_size([0.115, -0.84], [5.0, 2.0])
@@ -106,7 +106,7 @@ def test_decoupled_step_size_and_rga():
 
 
 def test_tuning_rule_checks_and_round_trip(tmp_path):
-    from refrig.baselines import C1_RULE, C2_RULE
+    from refrig.benchmark.baselines import C1_RULE, C2_RULE
 
     with pytest.raises(ValueError, match="tau_c_min_s"):
         TuningRule(tau_c_min_s=(1.0, -1.0))

@@ -1,4 +1,4 @@
-"""The frozen baselines on the real plant (refrig.plant): reproducible tuning, complete runs of the
+"""The frozen baselines on the real plant (refrig.plant.model): reproducible tuning, complete runs of the
 pid2018 scenario, the choice of R and J(C2 vs C1) < 1 (spec sections 3 and 5).
 
 The plant is built once per process (a few seconds); a scenario run takes about a second.
@@ -7,7 +7,7 @@ The plant is built once per process (a few seconds); a scenario run takes about 
 import numpy as np
 import pytest
 
-from refrig.baselines import (
+from refrig.benchmark.baselines import (
     C1_RULE,
     C2_RULE,
     R_AFTER_S,
@@ -20,9 +20,9 @@ from refrig.baselines import (
     tune_c1,
     tune_c2,
 )
-from refrig.indices import combined_index, raw_indices, relative_indices
-from refrig.runner import run_closed_loop
-from refrig.scenario import load_scenario
+from refrig.benchmark.indices import combined_index, raw_indices, relative_indices
+from refrig.benchmark.runner import run_closed_loop
+from refrig.benchmark.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 import refrig
-from refrig.cli import Command, main
+from refrig.cli.main import Command, main
 
 # The console script sits next to the interpreter in a virtual environment; fall back to PATH.
 _SCRIPT = Path(sys.executable).with_name("refrig")

@@ -8,9 +8,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from refrig.cli import main
+from refrig.benchmark.runner import COLUMNS
+from refrig.cli.main import main
 from refrig.paths import data_path
-from refrig.runner import COLUMNS
 
 FAKE = ["--plant", "fakes:FakeFOPDTPlant"]
 TEST, REF1, REF2 = "fakes:FakeC1Tight", "fakes:FakeC1", "open-loop"
@@ -19,7 +19,7 @@ KEYS = ["RIAE1", "RIAE2", "RITAE1", "RITAE2_540", "RITAE2_840", "RITAE2_1140", "
 
 
 # --- an independent computation of the indices from a CSV record --------------------------------
-# Written from spec section 4 directly with pandas, sharing no code with refrig.indices.
+# Written from spec section 4 directly with pandas, sharing no code with refrig.benchmark.indices.
 
 WINDOWS = {"ITAE1": (1, 100.0), "ITAE2_540": (2, 540.0), "ITAE2_840": (2, 840.0),
            "ITAE2_1140": (2, 1140.0)}

@@ -9,9 +9,9 @@ import json
 import pandas as pd
 import pytest
 
-from refrig.cli import main
-from refrig.cli_plant import format_table, unit_of
-from refrig.plant import DISTURBANCE_NAMES, INPUT_NAMES, OUTPUT_NAMES, default_plant
+from refrig.cli.main import main
+from refrig.cli.plant import format_table, unit_of
+from refrig.plant.model import DISTURBANCE_NAMES, INPUT_NAMES, OUTPUT_NAMES, default_plant
 
 REQUIRED = [
     "Av_pct", "N_Hz", *DISTURBANCE_NAMES, "Tsec_evap_out_C", "TSH_K", "P_evap_Pa", "P_cond_Pa",

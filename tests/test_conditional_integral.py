@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from refrig.conditional_integral import ConditionalIntegral
+from refrig.control.conditional_integral import ConditionalIntegral
 
 
 def test_paper_defaults():

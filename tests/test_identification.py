@@ -1,4 +1,4 @@
-"""Tests of the step-response identification (refrig.identification).
+"""Tests of the step-response identification (refrig.identification.state_space).
 
 Most tests use a synthetic 4th-order 2x2 plant whose truth is known; one runs the identification
 on the plant re-creation and checks it against the saved model and the exact linearization.
@@ -15,9 +15,9 @@ from scipy.linalg import expm
 from scipy.signal import cont2discrete
 
 from refrig import identification as ide
+from refrig.control.lti import LinearModel
 from refrig.errors import ValidRegionError
-from refrig.lti import LinearModel
-from refrig.signals import D0, U0, Y0
+from refrig.plant.signals import D0, U0, Y0
 
 # --- a synthetic plant --------------------------------------------------------------------------
 
@@ -332,7 +332,7 @@ def test_saved_model_is_reproduced_by_identify_on_the_plant():
     that matters, which would move them by percent. If this fails after a change of the plant,
     re-run ``refrig identify``.
     """
-    from refrig.plant import PlantSimulator
+    from refrig.plant.model import PlantSimulator
 
     saved = ide.load_model(ide.DEFAULT_MODEL_PATH)
     id_exp, val_exp = ide.load_experiments(ide.DEFAULT_MODEL_PATH)
@@ -368,7 +368,7 @@ def test_saved_model_is_reproduced_by_identify_on_the_plant():
     ],
 )
 def test_cli_bad_options_exit_2_before_running(argv, match, capsys, tmp_path):
-    from refrig.cli import main
+    from refrig.cli.main import main
 
     out = tmp_path / "m.json"
     assert main([*argv, "--out", str(out), "--no-progress"]) == 2
@@ -377,7 +377,7 @@ def test_cli_bad_options_exit_2_before_running(argv, match, capsys, tmp_path):
 
 
 def test_cli_out_directory_is_rejected(capsys, tmp_path):
-    from refrig.cli import main
+    from refrig.cli.main import main
 
     assert main(["identify", "--out", str(tmp_path), "--no-progress"]) == 2
     assert "is a directory" in capsys.readouterr().err

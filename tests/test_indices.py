@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from refrig.indices import (
+from refrig.benchmark.indices import (
     WEIGHTS,
     combined_index,
     iae,
@@ -18,8 +18,8 @@ from refrig.indices import (
     relative_table,
     weight_of,
 )
+from refrig.benchmark.scenario import Scenario, load_scenario
 from refrig.paths import data_path
-from refrig.scenario import Scenario, load_scenario
 
 
 def test_iae_constant_error():

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from refrig.lti import LinearModel
-from refrig.mpc import RMPC, load_default_model, nominal_closed_loop, unconstrained_feedback
-from refrig.observer import zoh_discretize
-from refrig.signals import U0, U_MAX, U_MIN, Y0
+from refrig.control.lti import LinearModel
+from refrig.control.mpc import RMPC, load_default_model, nominal_closed_loop, unconstrained_feedback
+from refrig.control.observer import zoh_discretize
+from refrig.plant.signals import U0, U_MAX, U_MIN, Y0
 
 
 def synthetic_model(D=None) -> LinearModel:
@@ -233,7 +233,7 @@ def _node_state(c, h, j):
 
 
 def test_reference_preview_uses_the_next_sample():
-    from refrig.scenario import load_scenario
+    from refrig.benchmark.scenario import load_scenario
 
     sc = load_scenario("pid2018")
     R = sc.references()

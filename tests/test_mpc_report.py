@@ -1,4 +1,4 @@
-"""Diagnostics of RMPC runs (refrig.mpc_report), on linear stand-in plants (no CoolProp plant)."""
+"""Diagnostics of RMPC runs (refrig.study.mpc_report), on linear stand-in plants (no CoolProp plant)."""
 
 from __future__ import annotations
 
@@ -6,12 +6,16 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from refrig.analysis import scenario_segments
-from refrig.controllers import OpenLoop
-from refrig.indices import relative_table
-from refrig.lti import LinearModel
-from refrig.mpc import RMPC
-from refrig.mpc_report import (
+from refrig.benchmark.indices import relative_table
+from refrig.benchmark.runner import run_closed_loop
+from refrig.benchmark.scenario import Scenario
+from refrig.control.lti import LinearModel
+from refrig.control.mpc import RMPC
+from refrig.control.observer import zoh_discretize
+from refrig.control.protocol import OpenLoop
+from refrig.plant.analysis import scenario_segments
+from refrig.plant.signals import D0, U0, Y0
+from refrig.study.mpc_report import (
     ci_trace,
     output_estimates,
     plan_vs_realised,
@@ -21,10 +25,6 @@ from refrig.mpc_report import (
     solver_agreement,
     window_end_errors,
 )
-from refrig.observer import zoh_discretize
-from refrig.runner import run_closed_loop
-from refrig.scenario import Scenario
-from refrig.signals import D0, U0, Y0
 
 INITIAL = {"r1": Y0[0], "r2": Y0[1], "Av_pct": U0[0], "N_Hz": U0[1],
            "Tsec_evap_in_C": D0[0], "msec_evap_kg_s": D0[1], "Tsec_cond_in_C": D0[2],

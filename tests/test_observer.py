@@ -6,8 +6,13 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from refrig.lti import LinearModel
-from refrig.observer import DISCRETIZATIONS, LuenbergerObserver, observer_gain, zoh_discretize
+from refrig.control.lti import LinearModel
+from refrig.control.observer import (
+    DISCRETIZATIONS,
+    LuenbergerObserver,
+    observer_gain,
+    zoh_discretize,
+)
 
 POLES = np.array([-1.0, -2.0, -3.0, -4.0])
 
@@ -258,7 +263,7 @@ def test_bounded_error_on_the_plant():
     of boundedness: the estimate neither diverges nor drifts, and the output bias settles to a
     constant smaller than the plant's own output excursion.
     """
-    from refrig.plant import D_NOMINAL, U_NOMINAL, PlantSimulator, default_plant
+    from refrig.plant.model import D_NOMINAL, U_NOMINAL, PlantSimulator, default_plant
 
     plant = default_plant()
     sim = PlantSimulator(plant)

@@ -8,7 +8,7 @@ import pytest
 import scipy.linalg as sla
 from scipy.integrate import quad_vec
 
-from refrig.ocp import (
+from refrig.control.ocp import (
     OCP,
     CondensedQP,
     LinearQuadraticOCP,
@@ -17,7 +17,7 @@ from refrig.ocp import (
     polish_box_qp,
     solve_nlp,
 )
-from refrig.signals import U0, U_MAX, U_MIN
+from refrig.plant.signals import U0, U_MAX, U_MIN
 
 W_Y = np.diag([2.5, 2.0])
 

@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 from fakes import DELAY_FAKE, K_FAKE, TAU_FAKE, FakeFOPDTPlant, fake_simc_gains
 
-from refrig.fopdt import FOPDT, fit_fopdt
-from refrig.pid import (
+from refrig.benchmark.runner import run_closed_loop
+from refrig.benchmark.scenario import Scenario
+from refrig.control.pid import (
     DecentralizedPID,
     MultivariablePID,
     PIDGains,
@@ -19,9 +20,8 @@ from refrig.pid import (
     simc_pid,
     static_decoupler,
 )
-from refrig.runner import run_closed_loop
-from refrig.scenario import Scenario
-from refrig.signals import D0, U0, Y0
+from refrig.identification.fopdt import FOPDT, fit_fopdt
+from refrig.plant.signals import D0, U0, Y0
 
 INITIAL = {"r1": Y0[0], "r2": Y0[1], "Av_pct": U0[0], "N_Hz": U0[1],
            "Tsec_evap_in_C": D0[0], "msec_evap_kg_s": D0[1], "Tsec_cond_in_C": D0[2],

@@ -1,4 +1,4 @@
-"""Physics checks of the plant re-creation (refrig.plant)."""
+"""Physics checks of the plant re-creation (refrig.plant.model)."""
 
 import math
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from refrig.errors import ValidRegionError
-from refrig.plant import (
+from refrig.plant.model import (
     D_NOMINAL,
     U_MAX,
     U_MIN,

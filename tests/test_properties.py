@@ -4,7 +4,7 @@ import CoolProp.CoolProp as CP
 import numpy as np
 import pytest
 
-from refrig.properties import (
+from refrig.plant.properties import (
     DH_LIQ_HIGH_J_KG,
     DH_VAP_HIGH_J_KG,
     DH_VAP_LOW_J_KG,

@@ -1,10 +1,10 @@
-"""Unit tests of refrig.results on hand-made records."""
+"""Unit tests of refrig.study.results on hand-made records."""
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from refrig.results import (
+from refrig.study.results import (
     TABLE2_KEYS,
     published_table2,
     saturation_episodes,

@@ -15,20 +15,20 @@ and TSH at r2), and (c) both outputs below e_th at the end of every segment that
 import numpy as np
 import pytest
 
-from refrig.analysis import reachability, scenario_segments
-from refrig.baselines import make_c1, make_c2
-from refrig.indices import relative_table
-from refrig.mpc import make_rmpc
-from refrig.mpc_report import (
+from refrig.benchmark.baselines import make_c1, make_c2
+from refrig.benchmark.indices import relative_table
+from refrig.benchmark.runner import run_closed_loop
+from refrig.benchmark.scenario import load_scenario
+from refrig.control.mpc import make_rmpc
+from refrig.plant.analysis import reachability, scenario_segments
+from refrig.plant.model import PlantSimulator, default_plant
+from refrig.plant.signals import U_MAX, U_MIN
+from refrig.study.mpc_report import (
     output_estimates,
     saturated_steady_state,
     segment_errors,
     window_end_errors,
 )
-from refrig.plant import PlantSimulator, default_plant
-from refrig.runner import run_closed_loop
-from refrig.scenario import load_scenario
-from refrig.signals import U_MAX, U_MIN
 
 # Segments shorter than this are not looked at for a settled error: the last 20 s of a segment
 # are read as its steady state (segment_errors), and the shortest segment is 100 s.

@@ -5,12 +5,12 @@ import pandas as pd
 import pytest
 from fakes import FakeC1, FakeFOPDTPlant
 
-from refrig.controllers import ControllerError, OpenLoop, make_controller, register_controller
+from refrig.benchmark.indices import raw_indices
+from refrig.benchmark.runner import COLUMNS, PartialRunError, run_closed_loop, write_csv_atomic
+from refrig.benchmark.scenario import load_scenario
+from refrig.control.protocol import ControllerError, OpenLoop, make_controller, register_controller
 from refrig.errors import ValidRegionError
-from refrig.indices import raw_indices
-from refrig.runner import COLUMNS, PartialRunError, run_closed_loop, write_csv_atomic
-from refrig.scenario import load_scenario
-from refrig.signals import U_MAX, U_MIN
+from refrig.plant.signals import U_MAX, U_MIN
 
 
 @pytest.fixture(scope="module")
@@ -161,9 +161,9 @@ def test_csv_write_is_atomic(tmp_path):
 
 
 def test_registry_and_module_class(monkeypatch):
-    import refrig.controllers
+    import refrig.control.protocol
 
-    monkeypatch.setattr(refrig.controllers, "_REGISTRY", dict(refrig.controllers._REGISTRY))
+    monkeypatch.setattr(refrig.control.protocol, "_REGISTRY", dict(refrig.control.protocol._REGISTRY))
     ctl = make_controller("fakes:FakeC1")
     assert ctl.name == "fake-c1"
     register_controller("fake-tight", "fakes:FakeC1Tight")

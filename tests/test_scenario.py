@@ -6,9 +6,9 @@ import tomllib
 import numpy as np
 import pytest
 
+from refrig.benchmark.scenario import Scenario, ScenarioError, load_scenario
 from refrig.paths import data_path
-from refrig.scenario import Scenario, ScenarioError, load_scenario
-from refrig.signals import D0, RANGES, U0, Y0
+from refrig.plant.signals import D0, RANGES, U0, Y0
 
 SPEC_EVENTS = [  # spec section 3, t (s), signal, value; R (540 s) is checked separately
     (100.0, "r1", -23.15),

@@ -1,4 +1,4 @@
-"""Tests of refrig.sweeps: run specs, the parallel sweep, the on-disk cache, failures.
+"""Tests of refrig.benchmark.sweeps: run specs, the parallel sweep, the on-disk cache, failures.
 
 Most tests use a counting fake worker (no plant at all) or the fake FOPDT plant of
 tests/fakes.py on a 300-s test scenario with a thread pool, so that they stay fast; one test
@@ -17,10 +17,10 @@ import pandas as pd
 import pytest
 from fakes import FakeFOPDTPlant
 
-from refrig.indices import raw_indices
-from refrig.runner import run_closed_loop
-from refrig.scenario import load_scenario
-from refrig.sweeps import (
+from refrig.benchmark.indices import raw_indices
+from refrig.benchmark.runner import run_closed_loop
+from refrig.benchmark.scenario import load_scenario
+from refrig.benchmark.sweeps import (
     LazyProcessPool,
     RunOutcome,
     RunSpec,
@@ -262,7 +262,7 @@ def test_run_spec_bad_parameter_is_a_failure():
 
 def test_run_spec_matches_a_direct_run_and_is_deterministic(tmp_path):
     scenario = load_scenario(SCENARIO)
-    from refrig.baselines import make_c1
+    from refrig.benchmark.baselines import make_c1
 
     direct = run_closed_loop(make_c1(), scenario, plant=FakeFOPDTPlant()).data
     specs = [RunSpec.make("c1", scenario=SCENARIO, plant=FAKE_PLANT),

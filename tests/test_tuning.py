@@ -1,4 +1,4 @@
-"""Tests of refrig.tuning: e_th from trajectories, the N_u rule, grid reading, the procedure.
+"""Tests of refrig.study.tuning: e_th from trajectories, the N_u rule, grid reading, the procedure.
 
 The pure functions are checked on hand-made tables with known answers; the sweeps run reduced
 (2x2 grids, two N_u values) on the fake FOPDT plant and the 300-s test scenario, in a thread
@@ -15,9 +15,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from refrig import tuning
-from refrig.scenario import load_scenario
-from refrig.tuning import (
+from refrig.benchmark.scenario import load_scenario
+from refrig.study import tuning
+from refrig.study.tuning import (
     Study,
     best_cell,
     directions,

@@ -25,7 +25,10 @@ import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from refrig import __version__, cli_bench, cli_identify, cli_plant
+import refrig.cli.bench as cli_bench
+import refrig.cli.identify as cli_identify
+import refrig.cli.plant as cli_plant
+from refrig import __version__
 
 #: Exit code for usage errors and for bad input reported by a command (argparse's convention).
 EXIT_USAGE = 2

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 import numpy as np
 
 if TYPE_CHECKING:
-    from refrig.scenario import Scenario
+    from refrig.benchmark.scenario import Scenario
 
 
 @runtime_checkable
@@ -37,10 +37,10 @@ class Controller(Protocol):
     -----
     ``reset(y0, u0, scenario)`` prepares a run: ``y0`` (2,) are the plant outputs at the
     initial steady state (Tsec_evap_out °C, TSH K), ``u0`` (2,) the inputs that hold it (Av %,
-    N Hz), ``scenario`` the :class:`~refrig.scenario.Scenario` (its ``Ts_s`` is the controller's
+    N Hz), ``scenario`` the :class:`~refrig.benchmark.scenario.Scenario` (its ``Ts_s`` is the controller's
     sampling period). ``step(t_s, y, r)`` receives the sample time ``t_k = k Ts``, the outputs
     measured at ``t_k`` and the references at ``t_k``, and returns the inputs (2,) to hold over
-    ``[t_k, t_k+1)``. The plant saturates them to ``refrig.signals.U_MIN/U_MAX``. A controller
+    ``[t_k, t_k+1)``. The plant saturates them to ``refrig.plant.signals.U_MIN/U_MAX``. A controller
     may keep diagnostics as attributes.
     """
 
@@ -79,9 +79,9 @@ class OpenLoop:
 #: (so that naming a controller does not import every controller's dependencies).
 _REGISTRY: dict[str, Callable[..., Controller] | str] = {
     "open-loop": OpenLoop,
-    "c1": "refrig.baselines:make_c1",
-    "c2": "refrig.baselines:make_c2",
-    "rmpc": "refrig.mpc:make_rmpc",
+    "c1": "refrig.benchmark.baselines:make_c1",
+    "c2": "refrig.benchmark.baselines:make_c2",
+    "rmpc": "refrig.control.mpc:make_rmpc",
 }
 
 
@@ -171,7 +171,7 @@ def make_controller(name_or_spec: str, **kwargs) -> Controller:
     if missing:
         raise ControllerError(
             f"{name_or_spec!r} made a {type(controller).__name__} without "
-            f"{' and '.join(missing)} (see refrig.controllers.Controller)"
+            f"{' and '.join(missing)} (see refrig.control.protocol.Controller)"
         )
     if not isinstance(getattr(controller, "name", None), str):
         try:

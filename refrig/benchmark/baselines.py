@@ -12,12 +12,12 @@ The rule (:class:`TuningRule`):
 1. From the operating point (u0, d0), step each input alone (Av by ``step_Av_pct``, N by
    ``step_N_Hz``) and record both outputs for ``duration_s``; fit an FOPDT model
    ``K exp(-theta s)/(tau s + 1)`` to each of the four responses by least squares
-   (:func:`refrig.fopdt.fit_fopdt`).
+   (:func:`refrig.identification.fopdt.fit_fopdt`).
 2. C1: pair N with Tsec_evap_out and Av with TSH; tune each loop with SIMC PI (Skogestad 2003)
    from its paired model, with the sampled loop's effective delay ``theta + Ts/2`` (zero-order
    hold) and ``tau_c = max(tau_c_factor * theta_eff, tau_c_min_s[i])`` for loop ``i``.
 3. C2: a static decoupler ``M = G0^-1 diag(G0[i, p(i)])`` from the four fitted gains
-   (:func:`refrig.pid.static_decoupler`); step each decoupled loop input (the inputs move
+   (:func:`refrig.control.pid.static_decoupler`); step each decoupled loop input (the inputs move
    along ``M[:, i]``, scaled so that the input that moves most, relative to its step size,
    moves by its step size), fit an FOPDT model to the loop's own output and tune the loop with
    the same SIMC PI formulas ("retuned diagonal loops"), from that model or, if the rule says
@@ -36,10 +36,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from refrig.controllers import ControllerError
-from refrig.files import write_text_atomic
-from refrig.fopdt import FOPDT, FOPDTFit, fit_fopdt
-from refrig.pid import (
+from refrig.control.pid import (
     C1_PAIRING,
     DecentralizedPID,
     MultivariablePID,
@@ -48,7 +45,10 @@ from refrig.pid import (
     simc_pi,
     static_decoupler,
 )
-from refrig.signals import D0, INPUTS, OUTPUTS, U0
+from refrig.control.protocol import ControllerError
+from refrig.files import write_text_atomic
+from refrig.identification.fopdt import FOPDT, FOPDTFit, fit_fopdt
+from refrig.plant.signals import D0, INPUTS, OUTPUTS, U0
 
 #: Names of the two baselines and their structures.
 KINDS = {"c1": "decentralized", "c2": "multivariable"}
@@ -143,7 +143,7 @@ C1_RULE = TuningRule(tau_c_factor=1.0, tau_c_min_s=(200.0, 0.0))
 #: the first seconds). Loop 2 (TSH) is tuned, SIMC tight, on the open-loop model TSH <- Av,
 #: the plant it acts on whenever N is saturated: in the pid2018 scenario N is at 50 Hz most of
 #: the time (r1 = -23.15 °C has no steady state at most events), and then C2 falls back to the
-#: valve alone on TSH (see refrig.pid). Tuned on the decoupled loop 2 test instead (mostly an
+#: valve alone on TSH (see refrig.control.pid). Tuned on the decoupled loop 2 test instead (mostly an
 #: N step), loop 2 was underdamped on the valve and C2 lost to C1 (J about 1.2 to 1.8 for tau_c
 #: of loop 2 from 0.01 to 1 s).
 C2_RULE = TuningRule(tau_c_factor=1.0, tau_c_min_s=(5.0, 0.0),
@@ -287,13 +287,13 @@ class Baseline:
 
     def save(self, folder: str | Path) -> tuple[Path, Path]:
         """Write ``<name>.toml`` and ``<name>_step_tests.csv`` into ``folder`` (atomically)."""
-        from refrig.runner import write_csv_atomic
+        from refrig.benchmark.runner import write_csv_atomic
 
         folder = Path(folder)
         csv_name = f"{self.name}_step_tests.csv"
         header = (
             f"# Baseline {self.name.upper()} of the refrig project, frozen by "
-            "refrig.baselines.freeze_baselines; do not edit by hand.\n"
+            "refrig.benchmark.baselines.freeze_baselines; do not edit by hand.\n"
             f"# {self.rule.describe()}\n"
         )
         text = header + dumps_toml(self.to_mapping(csv_name))
@@ -386,8 +386,10 @@ def decoupled_step_size(direction, steps) -> float:
 
 def rga(G0) -> np.ndarray:
     """Relative gain array ``G0 * inv(G0).T`` of a steady-state gain matrix (Bristol 1966);
-    see :func:`refrig.analysis.relative_gain_array`."""
-    from refrig.analysis import relative_gain_array  # imports the plant (CasADi): only when used
+    see :func:`refrig.plant.analysis.relative_gain_array`."""
+    from refrig.plant.analysis import (
+        relative_gain_array,  # imports the plant (CasADi): only when used
+    )
 
     return relative_gain_array(G0)
 
@@ -399,9 +401,9 @@ def gain_matrix(models: dict) -> np.ndarray:
 
 def tune_c1(plant=None, rule: TuningRule | None = None, u0=U0, d0=D0) -> Baseline:
     """Tune C1 on a plant by the rule (see the module docstring)."""
-    from refrig.runner import default_plant
+    from refrig.benchmark.runner import new_simulator
 
-    plant = default_plant() if plant is None else plant
+    plant = new_simulator() if plant is None else plant
     rule = C1_RULE if rule is None else rule
     models, tests, y0 = open_loop_models(plant, rule, u0, d0)
     gains, design, keys = [], [], []
@@ -420,9 +422,9 @@ def tune_c1(plant=None, rule: TuningRule | None = None, u0=U0, d0=D0) -> Baselin
 
 def tune_c2(plant=None, rule: TuningRule | None = None, u0=U0, d0=D0) -> Baseline:
     """Tune C2 on a plant by the rule (see the module docstring)."""
-    from refrig.runner import default_plant
+    from refrig.benchmark.runner import new_simulator
 
-    plant = default_plant() if plant is None else plant
+    plant = new_simulator() if plant is None else plant
     rule = C2_RULE if rule is None else rule
     models, tests, y0 = open_loop_models(plant, rule, u0, d0)
     M = static_decoupler(gain_matrix(models), C1_PAIRING)
@@ -475,7 +477,7 @@ def load_baseline(name: str, folder=None) -> Baseline:
     if not path.is_file():
         raise ControllerError(
             f"baseline {name} is not frozen yet: {path} does not exist "
-            "(refrig.baselines.freeze_baselines writes it)"
+            "(refrig.benchmark.baselines.freeze_baselines writes it)"
         )
     return Baseline.load(path)
 
@@ -550,7 +552,7 @@ def n_limit_samples(run: pd.DataFrame, after_s: float = R_AFTER_S,
                     tol_hz: float = N_LIMIT_TOL_HZ) -> np.ndarray:
     """Times (s) of the samples with ``t > after_s`` at which the applied N (column ``u2``) is
     within ``tol_hz`` of 30 Hz or 50 Hz ("N in a limit", the spec's rule for R)."""
-    from refrig.signals import U_MAX, U_MIN
+    from refrig.plant.signals import U_MAX, U_MIN
 
     t = run["t"].to_numpy()
     n = run["u2"].to_numpy()
@@ -578,7 +580,7 @@ def choose_R(scenario, controllers: dict, plant_factory=None, candidates=R_CANDI
         For each candidate tried: ``R_K`` and, per controller, the number of samples after
         540 s with N in a limit and the first such time (or None).
     """
-    from refrig.runner import run_closed_loop
+    from refrig.benchmark.runner import run_closed_loop
 
     trials = []
     for R in candidates:

@@ -26,10 +26,10 @@ import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
 
-from refrig.controllers import Controller
+from refrig.benchmark.scenario import Scenario
+from refrig.control.protocol import Controller
 from refrig.errors import ValidRegionError
-from refrig.scenario import Scenario
-from refrig.signals import DISTURBANCES, U_MAX, U_MIN
+from refrig.plant.signals import DISTURBANCES, U_MAX, U_MIN
 
 #: Columns of a recorded run, in order.
 COLUMNS = (
@@ -94,9 +94,9 @@ def write_csv_atomic(df: pd.DataFrame, path: str | Path) -> Path:
     return path
 
 
-def default_plant():
+def new_simulator():
     """A new instance of the project's plant re-creation (``refrig.plant.PlantSimulator``)."""
-    from refrig.plant import PlantSimulator
+    from refrig.plant.model import PlantSimulator
 
     return PlantSimulator()
 
@@ -128,7 +128,7 @@ def run_closed_loop(
     Parameters
     ----------
     controller : Controller
-        The controller (see :mod:`refrig.controllers`); it is reset by the runner.
+        The controller (see :mod:`refrig.control.protocol`); it is reset by the runner.
     scenario : Scenario
         Schedule of references and disturbances, initial inputs, sampling period.
     plant : PlantSimulator-like, optional
@@ -154,7 +154,7 @@ def run_closed_loop(
         (a :class:`refrig.errors.ValidRegionError`) if the plant leaves its valid region; the
         message gives the time, the exception holds the partial record.
     """
-    plant = default_plant() if plant is None else plant
+    plant = new_simulator() if plant is None else plant
     if not np.isclose(plant.Ts_s, scenario.Ts_s, rtol=1e-12, atol=0):
         raise ValueError(
             f"plant samples every {plant.Ts_s:g} s but scenario {scenario.name!r} every "

@@ -8,7 +8,7 @@ The paper (section "Guidelines for Tuning") tunes its controller by hand:
 3. ``e_th`` is "the maximum error between references and each output after early settlement
    of the system upon each disturbance or change in reference".
 
-This module does each step from closed-loop runs (:mod:`refrig.sweeps`, in parallel and
+This module does each step from closed-loop runs (:mod:`refrig.benchmark.sweeps`, in parallel and
 cached) and combines them in :func:`tune`:
 
 * :func:`grid` evaluates J against C1 and C2 over a grid of the two diagonal entries of
@@ -39,8 +39,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from refrig.indices import relative_indices
-from refrig.sweeps import DEFAULT_PLANT, RunOutcome, RunSpec, run_many
+from refrig.benchmark.indices import relative_indices
+from refrig.benchmark.sweeps import DEFAULT_PLANT, RunOutcome, RunSpec, run_many
 
 #: The paper's parameters (its section on the controller).
 PAPER_PARAMS = {
@@ -76,10 +76,10 @@ class Study:
     plant : str
         ``module:attribute`` of the plant factory.
     executor : concurrent.futures.Executor, optional
-        Passed to :func:`refrig.sweeps.run_many` (default there: a process pool per call; a
-        :class:`refrig.sweeps.LazyProcessPool` reuses one across calls).
+        Passed to :func:`refrig.benchmark.sweeps.run_many` (default there: a process pool per call; a
+        :class:`refrig.benchmark.sweeps.LazyProcessPool` reuses one across calls).
     cache_dir : path, optional
-        Cache folder (default :func:`refrig.sweeps.default_cache_dir`).
+        Cache folder (default :func:`refrig.benchmark.sweeps.default_cache_dir`).
     cache : bool
         Use the cache.
     progress : bool
@@ -110,7 +110,7 @@ class Study:
                             **{**self.fixed, **params})
 
     def run(self, specs: Sequence[RunSpec], desc: str = "runs") -> list[RunOutcome]:
-        """:func:`refrig.sweeps.run_many` with this study's executor, cache and progress."""
+        """:func:`refrig.benchmark.sweeps.run_many` with this study's executor, cache and progress."""
         return run_many(specs, executor=self.executor, cache_dir=self.cache_dir,
                         cache=self.cache, progress=self.progress, desc=desc)
 
@@ -359,7 +359,7 @@ def replay_solve_times(params: Mapping, run: pd.DataFrame, scenario) -> dict:
     run : pandas.DataFrame
         The recorded run (``t``, ``r1``, ``r2``, ``y1``, ``y2``, ``y1_true``, ``y2_true``,
         ``u1_cmd``, ``u2_cmd``).
-    scenario : refrig.scenario.Scenario
+    scenario : refrig.benchmark.scenario.Scenario
 
     Returns
     -------
@@ -368,7 +368,7 @@ def replay_solve_times(params: Mapping, run: pd.DataFrame, scenario) -> dict:
         largest difference between the replayed and the recorded inputs (0 when the replay
         is faithful).
     """
-    from refrig.mpc import RMPC
+    from refrig.control.mpc import RMPC
 
     ctl = RMPC(**dict(params))
     ctl.reset(run[["y1_true", "y2_true"]].iloc[0].to_numpy(dtype=float), scenario.u0.copy(),
@@ -420,7 +420,7 @@ def settled_errors(run: pd.DataFrame, scenario, settle_s: float = SETTLE_S,
     """The largest error of each output after the early settling that follows each event.
 
     The run is cut into the scenario's segments of constant references and disturbances
-    (:func:`refrig.analysis.scenario_segments`). Each segment that starts with an event (not
+    (:func:`refrig.plant.analysis.scenario_segments`). Each segment that starts with an event (not
     the one starting at t = 0) is looked at over its *settled part*,
     ``t_event + settle_s <= t < t_next_event`` (the last segment includes the last sample):
     "early settling" is taken as a fixed time ``settle_s`` after the event. A segment shorter
@@ -430,7 +430,7 @@ def settled_errors(run: pd.DataFrame, scenario, settle_s: float = SETTLE_S,
     ----------
     run : pandas.DataFrame
         A recorded run (``t``, ``r1``, ``r2``, ``y1``, ``y2``).
-    scenario : refrig.scenario.Scenario
+    scenario : refrig.benchmark.scenario.Scenario
     settle_s : float
         Early settling time after each event, s (> 0).
     include : array_like of bool (n_segments, 2), optional
@@ -443,7 +443,7 @@ def settled_errors(run: pd.DataFrame, scenario, settle_s: float = SETTLE_S,
         One row per segment: ``from (s)``, ``to (s)``, ``max |e1|``, ``max |e2|`` over the
         settled part (NaN if none) and ``counts1``, ``counts2``.
     """
-    from refrig.analysis import scenario_segments
+    from refrig.plant.analysis import scenario_segments
 
     if not (math.isfinite(settle_s) and settle_s > 0):
         raise ValueError(f"settle_s must be a positive time in s, got {settle_s}")
@@ -500,24 +500,24 @@ def controllable_outputs(plant, scenario) -> np.ndarray:
     """Which output's reference can be held in each segment of the scenario.
 
     Output 1 (Tsec_evap_out) and output 2 (TSH) count in a segment whose references have a
-    steady state with the inputs inside their limits (:func:`refrig.analysis.reachability`).
+    steady state with the inputs inside their limits (:func:`refrig.plant.analysis.reachability`).
     In a segment without one, the error of output 1 after settling is the plant's limit, not
     a steady-state error an integral could remove, so it does not count; output 2 still counts
     if the valve can hold its reference with N at its upper limit
-    (:func:`refrig.mpc_report.saturated_steady_state`).
+    (:func:`refrig.study.mpc_report.saturated_steady_state`).
 
     Parameters
     ----------
     plant : refrig.plant.Plant or PlantSimulator
         The plant model (a simulator is unwrapped to its ``plant``).
-    scenario : refrig.scenario.Scenario
+    scenario : refrig.benchmark.scenario.Scenario
 
     Returns
     -------
     ndarray of bool (n_segments, 2)
     """
-    from refrig.analysis import reachability, scenario_segments
-    from refrig.mpc_report import saturated_steady_state
+    from refrig.plant.analysis import reachability, scenario_segments
+    from refrig.study.mpc_report import saturated_steady_state
 
     plant = getattr(plant, "plant", plant)
 
@@ -702,7 +702,7 @@ def tune(study: Study, W_y_values: Sequence[float], K_I_values: Sequence[float],
 
 
 def _scenario(study: Study):
-    from refrig.scenario import load_scenario
+    from refrig.benchmark.scenario import load_scenario
 
     return load_scenario(study.scenario)
 

@@ -1,7 +1,7 @@
 """The ``refrig identify`` subcommand: identify the 4th-order model from step experiments.
 
 ``refrig identify [--out FILE] [--av-step PCT] [--n-step HZ] [--duration S] [--no-progress]``
-runs the step experiments of :mod:`refrig.identification` on the plant re-creation from the
+runs the step experiments of :mod:`refrig.identification.state_space` on the plant re-creation from the
 nominal steady state, fits the model, prints the fits per output (identification and validation
 experiments), the poles and the DC gains beside the plant's exact linearization, and writes the
 model with its experiments and figures to ``FILE`` (default
@@ -21,7 +21,7 @@ import numpy as np
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``refrig identify``."""
-    from refrig.identification import DEFAULT_MODEL_PATH
+    from refrig.identification.state_space import DEFAULT_MODEL_PATH
 
     parser.add_argument("--out", type=Path, default=DEFAULT_MODEL_PATH,
                         help="model file (JSON) to write (default: %(default)s)")
@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--out {out} is a directory, not a file")
 
     from refrig import identification as ide
-    from refrig.plant import PlantSimulator
+    from refrig.plant.model import PlantSimulator
 
     id_exp = ide.default_identification_experiments(args.av_step, args.n_step, args.duration)
     val_exp = ide.default_validation_experiments(0.6 * args.av_step, 0.75 * args.n_step)

@@ -3,9 +3,9 @@
 At every sample ``t_k`` (Ts = 1 s), :meth:`RMPC.step`:
 
 1. gives the measured ``y(t_k)`` to the observer and takes its estimate ``x̂(t_k)`` of the
-   identified model's state (:class:`refrig.observer.LuenbergerObserver`);
+   identified model's state (:class:`refrig.control.observer.LuenbergerObserver`);
 2. updates the conditional integral with the measured ``y(t_k)`` and the desired reference,
-   giving ``r_MPC`` (:class:`refrig.conditional_integral.ConditionalIntegral`);
+   giving ``r_MPC`` (:class:`refrig.control.conditional_integral.ConditionalIntegral`);
 3. solves the optimal control problem from ``x̂(t_k)``::
 
        min  (y(N_p) - r_MPC)' W_end (y(N_p) - r_MPC) + ∫_0^N_p (y(t) - r_MPC)' W_y (y(t) - r_MPC) dt
@@ -36,11 +36,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from refrig.conditional_integral import ConditionalIntegral
-from refrig.lti import LinearModel
-from refrig.observer import LuenbergerObserver, zoh_discretize
-from refrig.ocp import CondensedQP, LinearQuadraticOCP, MultipleShootingSolver, condense
-from refrig.signals import U_MAX, U_MIN
+from refrig.control.conditional_integral import ConditionalIntegral
+from refrig.control.lti import LinearModel
+from refrig.control.observer import LuenbergerObserver, zoh_discretize
+from refrig.control.ocp import CondensedQP, LinearQuadraticOCP, MultipleShootingSolver, condense
+from refrig.plant.signals import U_MAX, U_MIN
 
 #: Where identification writes the paper's 4th-order model (relative to ``data/``).
 DEFAULT_MODEL_FILE = ("models", "identified_4th_order.json")
@@ -114,14 +114,14 @@ class RMPC:
     observer_poles : sequence
         Eigenvalues of ``A - G C``; paper: -1, -2, -3, -4 (1/s).
     observer_discretization : {'foh', 'zoh', 'predictor'}
-        How the continuous observer runs at the sampling; see :mod:`refrig.observer`.
+        How the continuous observer runs at the sampling; see :mod:`refrig.control.observer`.
     u_min, u_max : array_like
         Input bounds in the problem (Av %, N Hz); the benchmark's limits by default.
     solver : {'qp', 'ipopt'}
         ``'qp'``: the problem condensed once and solved by a QP solver (:class:`CondensedQP`);
         ``'ipopt'``: direct multiple shooting with RK4 and IPOPT (:class:`MultipleShootingSolver`).
     qp_solver : str
-        ``casadi.conic`` plugin of the QP path (see :data:`refrig.ocp.QP_SOLVER_OPTIONS`).
+        ``casadi.conic`` plugin of the QP path (see :data:`refrig.control.ocp.QP_SOLVER_OPTIONS`).
     rk4_steps : int
         RK4 steps per control interval of the IPOPT path.
     Ts_s : float

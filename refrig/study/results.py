@@ -1,6 +1,6 @@
 """Results against the paper: Table 2 side by side, saturation episodes, steady-state errors.
 
-The functions here turn closed-loop records (the DataFrames of :func:`refrig.runner.run_closed_loop`:
+The functions here turn closed-loop records (the DataFrames of :func:`refrig.benchmark.runner.run_closed_loop`:
 columns ``t, r1, r2, y1, y2, u1, u2, ...``) into the statements the Results chapter makes, so that
 every number of the chapter is computed and unit-tested.
 """
@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from .paths import data_path
-from .signals import U_MAX, U_MIN
+from refrig.paths import data_path
+from refrig.plant.signals import U_MAX, U_MIN
 
 #: Entries of the paper's Table 2, in its order (keys of this project's index tables).
 TABLE2_KEYS = ("RIAE1", "RIAE2", "RITAE1", "RITAE2_540", "RITAE2_840", "RITAE2_1140",
@@ -38,7 +38,7 @@ def table2_side_by_side(ours: pd.DataFrame, published: pd.DataFrame | None = Non
     ----------
     ours : pandas.DataFrame
         Relative table of the controller under test (rows ``RIAE1`` .. ``J``, columns ``c1``,
-        ``c2``), as :func:`refrig.indices.relative_table` returns it.
+        ``c2``), as :func:`refrig.benchmark.indices.relative_table` returns it.
     published : pandas.DataFrame, optional
         Default: :func:`published_table2`.
     """

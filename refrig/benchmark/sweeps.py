@@ -51,11 +51,11 @@ from tqdm.auto import tqdm
 
 from refrig.paths import DATA_DIR, REPO_ROOT
 
-#: Controller kinds a spec may name (the names of :func:`refrig.controllers.make_controller`).
+#: Controller kinds a spec may name (the names of :func:`refrig.control.protocol.make_controller`).
 CONTROLLER_KINDS = ("rmpc", "c1", "c2")
 
 #: The plant a spec uses unless it names another (``module:attribute`` of a factory).
-DEFAULT_PLANT = "refrig.plant:PlantSimulator"
+DEFAULT_PLANT = "refrig.plant.model:PlantSimulator"
 
 #: Sub-folders of ``data/`` whose files change what a run computes.
 RUN_DATA_DIRS = ("plant", "baselines", "models", "scenarios")
@@ -100,7 +100,7 @@ class RunSpec:
     Parameters
     ----------
     controller : {'rmpc', 'c1', 'c2'}
-        Controller kind (:func:`refrig.controllers.make_controller` name).
+        Controller kind (:func:`refrig.control.protocol.make_controller` name).
     params : tuple of (str, value)
         Keyword arguments of the controller's factory, sorted by name, values canonical
         (numbers, strings, tuples).
@@ -180,10 +180,10 @@ class RunOutcome:
     ok : bool
         The run completed.
     indices : dict or None
-        Raw indices (:func:`refrig.indices.raw_indices`: IAE1, IAE2, the ITAE windows, IAVU1,
+        Raw indices (:func:`refrig.benchmark.indices.raw_indices`: IAE1, IAE2, the ITAE windows, IAVU1,
         IAVU2) of a completed run.
     data : pandas.DataFrame or None
-        The recorded run (:data:`refrig.runner.COLUMNS`); for a plant failure, the samples up
+        The recorded run (:data:`refrig.benchmark.runner.COLUMNS`); for a plant failure, the samples up
         to the failure.
     stats : dict
         Wall time of the run (s) and, for a controller with a ``summary()`` (the RMPC), its
@@ -218,7 +218,7 @@ def _plant_for(factory_spec: str):
     if plants is None:
         plants = _local.plants = {}
     if factory_spec not in plants:
-        from refrig.controllers import import_object
+        from refrig.control.protocol import import_object
 
         plants[factory_spec] = import_object(factory_spec)()
     return plants[factory_spec]
@@ -229,11 +229,11 @@ def run_spec(spec: RunSpec) -> RunOutcome:
 
     Never raises for a failing run: the failure is returned in the outcome.
     """
-    from refrig.controllers import make_controller
+    from refrig.benchmark.indices import raw_indices
+    from refrig.benchmark.runner import PartialRunError, run_closed_loop
+    from refrig.benchmark.scenario import load_scenario
+    from refrig.control.protocol import make_controller
     from refrig.errors import ValidRegionError
-    from refrig.indices import raw_indices
-    from refrig.runner import PartialRunError, run_closed_loop
-    from refrig.scenario import load_scenario
 
     try:
         scenario = load_scenario(spec.scenario)
@@ -278,7 +278,7 @@ def code_version() -> str:
     from importlib.metadata import PackageNotFoundError, version
 
     h = hashlib.sha256(f"format {_CACHE_FORMAT}\n".encode())
-    package = Path(__file__).resolve().parent
+    package = Path(__file__).resolve().parent.parent  # refrig/, all its subpackages
     _hash_files(h, package.parent, package.rglob("*.py"))
     for sub in RUN_DATA_DIRS:
         folder = DATA_DIR / sub
@@ -295,7 +295,7 @@ def code_version() -> str:
 
 def _scenario_digest(scenario: str) -> str:
     """Hash of the scenario file a spec names (so an edited user scenario gets new keys)."""
-    from refrig.scenario import load_scenario
+    from refrig.benchmark.scenario import load_scenario
 
     try:
         source = Path(load_scenario(scenario).source)

@@ -1,6 +1,6 @@
 """The open re-creation of the PID2018 refrigeration plant.
 
-A one-stage vapour-compression cycle with R404A (properties: :mod:`refrig.properties`):
+A one-stage vapour-compression cycle with R404A (properties: :mod:`refrig.plant.properties`):
 
 * evaporator: counter-flow moving-boundary heat exchanger with a two-phase and a superheated
   zone, a wall temperature per zone and the glycol lumped per zone (one well-mixed cell per
@@ -40,17 +40,18 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from . import properties as _props
-from . import signals as _signals
-from .errors import ValidRegionError
-from .properties import air_properties, glycol_properties, r404a
+import refrig.plant.properties as _props
+import refrig.plant.signals as _signals
+from refrig.errors import ValidRegionError
+from refrig.paths import DATA_DIR
+from refrig.plant.properties import air_properties, glycol_properties, r404a
 
 STATE_NAMES = (
     "zeta_e1", "p_e_Pa", "h_e_out_J_kg", "zeta_c1", "zeta_c2", "p_c_Pa", "h_c_out_J_kg",
     "Tw_e1_K", "Tw_e2_K", "Ts_e1_K", "Ts_e2_K", "Tw_c1_K", "Tw_c2_K", "Tw_c3_K",
 )
 N_STATES = len(STATE_NAMES)
-# Names, limits and the operating point are the benchmark's, kept once in refrig.signals.
+# Names, limits and the operating point are the benchmark's, kept once in refrig.plant.signals.
 INPUT_NAMES = _signals.INPUTS
 DISTURBANCE_NAMES = _signals.DISTURBANCES
 OUTPUT_NAMES = _signals.OUTPUTS
@@ -64,7 +65,7 @@ D_RANGES = {name: (_signals.RANGES[name].lo, _signals.RANGES[name].hi) for name 
 #: Smallest zone fraction before the zone is said to vanish.
 ZONE_MIN_FRACTION = 0.01
 
-DEFAULT_PARAMETERS = Path(__file__).resolve().parent.parent / "data" / "plant" / "parameters.toml"
+DEFAULT_PARAMETERS = DATA_DIR / "plant" / "parameters.toml"
 
 
 # --------------------------------------------------------------------------------------------
@@ -758,7 +759,7 @@ def _maybe_jit(f, x, u, d):
         finally:
             os.chdir(cwd)
     except (RuntimeError, OSError) as err:  # no working C compiler, or no writable cache
-        warnings.warn(f"refrig.plant: JIT compilation failed, using the interpreter ({err})",
+        warnings.warn(f"refrig.plant.model: JIT compilation failed, using the interpreter ({err})",
                       RuntimeWarning, stacklevel=3)
         return f
 

@@ -22,11 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from refrig import signals as _signals
+import refrig.plant.signals as _signals
 from refrig.files import check_writable_file, write_text_atomic
 
-# refrig.plant imports CasADi, so it is imported inside the run functions (``refrig --help``
-# stays quick); the limits and the nominal point come from refrig.signals, which is light
+# refrig.plant.model imports CasADi, so it is imported inside the run functions (``refrig --help``
+# stays quick); the limits and the nominal point come from refrig.plant.signals, which is light
 U_MIN = tuple(float(v) for v in _signals.U_MIN)
 U_MAX = tuple(float(v) for v in _signals.U_MAX)
 U_NOMINAL = tuple(float(v) for v in _signals.U0)
@@ -91,7 +91,7 @@ def steady_state_record(av_pct: float, n_hz: float) -> dict[str, float]:
     ValueError
         If an input is outside its range or not finite, or the plant has no valid steady state.
     """
-    from refrig.plant import D_NOMINAL, DISTURBANCE_NAMES, OUTPUT_NAMES, default_plant
+    from refrig.plant.model import D_NOMINAL, DISTURBANCE_NAMES, OUTPUT_NAMES, default_plant
 
     av = _check_range("--av", av_pct, U_MIN[0], U_MAX[0], "%")
     n = _check_range("--n", n_hz, U_MIN[1], U_MAX[1], "Hz")
@@ -140,7 +140,7 @@ def step_response_record(input_name: str, step: float, duration_s: float):
         If the step is not finite or takes the input out of its range, if the duration is not in
         (STEP_TIME_S, MAX_DURATION_S], or if the plant leaves its valid region.
     """
-    from refrig.plant import default_plant, step_response
+    from refrig.plant.model import default_plant, step_response
 
     j = {"av": 0, "n": 1}[input_name]
     unit = ("%", "Hz")[j]

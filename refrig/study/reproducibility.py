@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from .paths import REPO_ROOT
+from refrig.paths import REPO_ROOT
 
 
 def pinned_packages(requirements: str | Path = REPO_ROOT / "environment" / "requirements.txt"

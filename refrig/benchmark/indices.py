@@ -25,7 +25,7 @@ from collections.abc import Mapping
 import numpy as np
 import pandas as pd
 
-from refrig.scenario import Scenario
+from refrig.benchmark.scenario import Scenario
 
 #: Weight of each kind of relative entry in J (spec section 4).
 WEIGHTS = {"RIAE": 1.0, "RITAE": 0.75, "RIAVU": 0.25}

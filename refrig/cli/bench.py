@@ -2,7 +2,7 @@
 
 ``refrig simulate --controller NAME [--scenario pid2018|FILE] [--noise SIGMA --seed S]
 --out FILE.csv`` runs one controller over a scenario and writes the record (see
-:mod:`refrig.runner` for the columns).
+:mod:`refrig.benchmark.runner` for the columns).
 
 ``refrig benchmark --controller NAME --against c1 [c2] [--scenario ...] [--json FILE]`` runs the
 controller under test and each reference controller on the same plant, scenario and noise, prints
@@ -10,7 +10,7 @@ the eight relative entries and J against each reference, and writes them to JSON
 the raw IAE, ITAE and IAVU of every run.
 
 A controller is a registered name (``open-loop``, ``c1``, ``c2``, ...) or ``module:Class`` for a
-user's own (see :mod:`refrig.controllers`). Bad input (unknown controller, bad scenario file,
+user's own (see :mod:`refrig.control.protocol`). Bad input (unknown controller, bad scenario file,
 unwritable output, noise without a seed) and a plant leaving its valid region are reported as one
 line with exit code 2, and nothing is written: files are written only after every run succeeded,
 each atomically.
@@ -27,7 +27,7 @@ from pathlib import Path
 from refrig.files import check_writable_file, write_text_atomic
 
 #: The plant used unless ``--plant`` says otherwise.
-DEFAULT_PLANT = "refrig.plant:PlantSimulator"
+DEFAULT_PLANT = "refrig.plant.model:PlantSimulator"
 
 
 # --- shared options ---------------------------------------------------------------------------
@@ -70,7 +70,7 @@ def _parse_noise(text: str | None, seed: int | None):
 
 
 def _plant_factory(spec: str):
-    from refrig.controllers import import_object
+    from refrig.control.protocol import import_object
 
     try:
         return import_object(spec)
@@ -80,13 +80,13 @@ def _plant_factory(spec: str):
 
 def _make_controllers(specs) -> dict:
     # All controllers are made before any run, so that a bad name fails at once.
-    from refrig.controllers import make_controller
+    from refrig.control.protocol import make_controller
 
     return {spec: make_controller(spec) for spec in dict.fromkeys(specs)}
 
 
 def _run(controller, scenario, plant_factory, noise, seed, progress):
-    from refrig.runner import run_closed_loop
+    from refrig.benchmark.runner import run_closed_loop
 
     return run_closed_loop(controller, scenario, plant=plant_factory(), noise_std=noise,
                            seed=seed, progress=progress)
@@ -107,7 +107,7 @@ def add_simulate_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_simulate(args: argparse.Namespace) -> int:
     """Run ``refrig simulate``; raises ValueError on bad input (exit code 2)."""
-    from refrig.scenario import load_scenario
+    from refrig.benchmark.scenario import load_scenario
 
     out = Path(args.out)
     check_writable_file(out, "--out")
@@ -168,17 +168,17 @@ def benchmark(controller: str, against, scenario, plant_factory, noise=None, see
     plant_factory : callable
         Makes a new plant for every run.
     noise, seed
-        As for :func:`refrig.runner.run_closed_loop` (the same noise for every run).
+        As for :func:`refrig.benchmark.runner.run_closed_loop` (the same noise for every run).
 
     Returns
     -------
     report : dict
         The JSON-ready report (see :func:`run_benchmark`).
     runs : dict
-        The :class:`~refrig.runner.RunResult` of every controller, by the name given.
+        The :class:`~refrig.benchmark.runner.RunResult` of every controller, by the name given.
     """
     from refrig import __version__
-    from refrig.indices import raw_indices, relative_indices, weight_of
+    from refrig.benchmark.indices import raw_indices, relative_indices, weight_of
 
     # A controller named twice runs once (the runs are deterministic).
     controllers = _make_controllers([controller, *against])
@@ -241,7 +241,7 @@ def run_benchmark(args: argparse.Namespace) -> int:
     (``IAE1`` ... ``IAVU2``) for every run, the weights, the scenario's windows and every run's
     metadata.
     """
-    from refrig.scenario import load_scenario
+    from refrig.benchmark.scenario import load_scenario
 
     json_path = Path(args.json) if args.json else None
     if json_path is not None:

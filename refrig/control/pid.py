@@ -44,7 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from refrig.signals import U_MAX, U_MIN
+from refrig.plant.signals import U_MAX, U_MIN
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from refrig.signals import DISTURBANCES, EVENT_SIGNALS, INPUTS, RANGES, REFERENCES
+from refrig.plant.signals import DISTURBANCES, EVENT_SIGNALS, INPUTS, RANGES, REFERENCES
 
 #: Signals whose value at t = 0 a scenario must give, in this order.
 INITIAL_SIGNALS = REFERENCES + INPUTS + DISTURBANCES
@@ -268,7 +268,7 @@ class Scenario:
 
     @property
     def d0(self) -> np.ndarray:
-        """Initial disturbances, in the order of :data:`refrig.signals.DISTURBANCES`."""
+        """Initial disturbances, in the order of :data:`refrig.plant.signals.DISTURBANCES`."""
         return np.array([self.initial[s] for s in DISTURBANCES])
 
     @cached_property

@@ -5,7 +5,7 @@ The paper estimates the state of its identified model with the continuous-time o
     dx̂/dt = (A - G C) x̂ + G y + B u,
 
 with ``G`` placing the eigenvalues of ``A - G C`` at -1, -2, -3, -4 (1/s). Here the model is a
-:class:`refrig.lti.LinearModel` in deviation variables, so the observer is driven by
+:class:`refrig.control.lti.LinearModel` in deviation variables, so the observer is driven by
 ``ũ = u - u_op`` and ``ỹ = y - y_op``; with a feed-through ``D`` the output injection is
 ``G (ỹ - C x̂ - D ũ)``, which is the paper's form when ``D = 0``.
 
@@ -46,7 +46,7 @@ import control
 import numpy as np
 import scipy.linalg as sla
 
-from refrig.lti import LinearModel, zoh_discretize
+from refrig.control.lti import LinearModel, zoh_discretize
 
 DISCRETIZATIONS = ("zoh", "foh", "predictor")
 

@@ -1,6 +1,6 @@
 """Analyses of the plant: steady-state maps, relative gains, time constants, reachability.
 
-Small helpers on top of :mod:`refrig.plant` that the chapter "The plant" (and anyone studying
+Small helpers on top of :mod:`refrig.plant.model` that the chapter "The plant" (and anyone studying
 the re-creation) uses:
 
 * :func:`relative_gain_array` and :func:`time_constants_s`: closed forms on a gain matrix and on
@@ -21,8 +21,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import ValidRegionError
-from .plant import D_NOMINAL, U_MAX, U_MIN, U_NOMINAL, Plant, SteadyState, inputs_for_outputs
+from refrig.errors import ValidRegionError
+from refrig.plant.model import (
+    D_NOMINAL,
+    U_MAX,
+    U_MIN,
+    U_NOMINAL,
+    Plant,
+    SteadyState,
+    inputs_for_outputs,
+)
 
 # --- closed forms ------------------------------------------------------------------------------
 
@@ -275,7 +283,7 @@ def scenario_segments(scenario) -> list[Segment]:
 
     Parameters
     ----------
-    scenario : refrig.scenario.Scenario
+    scenario : refrig.benchmark.scenario.Scenario
 
     Returns
     -------

@@ -1,7 +1,7 @@
 """Diagnostics of RMPC runs for the "Observer and MPC" and "conditional integral" chapters.
 
-Thin functions over a recorded run (the runner's table, :class:`refrig.runner.RunResult.data`)
-and the per-step :attr:`refrig.mpc.RMPC.history`, so that a user can draw the same figures and
+Thin functions over a recorded run (the runner's table, :class:`refrig.benchmark.runner.RunResult.data`)
+and the per-step :attr:`refrig.control.mpc.RMPC.history`, so that a user can draw the same figures and
 tables for their own runs:
 
 * :func:`output_estimates`: the observer's output ``ŷ`` against the measured ``y``;
@@ -23,13 +23,13 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from refrig.analysis import Segment, scenario_segments, valve_for_superheat
+from refrig.benchmark.indices import iae, relative_table
+from refrig.benchmark.runner import run_closed_loop
+from refrig.control.observer import zoh_discretize
+from refrig.control.ocp import MultipleShootingSolver
 from refrig.errors import ValidRegionError
-from refrig.indices import iae, relative_table
-from refrig.observer import zoh_discretize
-from refrig.ocp import MultipleShootingSolver
-from refrig.runner import run_closed_loop
-from refrig.signals import U_MAX
+from refrig.plant.analysis import Segment, scenario_segments, valve_for_superheat
+from refrig.plant.signals import U_MAX
 
 # Times in a recorded run are k * Ts in floating point: matched to the samples to this (s).
 _T_ATOL_S = 1e-6
@@ -65,7 +65,7 @@ def output_estimates(rmpc, run: pd.DataFrame) -> pd.DataFrame:
 
     Parameters
     ----------
-    rmpc : refrig.mpc.RMPC
+    rmpc : refrig.control.mpc.RMPC
         The controller of the run (its ``history`` has one record per row of ``run``).
     run : pandas.DataFrame
         The recorded run (columns ``t, y1, y2, u1, u2``).
@@ -97,7 +97,7 @@ def plan_vs_realised(rmpc, run: pd.DataFrame, t_s: float) -> pd.DataFrame:
 
     Parameters
     ----------
-    rmpc : refrig.mpc.RMPC
+    rmpc : refrig.control.mpc.RMPC
         The controller of the run, run with ``keep_predictions=True``.
     run : pandas.DataFrame
         The recorded run.
@@ -165,7 +165,7 @@ def solver_agreement(rmpc, t_s: float, M: int = 80, tol: float = 1e-12) -> Solve
     of the pid2018 scenario on the identified model: 40 steps per 1-s interval left up to 9e-6
     in the controls, 80 steps at most 5e-7, hence the default.
     """
-    from refrig.ocp import CondensedQP
+    from refrig.control.ocp import CondensedQP
 
     k = int(np.argmin([abs(h.t_s - t_s) for h in rmpc.history]))
     rec = rmpc.history[k]
@@ -208,7 +208,7 @@ def window_end_errors(run: pd.DataFrame, scenario, e_th) -> pd.DataFrame:
     ----------
     run : pandas.DataFrame
         The recorded run.
-    scenario : refrig.scenario.Scenario
+    scenario : refrig.benchmark.scenario.Scenario
         Its windows (``ritae``, ``ritae_window_s``) and segments.
     e_th : array_like
         Thresholds per output (°C, K), e.g. the conditional integral's.
@@ -217,7 +217,7 @@ def window_end_errors(run: pd.DataFrame, scenario, e_th) -> pd.DataFrame:
     -------
     pandas.DataFrame
         One row per window, indexed by its key (``RITAE1``, ``RITAE2_540``, ...): ``t_c (s)``,
-        ``t_end (s)``, ``segment`` (index into :func:`refrig.analysis.scenario_segments`),
+        ``t_end (s)``, ``segment`` (index into :func:`refrig.plant.analysis.scenario_segments`),
         ``e1``, ``e2`` and ``below1``, ``below2`` (``|e_j| < e_th,j``).
     """
     e_th = np.asarray(e_th, dtype=float).ravel()
@@ -338,7 +338,7 @@ def run_variants(variants: Mapping[str, Callable[[], object]], scenario, plant=N
     ----------
     variants : mapping of str to callable
         Label -> factory of a new controller (e.g. ``lambda: make_rmpc(K_I=(0, 0))``).
-    scenario : refrig.scenario.Scenario
+    scenario : refrig.benchmark.scenario.Scenario
     plant : PlantSimulator-like, optional
         Shared by all runs (each run resets it); a new one if omitted.
     references : mapping of str to callable, optional
@@ -353,12 +353,12 @@ def run_variants(variants: Mapping[str, Callable[[], object]], scenario, plant=N
     VariantRuns
         Runs, controllers (for their histories) and one relative table per variant.
     """
-    from refrig.baselines import make_c1, make_c2
-    from refrig.runner import default_plant
+    from refrig.benchmark.baselines import make_c1, make_c2
+    from refrig.benchmark.runner import new_simulator
 
     if not variants:
         raise ValueError("run_variants needs at least one variant")
-    plant = default_plant() if plant is None else plant
+    plant = new_simulator() if plant is None else plant
     if reference_runs is None:
         references = references or {"c1": make_c1, "c2": make_c2}
         reference_runs = {name: run_closed_loop(f(), scenario, plant=plant,

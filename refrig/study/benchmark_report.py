@@ -1,6 +1,6 @@
 """Figures and tables of the benchmark chapter: the scenario, closed-loop runs, C2 against C1.
 
-Thin helpers over :mod:`refrig.scenario`, :mod:`refrig.runner` and :mod:`refrig.indices`, so that
+Thin helpers over :mod:`refrig.benchmark.scenario`, :mod:`refrig.benchmark.runner` and :mod:`refrig.benchmark.indices`, so that
 the book's chapter stays narrative and a user can draw the same figures for their own runs.
 """
 
@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from refrig.indices import raw_indices, relative_indices, weight_of
-from refrig.signals import DISTURBANCES, U_MAX, U_MIN
+from refrig.benchmark.indices import raw_indices, relative_indices, weight_of
+from refrig.plant.signals import DISTURBANCES, U_MAX, U_MIN
 
 _Y_LABELS = ("Tsec_evap_out (°C)", "TSH (K)")
 _U_LABELS = ("Av (%)", "N (Hz)")

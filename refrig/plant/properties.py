@@ -326,7 +326,7 @@ class R404A:
     # -- validity ---------------------------------------------------------------------------
     @staticmethod
     def coordinate_ranges() -> dict[str, tuple[float, float]]:
-        """Allowed range of each fit coordinate, in the order refrig.plant checks them."""
+        """Allowed range of each fit coordinate, in the order refrig.plant.model checks them."""
         return {
             "evaporating pressure (bar)": (P_LOW_PA[0] / 1e5, P_LOW_PA[1] / 1e5),
             "condensing pressure (bar)": (P_HIGH_PA[0] / 1e5, P_HIGH_PA[1] / 1e5),

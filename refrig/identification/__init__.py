@@ -1,0 +1,23 @@
+"""Identification: the 4th-order model from step experiments, and FOPDT fits for PID tuning.
+
+Modules: :mod:`~refrig.identification.state_space` (experiments, ERA and N4SID starts,
+output-error refinement, the saved model), :mod:`~refrig.identification.figures` (its tables and
+figures), :mod:`~refrig.identification.fopdt` (first-order-plus-dead-time fits).
+"""
+
+from refrig._exports import lazy_exports
+
+__all__, __getattr__, __dir__ = lazy_exports(__name__, {
+    "state_space": ("DEFAULT_MODEL_PATH", "DATA_COLUMNS", "Step", "StepExperiment", "input_profile",
+                    "default_identification_experiments", "default_validation_experiments",
+                    "run_experiments", "to_deviation", "c2d_zoh", "d2c_zoh", "d2c_tustin",
+                    "simulate_zoh", "nrmse_fit", "SubspaceStart", "nfoursid_start",
+                    "step_response_estimate", "era_start", "RefinementReport", "output_weights",
+                    "refine_output_error", "to_modal_form", "IdentificationResult",
+                    "StartCandidate", "identify_from_data", "experiment_to_dict",
+                    "experiment_from_dict", "identify", "plant_linearization",
+                    "compare_with_linearization", "save_result", "load_model", "load_experiments"),
+    "figures": ("OUTPUT_LABELS", "predict", "fit_table", "pole_table", "plot_fits",
+                "plot_model_responses"),
+    "fopdt": ("FOPDT", "FOPDTFit", "fit_fopdt"),
+})
