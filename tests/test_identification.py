@@ -14,9 +14,10 @@ import pytest
 from scipy.linalg import expm
 from scipy.signal import cont2discrete
 
-from refrig import identification as ide
 from refrig.control.lti import LinearModel
 from refrig.errors import ValidRegionError
+from refrig.identification import figures
+from refrig.identification import state_space as ide
 from refrig.plant.signals import D0, U0, Y0
 
 # --- a synthetic plant --------------------------------------------------------------------------
@@ -409,7 +410,7 @@ def test_fit_table_rows_columns_and_values():
     frames = _synthetic_frames(m)
     # a model with half the gain: an error of half of every response, a known fit per output
     half = LinearModel(m.A, 0.5 * m.B, m.C, m.D, m.u_op, m.y_op)
-    tab = ide.fit_table({"truth": m, "half": half}, {"id": frames, "again": frames[:2]},
+    tab = figures.fit_table({"truth": m, "half": half}, {"id": frames, "again": frames[:2]},
                         m.u_op, m.y_op)
     assert list(tab.index) == [("id", "Av_up"), ("id", "Av_down"), ("id", "N_up"),
                                ("id", "N_down"), ("id", "all"), ("again", "Av_up"),
@@ -430,23 +431,23 @@ def test_fit_table_rejects_bad_input():
     m = synthetic_model()
     frames = _synthetic_frames(m)
     with pytest.raises(ValueError, match="no models"):
-        ide.fit_table({}, {"id": frames}, m.u_op, m.y_op)
+        figures.fit_table({}, {"id": frames}, m.u_op, m.y_op)
     with pytest.raises(ValueError, match="'id' has no experiments"):
-        ide.fit_table({"m": m}, {"id": []}, m.u_op, m.y_op)
+        figures.fit_table({"m": m}, {"id": []}, m.u_op, m.y_op)
     twice = [frames[0], frames[0]]
     with pytest.raises(ValueError, match="unique"):
-        ide.fit_table({"m": m}, {"id": twice}, m.u_op, m.y_op)
+        figures.fit_table({"m": m}, {"id": twice}, m.u_op, m.y_op)
     with pytest.raises(TypeError, match="LinearModel or a SubspaceStart"):
-        ide.fit_table({"m": "not a model"}, {"id": frames}, m.u_op, m.y_op)
+        figures.fit_table({"m": "not a model"}, {"id": frames}, m.u_op, m.y_op)
 
 
 def test_pole_table_closed_form():
-    tab = ide.pole_table(np.array([-0.02, -0.3 + 0.4j, -0.3 - 0.4j]))
+    tab = figures.pole_table(np.array([-0.02, -0.3 + 0.4j, -0.3 - 0.4j]))
     np.testing.assert_allclose(tab["time constant (s)"], [50.0, 1 / 0.3, 1 / 0.3])
     np.testing.assert_allclose(tab["damping"], [1.0, 0.6, 0.6])   # |p| = 0.5
     np.testing.assert_allclose(tab["imag (1/s)"], [0.0, 0.4, -0.4])
     with pytest.raises(ValueError, match="left half-plane"):
-        ide.pole_table(np.array([-0.1, 0.0]))
+        figures.pole_table(np.array([-0.1, 0.0]))
 
 
 def test_plot_fits_titles_carry_the_fits():
@@ -458,7 +459,7 @@ def test_plot_fits_titles_carry_the_fits():
     m = synthetic_model()
     frames = _synthetic_frames(m)
     half = LinearModel(m.A, 0.5 * m.B, m.C, m.D, m.u_op, m.y_op)
-    fig = ide.plot_fits(frames[:2], {"truth": m, "half": half}, m.u_op, m.y_op)
+    fig = figures.plot_fits(frames[:2], {"truth": m, "half": half}, m.u_op, m.y_op)
     axes = fig.axes
     assert len(axes) == 4
     _, y = ide.to_deviation(frames[1], m.u_op, m.y_op)
@@ -468,7 +469,7 @@ def test_plot_fits_titles_carry_the_fits():
     assert len(axes[0].get_lines()) == 3
     plt.close(fig)
     with pytest.raises(ValueError, match="no experiments"):
-        ide.plot_fits([], {"truth": m}, m.u_op, m.y_op)
+        figures.plot_fits([], {"truth": m}, m.u_op, m.y_op)
 
 
 def test_plot_model_responses_ends_at_the_dc_gains():
@@ -479,7 +480,7 @@ def test_plot_model_responses_ends_at_the_dc_gains():
 
     m = synthetic_model()
     # slowest pole 0.02 1/s: after 1000 s (20 time constants) the step is at its final value
-    fig = ide.plot_model_responses({"truth": m}, t_end_s=1000.0)
+    fig = figures.plot_model_responses({"truth": m}, t_end_s=1000.0)
     axes = np.array(fig.axes).reshape(4, 2)
     G = m.dc_gain()
     for i in range(2):
@@ -491,4 +492,4 @@ def test_plot_model_responses_ends_at_the_dc_gains():
             assert gain_line.get_ydata()[0] == pytest.approx(abs(G[i, j]), rel=1e-3)
     plt.close(fig)
     with pytest.raises(ValueError, match="t_end_s"):
-        ide.plot_model_responses({"truth": m}, t_end_s=-1.0)
+        figures.plot_model_responses({"truth": m}, t_end_s=-1.0)
