@@ -1,9 +1,27 @@
-"""Writing files safely: check the destination first, never leave a half-written file."""
+"""Writing files safely: check the destination first, never leave a half-written file.
+
+Every write that replaces a file in place (results, caches, models, parameter files) goes through
+:func:`write_atomic`: the content is written to a temporary file in the destination's folder, which
+is then renamed over the destination (a rename within one folder is atomic), so a reader sees the
+old file or the new one, never a part of it, and a failed write leaves no temporary behind.
+
+Examples
+--------
+>>> import tempfile, pathlib
+>>> folder = pathlib.Path(tempfile.mkdtemp())
+>>> write_text_atomic("a = 1\\n", folder / "x.toml").read_text()
+'a = 1\\n'
+>>> write_atomic(folder / "y.txt", lambda tmp: tmp.write_text("from a callback")).read_text()
+'from a callback'
+>>> sorted(p.name for p in folder.iterdir())
+['x.toml', 'y.txt']
+"""
 
 from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 
@@ -23,15 +41,46 @@ def check_writable_file(path: str | Path, option: str) -> Path:
     return path
 
 
-def write_text_atomic(text: str, path: str | Path, newline: str | None = None) -> Path:
-    """Write ``text`` to a temporary file next to ``path``, then rename it into place."""
+def write_atomic(path: str | Path, write: Callable[[Path], object]) -> Path:
+    """Call ``write(tmp)`` on a temporary path next to ``path``, then rename it into place.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The destination; its folder must exist.
+    write : callable
+        Writes the whole content to the path it is given (e.g. ``lambda p: df.to_csv(p)``).
+        The temporary path ends in ``path``'s suffix, so writers that add a suffix when it is
+        missing (``numpy.savez``) write exactly there.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``. If ``write`` raises, ``path`` is left as it was and the temporary is removed.
+    """
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{path.suffix}",
+                               dir=path.parent)
+    os.close(fd)
     try:
-        with os.fdopen(fd, "w", newline=newline) as fh:
-            fh.write(text)
+        write(Path(tmp))
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def write_text_atomic(text: str, path: str | Path, newline: str | None = None) -> Path:
+    """Write ``text`` to ``path`` through :func:`write_atomic` (``newline`` as in ``open``)."""
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "w", newline=newline) as fh:
+            fh.write(text)
+
+    return write_atomic(path, write)
+
+
+def write_bytes_atomic(data: bytes, path: str | Path) -> Path:
+    """Write ``data`` to ``path`` through :func:`write_atomic`."""
+    return write_atomic(path, lambda tmp: tmp.write_bytes(data))

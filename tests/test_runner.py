@@ -1,5 +1,7 @@
 """The closed-loop runner, on the fake linear plant of tests/fakes.py."""
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -149,7 +151,7 @@ def test_csv_round_trip_is_exact(scenario, tmp_path):
 def test_csv_write_is_atomic(tmp_path):
     class Boom(pd.DataFrame):
         def to_csv(self, *a, **k):
-            a[0].write("t,r1\n1,")
+            Path(a[0]).write_text("t,r1\n1,")  # half written, then the failure
             raise RuntimeError("disk full")
 
     target = tmp_path / "out.csv"

@@ -16,8 +16,6 @@ but not applied (the run ends there).
 
 from __future__ import annotations
 
-import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +27,7 @@ from tqdm.auto import tqdm
 from refrig.benchmark.scenario import Scenario
 from refrig.control.protocol import Controller
 from refrig.errors import ValidRegionError
+from refrig.files import write_atomic
 from refrig.plant.signals import DISTURBANCES, U_MAX, U_MIN
 
 #: Columns of a recorded run, in order.
@@ -82,16 +81,7 @@ class PartialRunError(ValidRegionError):
 
 def write_csv_atomic(df: pd.DataFrame, path: str | Path) -> Path:
     """Write a DataFrame to CSV without ever leaving a half-written file at ``path``."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            df.to_csv(fh, index=False, float_format=None)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return write_atomic(path, lambda tmp: df.to_csv(tmp, index=False))
 
 
 def new_simulator():

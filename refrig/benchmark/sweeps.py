@@ -36,7 +36,6 @@ import multiprocessing
 import os
 import pickle
 import platform
-import tempfile
 import threading
 import traceback
 from collections.abc import Iterable, Mapping, Sequence
@@ -49,6 +48,7 @@ from typing import Any
 import pandas as pd
 from tqdm.auto import tqdm
 
+from refrig.files import write_bytes_atomic
 from refrig.paths import DATA_DIR, REPO_ROOT
 
 #: Controller kinds a spec may name (the names of :func:`refrig.control.protocol.make_controller`).
@@ -341,14 +341,7 @@ def _read_cache(cache_dir: Path, key: str, spec: RunSpec) -> RunOutcome | None:
 def _write_cache(cache_dir: Path, key: str, outcome: RunOutcome) -> None:
     cache_dir.mkdir(parents=True, exist_ok=True)
     path = _cache_file(cache_dir, key)
-    fd, tmp = tempfile.mkstemp(prefix=f".{key}.", suffix=".tmp", dir=cache_dir)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            pickle.dump(outcome, fh, protocol=pickle.HIGHEST_PROTOCOL)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_bytes_atomic(pickle.dumps(outcome, protocol=pickle.HIGHEST_PROTOCOL), path)
 
 
 # --- the sweep ------------------------------------------------------------------------------

@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg as sla
 
+from refrig.files import write_text_atomic
+
 
 def zoh_discretize(A, B, Ts_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretization of ``dx/dt = A x + B w`` with ``w`` held over ``Ts_s``.
@@ -115,10 +117,7 @@ class LinearModel:
 
     def save(self, path: str | Path) -> None:
         """Write the model as JSON (written to a temporary file first, then moved in place)."""
-        path = Path(path)
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        tmp.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
-        tmp.replace(path)
+        write_text_atomic(json.dumps(self.to_dict(), indent=2) + "\n", path)
 
     @classmethod
     def load(cls, path: str | Path) -> LinearModel:

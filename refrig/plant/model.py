@@ -43,6 +43,7 @@ import numpy as np
 import refrig.plant.properties as _props
 import refrig.plant.signals as _signals
 from refrig.errors import ValidRegionError
+from refrig.files import write_text_atomic
 from refrig.paths import DATA_DIR
 from refrig.plant.properties import air_properties, glycol_properties, r404a
 
@@ -844,9 +845,7 @@ def write_calibration(values: dict[str, float], path: str | Path = DEFAULT_PARAM
         text, n = pattern.subn(rf"\g<1>{values[name]!r}\g<3>", text)
         if n != 1:
             raise ValueError(f"{path}: expected one entry '{key}', found {n}")
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
+    write_text_atomic(text, path)
 
 
 # --------------------------------------------------------------------------------------------

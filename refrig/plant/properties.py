@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from refrig.files import write_atomic
+
 FLUID = "R404A"
 
 #: Pressure ranges of the low-pressure (evaporator, suction) and high-pressure (condenser,
@@ -235,9 +237,7 @@ def _load_arrays() -> dict[str, np.ndarray]:
             return {k: data[k] for k in data.files}
     arrays = _build_arrays()
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
-    np.savez(tmp, **arrays)
-    tmp.replace(path)
+    write_atomic(path, lambda tmp: np.savez(tmp, **arrays))
     return arrays
 
 
