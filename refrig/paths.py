@@ -14,6 +14,13 @@ REPO_ROOT: Path = Path(__file__).resolve().parent.parent
 #: The repository's ``data/`` folder: scenarios, frozen parameters, published numbers.
 DATA_DIR: Path = REPO_ROOT / "data"
 
+#: The named places under ``data/`` that the package reads and writes (the one list of them).
+SCENARIOS_DIR: Path = DATA_DIR / "scenarios"
+BASELINES_DIR: Path = DATA_DIR / "baselines"
+PUBLISHED_DIR: Path = DATA_DIR / "published"
+PLANT_PARAMETERS_FILE: Path = DATA_DIR / "plant" / "parameters.toml"
+IDENTIFIED_MODEL_FILE: Path = DATA_DIR / "models" / "identified_4th_order.json"
+
 
 def data_path(*parts: str) -> Path:
     """Return the path of an existing file or folder under ``data/``.
@@ -34,7 +41,11 @@ def data_path(*parts: str) -> Path:
         If the path does not exist; the message names it and says where ``data/`` was looked for
         (a non-editable install puts the package outside the repository, away from ``data/``).
     """
-    path = DATA_DIR.joinpath(*parts)
+    return existing(DATA_DIR.joinpath(*parts))
+
+
+def existing(path: Path) -> Path:
+    """Return ``path`` (a path under ``data/``) if it exists, else raise as :func:`data_path`."""
     if not path.exists():
         raise FileNotFoundError(
             f"{path} does not exist (data/ is looked for at {DATA_DIR}; "

@@ -253,7 +253,8 @@ def test_reference_preview_uses_the_next_sample():
 def test_default_model_missing_is_reported(monkeypatch, tmp_path):
     import refrig.paths
 
-    monkeypatch.setattr(refrig.paths, "DATA_DIR", tmp_path)
+    monkeypatch.setattr(refrig.paths, "IDENTIFIED_MODEL_FILE",
+                        tmp_path / "models" / "identified_4th_order.json")
     with pytest.raises(FileNotFoundError, match="identified_4th_order.json"):
         load_default_model()
 
@@ -263,7 +264,8 @@ def test_default_model_is_loaded_from_data(monkeypatch, tmp_path):
 
     (tmp_path / "models").mkdir()
     synthetic_model().save(tmp_path / "models" / "identified_4th_order.json")
-    monkeypatch.setattr(refrig.paths, "DATA_DIR", tmp_path)
+    monkeypatch.setattr(refrig.paths, "IDENTIFIED_MODEL_FILE",
+                        tmp_path / "models" / "identified_4th_order.json")
     c = RMPC()
     np.testing.assert_array_equal(c.model.A, synthetic_model().A)
 

@@ -25,3 +25,12 @@ def test_known_facts_load():
 def test_missing_data_names_the_path():
     with pytest.raises(FileNotFoundError, match="no-such-file.csv"):
         data_path("no-such-file.csv")
+
+
+def test_named_data_paths_exist_under_data():
+    from refrig import paths
+
+    for name in ("SCENARIOS_DIR", "BASELINES_DIR", "PUBLISHED_DIR", "PLANT_PARAMETERS_FILE",
+                 "IDENTIFIED_MODEL_FILE"):
+        path = getattr(paths, name)
+        assert path.is_relative_to(DATA_DIR) and paths.existing(path) == path, name

@@ -449,9 +449,9 @@ def tune_c2(plant=None, rule: TuningRule | None = None, u0=U0, d0=D0) -> Baselin
 
 def baselines_dir() -> Path:
     """``data/baselines``."""
-    from refrig.paths import DATA_DIR
+    from refrig.paths import BASELINES_DIR
 
-    return DATA_DIR / "baselines"
+    return BASELINES_DIR
 
 
 def freeze_baselines(plant=None, rule: TuningRule | None = None, folder=None) -> dict:

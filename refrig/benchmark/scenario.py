@@ -336,9 +336,9 @@ class Scenario:
 
 def scenario_dir() -> Path:
     """The folder of the project's named scenarios (``data/scenarios``)."""
-    from refrig.paths import DATA_DIR
+    from refrig.paths import SCENARIOS_DIR
 
-    return DATA_DIR / "scenarios"
+    return SCENARIOS_DIR
 
 
 def available_scenarios() -> list[str]:

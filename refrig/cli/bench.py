@@ -24,10 +24,10 @@ import math
 import re
 from pathlib import Path
 
+from refrig.benchmark.sweeps import DEFAULT_PLANT
 from refrig.files import check_writable_file, write_text_atomic
 
 #: The plant used unless ``--plant`` says otherwise.
-DEFAULT_PLANT = "refrig.plant.model:PlantSimulator"
 
 
 # --- shared options ---------------------------------------------------------------------------

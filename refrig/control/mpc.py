@@ -42,9 +42,6 @@ from refrig.control.observer import LuenbergerObserver, zoh_discretize
 from refrig.control.ocp import CondensedQP, LinearQuadraticOCP, MultipleShootingSolver, condense
 from refrig.plant.signals import U_MAX, U_MIN
 
-#: Where identification writes the paper's 4th-order model (relative to ``data/``).
-DEFAULT_MODEL_FILE = ("models", "identified_4th_order.json")
-
 SOLVERS = ("qp", "ipopt")
 
 
@@ -56,9 +53,9 @@ def load_default_model() -> LinearModel:
     FileNotFoundError
         If identification has not written it yet.
     """
-    from refrig.paths import data_path
+    from refrig.paths import IDENTIFIED_MODEL_FILE, existing
 
-    return LinearModel.load(data_path(*DEFAULT_MODEL_FILE))
+    return LinearModel.load(existing(IDENTIFIED_MODEL_FILE))
 
 
 def _diag_weight(W, p: int, name: str) -> np.ndarray:

@@ -19,11 +19,9 @@ from refrig.identification.state_space import (
     simulate_zoh,
     to_deviation,
 )
-
-#: Short output labels of tables and figures, in the order of :data:`refrig.plant.signals.OUTPUTS`.
-OUTPUT_LABELS = ("Tsec_evap_out", "TSH")
-_OUTPUT_UNITS = ("°C", "K")
-_INPUT_LABELS = ("Av (%)", "N (Hz)")
+from refrig.plant.signals import INPUT_SHORT_NAMES, INPUT_UNITS, OUTPUT_UNITS
+from refrig.plant.signals import OUTPUT_LABELS as _OUTPUT_AXIS_LABELS
+from refrig.plant.signals import OUTPUT_SHORT_NAMES as OUTPUT_LABELS  # the tables' column labels
 
 
 def _response(model, u_dev: np.ndarray, Ts: float) -> np.ndarray:
@@ -158,7 +156,7 @@ def plot_fits(frames: Sequence[pd.DataFrame], models: dict, u_op: np.ndarray, y_
                         label=label)
                 fits.append(f"{label} {nrmse_fit(y[:, i], y_hat[:, i]):.1f} %")
             ax.set_title(f"{name}: {OUTPUT_LABELS[i]}, fit " + ", ".join(fits), fontsize=8)
-            ax.set_ylabel(f"{OUTPUT_LABELS[i]} ({_OUTPUT_UNITS[i]})")
+            ax.set_ylabel(_OUTPUT_AXIS_LABELS[i])
             if r == len(frames) - 1:
                 ax.set_xlabel("t (s)")
     axes[0, 0].legend(fontsize=7)
@@ -214,8 +212,8 @@ def plot_model_responses(models: dict, t_end_s: float = 400.0,
     for i in range(2):
         for j in range(2):
             row = 2 * i + j
-            pair = f"{OUTPUT_LABELS[i]} ← {_INPUT_LABELS[j].split()[0]}"
-            unit = f"{_OUTPUT_UNITS[i]}/{_INPUT_LABELS[j].split()[1].strip('()')}"
+            pair = f"{OUTPUT_LABELS[i]} ← {INPUT_SHORT_NAMES[j]}"
+            unit = f"{OUTPUT_UNITS[i]}/{INPUT_UNITS[j]}"
             axes[row, 0].set_ylabel(f"{pair}\n({unit})", fontsize=8)
             axes[row, 0].set_title(f"unit step: {pair}", fontsize=8)
             axes[row, 1].set_title(f"gain |G(jω)|: {pair}", fontsize=8)

@@ -46,11 +46,11 @@ from scipy.optimize import least_squares
 from scipy.signal import lfilter
 
 from refrig.control.lti import LinearModel, zoh_discretize
-from refrig.paths import DATA_DIR
+from refrig.paths import IDENTIFIED_MODEL_FILE
 from refrig.plant import signals
 
 #: Where ``refrig identify`` keeps the identified model (with its experiments in ``meta``).
-DEFAULT_MODEL_PATH: Path = DATA_DIR / "models" / "identified_4th_order.json"
+DEFAULT_MODEL_PATH: Path = IDENTIFIED_MODEL_FILE
 
 #: Column names of an experiment's data frame (absolute units: %, Hz, °C, K; time in s).
 DATA_COLUMNS = ("t", "u1", "u2", "y1", "y2")

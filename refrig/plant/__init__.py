@@ -10,7 +10,8 @@ from refrig._exports import lazy_exports
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "signals": ("INPUTS", "OUTPUTS", "DISTURBANCES", "REFERENCES", "RANGES", "U_MIN", "U_MAX",
-                "U0", "Y0", "D0"),
+                "U0", "Y0", "D0", "ZERO_CELSIUS_K", "INPUT_LABELS", "OUTPUT_LABELS",
+                "DISTURBANCE_LABELS"),
     "properties": ("r404a", "glycol_properties", "air_properties"),
     "model": ("Plant", "PlantParameters", "PlantSimulator", "SteadyState", "Linearization",
               "default_plant", "simulate_open_loop", "step_response", "inputs_for_outputs",

@@ -44,8 +44,9 @@ import refrig.plant.properties as _props
 import refrig.plant.signals as _signals
 from refrig.errors import ValidRegionError
 from refrig.files import write_text_atomic
-from refrig.paths import DATA_DIR
+from refrig.paths import PLANT_PARAMETERS_FILE
 from refrig.plant.properties import air_properties, glycol_properties, r404a
+from refrig.plant.signals import ZERO_CELSIUS_K
 
 STATE_NAMES = (
     "zeta_e1", "p_e_Pa", "h_e_out_J_kg", "zeta_c1", "zeta_c2", "p_c_Pa", "h_c_out_J_kg",
@@ -66,7 +67,7 @@ D_RANGES = {name: (_signals.RANGES[name].lo, _signals.RANGES[name].hi) for name 
 #: Smallest zone fraction before the zone is said to vanish.
 ZONE_MIN_FRACTION = 0.01
 
-DEFAULT_PARAMETERS = DATA_DIR / "plant" / "parameters.toml"
+DEFAULT_PARAMETERS = PLANT_PARAMETERS_FILE
 
 
 # --------------------------------------------------------------------------------------------
@@ -253,9 +254,9 @@ class _Equations:
         P = self.P
         ze1, zc1, zc2 = x[0], x[3], x[4]
         Twe1, Twe2, Tse1, Tse2, Twc1, Twc2, Twc3 = (x[i] for i in range(7, 14))
-        T_sec_in = d[0] + 273.15
+        T_sec_in = d[0] + ZERO_CELSIUS_K
         m_sec = d[1]
-        T_air_in = d[2] + 273.15
+        T_air_in = d[2] + ZERO_CELSIUS_K
         m_air = d[3]
         ze2, zc3 = q["ze2"], q["zc3"]
         Le, Lc = P.evap_length_m, P.cond_length_m
@@ -480,7 +481,7 @@ class Plant:
         self._f_theta = ca.Function("f_theta", [x, u, d, th], [xdot])
         f = ca.Function("f", [x, u, d], [ca.substitute(xdot, th, theta0)])
         self._f = f
-        y = ca.vertcat(x[9] - 273.15, q["T_eo"] - q["T_dew_e"])
+        y = ca.vertcat(x[9] - ZERO_CELSIUS_K, q["T_eo"] - q["T_dew_e"])
         self._y_theta = ca.Function("y_theta", [x, u, th], [y])
         self._y = ca.Function("y", [x], [ca.substitute(y, ca.vertcat(u, th), ca.vertcat(U_NOMINAL, theta0))])
         charge = ca.sum1(q["M"])
@@ -489,18 +490,18 @@ class Plant:
         # cycle variables
         cyc = {
             "P_evap_Pa": x[1], "P_cond_Pa": x[5],
-            "T_evap_sat_C": q["T_dew_e"] - 273.15, "T_cond_sat_C": q["T_bub_c"] - 273.15,
-            "T_evap_two_phase_C": q["T_tp_e"] - 273.15, "T_cond_two_phase_C": q["T_tp_c"] - 273.15,
+            "T_evap_sat_C": q["T_dew_e"] - ZERO_CELSIUS_K, "T_cond_sat_C": q["T_bub_c"] - ZERO_CELSIUS_K,
+            "T_evap_two_phase_C": q["T_tp_e"] - ZERO_CELSIUS_K, "T_cond_two_phase_C": q["T_tp_c"] - ZERO_CELSIUS_K,
             "h_evap_out_J_kg": x[2], "h_comp_out_J_kg": q["h_dis"], "h_cond_out_J_kg": x[6],
-            "T_evap_out_C": q["T_eo"] - 273.15, "T_comp_out_C": q["T_dis"] - 273.15,
-            "T_cond_out_C": q["T_co"] - 273.15, "TSC_K": q["T_bub_c"] - q["T_co"],
+            "T_evap_out_C": q["T_eo"] - ZERO_CELSIUS_K, "T_comp_out_C": q["T_dis"] - ZERO_CELSIUS_K,
+            "T_cond_out_C": q["T_co"] - ZERO_CELSIUS_K, "TSC_K": q["T_bub_c"] - q["T_co"],
             "m_dot_ref_kg_s": q["m_comp"], "m_dot_valve_kg_s": q["m_valve"],
             "Q_evap_W": hf["C_sec"] * (hf["T_sec_in"] - x[9]),
             "Q_evap_ref_W": hf["Q_re1"] + hf["Q_re2"],
             "W_comp_W": q["m_comp"] * (q["h_dis"] - x[2]),
             "Q_cond_W": hf["Q_ac1"] + hf["Q_ac2"] + hf["Q_ac3"],
             "Q_cond_ref_W": -(hf["Q_rc1"] + hf["Q_rc2"] + hf["Q_rc3"]),
-            "T_sec_cond_out_C": hf["T_air_after_c1"] - 273.15,
+            "T_sec_cond_out_C": hf["T_air_after_c1"] - ZERO_CELSIUS_K,
             "eta_volumetric": q["eta_v"], "eta_isentropic": q["eta_is"], "pressure_ratio": q["pr"],
             "x_evap_in": q["x_in"], "void_fraction_evap": q["gam_e"],
             "zeta_evap_two_phase": x[0], "zeta_evap_superheated": q["ze2"],
@@ -639,13 +640,13 @@ class Plant:
     def initial_guess(self, u=U_NOMINAL, d=D_NOMINAL) -> np.ndarray:
         """A rough physical state near the nominal point, to start Newton's method."""
         R = self.eq.R
-        T_e, T_c, sh, sc = 273.15 - 38.0, 273.15 + 40.0, 14.0, 5.0
+        T_e, T_c, sh, sc = ZERO_CELSIUS_K - 38.0, ZERO_CELSIUS_K + 40.0, 14.0, 5.0
         pe = _p_at_saturation(R.T_dew_K, T_e)
         pc = _p_at_saturation(R.T_bubble_K, T_c)
         heo = R.h_g_J_kg(pe) + 0.85e3 * sh
         hco = R.h_f_J_kg(pc) - 1.5e3 * sc
-        Ts = d[0] + 273.15
-        Ta = d[2] + 273.15
+        Ts = d[0] + ZERO_CELSIUS_K
+        Ta = d[2] + ZERO_CELSIUS_K
         return np.array([0.3, pe, heo, 0.15, 0.7, pc, hco,
                          T_e + 8, Ts - 6, Ts - 2, Ts - 0.5, Ta + 14, Ta + 8, Ta + 3])
 
@@ -768,7 +769,7 @@ def _maybe_jit(f, x, u, d):
 def _p_at_saturation(T_sat_of_p, T_K):
     """Pressure (Pa) at which the saturation temperature T_sat_of_p(p) equals T_K (bisection
     on ln p inside the property fits' range)."""
-    lo, hi = np.log(0.81e5), np.log(27.9e5)
+    lo, hi = np.log(_props.P_SATURATION_PA)
     for _ in range(60):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if T_sat_of_p(np.exp(mid)) < T_K else (lo, mid)

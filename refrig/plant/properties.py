@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from refrig.files import write_atomic
+from refrig.plant.signals import ZERO_CELSIUS_K
 
 FLUID = "R404A"
 
@@ -41,6 +42,8 @@ FLUID = "R404A"
 #: evaporating from about -50 to -15 °C, condensing from about 20 to 58 °C.
 P_LOW_PA = (0.8e5, 4.0e5)
 P_HIGH_PA = (9.0e5, 28.0e5)
+#: Pressure range of the saturation fits (dew and bubble lines), Pa: both ranges and the gap.
+P_SATURATION_PA = (P_LOW_PA[0], P_HIGH_PA[1])
 #: Enthalpy spans of the single-phase fits, J/kg (about 60 K of superheat at suction, discharge
 #: temperatures up to about 160 °C, 40 K of subcooling).
 DH_VAP_LOW_J_KG = 60e3
@@ -159,7 +162,7 @@ def _build_arrays() -> dict[str, np.ndarray]:
     AS = CP.AbstractState("HEOS", FLUID)
     arrays: dict[str, np.ndarray] = {}
     s_lo, s_hi = np.log(P_LOW_PA), np.log(P_HIGH_PA)
-    s_all = (s_lo[0], s_hi[1])
+    s_all = tuple(np.log(P_SATURATION_PA))
 
     # Saturation over the whole pressure range (one fit each, smooth in ln p).
     s_nodes = _nodes(*s_all, 80)
@@ -378,11 +381,11 @@ def glycol_properties(T_C: float = -21.0, p_Pa: float = 2e5) -> dict[str, float]
     """Specific heat (J/(kg K)), density (kg/m3) and freezing point (°C) of the glycol."""
     import CoolProp.CoolProp as CP
 
-    T = T_C + 273.15
+    T = T_C + ZERO_CELSIUS_K
     return {
         "cp_J_kgK": CP.PropsSI("C", "T", T, "P", p_Pa, GLYCOL),
         "rho_kg_m3": CP.PropsSI("D", "T", T, "P", p_Pa, GLYCOL),
-        "T_freeze_C": CP.PropsSI("T_freeze", "T", T, "P", p_Pa, GLYCOL) - 273.15,
+        "T_freeze_C": CP.PropsSI("T_freeze", "T", T, "P", p_Pa, GLYCOL) - ZERO_CELSIUS_K,
     }
 
 
@@ -390,7 +393,7 @@ def air_properties(T_C: float = 30.0) -> dict[str, float]:
     """Specific heat (J/(kg K)) and density (kg/m3) of dry air at 1.01325 bar."""
     import CoolProp.CoolProp as CP
 
-    T = T_C + 273.15
+    T = T_C + ZERO_CELSIUS_K
     return {
         "cp_J_kgK": CP.PropsSI("C", "T", T, "P", P_AIR_PA, AIR),
         "rho_kg_m3": CP.PropsSI("D", "T", T, "P", P_AIR_PA, AIR),

@@ -101,5 +101,23 @@ RANGES: dict[str, SignalRange] = {
     ),
 }
 
+#: Zero degrees Celsius in kelvin: the model works in K, the benchmark's signals are in °C.
+ZERO_CELSIUS_K = 273.15
+
+#: Short names of the signals in tables and figures, in the order of INPUTS, OUTPUTS, DISTURBANCES.
+INPUT_SHORT_NAMES = ("Av", "N")
+OUTPUT_SHORT_NAMES = ("Tsec_evap_out", "TSH")
+DISTURBANCE_SHORT_NAMES = ("Tsec_evap_in", "msec_evap", "Tsec_cond_in", "msec_cond")
+#: Units in which tables and figures show them; mass flows are shown in g/s, so a disturbance
+#: vector is multiplied by DISTURBANCE_DISPLAY_SCALE before it is drawn.
+INPUT_UNITS = ("%", "Hz")
+OUTPUT_UNITS = ("°C", "K")
+DISTURBANCE_UNITS = ("°C", "g/s", "°C", "g/s")
+DISTURBANCE_DISPLAY_SCALE = (1.0, 1e3, 1.0, 1e3)
+#: Axis labels, e.g. ``"TSH (K)"``: name and display unit.
+INPUT_LABELS = tuple(f"{n} ({u})" for n, u in zip(INPUT_SHORT_NAMES, INPUT_UNITS))
+OUTPUT_LABELS = tuple(f"{n} ({u})" for n, u in zip(OUTPUT_SHORT_NAMES, OUTPUT_UNITS))
+DISTURBANCE_LABELS = tuple(f"{n} ({u})" for n, u in zip(DISTURBANCE_SHORT_NAMES, DISTURBANCE_UNITS))
+
 #: Signals a scenario event may change: the references and the disturbances.
 EVENT_SIGNALS = REFERENCES + DISTURBANCES

@@ -10,13 +10,15 @@ import numpy as np
 import pandas as pd
 
 from refrig.benchmark.indices import raw_indices, relative_indices, weight_of
-from refrig.plant.signals import DISTURBANCES, U_MAX, U_MIN
-
-_Y_LABELS = ("Tsec_evap_out (°C)", "TSH (K)")
-_U_LABELS = ("Av (%)", "N (Hz)")
-_D_LABELS = ("Tsec_evap_in (°C)", "msec_evap (g/s)", "Tsec_cond_in (°C)", "msec_cond (g/s)")
-# mass flows are drawn in g/s, the others in their own units
-_D_SCALE = (1.0, 1e3, 1.0, 1e3)
+from refrig.plant.signals import (
+    DISTURBANCE_DISPLAY_SCALE,
+    DISTURBANCE_LABELS,
+    DISTURBANCES,
+    INPUT_LABELS,
+    OUTPUT_LABELS,
+    U_MAX,
+    U_MIN,
+)
 
 
 def plot_scenario(scenario, fig=None):
@@ -28,10 +30,10 @@ def plot_scenario(scenario, fig=None):
     t, R, D = scenario.t, scenario.references(), scenario.disturbances()
     for i in range(2):
         axes[i].step(t, R[:, i], where="post", color="k")
-        axes[i].set_ylabel(f"r{i + 1}: {_Y_LABELS[i]}")
+        axes[i].set_ylabel(f"r{i + 1}: {OUTPUT_LABELS[i]}")
     for j, name in enumerate(DISTURBANCES):
-        axes[2 + j].step(t, D[:, j] * _D_SCALE[j], where="post", color="C3")
-        axes[2 + j].set_ylabel(_D_LABELS[j])
+        axes[2 + j].step(t, D[:, j] * DISTURBANCE_DISPLAY_SCALE[j], where="post", color="C3")
+        axes[2 + j].set_ylabel(DISTURBANCE_LABELS[j])
         axes[2 + j].set_title(name, fontsize=8)
     for ax in axes[-2:]:
         ax.set_xlabel("t (s)")
@@ -60,13 +62,13 @@ def plot_runs(runs: dict, fig=None):
         ax.step(first["t"], first[f"r{i + 1}"], where="post", color="k", lw=1, label="reference")
         for k, (label, data) in enumerate(runs.items()):
             ax.plot(data["t"], data[f"y{i + 1}"], color=f"C{k}", lw=1, label=label)
-        ax.set_ylabel(_Y_LABELS[i])
+        ax.set_ylabel(OUTPUT_LABELS[i])
         ax = axes[1, i]
         for k, (label, data) in enumerate(runs.items()):
             ax.step(data["t"], data[f"u{i + 1}"], where="post", color=f"C{k}", lw=1, label=label)
         for limit in (U_MIN[i], U_MAX[i]):
             ax.axhline(limit, color="grey", ls="--", lw=0.8)
-        ax.set_ylabel(_U_LABELS[i])
+        ax.set_ylabel(INPUT_LABELS[i])
         ax.set_xlabel("t (s)")
     axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
