@@ -118,3 +118,27 @@ def test_table_units_and_alignment():
     assert unit_of("TSH_K") == "K" and unit_of("COP") == "-" and unit_of("charge_kg") == "kg"
     lines = format_table({"a": 1.0, "long_name_W": 2.5}).splitlines()
     assert len({len(line.rsplit(" ", 1)[0]) for line in lines}) == 1  # value column aligned
+
+
+def test_calibrate_reproduces_the_frozen_parameters(tmp_path, capsys):
+    # the file's calibrated entries are `refrig calibrate`'s output: re-running it on the file
+    # gives them again (Newton converges to 1e-10, so 1e-6 relative is far above solver noise),
+    # and the written copy differs from the file only in those three values
+    from refrig.paths import PLANT_PARAMETERS_FILE
+    from refrig.plant.model import CALIBRATED, PlantParameters
+
+    out = tmp_path / "parameters.toml"
+    assert main(["calibrate", "--out", str(out)]) == 0
+    frozen, written = PlantParameters.load(PLANT_PARAMETERS_FILE), PlantParameters.load(out)
+    for name in CALIBRATED:
+        assert getattr(written, name) == pytest.approx(getattr(frozen, name), rel=1e-6), name
+    old, new = PLANT_PARAMETERS_FILE.read_text().splitlines(), out.read_text().splitlines()
+    changed = [a.split(" = ")[0] for a, b in zip(old, new, strict=True) if a != b]
+    assert set(changed) <= set(CALIBRATED.values())
+    assert "wrote" in capsys.readouterr().out
+
+
+def test_calibrate_rejects_a_missing_file_writing_nothing(tmp_path, capsys):
+    out = tmp_path / "p.toml"
+    assert main(["calibrate", "--parameters", str(tmp_path / "none.toml"), "--out", str(out)]) == 2
+    assert "--parameters" in capsys.readouterr().err and not out.exists()

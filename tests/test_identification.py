@@ -15,8 +15,9 @@ from scipy.linalg import expm
 from scipy.signal import cont2discrete
 
 from refrig import identification as ide
-from refrig.control.lti import LinearModel
+from refrig.control.lti import LinearModel, zoh_discretize
 from refrig.errors import ValidRegionError
+from refrig.identification import state_space as _ss  # its private helpers
 from refrig.plant.signals import D0, U0, Y0
 
 # --- a synthetic plant --------------------------------------------------------------------------
@@ -42,7 +43,7 @@ class LinearPlant:
 
     def __init__(self, model: LinearModel, noise_std=0.0, seed=0, fail_below_y2=None):
         self.model = model
-        self.Ad, self.Bd = ide.c2d_zoh(model.A, model.B, self.Ts_s)
+        self.Ad, self.Bd = zoh_discretize(model.A, model.B, self.Ts_s)
         self.noise_std = noise_std
         self.rng = np.random.default_rng(seed)
         self.fail_below_y2 = fail_below_y2
@@ -119,7 +120,7 @@ def test_step_response_estimate_is_exact_on_noise_free_data():
     sets = [ide.to_deviation(df, m.u_op, m.y_op) for df in frames]
     S = ide.step_response_estimate(sets)
     # independent: the unit step response of the discretized model, by direct recursion
-    Ad, Bd = ide.c2d_zoh(m.A, m.B, 1.0)
+    Ad, Bd = zoh_discretize(m.A, m.B, 1.0)
     x = np.zeros((4, 2))
     for lag in range(len(S)):
         np.testing.assert_allclose(S[lag], m.C @ x, atol=1e-10)
@@ -139,9 +140,9 @@ def test_identification_is_deterministic():
 # --- building blocks ----------------------------------------------------------------------------
 
 
-def test_c2d_zoh_matches_scipy_and_d2c_inverts_it():
+def test_zoh_discretize_matches_scipy_and_d2c_inverts_it():
     m = synthetic_model()
-    Ad, Bd = ide.c2d_zoh(m.A, m.B, 1.0)
+    Ad, Bd = zoh_discretize(m.A, m.B, 1.0)
     Ad_ref, Bd_ref, *_ = cont2discrete((m.A, m.B, m.C, m.D), 1.0, method="zoh")
     np.testing.assert_allclose(Ad, Ad_ref, atol=1e-13)
     np.testing.assert_allclose(Bd, Bd_ref, atol=1e-13)
@@ -170,7 +171,7 @@ def test_closed_form_block_discretization_equals_expm(a0, a1):
     # damped pair, fast poles, and very slow poles (the expm branch)
     A = np.array([[0.0, 1.0], [-a0, -a1]])
     B = np.array([[0.0, 0.3], [1.0, 2.0]])
-    M, Bd = ide._zoh_block(A, B, 1.0)
+    M, Bd = _ss._zoh_block(A, B, 1.0)
     aug = np.zeros((4, 4))
     aug[:2, :2], aug[:2, 2:] = A, B
     E = expm(aug)
@@ -184,7 +185,7 @@ def test_fast_block_simulation_equals_state_recursion():
               (np.array([[0.0, 1.0], [-0.5, -0.2]]), np.array([[0.0, 1.5], [1.0, 0.3]])),
               (np.array([[-0.3]]), np.array([[1.0, -0.7]]))]
     u = np.repeat(rng.standard_normal((30, 2)), 10, axis=0)
-    X = ide._block_states(blocks, u, 1.0)
+    X = _ss._block_states(blocks, u, 1.0)
     A = np.zeros((5, 5))
     A[:2, :2], A[2:4, 2:4], A[4:, 4:] = blocks[0][0], blocks[1][0], blocks[2][0]
     B = np.vstack([b[1] for b in blocks])
@@ -194,32 +195,32 @@ def test_fast_block_simulation_equals_state_recursion():
 
 
 def test_every_parameter_vector_is_a_stable_model():
-    st = ide._Structure(block_sizes=(2, 2, 1), norm_input=(0, 1, 0), m=2)
+    st = _ss._Structure(block_sizes=(2, 2, 1), norm_input=(0, 1, 0), m=2)
     rng = np.random.default_rng(0)
     for _ in range(200):
         theta = rng.normal(0.0, 5.0, size=2 + 2 + 2 + 2 + 1 + 1)
-        for Ak, _ in ide._theta_to_blocks(theta, st):
+        for Ak, _ in _ss._theta_to_blocks(theta, st):
             assert np.all(np.linalg.eigvals(Ak).real < 0)
 
 
 def test_block_companion_round_trip_keeps_the_transfer_function():
     m = synthetic_model()
-    theta, st, notes = ide._model_to_theta(m.A, m.B, floor=1e-5, ceiling=1.0)
+    theta, st, notes = _ss._model_to_theta(m.A, m.B, floor=1e-5, ceiling=1.0)
     assert notes == []
-    blocks = ide._theta_to_blocks(theta, st)
+    blocks = _ss._theta_to_blocks(theta, st)
     u = np.zeros((400, 2))
     u[10:, 0], u[200:, 1] = 1.0, -2.0
-    X = ide._block_states(blocks, u, 1.0)
+    X = _ss._block_states(blocks, u, 1.0)
     y = ide.simulate_zoh(m, u, 1.0) - 0.0
-    C, _ = ide._output_map(X, u, y, fit_D=False)
+    C, _ = _ss._output_map(X, u, y, fit_D=False)
     np.testing.assert_allclose(X @ C.T, y, atol=1e-9)
 
 
 def test_unstable_starting_pole_is_mirrored_and_noted():
     A = np.diag([0.01, -0.05, -0.1, -0.3])
     B = np.ones((4, 2)) + np.arange(8).reshape(4, 2) * 0.1
-    theta, st, notes = ide._model_to_theta(A, B, floor=1e-5, ceiling=1.0)
-    poles = np.concatenate([np.linalg.eigvals(Ak) for Ak, _ in ide._theta_to_blocks(theta, st)])
+    theta, st, notes = _ss._model_to_theta(A, B, floor=1e-5, ceiling=1.0)
+    poles = np.concatenate([np.linalg.eigvals(Ak) for Ak, _ in _ss._theta_to_blocks(theta, st)])
     np.testing.assert_allclose(np.sort(poles.real), [-0.3, -0.1, -0.05, -0.01], rtol=1e-9)
     assert len(notes) == 1 and "0.01" in notes[0]
 
@@ -393,7 +394,7 @@ def _synthetic_frames(m, noise_std=0.0):
 
 def test_subspace_start_simulate_equals_the_continuous_model_it_came_from():
     m = synthetic_model()
-    Ad, Bd = ide.c2d_zoh(m.A, m.B, 1.0)
+    Ad, Bd = zoh_discretize(m.A, m.B, 1.0)
     ss = ide.SubspaceStart("test", Ad, Bd, m.C, np.zeros((2, 2)), m.A, m.B, "zoh-logm")
     u = np.zeros((300, 2))
     u[5:, 0], u[100:, 1] = 2.0, -1.0
@@ -422,7 +423,7 @@ def test_fit_table_rows_columns_and_values():
     np.testing.assert_allclose(tab.loc[("id", "N_up"), "half"].to_numpy(),
                                ide.nrmse_fit(y, 0.5 * y), atol=1e-9)
     # the "all" row is the model's meta definition (experiments concatenated)
-    assert ide._fits(half, frames, 1.0)["all"] == pytest.approx(
+    assert _ss._fits(half, frames, 1.0)["all"] == pytest.approx(
         tab.loc[("id", "all"), "half"].tolist(), abs=1e-12)
 
 

@@ -16,7 +16,6 @@ from refrig.plant.model import (
     Plant,
     PlantParameters,
     PlantSimulator,
-    calibrate,
     default_plant,
     step_response,
 )
@@ -36,16 +35,6 @@ def test_calibrated_operating_point(nominal):
     # spec section 2: each output within 0.01 of the paper's operating point
     assert abs(nominal.y[0] - Y_TARGET[0]) < 0.01
     assert abs(nominal.y[1] - Y_TARGET[1]) < 0.01
-
-
-def test_calibration_reproduces_frozen_parameters(plant):
-    # the frozen values are the calibration's output; re-running it from the file must give
-    # them again (Newton converges to 1e-10, so 1e-6 relative is far above solver noise)
-    cal = calibrate(plant)
-    p = plant.params
-    assert cal["valve_flow_coefficient_m2"] == pytest.approx(p.valve_flow_coefficient_m2, rel=1e-6)
-    assert cal["comp_displacement_m3"] == pytest.approx(p.comp_displacement_m3, rel=1e-6)
-    assert cal["charge_kg"] == pytest.approx(p.charge_kg, rel=1e-6)
 
 
 def test_energy_balance_closes(nominal):

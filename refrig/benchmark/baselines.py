@@ -50,9 +50,6 @@ from refrig.files import write_text_atomic
 from refrig.identification.fopdt import FOPDT, FOPDTFit, fit_fopdt
 from refrig.plant.signals import D0, INPUTS, OUTPUTS, U0
 
-#: Names of the two baselines and their structures.
-KINDS = {"c1": "decentralized", "c2": "multivariable"}
-
 
 @dataclass(frozen=True)
 class TuningRule:

@@ -66,6 +66,8 @@ COMMANDS: list[Command] = [
             cli_plant.add_steady_state_arguments, cli_plant.run_steady_state),
     Command("step-response", "Open-loop step of one input from the nominal point, as CSV",
             cli_plant.add_step_response_arguments, cli_plant.run_step_response),
+    Command("calibrate", "Recompute the calibrated plant parameters; write them to the file",
+            cli_plant.add_calibrate_arguments, cli_plant.run_calibrate),
     Command("identify", "Identify the 4th-order model from step experiments; write it to data/",
             cli_identify.add_arguments, cli_identify.run),
 ]

@@ -1,8 +1,12 @@
-"""The ``refrig steady-state`` and ``refrig step-response`` subcommands.
+"""The ``refrig steady-state``, ``refrig step-response`` and ``refrig calibrate`` subcommands.
 
 ``refrig steady-state [--av PCT] [--n HZ] [--json FILE]`` solves the plant's steady state for
 the inputs (default: the nominal operating point) and the nominal secondary fluxes, prints the
 outputs and the cycle variables as a table with units, and optionally writes them to JSON.
+
+``refrig calibrate [--parameters FILE] [--out FILE]`` recomputes the calibrated entries of the
+parameter file (valve coefficient, displacement, charge: :func:`refrig.plant.model.calibrate`)
+and writes them into it (or into a copy), leaving every other line as it is.
 
 ``refrig step-response --input {av,n} --step DELTA [--duration S] --out FILE.csv`` runs an
 open-loop step of one input from the nominal steady state (the step at t = 10 s) and writes the
@@ -163,4 +167,34 @@ def run_step_response(args: argparse.Namespace) -> int:
     df = step_response_record(args.input, args.step, args.duration)
     write_text_atomic(df.to_csv(index=False), args.out)
     print(f"wrote {args.out}: {len(df)} samples, {df.shape[1]} columns")
+    return 0
+
+
+# --- calibrate ----------------------------------------------------------------------------------
+
+
+def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
+    from refrig.paths import PLANT_PARAMETERS_FILE
+
+    parser.add_argument("--parameters", type=Path, default=PLANT_PARAMETERS_FILE, metavar="FILE",
+                        help="the plant's parameter file (default: data/plant/parameters.toml)")
+    parser.add_argument("--out", type=Path, default=None, metavar="FILE",
+                        help="where to write the calibrated file (default: --parameters, "
+                             "in place)")
+
+
+def run_calibrate(args: argparse.Namespace) -> int:
+    from refrig.plant.model import CALIBRATED, Plant, calibrate, write_calibration
+
+    if not args.parameters.is_file():
+        raise ValueError(f"--parameters {args.parameters}: no such file")
+    out = check_writable_file(args.parameters if args.out is None else args.out, "--out")
+    plant = Plant(args.parameters)
+    values = calibrate(plant)
+    for name in CALIBRATED:
+        old = getattr(plant.params, name)
+        print(f"{name:<26} {values[name]:.10g}  (was {old:.10g}, relative change "
+              f"{values[name] / old - 1:+.2e})")
+    write_calibration(values, args.parameters, out)
+    print(f"wrote {out}")
     return 0

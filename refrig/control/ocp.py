@@ -57,7 +57,7 @@ QP_SOLVER_OPTIONS: dict[str, dict] = {
             "eps_abs": 1e-9,
             "eps_rel": 1e-9,
             # OSQP's own polishing prints a line to stdout, ignoring verbose=False, whenever no
-            # bound is active; CondensedQP polishes box QPs itself instead (_polish_box_qp)
+            # bound is active; CondensedQP polishes box QPs itself instead (polish_box_qp)
             "polish": False,
             "max_iter": 100_000,
             "verbose": False,

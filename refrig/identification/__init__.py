@@ -10,7 +10,7 @@ from refrig._exports import lazy_exports
 __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "state_space": ("DEFAULT_MODEL_PATH", "DATA_COLUMNS", "Step", "StepExperiment", "input_profile",
                     "default_identification_experiments", "default_validation_experiments",
-                    "run_experiments", "to_deviation", "c2d_zoh", "d2c_zoh", "d2c_tustin",
+                    "run_experiments", "to_deviation", "d2c_zoh", "d2c_tustin",
                     "simulate_zoh", "nrmse_fit", "SubspaceStart", "nfoursid_start",
                     "step_response_estimate", "era_start", "RefinementReport", "output_weights",
                     "refine_output_error", "to_modal_form", "IdentificationResult",

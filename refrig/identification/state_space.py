@@ -302,12 +302,8 @@ def to_deviation(df: pd.DataFrame, u_op: np.ndarray, y_op: np.ndarray
 
 
 # --------------------------------------------------------------------------------------------
-# Continuous <-> discrete
+# Continuous <-> discrete (the exact ZOH discretization is refrig.control.lti.zoh_discretize)
 # --------------------------------------------------------------------------------------------
-
-
-#: Exact zero-order-hold discretization (the one implementation lives in refrig.control.lti).
-c2d_zoh = zoh_discretize
 
 
 def d2c_zoh(Ad: np.ndarray, Bd: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray, str]:
@@ -387,7 +383,7 @@ def simulate_zoh(model: LinearModel, u_dev: np.ndarray, Ts: float) -> np.ndarray
         Output deviations at ``t_k`` (``y_k = C x_k + D u_k``).
     """
     u_dev = np.atleast_2d(np.asarray(u_dev, float))
-    Ad, Bd = c2d_zoh(model.A, model.B, Ts)
+    Ad, Bd = zoh_discretize(model.A, model.B, Ts)
     x = np.zeros((u_dev.shape[0], model.n_states))
     for k in range(u_dev.shape[0] - 1):
         x[k + 1] = Ad @ x[k] + Bd @ u_dev[k]
@@ -776,7 +772,7 @@ def _zoh_block(Ak: np.ndarray, Bk: np.ndarray, Ts: float) -> tuple[np.ndarray, n
     a0, a1 = -Ak[1, 0], -Ak[1, 1]
     if a0 * Ts * Ts < 1e-6:
         # A^{-1} (e^{AT} - I) loses about eps / (a0 T^2) to cancellation; use expm there
-        return c2d_zoh(Ak, Bk, Ts)
+        return zoh_discretize(Ak, Bk, Ts)
     s = -0.5 * a1
     q = s * s - a0
     t = Ts

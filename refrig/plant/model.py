@@ -779,7 +779,9 @@ def _p_at_saturation(T_sat_of_p, T_K):
 # --------------------------------------------------------------------------------------------
 # Calibration
 # --------------------------------------------------------------------------------------------
-CALIBRATED = ("valve_flow_coefficient_m2", "comp_displacement_m3", "charge_kg")
+#: The calibrated parameters, by name in :func:`calibrate`'s result -> key in the parameter file.
+CALIBRATED = {"valve_flow_coefficient_m2": "flow_coefficient_m2",
+              "comp_displacement_m3": "displacement_m3", "charge_kg": "charge_kg"}
 
 
 def calibrate(plant: Plant, u=U_NOMINAL, d=D_NOMINAL, y_target=Y_TARGET,
@@ -833,20 +835,24 @@ def calibrate(plant: Plant, u=U_NOMINAL, d=D_NOMINAL, y_target=Y_TARGET,
             "charge_kg": charge, "x": x}
 
 
-def write_calibration(values: dict[str, float], path: str | Path = DEFAULT_PARAMETERS) -> None:
-    """Write calibrated values into a parameter file, in place of the old ones."""
+def write_calibration(values: dict[str, float], source: str | Path = DEFAULT_PARAMETERS,
+                      path: str | Path | None = None) -> Path:
+    """Write a parameter file: ``source`` with the :data:`CALIBRATED` values replaced.
+
+    Everything else in ``source`` (comments, reasons, the other values) is kept as it is.
+    ``path`` defaults to ``source`` (in place); the file is written atomically, and not at all if
+    ``source`` does not have exactly one entry of each calibrated key.
+    """
     import re
 
-    path = Path(path)
-    text = path.read_text()
-    keys = {"valve_flow_coefficient_m2": "flow_coefficient_m2",
-            "comp_displacement_m3": "displacement_m3", "charge_kg": "charge_kg"}
-    for name, key in keys.items():
+    source = Path(source)
+    text = source.read_text()
+    for name, key in CALIBRATED.items():
         pattern = re.compile(rf"^({key} = \{{ value = )([^,]+)(,)", re.MULTILINE)
         text, n = pattern.subn(rf"\g<1>{values[name]!r}\g<3>", text)
         if n != 1:
-            raise ValueError(f"{path}: expected one entry '{key}', found {n}")
-    write_text_atomic(text, path)
+            raise ValueError(f"{source}: expected one entry '{key}', found {n}")
+    return write_text_atomic(text, source if path is None else path)
 
 
 # --------------------------------------------------------------------------------------------
@@ -988,7 +994,8 @@ def inputs_for_outputs(plant: Plant, y_target, d=D_NOMINAL, u_start=U_NOMINAL,
     ss = plant.steady_state(u_start, d)
     x_sym, u_sym, tgt = ca.SX.sym("x", N_STATES), ca.SX.sym("u", 2), ca.SX.sym("y", 2)
     th = ca.DM(plant.theta)
-    # the model saturates u inside; here u is free, so evaluate with bounds pushed away
+    # _f saturates u to the input box, so a u outside it acts as its saturated value: Newton
+    # can only find steady states that the box allows (the docstring's "confined to the box")
     res = ca.vertcat(plant._f(x_sym, u_sym, d) / X_SCALE,
                      plant._charge(x_sym) - plant.params.charge_kg,
                      plant._y_theta(x_sym, u_sym, th) - tgt)
