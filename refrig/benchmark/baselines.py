@@ -50,9 +50,6 @@ from refrig.files import write_text_atomic
 from refrig.identification.fopdt import FOPDT, FOPDTFit, fit_fopdt
 from refrig.plant.signals import D0, INPUTS, OUTPUTS, U0
 
-#: Names of the two baselines and their structures.
-KINDS = {"c1": "decentralized", "c2": "multivariable"}
-
 
 @dataclass(frozen=True)
 class TuningRule:
@@ -449,9 +446,9 @@ def tune_c2(plant=None, rule: TuningRule | None = None, u0=U0, d0=D0) -> Baselin
 
 def baselines_dir() -> Path:
     """``data/baselines``."""
-    from refrig.paths import DATA_DIR
+    from refrig.paths import BASELINES_DIR
 
-    return DATA_DIR / "baselines"
+    return BASELINES_DIR
 
 
 def freeze_baselines(plant=None, rule: TuningRule | None = None, folder=None) -> dict:

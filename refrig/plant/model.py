@@ -43,8 +43,10 @@ import numpy as np
 import refrig.plant.properties as _props
 import refrig.plant.signals as _signals
 from refrig.errors import ValidRegionError
-from refrig.paths import DATA_DIR
+from refrig.files import write_text_atomic
+from refrig.paths import PLANT_PARAMETERS_FILE
 from refrig.plant.properties import air_properties, glycol_properties, r404a
+from refrig.plant.signals import ZERO_CELSIUS_K
 
 STATE_NAMES = (
     "zeta_e1", "p_e_Pa", "h_e_out_J_kg", "zeta_c1", "zeta_c2", "p_c_Pa", "h_c_out_J_kg",
@@ -65,7 +67,7 @@ D_RANGES = {name: (_signals.RANGES[name].lo, _signals.RANGES[name].hi) for name 
 #: Smallest zone fraction before the zone is said to vanish.
 ZONE_MIN_FRACTION = 0.01
 
-DEFAULT_PARAMETERS = DATA_DIR / "plant" / "parameters.toml"
+DEFAULT_PARAMETERS = PLANT_PARAMETERS_FILE
 
 
 # --------------------------------------------------------------------------------------------
@@ -252,9 +254,9 @@ class _Equations:
         P = self.P
         ze1, zc1, zc2 = x[0], x[3], x[4]
         Twe1, Twe2, Tse1, Tse2, Twc1, Twc2, Twc3 = (x[i] for i in range(7, 14))
-        T_sec_in = d[0] + 273.15
+        T_sec_in = d[0] + ZERO_CELSIUS_K
         m_sec = d[1]
-        T_air_in = d[2] + 273.15
+        T_air_in = d[2] + ZERO_CELSIUS_K
         m_air = d[3]
         ze2, zc3 = q["ze2"], q["zc3"]
         Le, Lc = P.evap_length_m, P.cond_length_m
@@ -479,7 +481,7 @@ class Plant:
         self._f_theta = ca.Function("f_theta", [x, u, d, th], [xdot])
         f = ca.Function("f", [x, u, d], [ca.substitute(xdot, th, theta0)])
         self._f = f
-        y = ca.vertcat(x[9] - 273.15, q["T_eo"] - q["T_dew_e"])
+        y = ca.vertcat(x[9] - ZERO_CELSIUS_K, q["T_eo"] - q["T_dew_e"])
         self._y_theta = ca.Function("y_theta", [x, u, th], [y])
         self._y = ca.Function("y", [x], [ca.substitute(y, ca.vertcat(u, th), ca.vertcat(U_NOMINAL, theta0))])
         charge = ca.sum1(q["M"])
@@ -488,18 +490,18 @@ class Plant:
         # cycle variables
         cyc = {
             "P_evap_Pa": x[1], "P_cond_Pa": x[5],
-            "T_evap_sat_C": q["T_dew_e"] - 273.15, "T_cond_sat_C": q["T_bub_c"] - 273.15,
-            "T_evap_two_phase_C": q["T_tp_e"] - 273.15, "T_cond_two_phase_C": q["T_tp_c"] - 273.15,
+            "T_evap_sat_C": q["T_dew_e"] - ZERO_CELSIUS_K, "T_cond_sat_C": q["T_bub_c"] - ZERO_CELSIUS_K,
+            "T_evap_two_phase_C": q["T_tp_e"] - ZERO_CELSIUS_K, "T_cond_two_phase_C": q["T_tp_c"] - ZERO_CELSIUS_K,
             "h_evap_out_J_kg": x[2], "h_comp_out_J_kg": q["h_dis"], "h_cond_out_J_kg": x[6],
-            "T_evap_out_C": q["T_eo"] - 273.15, "T_comp_out_C": q["T_dis"] - 273.15,
-            "T_cond_out_C": q["T_co"] - 273.15, "TSC_K": q["T_bub_c"] - q["T_co"],
+            "T_evap_out_C": q["T_eo"] - ZERO_CELSIUS_K, "T_comp_out_C": q["T_dis"] - ZERO_CELSIUS_K,
+            "T_cond_out_C": q["T_co"] - ZERO_CELSIUS_K, "TSC_K": q["T_bub_c"] - q["T_co"],
             "m_dot_ref_kg_s": q["m_comp"], "m_dot_valve_kg_s": q["m_valve"],
             "Q_evap_W": hf["C_sec"] * (hf["T_sec_in"] - x[9]),
             "Q_evap_ref_W": hf["Q_re1"] + hf["Q_re2"],
             "W_comp_W": q["m_comp"] * (q["h_dis"] - x[2]),
             "Q_cond_W": hf["Q_ac1"] + hf["Q_ac2"] + hf["Q_ac3"],
             "Q_cond_ref_W": -(hf["Q_rc1"] + hf["Q_rc2"] + hf["Q_rc3"]),
-            "T_sec_cond_out_C": hf["T_air_after_c1"] - 273.15,
+            "T_sec_cond_out_C": hf["T_air_after_c1"] - ZERO_CELSIUS_K,
             "eta_volumetric": q["eta_v"], "eta_isentropic": q["eta_is"], "pressure_ratio": q["pr"],
             "x_evap_in": q["x_in"], "void_fraction_evap": q["gam_e"],
             "zeta_evap_two_phase": x[0], "zeta_evap_superheated": q["ze2"],
@@ -638,13 +640,13 @@ class Plant:
     def initial_guess(self, u=U_NOMINAL, d=D_NOMINAL) -> np.ndarray:
         """A rough physical state near the nominal point, to start Newton's method."""
         R = self.eq.R
-        T_e, T_c, sh, sc = 273.15 - 38.0, 273.15 + 40.0, 14.0, 5.0
+        T_e, T_c, sh, sc = ZERO_CELSIUS_K - 38.0, ZERO_CELSIUS_K + 40.0, 14.0, 5.0
         pe = _p_at_saturation(R.T_dew_K, T_e)
         pc = _p_at_saturation(R.T_bubble_K, T_c)
         heo = R.h_g_J_kg(pe) + 0.85e3 * sh
         hco = R.h_f_J_kg(pc) - 1.5e3 * sc
-        Ts = d[0] + 273.15
-        Ta = d[2] + 273.15
+        Ts = d[0] + ZERO_CELSIUS_K
+        Ta = d[2] + ZERO_CELSIUS_K
         return np.array([0.3, pe, heo, 0.15, 0.7, pc, hco,
                          T_e + 8, Ts - 6, Ts - 2, Ts - 0.5, Ta + 14, Ta + 8, Ta + 3])
 
@@ -767,7 +769,7 @@ def _maybe_jit(f, x, u, d):
 def _p_at_saturation(T_sat_of_p, T_K):
     """Pressure (Pa) at which the saturation temperature T_sat_of_p(p) equals T_K (bisection
     on ln p inside the property fits' range)."""
-    lo, hi = np.log(0.81e5), np.log(27.9e5)
+    lo, hi = np.log(_props.P_SATURATION_PA)
     for _ in range(60):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if T_sat_of_p(np.exp(mid)) < T_K else (lo, mid)
@@ -777,7 +779,9 @@ def _p_at_saturation(T_sat_of_p, T_K):
 # --------------------------------------------------------------------------------------------
 # Calibration
 # --------------------------------------------------------------------------------------------
-CALIBRATED = ("valve_flow_coefficient_m2", "comp_displacement_m3", "charge_kg")
+#: The calibrated parameters, by name in :func:`calibrate`'s result -> key in the parameter file.
+CALIBRATED = {"valve_flow_coefficient_m2": "flow_coefficient_m2",
+              "comp_displacement_m3": "displacement_m3", "charge_kg": "charge_kg"}
 
 
 def calibrate(plant: Plant, u=U_NOMINAL, d=D_NOMINAL, y_target=Y_TARGET,
@@ -831,22 +835,24 @@ def calibrate(plant: Plant, u=U_NOMINAL, d=D_NOMINAL, y_target=Y_TARGET,
             "charge_kg": charge, "x": x}
 
 
-def write_calibration(values: dict[str, float], path: str | Path = DEFAULT_PARAMETERS) -> None:
-    """Write calibrated values into a parameter file, in place of the old ones."""
+def write_calibration(values: dict[str, float], source: str | Path = DEFAULT_PARAMETERS,
+                      path: str | Path | None = None) -> Path:
+    """Write a parameter file: ``source`` with the :data:`CALIBRATED` values replaced.
+
+    Everything else in ``source`` (comments, reasons, the other values) is kept as it is.
+    ``path`` defaults to ``source`` (in place); the file is written atomically, and not at all if
+    ``source`` does not have exactly one entry of each calibrated key.
+    """
     import re
 
-    path = Path(path)
-    text = path.read_text()
-    keys = {"valve_flow_coefficient_m2": "flow_coefficient_m2",
-            "comp_displacement_m3": "displacement_m3", "charge_kg": "charge_kg"}
-    for name, key in keys.items():
+    source = Path(source)
+    text = source.read_text()
+    for name, key in CALIBRATED.items():
         pattern = re.compile(rf"^({key} = \{{ value = )([^,]+)(,)", re.MULTILINE)
         text, n = pattern.subn(rf"\g<1>{values[name]!r}\g<3>", text)
         if n != 1:
-            raise ValueError(f"{path}: expected one entry '{key}', found {n}")
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
+            raise ValueError(f"{source}: expected one entry '{key}', found {n}")
+    return write_text_atomic(text, source if path is None else path)
 
 
 # --------------------------------------------------------------------------------------------
@@ -988,7 +994,8 @@ def inputs_for_outputs(plant: Plant, y_target, d=D_NOMINAL, u_start=U_NOMINAL,
     ss = plant.steady_state(u_start, d)
     x_sym, u_sym, tgt = ca.SX.sym("x", N_STATES), ca.SX.sym("u", 2), ca.SX.sym("y", 2)
     th = ca.DM(plant.theta)
-    # the model saturates u inside; here u is free, so evaluate with bounds pushed away
+    # _f saturates u to the input box, so a u outside it acts as its saturated value: Newton
+    # can only find steady states that the box allows (the docstring's "confined to the box")
     res = ca.vertcat(plant._f(x_sym, u_sym, d) / X_SCALE,
                      plant._charge(x_sym) - plant.params.charge_kg,
                      plant._y_theta(x_sym, u_sym, th) - tgt)
