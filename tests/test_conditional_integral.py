@@ -8,12 +8,6 @@ import pytest
 from refrig.control.conditional_integral import ConditionalIntegral
 
 
-def test_paper_defaults():
-    ci = ConditionalIntegral()
-    np.testing.assert_array_equal(ci.K_I, [0.2, 0.25])
-    np.testing.assert_array_equal(ci.e_th, [0.05, 0.3])
-
-
 def test_hand_computed_sequence():
     # Values chosen exactly representable in binary (multiples of 1/64) so that the
     # comparisons with the thresholds are not decided by rounding.
@@ -45,7 +39,7 @@ def test_threshold_is_strict():
 
 
 def test_paper_values_on_a_benchmark_like_sequence():
-    ci = ConditionalIntegral()  # K_I = (0.2, 0.25), e_th = (0.05, 0.3)
+    ci = ConditionalIntegral()  # the paper's K_I and e_th (tests/test_published.py checks them)
     r = np.array([-22.15, 14.65])
     ys = [[-22.11, 14.50], [-22.17, 15.00], [-22.16, 14.85], [-21.00, 14.70]]
     for y in ys:
@@ -70,15 +64,15 @@ def test_infinite_threshold_is_a_plain_integral_and_reset_empties():
 
 
 def test_diagonal_matrix_gain_accepted():
-    ci = ConditionalIntegral(K_I=np.diag([0.2, 0.25]))
-    np.testing.assert_array_equal(ci.K_I, [0.2, 0.25])
+    ci = ConditionalIntegral(K_I=np.diag([0.5, 0.75]))
+    np.testing.assert_array_equal(ci.K_I, [0.5, 0.75])
 
 
 @pytest.mark.parametrize(
     "kwargs, match",
     [
         ({"K_I": [[0.2, 0.1], [0.0, 0.25]]}, "diagonal"),
-        ({"K_I": (0.2,), "e_th": (0.05, 0.3)}, "one entry per output"),
+        ({"K_I": (0.2,), "e_th": (0.1, 0.4)}, "one entry per output"),
         ({"e_th": (-0.1, 0.3)}, "e_th must be >= 0"),
         ({"e_th": (np.nan, 0.3)}, "e_th must be >= 0"),
         ({"K_I": (np.inf, 0.3)}, "K_I must be finite"),

@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from refrig import published
 from refrig.benchmark.indices import (
     WEIGHTS,
     combined_index,
@@ -19,7 +20,6 @@ from refrig.benchmark.indices import (
     weight_of,
 )
 from refrig.benchmark.scenario import Scenario, load_scenario
-from refrig.paths import data_path
 
 
 def test_iae_constant_error():
@@ -152,16 +152,14 @@ def test_controller_against_itself_is_exactly_one():
 
 
 def test_weights_reproduce_paper_j():
-    # Spec section 4: the weights give 0.192 for the paper's 0.2055 and 0.289 for 0.2988.
-    table = pd.read_csv(data_path("published", "dehghan2018_table2.csv"), comment="#")
-    assert table["source"].str.contains("Dehghan et al. 2018").all()
-    entries = table[table["key"] != "J"].set_index("key")
-    published_j = table[table["key"] == "J"].iloc[0]
-    for column, paper_j, ours in (("rmpc_vs_c1", 0.2055, 0.192), ("rmpc_vs_c2", 0.2988, 0.289)):
-        assert published_j[column] == paper_j
+    # The weights, applied to the paper's eight entries, give 0.192 against C1 and 0.289 against
+    # C2, within 0.015 of the J the paper prints (the official weights are unknown).
+    table = published.table2()
+    entries = table.drop(index="J")
+    for column, ours in (("vs_c1", 0.192), ("vs_c2", 0.289)):
         j = combined_index(entries[column].to_dict())
         assert j == pytest.approx(ours, abs=5e-4)
-        assert abs(j - paper_j) < 0.015  # the spec's stated agreement
+        assert abs(j - table.loc["J", column]) < 0.015
 
 
 def test_indices_on_a_custom_scenario_with_one_window_per_output():

@@ -9,6 +9,7 @@ from refrig.control.lti import LinearModel
 from refrig.control.mpc import RMPC, load_default_model, nominal_closed_loop, unconstrained_feedback
 from refrig.control.observer import zoh_discretize
 from refrig.plant.signals import U0, U_MAX, U_MIN, Y0
+from refrig.published import PAPER_CONTROLLER as PAPER
 
 
 def synthetic_model(D=None) -> LinearModel:
@@ -44,12 +45,12 @@ def run_loop(ctrl, plant: LinearModel, n_steps, r_of_k, d_out_of_k=None, x0=None
 
 def test_defaults_are_the_papers():
     c = RMPC(model=synthetic_model())
-    np.testing.assert_array_equal(c.lq.Q, np.diag([2.5, 2.0]))
-    np.testing.assert_array_equal(c.lq.Qf, np.diag([2.5, 2.0]))
-    assert c.lq.horizon == (0.0, 10.0) and c.N_u == 10 and c.control == "constant"
-    np.testing.assert_array_equal(c.ci.K_I, [0.2, 0.25])
-    np.testing.assert_array_equal(c.ci.e_th, [0.05, 0.3])
-    np.testing.assert_array_equal(c.observer.poles, [-1, -2, -3, -4])
+    np.testing.assert_array_equal(c.lq.Q, np.diag(PAPER.W_y))
+    np.testing.assert_array_equal(c.lq.Qf, np.diag(PAPER.W_y))
+    assert c.lq.horizon == (0.0, PAPER.N_p_s) and c.N_u == 10 and c.control == "constant"
+    np.testing.assert_array_equal(c.ci.K_I, PAPER.K_I)
+    np.testing.assert_array_equal(c.ci.e_th, PAPER.e_th)
+    np.testing.assert_array_equal(c.observer.poles, PAPER.observer_poles)
     np.testing.assert_array_equal(c.u_min, U_MIN)
     np.testing.assert_array_equal(c.u_max, U_MAX)
     assert c.name == "rmpc"
@@ -108,7 +109,7 @@ def test_conditional_integral_removes_the_offset():
         ys, _, _ = run_loop(c, plant, 1200, lambda k: Y0 if k < 20 else r, disturbance)
         return np.abs(ys[-100:] - r).max(axis=0), c
 
-    err_ci, c = final_error((0.2, 0.25))
+    err_ci, c = final_error(PAPER.K_I)
     err_none, _ = final_error((0.0, 0.0))
     assert np.all(err_ci < 1e-9)
     assert np.all(err_none > 5e-4)

@@ -13,8 +13,9 @@ from refrig.control.observer import (
     observer_gain,
     zoh_discretize,
 )
+from refrig.published import PAPER_CONTROLLER
 
-POLES = np.array([-1.0, -2.0, -3.0, -4.0])
+POLES = np.array(PAPER_CONTROLLER.observer_poles)
 
 
 def synthetic_model(D=None) -> LinearModel:

@@ -18,8 +18,9 @@ from refrig.control.ocp import (
     solve_nlp,
 )
 from refrig.plant.signals import U0, U_MAX, U_MIN
+from refrig.published import PAPER_CONTROLLER as PAPER
 
-W_Y = np.diag([2.5, 2.0])
+W_Y = np.diag(PAPER.W_y)
 
 
 def synthetic_lti():
@@ -32,10 +33,10 @@ def synthetic_lti():
 
 
 def paper_mpc_problem(control="constant", N_u=10) -> LinearQuadraticOCP:
-    """The paper's MPC problem on the synthetic model: W_y = diag(2.5, 2) in both terms,
-    N_p = 10 s, the benchmark's input bounds around the operating point."""
+    """The paper's MPC problem on the synthetic model: its W_y in both terms, its horizon N_p,
+    the benchmark's input bounds around the operating point."""
     A, B, C, D = synthetic_lti()
-    return LinearQuadraticOCP(A, B, C, D, Q=W_Y, Qf=W_Y, horizon=(0.0, 10.0), N_u=N_u,
+    return LinearQuadraticOCP(A, B, C, D, Q=W_Y, Qf=W_Y, horizon=(0.0, PAPER.N_p_s), N_u=N_u,
                               control=control, u_min=U_MIN - U0, u_max=U_MAX - U0)
 
 

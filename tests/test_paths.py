@@ -19,7 +19,8 @@ def test_repo_root_holds_the_project_files():
 def test_known_facts_load():
     with data_path("published", "known_facts.toml").open("rb") as f:
         facts = tomllib.load(f)
-    assert set(facts) >= {"operating_point", "input_limits", "paper_controller", "table2"}
+    assert set(facts) >= {"operating_point", "input_limits", "paper_controller", "other_results"}
+    assert "table2" not in facts  # Table 2 is stored once, in dehghan2018_table2.csv
 
 
 def test_missing_data_names_the_path():

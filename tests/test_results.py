@@ -4,6 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from refrig import published
 from refrig.study.results import (
     TABLE2_KEYS,
     published_table2,
@@ -25,7 +26,8 @@ def _run(u1, u2, r1=None, y1=None):
 def test_published_table_has_the_papers_numbers():
     pub = published_table2()
     assert list(pub.index) == list(TABLE2_KEYS)
-    assert pub.loc["J", "vs_c1"] == 0.2055 and pub.loc["J", "vs_c2"] == 0.2988
+    paper_j = published.TABLE2_BY_KEY["J"]
+    assert pub.loc["J", "vs_c1"] == paper_j.vs_c1 and pub.loc["J", "vs_c2"] == paper_j.vs_c2
     assert pub.loc["RITAE2_1140", "label"] == "RITAE2 (3rd)"
 
 
@@ -33,7 +35,7 @@ def test_side_by_side_differences():
     ours = pd.DataFrame({"c1": np.arange(9.0), "c2": np.ones(9)}, index=list(TABLE2_KEYS))
     table = table2_side_by_side(ours)
     pub = published_table2()
-    assert table.loc["J", "difference vs C1"] == pytest.approx(8.0 - 0.2055)
+    assert table.loc["J", "difference vs C1"] == pytest.approx(8.0 - pub.loc["J", "vs_c1"])
     assert np.allclose(table["difference vs C2"], 1.0 - pub["vs_c2"].to_numpy())
     with pytest.raises(ValueError, match="missing rows"):
         table2_side_by_side(ours.drop(index="J"))

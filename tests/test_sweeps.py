@@ -92,10 +92,10 @@ def specs_x(values):
 
 
 def test_spec_is_canonical():
-    a = RunSpec.make("rmpc", W_y=[1, 1], N_u=5, K_I=np.array([0.2, 0.25]))
-    b = RunSpec.make("rmpc", K_I=(0.2, 0.25), N_u=5, W_y=(1.0, 1.0))
+    a = RunSpec.make("rmpc", W_y=[1, 1], N_u=5, K_I=np.array([0.5, 0.75]))
+    b = RunSpec.make("rmpc", K_I=(0.5, 0.75), N_u=5, W_y=(1.0, 1.0))
     assert a == b and hash(a) == hash(b) and a.to_json() == b.to_json()
-    assert a.params == (("K_I", (0.2, 0.25)), ("N_u", 5), ("W_y", (1.0, 1.0)))
+    assert a.params == (("K_I", (0.5, 0.75)), ("N_u", 5), ("W_y", (1.0, 1.0)))
     assert isinstance(a.kwargs["N_u"], int)  # a count stays an integer for the controller
     assert a.replace(N_u=3).kwargs["N_u"] == 3 and a.kwargs["N_u"] == 5
 

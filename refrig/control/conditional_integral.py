@@ -10,13 +10,15 @@ where the sum runs over the samples ``i`` up to the current one whose error
 of transients are left out and only the steady-state error is integrated. The paper says
 "less than some threshold"; this module reads it as the magnitude: a sample counts for output
 ``j`` when ``|r_d,j(i+1) - y_j(i)| < e_th,j`` (strict), an error of either sign. ``K_I`` is
-diagonal, one gain per output. The paper's values are ``K_I = diag(0.2, 0.25)`` and
-``e_th = (0.05, 0.3)`` (°C and K for the benchmark's outputs).
+diagonal, one gain per output. The defaults are the paper's ``K_I`` and ``e_th`` (°C and K for
+the benchmark's outputs), from :data:`refrig.published.PAPER_CONTROLLER`.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from refrig.published import PAPER_CONTROLLER
 
 
 class ConditionalIntegral:
@@ -38,7 +40,7 @@ class ConditionalIntegral:
         Which outputs the last update summed.
     """
 
-    def __init__(self, K_I=(0.2, 0.25), e_th=(0.05, 0.3)):
+    def __init__(self, K_I=PAPER_CONTROLLER.K_I, e_th=PAPER_CONTROLLER.e_th):
         K_I = np.asarray(K_I, dtype=float)
         if K_I.ndim == 2:
             if not np.allclose(K_I, np.diag(np.diag(K_I))):

@@ -11,8 +11,9 @@ At every sample ``t_k`` (Ts = 1 s), :meth:`RMPC.step`:
        min  (y(N_p) - r_MPC)' W_end (y(N_p) - r_MPC) + ∫_0^N_p (y(t) - r_MPC)' W_y (y(t) - r_MPC) dt
        s.t. the identified model, u_min <= u(t) <= u_max,
 
-   with ``r_MPC`` held over the horizon, ``W_end = W_y = diag(2.5, 2)`` and ``N_p = 10 s``
-   (the paper's values; it prints ``y(N_p)`` inside the integral, the integrand is ``y(t)``),
+   with ``r_MPC`` held over the horizon, ``W_end = W_y`` and the horizon ``N_p`` by default the
+   paper's (:data:`refrig.published.PAPER_CONTROLLER`; the paper prints ``y(N_p)`` inside the
+   integral, the integrand is ``y(t)``),
    the controls piecewise constant (or linear) on ``N_u`` intervals;
 4. applies the first control, held over ``[t_k, t_k+1)``, exactly as the optimizer returned it
    (the bounds are in the problem: nothing saturates it afterwards);
@@ -41,6 +42,7 @@ from refrig.control.lti import LinearModel
 from refrig.control.observer import LuenbergerObserver, zoh_discretize
 from refrig.control.ocp import CondensedQP, LinearQuadraticOCP, MultipleShootingSolver, condense
 from refrig.plant.signals import U_MAX, U_MIN
+from refrig.published import PAPER_CONTROLLER
 
 SOLVERS = ("qp", "ipopt")
 
@@ -96,20 +98,21 @@ class RMPC:
     model : LinearModel, optional
         The prediction model (deviation variables). Default: :func:`load_default_model`.
     W_y : array_like
-        Output weight of the integral term (diagonal entries or a matrix); paper: (2.5, 2).
+        Output weight of the integral term (diagonal entries or a matrix); default: the paper's
+        (:data:`refrig.published.PAPER_CONTROLLER`, as the other defaults marked "paper").
     W_end : array_like, optional
         Output weight of the end-point term; None means ``W_y`` (the paper's choice, "to
         reduce a knob").
     N_p_s : float
-        Prediction horizon, s; paper: 10.
+        Prediction horizon, s; default: the paper's.
     N_u : int
         Number of control intervals on the horizon; 10 (1-s intervals, the sampling period).
     control : {'constant', 'linear'}
         Control parametrization on the intervals.
     K_I, e_th : array_like
-        Conditional-integral gains and thresholds; paper: (0.2, 0.25), (0.05, 0.3).
+        Conditional-integral gains and thresholds; default: the paper's.
     observer_poles : sequence
-        Eigenvalues of ``A - G C``; paper: -1, -2, -3, -4 (1/s).
+        Eigenvalues of ``A - G C`` (1/s); default: the paper's.
     observer_discretization : {'foh', 'zoh', 'predictor'}
         How the continuous observer runs at the sampling; see :mod:`refrig.control.observer`.
     u_min, u_max : array_like
@@ -132,14 +135,14 @@ class RMPC:
     """
 
     model: LinearModel | None = None
-    W_y: tuple = (2.5, 2.0)
+    W_y: tuple = PAPER_CONTROLLER.W_y
     W_end: tuple | None = None
-    N_p_s: float = 10.0
+    N_p_s: float = PAPER_CONTROLLER.N_p_s
     N_u: int = 10
     control: str = "constant"
-    K_I: tuple = (0.2, 0.25)
-    e_th: tuple = (0.05, 0.3)
-    observer_poles: tuple = (-1.0, -2.0, -3.0, -4.0)
+    K_I: tuple = PAPER_CONTROLLER.K_I
+    e_th: tuple = PAPER_CONTROLLER.e_th
+    observer_poles: tuple = PAPER_CONTROLLER.observer_poles
     observer_discretization: str = "foh"
     u_min: np.ndarray = field(default_factory=lambda: U_MIN.copy())
     u_max: np.ndarray = field(default_factory=lambda: U_MAX.copy())

@@ -4,7 +4,8 @@ The paper estimates the state of its identified model with the continuous-time o
 
     dx̂/dt = (A - G C) x̂ + G y + B u,
 
-with ``G`` placing the eigenvalues of ``A - G C`` at -1, -2, -3, -4 (1/s). Here the model is a
+with ``G`` placing the eigenvalues of ``A - G C`` at the paper's poles
+(:data:`refrig.published.PAPER_CONTROLLER`, 1/s). Here the model is a
 :class:`refrig.control.lti.LinearModel` in deviation variables, so the observer is driven by
 ``ũ = u - u_op`` and ``ỹ = y - y_op``; with a feed-through ``D`` the output injection is
 ``G (ỹ - C x̂ - D ũ)``, which is the paper's form when ``D = 0``.
@@ -47,6 +48,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from refrig.control.lti import LinearModel, zoh_discretize
+from refrig.published import PAPER_CONTROLLER
 
 DISCRETIZATIONS = ("zoh", "foh", "predictor")
 
@@ -87,7 +89,7 @@ class LuenbergerObserver:
     model : LinearModel
         The (identified) model, in deviation variables.
     poles : sequence of float
-        Eigenvalues of ``A - G C`` (1/s); the paper's -1, -2, -3, -4 by default.
+        Eigenvalues of ``A - G C`` (1/s); the paper's by default (:mod:`refrig.published`).
     Ts_s : float
         Sampling period, s.
     discretization : {'zoh', 'foh', 'predictor'}
@@ -104,8 +106,8 @@ class LuenbergerObserver:
         Estimate at the last sample (deviation state of the model).
     """
 
-    def __init__(self, model: LinearModel, poles=(-1.0, -2.0, -3.0, -4.0), Ts_s: float = 1.0,
-                 discretization: str = "foh"):
+    def __init__(self, model: LinearModel, poles=PAPER_CONTROLLER.observer_poles,
+                 Ts_s: float = 1.0, discretization: str = "foh"):
         if not (np.isfinite(Ts_s) and Ts_s > 0):
             raise ValueError(f"Ts_s must be a positive number of seconds, got {Ts_s!r}")
         if discretization not in DISCRETIZATIONS:

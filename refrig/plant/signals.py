@@ -10,7 +10,7 @@ Every module that handles the benchmark's vectors uses the order fixed here:
   secondary flux (air);
 * references ``r = (r1, r2)``: the set-points of ``y1`` (°C) and ``y2`` (K).
 
-The input limits and the operating point are the paper's (spec section 1). The validity ranges in
+The input limits and the operating point are the paper's (read from :mod:`refrig.published`). The validity ranges in
 :data:`RANGES` are this project's choice (see :class:`SignalRange`): the region in which the plant
 re-creation is meant to be used and in which scenarios may move the signals. A scenario value
 outside them is rejected before anything runs.
@@ -22,19 +22,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from refrig import published
+
 INPUTS = ("Av_pct", "N_Hz")
 OUTPUTS = ("Tsec_evap_out_C", "TSH_K")
 DISTURBANCES = ("Tsec_evap_in_C", "msec_evap_kg_s", "Tsec_cond_in_C", "msec_cond_kg_s")
 #: Names of the two references, in the order of OUTPUTS (r1 for y1, r2 for y2).
 REFERENCES = ("r1", "r2")
 
-#: Input limits (Av %, N Hz); the plant saturates its inputs to them.
-U_MIN = np.array([10.0, 30.0])
-U_MAX = np.array([100.0, 50.0])
+#: Input limits (Av %, N Hz), the paper's (:mod:`refrig.published`); the plant saturates its
+#: inputs to them.
+U_MIN = np.array(published.U_MIN)
+U_MAX = np.array(published.U_MAX)
 
-#: Operating point of the paper (Table 1): inputs, outputs, nominal secondary fluxes.
-U0 = np.array([48.79, 36.45])
-Y0 = np.array([-22.15, 14.65])
+#: Operating point of the paper (Table 1, :mod:`refrig.published`): inputs and outputs; and the
+#: nominal secondary fluxes, this project's choice for the re-created plant.
+U0 = np.array(published.U0)
+Y0 = np.array(published.Y0)
 D0 = np.array([-20.0, 0.064503, 30.0, 0.150])
 
 

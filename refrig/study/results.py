@@ -12,23 +12,20 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from refrig.paths import data_path
+from refrig import published
 from refrig.plant.signals import U_MAX, U_MIN
 
 #: Entries of the paper's Table 2, in its order (keys of this project's index tables).
-TABLE2_KEYS = ("RIAE1", "RIAE2", "RITAE1", "RITAE2_540", "RITAE2_840", "RITAE2_1140",
-               "RIAVU1", "RIAVU2", "J")
+TABLE2_KEYS = tuple(row.key for row in published.TABLE2)
 
 
 def published_table2() -> pd.DataFrame:
-    """The paper's Table 2 (RMPC against C1 and C2), from ``data/published``.
+    """The paper's Table 2 (RMPC against C1 and C2), from :func:`refrig.published.table2`.
 
     Returns a DataFrame indexed by this project's keys with columns ``label`` (the paper's row
     label), ``vs_c1``, ``vs_c2`` and ``source``.
     """
-    df = pd.read_csv(data_path("published", "dehghan2018_table2.csv"), comment="#")
-    df = df.rename(columns={"index": "label", "rmpc_vs_c1": "vs_c1", "rmpc_vs_c2": "vs_c2"})
-    return df.set_index("key")[["label", "vs_c1", "vs_c2", "source"]]
+    return published.table2()
 
 
 def table2_side_by_side(ours: pd.DataFrame, published: pd.DataFrame | None = None) -> pd.DataFrame:

@@ -41,11 +41,12 @@ import pandas as pd
 
 from refrig.benchmark.indices import relative_indices
 from refrig.benchmark.sweeps import DEFAULT_PLANT, RunOutcome, RunSpec, run_many
+from refrig.published import PAPER_CONTROLLER
 
-#: The paper's parameters (its section on the controller).
+#: The paper's parameters (:data:`refrig.published.PAPER_CONTROLLER`), with this project's N_u.
 PAPER_PARAMS = {
-    "W_y": (2.5, 2.0), "K_I": (0.2, 0.25), "e_th": (0.05, 0.3), "N_p_s": 10.0, "N_u": 10,
-    "observer_poles": (-1.0, -2.0, -3.0, -4.0),
+    "W_y": PAPER_CONTROLLER.W_y, "K_I": PAPER_CONTROLLER.K_I, "e_th": PAPER_CONTROLLER.e_th,
+    "N_p_s": PAPER_CONTROLLER.N_p_s, "N_u": 10, "observer_poles": PAPER_CONTROLLER.observer_poles,
 }
 
 #: Where the paper's procedure starts: W_y and K_I at the identity, the rest as the paper.
