@@ -1,6 +1,7 @@
 """``refrig simulate`` and ``refrig benchmark`` on the fake plant, and their error handling."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -9,22 +10,24 @@ import pandas as pd
 import pytest
 
 from refrig.benchmark.runner import COLUMNS
+from refrig.benchmark.scenario import load_scenario
 from refrig.cli.main import main
 from refrig.paths import data_path
+from refrig.plant.signals import RANGES
 
 FAKE = ["--plant", "fakes:FakeFOPDTPlant"]
 TEST, REF1, REF2 = "fakes:FakeC1Tight", "fakes:FakeC1", "open-loop"
-KEYS = ["RIAE1", "RIAE2", "RITAE1", "RITAE2_540", "RITAE2_840", "RITAE2_1140", "RIAVU1",
-        "RIAVU2", "J"]
+SCENARIO = load_scenario("pid2018")
+RAW_KEYS = ["IAE1", "IAE2", *SCENARIO.ritae_keys(), "IAVU1", "IAVU2"]
+KEYS = [f"R{k}" for k in RAW_KEYS] + ["J"]
 
 
 # --- an independent computation of the indices from a CSV record --------------------------------
-# Written from spec section 4 directly with pandas, sharing no code with refrig.benchmark.indices.
+# Written from the definitions (the benchmark chapter) directly with pandas, sharing no code with
+# refrig.benchmark.indices; the windows are the scenario's.
 
-WINDOWS = {"ITAE1": (1, 100.0), "ITAE2_540": (2, 540.0), "ITAE2_840": (2, 840.0),
-           "ITAE2_1140": (2, 1140.0)}
-W = {"IAE1": 1.0, "IAE2": 1.0, "ITAE1": 0.75, "ITAE2_540": 0.75, "ITAE2_840": 0.75,
-     "ITAE2_1140": 0.75, "IAVU1": 0.25, "IAVU2": 0.25}
+WINDOWS = {key: (w.output, w.t_c_s) for key, w in zip(SCENARIO.ritae_keys(), SCENARIO.ritae)}
+W = {k: {"IAE": 1.0, "ITA": 0.75, "IAV": 0.25}[k[:3]] for k in RAW_KEYS}
 
 
 def indices_from_csv(path, Ts=1.0):
@@ -33,7 +36,7 @@ def indices_from_csv(path, Ts=1.0):
     for i in (1, 2):
         out[f"IAE{i}"] = (df[f"r{i}"] - df[f"y{i}"]).abs().sum() * Ts
     for key, (i, tc) in WINDOWS.items():
-        win = df[(df["t"] >= tc) & (df["t"] <= tc + 150.0)]
+        win = df[(df["t"] >= tc) & (df["t"] <= tc + SCENARIO.ritae_window_s)]
         out[key] = ((win["t"] - tc) * (win[f"r{i}"] - win[f"y{i}"]).abs()).sum() * Ts
     for j in (1, 2):
         out[f"IAVU{j}"] = df[f"u{j}"].diff().abs().sum()
@@ -69,9 +72,9 @@ def bench_files(tmp_path_factory):
 def test_simulate_writes_the_record(bench_files):
     csv, _, _ = bench_files
     df = pd.read_csv(csv["test"])
-    assert list(df.columns) == list(COLUMNS) and len(df) == 1401
+    assert list(df.columns) == list(COLUMNS) and len(df) == SCENARIO.n_steps + 1
     ol = pd.read_csv(csv["ref2"])
-    assert (ol["u1"] == 48.79).all() and (ol["u2"] == 36.45).all()
+    assert (ol["u1"] == SCENARIO.u0[0]).all() and (ol["u2"] == SCENARIO.u0[1]).all()
 
 
 def test_json_has_the_issue_keys(bench_files):
@@ -80,10 +83,9 @@ def test_json_has_the_issue_keys(bench_files):
     for ref in (REF1, REF2):
         assert list(report["relative"][ref]) == KEYS
     assert set(report["raw"]) == {TEST, REF1, REF2}
-    assert list(report["raw"][TEST]) == ["IAE1", "IAE2", "ITAE1", "ITAE2_540", "ITAE2_840",
-                                         "ITAE2_1140", "IAVU1", "IAVU2"]
-    assert [w["t_c_s"] for w in report["scenario"]["ritae"]] == [100.0, 540.0, 840.0, 1140.0]
-    assert report["weights"]["RITAE2_840"] == 0.75
+    assert list(report["raw"][TEST]) == RAW_KEYS
+    assert [w["t_c_s"] for w in report["scenario"]["ritae"]] == [w.t_c_s for w in SCENARIO.ritae]
+    assert {k: report["weights"][f"R{k}"] for k in RAW_KEYS} == W
     # The open-loop reference moves no input: its IAVU is 0 and the ratio is written as null.
     assert report["relative"][REF2]["RIAVU1"] is None and report["relative"][REF2]["J"] is None
 
@@ -122,14 +124,22 @@ def test_self_comparison_is_one(capsys):
 
 
 def _bad_scenario(tmp_path):
+    """pid2018 with its last condenser-flow event set to 0.5 kg/s, outside the signal's range;
+    returns the file and the 1-based number of that events entry."""
     text = data_path("scenarios", "pid2018.toml").read_text()
+    entry = max(i for i, e in enumerate(SCENARIO.events, 1) if e.signal == "msec_cond_kg_s")
+    blocks = re.split(r"(?m)^\[\[events\]\]$", text)  # blocks[i] is events entry i
+    assert 'signal = "msec_cond_kg_s"' in blocks[entry]
+    blocks[entry] = re.sub(r"(?m)^value = .*$", "value = 0.5", blocks[entry], count=1)
     bad = tmp_path / "bad.toml"
-    bad.write_text(text.replace("value = 0.135", "value = 0.5"))
-    return bad
+    bad.write_text("[[events]]".join(blocks))
+    assert len(blocks) == len(SCENARIO.events) + 1
+    assert not RANGES["msec_cond_kg_s"].contains(0.5)
+    return bad, entry
 
 
 def test_bad_scenario_exit_2_nothing_written(tmp_path):
-    bad = _bad_scenario(tmp_path)
+    bad, entry = _bad_scenario(tmp_path)
     out_json = tmp_path / "r.json"
     out_csv = tmp_path / "r.csv"
     for argv in (
@@ -141,8 +151,8 @@ def test_bad_scenario_exit_2_nothing_written(tmp_path):
                                 text=True, timeout=120, check=False)
         assert result.returncode == 2, result.stderr
         msg = result.stderr
-        assert str(bad) in msg and "events entry 8" in msg and "msec_cond_kg_s" in msg
-        assert "[0.08, 0.25] kg/s" in msg and "Traceback" not in msg
+        assert str(bad) in msg and f"events entry {entry}" in msg and "msec_cond_kg_s" in msg
+        assert RANGES["msec_cond_kg_s"].describe() in msg and "Traceback" not in msg
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]
 
 

@@ -85,18 +85,21 @@ def test_raw_indices_on_known_signals():
     sc = load_scenario("pid2018")
     n = sc.n_steps + 1
     t = sc.t
-    run = _run_table(sc, np.full(n, 0.5), 0.001 * t, 48.79 + 0.01 * t, np.full(n, 36.45))
+    assert sc.Ts_s == 1.0  # the closed forms below take Ts = 1 s
+    run = _run_table(sc, np.full(n, 0.5), 0.001 * t, sc.u0[0] + 0.01 * t, np.full(n, sc.u0[1]))
     raw = raw_indices(run, sc)
-    assert list(raw) == ["IAE1", "IAE2", "ITAE1", "ITAE2_540", "ITAE2_840", "ITAE2_1140",
-                         "IAVU1", "IAVU2"]
+    assert list(raw) == ["IAE1", "IAE2", *sc.ritae_keys(), "IAVU1", "IAVU2"]
+    T, W = sc.duration_s, round(sc.ritae_window_s)
     assert raw["IAE1"] == pytest.approx(0.5 * n, rel=1e-12)
-    assert raw["IAE2"] == pytest.approx(0.001 * 1400 * 1401 / 2, rel=1e-12)
-    assert raw["ITAE1"] == pytest.approx(0.5 * 150 * 151 / 2, rel=1e-12)
-    # e2 = 0.001 t: ITAE2(t_c) = 0.001 sum_{j=0}^{150} j (t_c + j) = 0.001 (t_c S1 + S2).
-    S1, S2 = 150 * 151 / 2, 150 * 151 * 301 / 6
-    for tc in (540, 840, 1140):
-        assert raw[f"ITAE2_{tc}"] == pytest.approx(0.001 * (tc * S1 + S2), rel=1e-12)
-    assert raw["IAVU1"] == pytest.approx(0.01 * 1400, rel=1e-12)
+    assert raw["IAE2"] == pytest.approx(0.001 * T * (T + 1) / 2, rel=1e-12)
+    # e1 = 0.5: ITAE1 = 0.5 sum_{j=0}^{W} j; e2 = 0.001 t: ITAE2(t_c) = 0.001 sum_j j (t_c + j)
+    # = 0.001 (t_c S1 + S2).
+    S1, S2 = W * (W + 1) / 2, W * (W + 1) * (2 * W + 1) / 6
+    for key, w in zip(sc.ritae_keys(), sc.ritae):
+        expected = 0.5 * S1 if w.output == 1 else 0.001 * (w.t_c_s * S1 + S2)
+        assert raw[key] == pytest.approx(expected, rel=1e-12), key
+    assert {w.output for w in sc.ritae} == {1, 2}
+    assert raw["IAVU1"] == pytest.approx(0.01 * T, rel=1e-12)
     assert raw["IAVU2"] == 0.0
 
 
@@ -146,7 +149,7 @@ def test_controller_against_itself_is_exactly_one():
     rng = np.random.default_rng(3)
     n = sc.n_steps + 1
     run = _run_table(sc, rng.normal(size=n), rng.normal(size=n), rng.normal(size=n).cumsum(),
-                     np.full(n, 36.45))  # IAVU2 = 0: the 0/0 convention must give 1 as well
+                     np.full(n, sc.u0[1]))  # IAVU2 = 0: the 0/0 convention must give 1 as well
     table = relative_table(run, {"self": run}, sc)
     assert (table["self"] == 1.0).all(), table
 

@@ -103,17 +103,25 @@ def test_observer_output_error_stays_bounded(rmpc_run):
     The plant's state is not the model's, so the error that can be measured is ``y - ŷ``.
     A diverging or oscillating observer would reach the size of the outputs' own moves; 10 %
     leaves room for the model's gain error away from the operating point (measured: about 5 %
-    and 3.5 %). The error over the last 50 s, with the loop at rest, is also no larger than
-    its maximum over the run: it does not grow.
+    and 3.5 %). And it does not grow: over the last 50 s, with the loop at rest, the error is
+    below half its peak over the rest of the run (a diverging observer would peak there;
+    measured: 20 % and 5 %), and its mean differs from that of the 50 s before by less than 5 %
+    of that peak (no drift; measured: 1.1 % and 0.2 %).
     """
     ctrl, data = rmpc_run
     est = output_estimates(ctrl, data)
+    t = est["t"].to_numpy()
+    last = t >= t[-1] - 50
+    before_last = (t >= t[-1] - 100) & ~last
     for j in (1, 2):
         err = np.abs(est[f"y{j}"] - est[f"y{j}_hat"]).to_numpy()
         excursion = data[f"y{j}"].max() - data[f"y{j}"].min()
         assert np.all(np.isfinite(err))
         assert err.max() < 0.1 * excursion, (j, err.max(), excursion)
-        assert err[est["t"] >= est["t"].iloc[-1] - 50].max() <= err.max()
+        peak = err[~last].max()
+        assert err[last].max() < 0.5 * peak, (j, err[last].max(), peak)
+        drift = abs(err[last].mean() - err[before_last].mean())
+        assert drift < 0.05 * peak, (j, drift, peak)
 
 
 def test_window_end_errors_where_reachable(rmpc_run, scenario, plant, segments):

@@ -12,7 +12,7 @@ from refrig.benchmark.runner import COLUMNS, PartialRunError, run_closed_loop, w
 from refrig.benchmark.scenario import load_scenario
 from refrig.control.protocol import ControllerError, OpenLoop, make_controller, register_controller
 from refrig.errors import ValidRegionError
-from refrig.plant.signals import U_MAX, U_MIN
+from refrig.plant.signals import DISTURBANCES, U_MAX, U_MIN
 
 
 @pytest.fixture(scope="module")
@@ -80,11 +80,22 @@ def test_zero_order_hold_against_the_plant(scenario):
 
 def test_open_loop_holds_initial_inputs(scenario):
     df = run_closed_loop(make_controller("open-loop"), scenario, plant=FakeFOPDTPlant()).data
-    assert (df["u1"] == 48.79).all() and (df["u2"] == 36.45).all()
-    # On the fake plant y1 stays at -22.15 until the first disturbance at 300 s, so the
-    # error of output 1 is exactly the reference step (1 K) over the ITAE1 window.
+    assert (df["u1"] == scenario.u0[0]).all() and (df["u2"] == scenario.u0[1]).all()
+    # The fake plant starts at rest on the scenario's initial references, and y1 stays there
+    # until the first disturbance; if that comes after the ITAE1 window, the error of output 1
+    # over the window is exactly the r1 step at its start: ITAE1 = |step| * sum_j j Ts.
+    (window,) = [w for w in scenario.ritae if w.output == 1]
+    first_disturbance = min(e.t_s for e in scenario.events if e.signal in DISTURBANCES)
+    assert window.t_c_s + scenario.ritae_window_s < first_disturbance
+    r1 = scenario.references()[:, 0]
+    k_c = round(window.t_c_s / scenario.Ts_s)
+    step = r1[k_c] - r1[0]
+    assert step != 0 and np.all(r1[k_c:k_c + round(scenario.ritae_window_s / scenario.Ts_s) + 1]
+                                == r1[k_c])
+    n = round(scenario.ritae_window_s / scenario.Ts_s)
     raw = raw_indices(df, scenario)
-    assert raw["ITAE1"] == pytest.approx(150 * 151 / 2, rel=1e-12)
+    assert raw["ITAE1"] == pytest.approx(abs(step) * scenario.Ts_s**2 * n * (n + 1) / 2,
+                                         rel=1e-12)
     assert raw["IAVU1"] == 0.0 and raw["IAVU2"] == 0.0
 
 
