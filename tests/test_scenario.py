@@ -78,13 +78,16 @@ def test_load_by_path_equals_by_name(pid2018):
 def test_round_trip_and_with_event_value(pid2018):
     again = Scenario.from_mapping(pid2018.to_mapping(), source="x")
     assert again == pid2018
-    other = pid2018.with_event_value(540.0, "r2", 7.65)
-    assert other.references()[540, 1] == 7.65
-    assert pid2018.references()[540, 1] != 7.65 or pid2018.events[2].value == 7.65
-    with pytest.raises(ScenarioError, match="no event of r2 at t = 541"):
-        pid2018.with_event_value(541.0, "r2", 7.65)
+    event = next(e for e in pid2018.events if e.signal == "r2")
+    k = round(event.t_s / pid2018.Ts_s)
+    assert event.value != 7.65 and pid2018.references()[k, 1] == event.value
+    other = pid2018.with_event_value(event.t_s, "r2", 7.65)
+    assert other.references()[k, 1] == 7.65
+    assert pid2018.references()[k, 1] == event.value  # the original is unchanged
+    with pytest.raises(ScenarioError, match=f"no event of r2 at t = {event.t_s + 1:g}"):
+        pid2018.with_event_value(event.t_s + 1, "r2", 7.65)
     with pytest.raises(ScenarioError, match=r"\[3, 25\] K"):
-        pid2018.with_event_value(540.0, "r2", 1.0)
+        pid2018.with_event_value(event.t_s, "r2", 1.0)
 
 
 def _error(data, source="bad.toml"):
