@@ -30,7 +30,8 @@ lint: $(STAMP)
 
 # The chapters are MyST Markdown notebooks; nbval collects only .ipynb, so jupytext converts every
 # chapter listed in _toc.yml into the git-ignored $(NBVAL_DIR)/ first. One pytest run then takes
-# the unit tests and the notebooks (--nbval-lax: a cell that raises fails the run). Lint, conversion
+# the docstring examples of refrig/ (--doctest-modules), the unit tests and the notebooks
+# (--nbval-lax: a cell that raises fails the run). Lint, conversion
 # and pytest all run even if an earlier one fails, so one run shows every failure; the exit code is
 # non-zero if any failed (pytest's "no tests collected" is exit code 5, a failure too).
 test: $(STAMP)
@@ -39,7 +40,8 @@ test: $(STAMP)
 	echo "== chapters -> $(NBVAL_DIR)/"; rm -rf $(NBVAL_DIR); \
 	$(BIN)/python .ci/chapters_to_ipynb.py $(NBVAL_DIR) || status=1; \
 	echo "== pytest"; \
-	$(BIN)/python -m pytest tests $(NBVAL_DIR) --nbval-lax --nbval-cell-timeout=600 || status=1; \
+	$(BIN)/python -m pytest --doctest-modules refrig tests $(NBVAL_DIR) --nbval-lax \
+		--nbval-cell-timeout=600 || status=1; \
 	if [ $$status -ne 0 ]; then echo "make test: FAILED (see above)" >&2; fi; \
 	exit $$status
 

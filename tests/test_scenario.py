@@ -233,3 +233,14 @@ t_c_s = 10.0
     user.write_text(user.read_text().replace('signal = "r1"', 'signal = "r2"'))
     with pytest.raises(ScenarioError, match="a second event of r2 at the same time"):
         load_scenario(user)
+
+
+def test_head_keeps_the_events_and_windows_inside(pid2018):
+    t_end = pid2018.events[1].t_s
+    short = pid2018.head(t_end)
+    assert short.duration_s == t_end and short.n_steps == round(t_end / pid2018.Ts_s)
+    assert short.events == tuple(e for e in pid2018.events if e.t_s <= t_end)
+    assert all(w.t_c_s + pid2018.ritae_window_s <= t_end for w in short.ritae)
+    np.testing.assert_array_equal(short.references(), pid2018.references()[:short.n_steps + 1])
+    with pytest.raises(ValueError, match="duration_s"):
+        pid2018.head(pid2018.duration_s + 1)

@@ -480,7 +480,23 @@ def load_baseline(name: str, folder=None) -> Baseline:
 
 
 def make_c1():
-    """C1, the decentralized PI baseline, from ``data/baselines/c1.toml``."""
+    """C1, the decentralized PI baseline, from ``data/baselines/c1.toml``.
+
+    Examples
+    --------
+    A controller is reset on the initial outputs and inputs, then stepped once per sample:
+
+    >>> import numpy as np
+    >>> from refrig.benchmark.baselines import make_c1
+    >>> from refrig.benchmark.scenario import load_scenario
+    >>> scenario = load_scenario("pid2018")
+    >>> c1 = make_c1()
+    >>> y0 = scenario.r0  # at rest on the references
+    >>> c1.reset(y0, scenario.u0, scenario)
+    >>> u = c1.step(0.0, y0, scenario.r0)  # no error yet: the inputs stay where they are
+    >>> bool(np.allclose(u, scenario.u0))
+    True
+    """
     return load_baseline("c1").controller()
 
 

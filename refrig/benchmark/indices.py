@@ -244,6 +244,24 @@ def relative_table(
     -------
     pandas.DataFrame
         One row per entry (``RIAE1`` .. ``RIAVU2``, ``J``), one column per reference.
+
+    Examples
+    --------
+    C2 against C1 on the first 250 s of pid2018 (one ITAE window, of output 1):
+
+    >>> from refrig.benchmark.baselines import make_c1, make_c2
+    >>> from refrig.benchmark.indices import relative_table
+    >>> from refrig.benchmark.runner import run_closed_loop
+    >>> from refrig.benchmark.scenario import load_scenario
+    >>> short = load_scenario("pid2018").head(250.0)
+    >>> c1, c2 = (run_closed_loop(make(), short).data for make in (make_c1, make_c2))
+    >>> table = relative_table(c2, {"c1": c1}, short)
+    >>> list(table.index)
+    ['RIAE1', 'RIAE2', 'RITAE1', 'RIAVU1', 'RIAVU2', 'J']
+    >>> bool(table.loc["J", "c1"] > 0)
+    True
+    >>> bool((relative_table(c1, {"c1": c1}, short) == 1).all().all())  # C1 against itself
+    True
     """
     test = raw_indices(test_run, scenario, outputs)
     columns = {

@@ -143,6 +143,21 @@ def run_closed_loop(
     PartialRunError
         (a :class:`refrig.errors.ValidRegionError`) if the plant leaves its valid region; the
         message gives the time, the exception holds the partial record.
+
+    Examples
+    --------
+    C1 on the first 250 s of pid2018 (its first reference step and the window after it):
+
+    >>> from refrig.benchmark.baselines import make_c1
+    >>> from refrig.benchmark.runner import run_closed_loop
+    >>> from refrig.benchmark.scenario import load_scenario
+    >>> short = load_scenario("pid2018").head(250.0)
+    >>> run = run_closed_loop(make_c1(), short)  # on a new refrig.plant.PlantSimulator
+    >>> len(run.data) == short.n_steps + 1, list(run.data.columns[:5])
+    (True, ['t', 'r1', 'r2', 'y1', 'y2'])
+    >>> late = run.data["t"] >= 200.0  # C1 has followed the r1 step within 0.1 °C
+    >>> bool((run.data["r1"] - run.data["y1"])[late].abs().max() < 0.1)
+    True
     """
     plant = new_simulator() if plant is None else plant
     if not np.isclose(plant.Ts_s, scenario.Ts_s, rtol=1e-12, atol=0):

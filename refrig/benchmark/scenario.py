@@ -249,6 +249,27 @@ class Scenario:
         matches[0]["value"] = value
         return Scenario.from_mapping(data, source=self.source)
 
+    def head(self, duration_s: float) -> Scenario:
+        """The first ``duration_s`` seconds: the events up to then, the ITAE windows that end by
+        then (for short runs: examples, quick checks).
+
+        Examples
+        --------
+        >>> from refrig.benchmark.scenario import load_scenario
+        >>> full = load_scenario("pid2018")
+        >>> short = full.head(full.ritae[0].t_c_s + full.ritae_window_s)
+        >>> short.ritae == full.ritae[:1] and short.n_steps < full.n_steps
+        True
+        """
+        if not (math.isfinite(duration_s) and 0 < duration_s <= self.duration_s):
+            raise ValueError(f"duration_s = {duration_s} is outside (0, {self.duration_s:g}] s")
+        data = self.to_mapping()
+        data["duration_s"] = float(duration_s)
+        data["events"] = [e for e in data["events"] if e["t_s"] <= duration_s]
+        data["ritae"] = [w for w in data["ritae"]
+                         if w["t_c_s"] + self.ritae_window_s <= duration_s]
+        return Scenario.from_mapping(data, source=f"{self.source} (first {duration_s:g} s)")
+
     # --- sampled signals --------------------------------------------------------------------
 
     @property

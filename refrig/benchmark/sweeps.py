@@ -139,8 +139,8 @@ class RunSpec:
 
         Examples
         --------
-        >>> RunSpec.make("rmpc", W_y=(1, 1), N_u=5).params
-        (('N_u', 5), ('W_y', (1, 1)))
+        >>> RunSpec.make("rmpc", W_y=(1, 1), N_u=5).params  # sorted; a count stays an integer
+        (('N_u', 5), ('W_y', (1.0, 1.0)))
         """
         canon = tuple(sorted((k, _canonical(v, k)) for k, v in params.items()))
         noise = None if noise_std is None else tuple(

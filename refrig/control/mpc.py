@@ -132,6 +132,24 @@ class RMPC:
         Keep the predicted output trajectory of every step (for "predicted vs realised" plots).
     name : str
         Name in tables.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from refrig import published
+    >>> from refrig.benchmark.scenario import load_scenario
+    >>> from refrig.control.mpc import RMPC
+    >>> from refrig.plant.signals import U_MAX, U_MIN
+    >>> rmpc = RMPC()  # the identified model of data/models, the paper's parameters
+    >>> rmpc.W_y == published.PAPER_CONTROLLER.W_y
+    True
+    >>> scenario = load_scenario("pid2018")
+    >>> rmpc.reset(scenario.r0, scenario.u0, scenario)
+    >>> u = rmpc.step(0.0, scenario.r0 + [0.0, 1.0], scenario.r0)  # superheat 1 K too high
+    >>> bool(u[0] > scenario.u0[0])  # opens the valve to lower it
+    True
+    >>> bool(np.all((U_MIN <= u) & (u <= U_MAX))) and rmpc.history[-1].success
+    True
     """
 
     model: LinearModel | None = None

@@ -678,6 +678,20 @@ class CondensedQP:
     warm_start : bool
         Start each solve from the previous solution shifted by one control interval (and, for
         OSQP, from its previous multipliers).
+
+    Examples
+    --------
+    A first-order lag ``dx/dt = -0.1 x + 0.1 u`` asked to reach 5 with ``|u| <= 1``: out of reach,
+    so the optimal input stays at its bound over the whole horizon.
+
+    >>> import numpy as np
+    >>> from refrig.control.ocp import CondensedQP, LinearQuadraticOCP
+    >>> lq = LinearQuadraticOCP(A=[[-0.1]], B=[[0.1]], Cz=[[1.0]], Dz=[[0.0]], Q=[[1.0]],
+    ...                         Qf=[[1.0]], horizon=(0.0, 10.0), N_u=10, u_min=[-1.0],
+    ...                         u_max=[1.0])
+    >>> sol = CondensedQP(lq).solve(x0=[0.0], r=[5.0])
+    >>> sol.success, sol.u.shape, bool(np.allclose(sol.u, 1.0, atol=1e-6))
+    (True, (10, 1), True)
     """
 
     def __init__(self, lq: LinearQuadraticOCP, solver: str = "osqp",

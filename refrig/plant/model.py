@@ -687,6 +687,21 @@ class Plant:
         Solves dx/dt = 0 together with charge(x) = charge_kg by damped Gauss-Newton on scaled
         variables (the charge condition replaces the balance that mass conservation makes
         redundant). ``x0`` is the starting state (default: a rough physical guess).
+
+        Examples
+        --------
+        More compressor speed, more cooling: a colder glycol outlet, a lower evaporating pressure.
+
+        >>> from refrig.plant.model import default_plant
+        >>> plant = default_plant()
+        >>> slow, fast = plant.steady_state([50.0, 35.0]), plant.steady_state([50.0, 40.0])
+        >>> bool(fast.y[0] < slow.y[0] and fast.cycle["P_evap_Pa"] < slow.cycle["P_evap_Pa"])
+        True
+        >>> bool(fast.cycle["Q_evap_W"] > slow.cycle["Q_evap_W"] > 0 and slow.residual < 1e-8)
+        True
+        >>> lin = plant.linearize(slow)  # exact Jacobians at that steady state
+        >>> lin.dc_gain_u().shape  # (outputs, inputs)
+        (2, 2)
         """
         u = np.clip(self.check_inputs(u), U_MIN, U_MAX)
         d = self.check_disturbances(d)
@@ -863,7 +878,20 @@ _DEFAULT_PLANT: Plant | None = None
 
 def default_plant() -> Plant:
     """The plant with the default parameters, built once per process (building and compiling
-    takes a few seconds)."""
+    takes a few seconds).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from refrig import published
+    >>> from refrig.plant.model import default_plant
+    >>> plant = default_plant()
+    >>> plant is default_plant()  # cached: later calls return the same plant
+    True
+    >>> ss = plant.steady_state()  # the nominal inputs and secondary fluxes
+    >>> bool(np.all(np.abs(ss.y - published.Y0) < 0.01))  # calibrated on the paper's point
+    True
+    """
     global _DEFAULT_PLANT
     if _DEFAULT_PLANT is None:
         _DEFAULT_PLANT = Plant()
