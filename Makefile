@@ -39,6 +39,7 @@ test: $(STAMP)
 	echo "== ruff"; $(BIN)/ruff check refrig tests bench || status=1; \
 	echo "== chapters -> $(NBVAL_DIR)/"; rm -rf $(NBVAL_DIR); \
 	$(BIN)/python .ci/chapters_to_ipynb.py $(NBVAL_DIR) || status=1; \
+	echo "== ruff on the chapters ($(NBVAL_DIR)/)"; $(BIN)/ruff check $(NBVAL_DIR) || status=1; \
 	echo "== pytest"; \
 	$(BIN)/python -m pytest --doctest-modules refrig tests $(NBVAL_DIR) --nbval-lax \
 		--nbval-cell-timeout=600 || status=1; \
