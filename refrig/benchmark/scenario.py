@@ -165,14 +165,7 @@ class Scenario:
         }
 
         events = []
-        raw_events = data.get("events", [])
-        if not isinstance(raw_events, list):
-            raise ScenarioError(source, "events", "expected an array of tables ([[events]])")
-        for i, raw in enumerate(raw_events, start=1):
-            entry = f"events entry {i}"
-            if not isinstance(raw, dict):
-                raise ScenarioError(source, entry, "expected a table with t_s, signal, value")
-            _check_keys(source, entry, raw, _EVENT_KEYS, ())
+        for entry, raw in _array_of_tables(source, data, "events", _EVENT_KEYS):
             signal = raw["signal"]
             if not isinstance(signal, str):
                 raise ScenarioError(source, entry, f"signal must be a string, got {signal!r}")
@@ -185,14 +178,7 @@ class Scenario:
             )
 
         windows = []
-        raw_windows = data.get("ritae", [])
-        if not isinstance(raw_windows, list):
-            raise ScenarioError(source, "ritae", "expected an array of tables ([[ritae]])")
-        for i, raw in enumerate(raw_windows, start=1):
-            entry = f"ritae entry {i}"
-            if not isinstance(raw, dict):
-                raise ScenarioError(source, entry, "expected a table with output, t_c_s")
-            _check_keys(source, entry, raw, _RITAE_KEYS, ())
+        for entry, raw in _array_of_tables(source, data, "ritae", _RITAE_KEYS):
             output = raw["output"]
             if isinstance(output, bool) or not isinstance(output, int):
                 raise ScenarioError(
@@ -426,6 +412,20 @@ def _number(source: str, entry: str, value: Any) -> float:
     if not math.isfinite(value):
         raise ScenarioError(source, entry, f"expected a finite number, got {value!r}")
     return value
+
+
+def _array_of_tables(source, data, key, required):
+    """``(entry name, table)`` for each table of the array ``data[key]`` (``[[key]]`` in TOML),
+    each checked to have exactly the ``required`` fields; entries are numbered from 1."""
+    tables = data.get(key, [])
+    if not isinstance(tables, list):
+        raise ScenarioError(source, key, f"expected an array of tables ([[{key}]])")
+    for i, raw in enumerate(tables, start=1):
+        entry = f"{key} entry {i}"
+        if not isinstance(raw, dict):
+            raise ScenarioError(source, entry, f"expected a table with {', '.join(required)}")
+        _check_keys(source, entry, raw, required, ())
+        yield entry, raw
 
 
 def _check_keys(source, entry, table, required, optional):
