@@ -1,6 +1,6 @@
 # Two entry points, each doing all the set-up it needs on a fresh clone:
 #   make book   build the book (HTML in _build/html), executing every chapter
-#   make test   lint, unit tests and every chapter executed through nbval
+#   make test   lint, docstring examples, unit tests and every chapter executed through nbval
 # Both create .venv from environment/requirements.txt the first time (a stamp file skips
 # the installation on later runs until the requirements or pyproject.toml change).
 

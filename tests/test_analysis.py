@@ -97,19 +97,19 @@ def test_grid_solves_the_nominal_point_and_blanks_an_invalid_one(plant):
     assert g.n_missing == 1 and np.isnan(g.y[2, 0]).all() and (2, 0) in g.errors
     assert g.cycle[2][0] is None and g.cycle[0][0]["COP"] > 0
     with pytest.raises(ValueError, match="av_pct"):
-        steady_state_grid(plant, [5.0], [36.45])
+        steady_state_grid(plant, [5.0], [U_NOMINAL[1]])
 
 
 def test_valve_for_superheat_holds_the_superheat(plant):
-    ss = valve_for_superheat(plant, 40.0, 14.65, n_continuation=2)
+    ss = valve_for_superheat(plant, 40.0, Y_TARGET[1], n_continuation=2)
     assert ss.u[1] == pytest.approx(40.0)
-    assert ss.y[1] == pytest.approx(14.65, abs=1e-6)
+    assert ss.y[1] == pytest.approx(Y_TARGET[1], abs=1e-6)
     assert ss.u[0] > U_NOMINAL[0]  # more compressor flow needs a wider valve for the same TSH
 
 
 def test_reachability_of_the_nominal_point_and_of_an_unreachable_reference(plant):
     segs = [Segment(0.0, 100.0, Y_TARGET.copy(), D_NOMINAL.copy()),
-            Segment(100.0, 300.0, np.array([-23.15, 14.65]), D_NOMINAL.copy())]
+            Segment(100.0, 300.0, Y_TARGET + [-1.0, 0.0], D_NOMINAL.copy())]
     res = reachability(plant, segs)
     assert res[0].reachable
     np.testing.assert_allclose(res[0].steady_state.u, U_NOMINAL, atol=1e-3)

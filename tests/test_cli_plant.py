@@ -9,6 +9,7 @@ import json
 import pandas as pd
 import pytest
 
+from refrig import published
 from refrig.cli.main import main
 from refrig.cli.plant import format_table, unit_of
 from refrig.plant.model import DISTURBANCE_NAMES, INPUT_NAMES, OUTPUT_NAMES, default_plant
@@ -27,9 +28,9 @@ def test_steady_state_json_at_the_nominal_point(tmp_path, capsys):
     data = json.loads(out.read_text())
     assert set(REQUIRED) <= set(data)
     # the calibration's tolerance (spec section 2): each output within 0.01 of the paper's
-    assert data["Tsec_evap_out_C"] == pytest.approx(-22.15, abs=0.01)
-    assert data["TSH_K"] == pytest.approx(14.65, abs=0.01)
-    assert (data["Av_pct"], data["N_Hz"]) == (48.79, 36.45)
+    assert data["Tsec_evap_out_C"] == pytest.approx(published.Y0[0], abs=0.01)
+    assert data["TSH_K"] == pytest.approx(published.Y0[1], abs=0.01)
+    assert (data["Av_pct"], data["N_Hz"]) == published.U0
     assert data["Tsec_evap_in_C"] == -20.0 and data["msec_cond_kg_s"] == 0.15
     # the model has no losses, so the energy balance closes to round-off
     assert data["Q_evap_W"] + data["W_comp_W"] == pytest.approx(data["Q_cond_W"], rel=1e-6)
@@ -46,7 +47,7 @@ def test_steady_state_other_inputs_move_the_outputs(tmp_path):
     data = json.loads(out.read_text())
     assert (data["Av_pct"], data["N_Hz"]) == (55.0, 40.0)
     # a wider valve lowers the superheat (the linearization's sign, tested in test_plant)
-    assert data["TSH_K"] < 14.65 - 0.5
+    assert data["TSH_K"] < published.Y0[1] - 0.5
 
 
 @pytest.mark.parametrize("args, words", [
@@ -84,9 +85,9 @@ def test_step_response_csv_columns_and_length(tmp_path):
         assert name in df.columns, name
     assert set(default_plant().cycle_names) <= set(df.columns)
     # the step is at t = 10 s: before it the nominal inputs and outputs, after it the new opening
-    assert (df.loc[df["t"] < 10, "Av_pct"] == 48.79).all()
-    assert df.loc[df["t"] >= 10, "Av_pct"].to_numpy() == pytest.approx(50.79)
-    assert df["TSH_K"].iloc[0] == pytest.approx(14.65, abs=0.01)
+    assert (df.loc[df["t"] < 10, "Av_pct"] == published.U0[0]).all()
+    assert df.loc[df["t"] >= 10, "Av_pct"].to_numpy() == pytest.approx(published.U0[0] + 2)
+    assert df["TSH_K"].iloc[0] == pytest.approx(published.Y0[1], abs=0.01)
     assert df["TSH_K"].iloc[-1] < df["TSH_K"].iloc[0]  # opening the valve lowers the superheat
 
 

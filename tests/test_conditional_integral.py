@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from refrig.control.conditional_integral import ConditionalIntegral
+from refrig.plant.signals import Y0
 
 
 def test_hand_computed_sequence():
@@ -40,14 +41,14 @@ def test_threshold_is_strict():
 
 def test_paper_values_on_a_benchmark_like_sequence():
     ci = ConditionalIntegral()  # the paper's K_I and e_th (tests/test_published.py checks them)
-    r = np.array([-22.15, 14.65])
-    ys = [[-22.11, 14.50], [-22.17, 15.00], [-22.16, 14.85], [-21.00, 14.70]]
+    r = Y0.copy()  # at the operating point
+    ys = [r + dy for dy in ([0.04, -0.15], [-0.02, 0.35], [-0.01, 0.2], [1.15, 0.05])]
     for y in ys:
         out = ci.update(r, y)
     # by hand: output 1 sums -0.04, 0.02, 0.01 and leaves out -1.15; output 2 sums 0.15,
     # -0.2, -0.05 and leaves out -0.35
     np.testing.assert_allclose(ci.error_sum, [-0.01, -0.1], atol=1e-12)
-    np.testing.assert_allclose(out, [-22.15 - 0.002, 14.65 - 0.025], atol=1e-12)
+    np.testing.assert_allclose(out, r - [0.002, 0.025], atol=1e-12)
     np.testing.assert_array_equal(ci.last_included, [False, True])
 
 

@@ -13,6 +13,7 @@ from refrig.control.observer import (
     observer_gain,
     zoh_discretize,
 )
+from refrig.plant.signals import U0, Y0
 from refrig.published import PAPER_CONTROLLER
 
 POLES = np.array(PAPER_CONTROLLER.observer_poles)
@@ -25,7 +26,7 @@ def synthetic_model(D=None) -> LinearModel:
     B = np.array([[0.02, -0.05], [0.01, 0.03], [-0.04, 0.06], [0.005, 0.01]])
     C = np.array([[1.0, 0.5, 0.2, -0.3], [0.4, -1.0, 0.8, 0.6]])
     D = np.zeros((2, 2)) if D is None else D
-    return LinearModel(A, B, C, D, u_op=[48.79, 36.45], y_op=[-22.15, 14.65])
+    return LinearModel(A, B, C, D, u_op=U0, y_op=Y0)
 
 
 def test_gain_places_the_eigenvalues():

@@ -291,9 +291,9 @@ def test_saturated_input_leaves_the_other_loop_exact():
     # decoupling under saturation), and the plain clip would not give that.
     M = np.array([[0.12, 0.115], [0.115, -0.84]])
     ctl = PIDMatrixController([PIDGains(Kc=-1000.0), PIDGains(Kc=-2.0)], M, Ts_s=1.0)
-    u0 = np.array([48.79, 36.45])
-    ctl.reset(np.array([-22.15, 14.65]), u0)
-    u = ctl.step(0.0, np.array([-22.15, 14.65]), np.array([-22.35, 14.15]))
+    u0 = U0.copy()
+    ctl.reset(Y0, u0)
+    u = ctl.step(0.0, Y0, Y0 + [-0.2, -0.5])
     v = ctl.last_v
     assert u[1] == 50.0 and (u0 + M @ v)[1] > 50.0
     assert (np.linalg.inv(M) @ (u - u0))[1] == pytest.approx(v[1], rel=1e-12)
@@ -303,7 +303,7 @@ def test_saturated_input_leaves_the_other_loop_exact():
 def test_permutation_controller_is_a_plain_clip():
     g = [PIDGains(Kc=-500.0), PIDGains(Kc=-2.0)]
     ctl = DecentralizedPID(g, Ts_s=1.0)
-    u0 = np.array([48.79, 36.45])
-    ctl.reset(np.array([-22.15, 14.65]), u0)
-    u = ctl.step(0.0, np.array([-22.15, 14.65]), np.array([-22.35, 14.15]))
+    u0 = U0.copy()
+    ctl.reset(Y0, u0)
+    u = ctl.step(0.0, Y0, Y0 + [-0.2, -0.5])
     np.testing.assert_array_equal(u, np.clip(u0 + ctl.M @ ctl.last_v, [10, 30], [100, 50]))

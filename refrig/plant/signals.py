@@ -97,7 +97,7 @@ RANGES: dict[str, SignalRange] = {
     ),
     "r1": SignalRange(
         -30.0, -15.0, "°C",
-        "set-points of Tsec_evap_out reachable around the operating point (-22.15 °C)",
+        f"set-points of Tsec_evap_out reachable around the operating point ({Y0[0]:g} °C)",
     ),
     "r2": SignalRange(
         3.0, 25.0, "K",
