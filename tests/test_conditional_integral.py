@@ -72,8 +72,8 @@ def test_diagonal_matrix_gain_accepted():
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        ({"K_I": [[0.2, 0.1], [0.0, 0.25]]}, "diagonal"),
-        ({"K_I": (0.2,), "e_th": (0.1, 0.4)}, "one entry per output"),
+        ({"K_I": [[0.5, 0.1], [0.0, 0.75]]}, "diagonal"),
+        ({"K_I": (0.5,), "e_th": (0.1, 0.4)}, "one entry per output"),
         ({"e_th": (-0.1, 0.3)}, "e_th must be >= 0"),
         ({"e_th": (np.nan, 0.3)}, "e_th must be >= 0"),
         ({"K_I": (np.inf, 0.3)}, "K_I must be finite"),

@@ -76,10 +76,21 @@ def _sequence(values) -> str:
     return r"\s*,\s*".join(_number(v) for v in values)
 
 
+#: How code and prose name each parameter: a single (non-integer) value of it counts as a copy
+#: when it is assigned to one of these names, whole or one entry (``name[0] = v``,
+#: ``name_1 = v``, ``name,1 = v``, ``"name": (v``, ``name = diag(v``).
+NAMES = {
+    "W_y": r"(?:W_y|Wy|W_end|W_\{?y\}?)",
+    "K_I": r"(?:K_I|KI|K_\{?I\}?)",
+    "e_th": r"(?:e_th|e_\{?th\}?)",
+}
+
+
 def patterns() -> dict[str, re.Pattern]:
     """What counts as a copy: each Table 2 number (and each other published J) as printed, with
-    its four decimals (a shorter form, e.g. 0.2, is too common to search for), and each of the
-    paper's parameter tuples as a comma-separated sequence (one number alone, e.g. 0.3, is too)."""
+    its four decimals (a shorter form, e.g. 0.2, is too common to search for); each of the
+    paper's parameter tuples as a comma-separated sequence; and each value of a parameter within
+    a few characters after its name (one number alone, e.g. 0.3, is too common)."""
     found = {}
     for row in published.TABLE2:
         for ref, v in (("C1", row.vs_c1), ("C2", row.vs_c2)):
@@ -88,6 +99,13 @@ def patterns() -> dict[str, re.Pattern]:
         found[f"J of {other.method}"] = rf"(?<![\d.]){other.J:.4f}(?![\d])"
     for name in ("W_y", "K_I", "e_th", "observer_poles"):
         found[f"the paper's {name}"] = _sequence(getattr(PAPER, name))
+    for name, spelled in NAMES.items():
+        for i, v in enumerate(getattr(PAPER, name)):
+            if float(v).is_integer():
+                continue  # an integer (W_y's 2) is too common a value to search for
+            found[f"the paper's {name}[{i}]"] = (
+                rf"{spelled}(?:\[\d\]|_\{{?\d\}}?|,\s*\d)?\"?\s*[=:]\s*"
+                rf"(?:diag|\\mathrm\{{diag\}})?[(\[\s]*{_number(v)}")
     return {k: re.compile(v) for k, v in found.items()}
 
 
@@ -100,6 +118,11 @@ def test_the_patterns_find_what_they_should_and_only_that():
     assert pat["Table 2 J vs C1"].search(f"a J of {j1:.4f} against C1")
     assert not pat["Table 2 J vs C1"].search(f"{j1:.4f}1 or 1{j1:.4f}")
     assert not pat["the paper's K_I"].search(f"({k}1)")
+    e1 = PAPER.e_th[0]
+    assert pat["the paper's e_th[0]"].search(f"e_th[0] = {e1:g}")
+    assert pat["the paper's e_th[0]"].search(f"$e_{{th}} = ({e1:g}")
+    assert not pat["the paper's e_th[0]"].search(f"e_th = {e1:g}5")
+    assert not pat["the paper's e_th[0]"].search(f"e_th = (0.5, {e1:g})")  # not that entry
 
 
 def _searched_files():
