@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from refrig.control.lti import LinearModel
 from refrig.control.pid import DecentralizedPID, simc_pi
 from refrig.errors import ValidRegionError
 from refrig.plant.signals import D0, U0, U_MAX, U_MIN, Y0
@@ -25,6 +26,18 @@ DELAY_FAKE = np.array([[2, 3], [1, 2]])
 #: Disturbance gains (rows y1, y2; columns the four disturbances) and their time constant (s).
 KD_FAKE = np.array([[0.9, 30.0, 0.1, -2.0], [0.5, 20.0, -0.2, 3.0]])
 TAUD_FAKE = 50.0
+
+
+def synthetic_model(D=None) -> LinearModel:
+    """A stable 4th-order 2x2 model (time constants 8 to 60 s) around the paper's operating
+    point, in deviation variables; its transmission zeros (-0.097, -0.014 1/s) are stable.
+    The MPC, observer and OCP tests share it."""
+    A = np.diag([-1 / 15, -1 / 40, -1 / 8, -1 / 60])
+    A[0, 1] = 0.01
+    B = np.array([[0.02, -0.05], [0.01, 0.03], [-0.04, 0.06], [0.005, 0.01]])
+    C = np.array([[1.0, 0.5, 0.2, -0.3], [0.4, -1.0, 0.8, 0.6]])
+    D = np.zeros((2, 2)) if D is None else D
+    return LinearModel(A, B, C, D, u_op=U0, y_op=Y0)
 
 
 class FakeFOPDTPlant:

@@ -4,23 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from fakes import synthetic_model
 
 from refrig.control.lti import LinearModel
 from refrig.control.mpc import RMPC, load_default_model, nominal_closed_loop, unconstrained_feedback
 from refrig.control.observer import zoh_discretize
 from refrig.plant.signals import U0, U_MAX, U_MIN, Y0
 from refrig.published import PAPER_CONTROLLER as PAPER
-
-
-def synthetic_model(D=None) -> LinearModel:
-    """A stable 4th-order 2x2 model (time constants 8 to 60 s) around the paper's operating
-    point; its transmission zeros (-0.097, -0.014 1/s) are stable."""
-    A = np.diag([-1 / 15, -1 / 40, -1 / 8, -1 / 60])
-    A[0, 1] = 0.01
-    B = np.array([[0.02, -0.05], [0.01, 0.03], [-0.04, 0.06], [0.005, 0.01]])
-    C = np.array([[1.0, 0.5, 0.2, -0.3], [0.4, -1.0, 0.8, 0.6]])
-    D = np.zeros((2, 2)) if D is None else D
-    return LinearModel(A, B, C, D, u_op=U0, y_op=Y0)
 
 
 def run_loop(ctrl, plant: LinearModel, n_steps, r_of_k, d_out_of_k=None, x0=None):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from fakes import synthetic_model
 from scipy.integrate import solve_ivp
 
 from refrig.control.lti import LinearModel
@@ -13,20 +14,9 @@ from refrig.control.observer import (
     observer_gain,
     zoh_discretize,
 )
-from refrig.plant.signals import U0, Y0
 from refrig.published import PAPER_CONTROLLER
 
 POLES = np.array(PAPER_CONTROLLER.observer_poles)
-
-
-def synthetic_model(D=None) -> LinearModel:
-    """A stable 4th-order 2x2 model with time constants of 8 to 60 s (deviation variables)."""
-    A = np.diag([-1 / 15, -1 / 40, -1 / 8, -1 / 60])
-    A[0, 1] = 0.01
-    B = np.array([[0.02, -0.05], [0.01, 0.03], [-0.04, 0.06], [0.005, 0.01]])
-    C = np.array([[1.0, 0.5, 0.2, -0.3], [0.4, -1.0, 0.8, 0.6]])
-    D = np.zeros((2, 2)) if D is None else D
-    return LinearModel(A, B, C, D, u_op=U0, y_op=Y0)
 
 
 def test_gain_places_the_eigenvalues():

@@ -6,6 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 import scipy.linalg as sla
+from fakes import synthetic_model
 from scipy.integrate import quad_vec
 
 from refrig.control.ocp import (
@@ -24,12 +25,9 @@ W_Y = np.diag(PAPER.W_y)
 
 
 def synthetic_lti():
-    """A stable 4th-order 2x2 model (time constants 8 to 60 s), deviation variables."""
-    A = np.diag([-1 / 15, -1 / 40, -1 / 8, -1 / 60])
-    A[0, 1] = 0.01
-    B = np.array([[0.02, -0.05], [0.01, 0.03], [-0.04, 0.06], [0.005, 0.01]])
-    C = np.array([[1.0, 0.5, 0.2, -0.3], [0.4, -1.0, 0.8, 0.6]])
-    return A, B, C, np.zeros((2, 2))
+    """The matrices of tests/fakes.py's synthetic model (deviation variables)."""
+    m = synthetic_model()
+    return m.A, m.B, m.C, m.D
 
 
 def paper_mpc_problem(control="constant", N_u=10) -> LinearQuadraticOCP:
