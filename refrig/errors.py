@@ -9,3 +9,7 @@ class ValidRegionError(ValueError):
     is not finite or outside its allowed range. Deriving from ValueError lets the CLI report it
     as a user-facing error.
     """
+
+
+class CacheWarning(RuntimeWarning):
+    """A cached artefact (compiled code, property fits) was missing or unusable and is rebuilt."""

@@ -32,14 +32,17 @@ msec_evap_kg_s, Tsec_cond_in_C, msec_cond_kg_s``. Outputs ``Tsec_evap_out_C, TSH
 
 from __future__ import annotations
 
+import hashlib
 import math
 import tomllib
+import warnings
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+import refrig.plant.compiled as _compiled
 import refrig.plant.properties as _props
 import refrig.plant.signals as _signals
 from refrig.errors import ValidRegionError
@@ -68,6 +71,10 @@ D_RANGES = {name: (_signals.RANGES[name].lo, _signals.RANGES[name].hi) for name 
 ZONE_MIN_FRACTION = 0.01
 
 DEFAULT_PARAMETERS = PLANT_PARAMETERS_FILE
+#: The plant's numerical functions, compiled together (see :mod:`refrig.plant.compiled`).
+_LIBRARIES = {"fast": ("step", "f", "y", "charge", "cycle", "validity"),
+              "jacobians": ("jac_f", "jac_y", "jac_charge")}
+_NUMERIC = tuple(n for names in _LIBRARIES.values() for n in names)
 
 
 # --------------------------------------------------------------------------------------------
@@ -466,27 +473,137 @@ class Plant:
         self.Ts_s = float(Ts_s)
         self.substeps = int(substeps)
         self.jit = bool(jit)
-        self.eq = _Equations(params)
+        self._eq = None
+        self._symbolic = None
         self._build()
 
     # ---------------------------------------------------------------------------------------
     def _build(self):
+        """The numerical functions: compiled (loaded from the cache, or built and cached)
+        when ``jit``, else interpreted by CasADi."""
+        self.theta = np.array([self.params.valve_flow_coefficient_m2,
+                               self.params.comp_displacement_m3])
+        ranges = r404a().coordinate_ranges()
+        self._validity_names = tuple(ranges)
+        self._validity_lo = np.array([r[0] for r in ranges.values()])
+        self._validity_hi = np.array([r[1] for r in ranges.values()])
+        loaded = None
+        self.compiled_key = None
+        if self.jit:
+            parts = self._key_parts()
+            key = _compiled.artefact_key(parts)
+            loaded = _compiled.load(key, _NUMERIC)
+            if loaded is None:
+                sym = self.symbolic
+                self.cycle_names = sym["cycle_names"]
+                try:
+                    groups = {lib: [sym[n] for n in names] for lib, names in _LIBRARIES.items()}
+                    loaded = _compiled.build(key, groups,
+                                             {"cycle_names": list(sym["cycle_names"])}, parts,
+                                             finish=self._nominal_for_cache)
+                except (RuntimeError, OSError) as err:  # no working compiler, no writable cache
+                    warnings.warn(f"refrig.plant.model: JIT compilation failed, using the "
+                                  f"interpreter ({err})", RuntimeWarning, stacklevel=3)
+            if loaded is not None:
+                self.compiled_key = key
+        self._steady_memo = {}
+        if loaded is None:
+            funcs, self.cycle_names = self.symbolic, self.symbolic["cycle_names"]
+        else:
+            funcs, extra = loaded
+            self.cycle_names = tuple(extra["cycle_names"])
+            nominal = extra.get("nominal_steady_state")
+            if nominal is not None:
+                x = np.array([float.fromhex(v) for v in nominal["x"]])
+                self._steady_memo[self._memo_key(U_NOMINAL, D_NOMINAL, self.params.charge_kg,
+                                                 nominal["tol"])] = (x, nominal["residual"])
+        self._use(funcs)
+
+    def _use(self, funcs: dict) -> None:
+        """Make ``funcs`` (name -> CasADi function) the numerical functions of the plant."""
+        self._step = funcs["step"]
+        self._f = funcs["f"]
+        self._y = funcs["y"]
+        self._charge = funcs["charge"]
+        self._cycle = funcs["cycle"]
+        self._validity = funcs["validity"]
+        self._jac = funcs["jac_f"]
+        self._jac_y = funcs["jac_y"]
+        self._jac_charge = funcs["jac_charge"]
+        # the sample step through a CasADi buffer: no argument conversion per call
+        self._step_in = [np.zeros(N_STATES), np.zeros(2), np.zeros(4)]
+        self._step_out = [np.zeros(N_STATES), np.zeros(2), np.zeros(self._validity.size1_out(0))]
+        buf, self._step_eval = self._step.buffer()
+        for i, a in enumerate(self._step_in):
+            buf.set_arg(i, memoryview(a))
+        for i, a in enumerate(self._step_out):
+            buf.set_res(i, memoryview(a))
+        self._step_buffer = buf  # kept alive with the arrays it points to
+
+    def _nominal_for_cache(self, funcs: dict) -> dict:
+        """The nominal steady state computed with the just-compiled functions (stored with
+        them, exactly, so that every later process starts from the same numbers at once)."""
+        self._use(funcs)
+        self._steady_memo = {}
+        ss = self.steady_state(U_NOMINAL, D_NOMINAL)
+        return {"nominal_steady_state": {"x": [float(v).hex() for v in ss.x],
+                                         "residual": ss.residual, "tol": 1e-10}}
+
+    @staticmethod
+    def _memo_key(u, d, charge, tol) -> bytes:
+        return np.r_[np.asarray(u, dtype=float), np.asarray(d, dtype=float), charge,
+                     tol].tobytes()
+
+    def _key_parts(self) -> dict:
+        """What the compiled functions depend on: the sources that write the equations, the
+        parameters, the property fits, the integrator settings (see :mod:`refrig.plant.compiled`)."""
+        here = Path(__file__).resolve().parent
+        sources = {name: hashlib.sha256((here / name).read_bytes()).hexdigest()
+                   for name in ("model.py", "properties.py", "signals.py", "compiled.py")}
+        return {
+            "sources": sources,
+            "parameters": self.params.as_dict(),
+            "property_fits": r404a().fingerprint,
+            "secondary_fluids": [_props.GLYCOL, _props.AIR, _props.coolprop_version()],
+            "Ts_s": self.Ts_s,
+            "substeps": self.substeps,
+            "integrator": "rk4",
+        }
+
+    @property
+    def eq(self) -> _Equations:
+        """The symbolic equations (built on first use)."""
+        if self._eq is None:
+            self._eq = _Equations(self.params)
+        return self._eq
+
+    @property
+    def symbolic(self) -> dict:
+        """The model's symbolic CasADi functions (built on first use, about a second): for
+        what needs expressions (calibration, :func:`inputs_for_outputs`) rather than numbers."""
+        if self._symbolic is None:
+            self._symbolic = self._symbolic_functions()
+        return self._symbolic
+
+    # ---------------------------------------------------------------------------------------
+    def _symbolic_functions(self) -> dict:
+        """The model's CasADi functions built from the symbolic equations (about a second)."""
         x = ca.SX.sym("x", N_STATES)
         u = ca.SX.sym("u", 2)
         d = ca.SX.sym("d", 4)
         th = ca.SX.sym("theta", 2)
         xdot, _flows, q, hf = self.eq.rhs(x, u, d, th)
         theta0 = ca.DM([self.params.valve_flow_coefficient_m2, self.params.comp_displacement_m3])
-        self.theta = np.array(theta0).ravel()
-        self._f_theta = ca.Function("f_theta", [x, u, d, th], [xdot])
+        fn = {}
+        fn["f_theta"] = ca.Function("f_theta", [x, u, d, th], [xdot])
         f = ca.Function("f", [x, u, d], [ca.substitute(xdot, th, theta0)])
-        self._f = f
+        fn["f"] = f
         y = ca.vertcat(x[9] - ZERO_CELSIUS_K, q["T_eo"] - q["T_dew_e"])
-        self._y_theta = ca.Function("y_theta", [x, u, th], [y])
-        self._y = ca.Function("y", [x], [ca.substitute(y, ca.vertcat(u, th), ca.vertcat(U_NOMINAL, theta0))])
+        fn["y_theta"] = ca.Function("y_theta", [x, u, th], [y])
+        fn["y"] = y_fun = ca.Function("y", [x], [ca.substitute(y, ca.vertcat(u, th), ca.vertcat(U_NOMINAL, theta0))])
         charge = ca.sum1(q["M"])
-        self._charge = ca.Function("charge", [x], [ca.substitute(charge, th, theta0)])
-        self._subcool_theta = ca.Function("subcool", [x, u, th], [q["T_bub_c"] - q["T_co"]])
+        fn["charge"] = ca.Function("charge", [x], [ca.substitute(charge, th, theta0)])
+        fn["subcool_theta"] = ca.Function("subcool", [x, u, th], [q["T_bub_c"] - q["T_co"]])
         # cycle variables
         cyc = {
             "P_evap_Pa": x[1], "P_cond_Pa": x[5],
@@ -515,12 +632,11 @@ class Plant:
             "charge_kg": charge, "s_suction_J_kgK": q["s_suc"],
             "Av_applied_pct": q["Av"], "N_applied_Hz": q["N"],
         }
-        self.cycle_names = tuple(cyc)
+        fn["cycle_names"] = tuple(cyc)
         cyc_vec = ca.substitute(ca.vertcat(*cyc.values()), th, theta0)
-        self._cycle = ca.Function("cycle", [x, u, d], [cyc_vec])
+        fn["cycle"] = ca.Function("cycle", [x, u, d], [cyc_vec])
         # validity quantities: zone fractions, fit coordinates, inlet quality
         R = self.eq.R
-        ranges = R.coordinate_ranges()
         xi = ca.vertcat(
             x[1] / 1e5, x[5] / 1e5,
             (x[2] - q["hg_e"]) / _props.DH_VAP_LOW_J_KG,
@@ -528,31 +644,29 @@ class Plant:
             (q["hf_c"] - x[6]) / _props.DH_LIQ_HIGH_J_KG,
             (q["s_suc"] - R.s_g_J_kgK(x[5])) / _props.DS_VAP_HIGH_J_KGK,
         )
-        self._validity_names = tuple(ranges)
-        self._validity_lo = np.array([r[0] for r in ranges.values()])
-        self._validity_hi = np.array([r[1] for r in ranges.values()])
-        self._validity = ca.Function("validity", [x], [ca.vertcat(
+        fn["validity"] = validity = ca.Function("validity", [x], [ca.vertcat(
             x[0], q["ze2"], x[3], x[4], q["zc3"], q["x_in"],
             ca.substitute(xi, th, theta0))])
-        # one sample: RK4 with fixed substeps, inputs and disturbances held. The right-hand
-        # side is compiled to C when a compiler is there (about 5x faster), else interpreted.
-        f_fast = _maybe_jit(f, x, u, d) if self.jit else f
+        # one sample: RK4 with fixed substeps, inputs and disturbances held; it also returns
+        # the outputs and the validity quantities at the new state, so that a sample is one
+        # call of the compiled code
         xm, um, dm = ca.MX.sym("x", N_STATES), ca.MX.sym("u", 2), ca.MX.sym("d", 4)
         h = self.Ts_s / self.substeps
         xk = xm
         for _ in range(self.substeps):
-            k1 = f_fast(xk, um, dm)
-            k2 = f_fast(xk + h / 2 * k1, um, dm)
-            k3 = f_fast(xk + h / 2 * k2, um, dm)
-            k4 = f_fast(xk + h * k3, um, dm)
+            k1 = f(xk, um, dm)
+            k2 = f(xk + h / 2 * k1, um, dm)
+            k3 = f(xk + h / 2 * k2, um, dm)
+            k4 = f(xk + h * k3, um, dm)
             xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        self._F = ca.Function("F", [xm, um, dm], [xk])
+        fn["step"] = ca.Function("step", [xm, um, dm], [xk, y_fun(xk), validity(xk)])
         # Jacobians for linearization and Newton
-        self._jac = ca.Function("jac_f", [x, u, d], [ca.jacobian(f(x, u, d), x),
+        fn["jac_f"] = ca.Function("jac_f", [x, u, d], [ca.jacobian(f(x, u, d), x),
                                                    ca.jacobian(f(x, u, d), u),
                                                    ca.jacobian(f(x, u, d), d)])
-        self._jac_y = ca.Function("jac_y", [x], [ca.jacobian(self._y(x), x)])
-        self._jac_charge = ca.Function("jac_charge", [x], [ca.jacobian(charge, x)])
+        fn["jac_y"] = ca.Function("jac_y", [x], [ca.jacobian(y_fun(x), x)])
+        fn["jac_charge"] = ca.Function("jac_charge", [x], [ca.jacobian(charge, x)])
+        return fn
 
     # ---------------------------------------------------------------------------------------
     def rhs(self, x, u, d) -> np.ndarray:
@@ -578,11 +692,21 @@ class Plant:
     def step_state(self, x, u, d) -> np.ndarray:
         """The state one sample later, with u and d held; raises ValidRegionError when the
         plant leaves the valid region."""
+        return self.step_state_outputs(x, u, d)[0]
+
+    def step_state_outputs(self, x, u, d) -> tuple[np.ndarray, np.ndarray]:
+        """The state one sample later and the outputs there (one call of the compiled step);
+        raises ValidRegionError when the plant leaves the valid region."""
         u = self.check_inputs(u)
         d = self.check_disturbances(d)
-        x_next = np.asarray(self._F(x, u, d)).ravel()
-        self.check_state(x_next)
-        return x_next
+        x_in, u_in, d_in = self._step_in
+        x_in[:] = x
+        u_in[:] = u
+        d_in[:] = d
+        self._step_eval()
+        x_next, y_next, validity = (a.copy() for a in self._step_out)
+        self._check_validity(x_next, validity)
+        return x_next, y_next
 
     # ---------------------------------------------------------------------------------------
     @staticmethod
@@ -613,9 +737,18 @@ class Plant:
         """Raise ValidRegionError naming the cause if state x is outside the valid region."""
         x = np.asarray(x, dtype=float)
         if not np.all(np.isfinite(x)):
-            bad = [n for n, v in zip(STATE_NAMES, x) if not math.isfinite(v)]
+            self._check_validity(x, None)
+        self._check_validity(x, np.asarray(self._validity(x)).ravel())
+
+    def _check_validity(self, x: np.ndarray, v: np.ndarray | None) -> None:
+        """check_state with the validity quantities ``v`` of x already computed."""
+        if v is not None and (np.isfinite(x).all() and (v[:5] >= ZONE_MIN_FRACTION).all()
+                              and 0.0 < v[5] < 1.0 and (v[6:] >= self._validity_lo).all()
+                              and (v[6:] <= self._validity_hi).all()):
+            return  # the common case, without a loop in Python
+        if not np.all(np.isfinite(x)):
+            bad = [n for n, val in zip(STATE_NAMES, x) if not math.isfinite(val)]
             raise ValidRegionError(f"the plant state is not finite ({', '.join(bad)})")
-        v = np.asarray(self._validity(x)).ravel()
         zones = (
             "evaporator two-phase zone",
             "evaporator superheated zone (superheat lost)",
@@ -639,7 +772,7 @@ class Plant:
     # ---------------------------------------------------------------------------------------
     def initial_guess(self, u=U_NOMINAL, d=D_NOMINAL) -> np.ndarray:
         """A rough physical state near the nominal point, to start Newton's method."""
-        R = self.eq.R
+        R = r404a()
         T_e, T_c, sh, sc = ZERO_CELSIUS_K - 38.0, ZERO_CELSIUS_K + 40.0, 14.0, 5.0
         pe = _p_at_saturation(R.T_dew_K, T_e)
         pc = _p_at_saturation(R.T_bubble_K, T_c)
@@ -706,6 +839,15 @@ class Plant:
         u = np.clip(self.check_inputs(u), U_MIN, U_MAX)
         d = self.check_disturbances(d)
         charge = self.params.charge_kg if charge_kg is None else float(charge_kg)
+        # Steady states from the default start are computed once per point and remembered
+        # (the nominal one comes with the compiled plant): the same numbers every time, in
+        # every process, since the start never depends on what was computed before.
+        memo = self._memo_key(u, d, charge, tol) if x0 is None else None
+        if memo in self._steady_memo:
+            x, res = self._steady_memo[memo]
+            x = x.copy()
+            return SteadyState(x=x, u=u, d=d, y=self.outputs(x),
+                               cycle=self.cycle_variables(x, u, d), residual=res)
         x0 = self.initial_guess(u, d) if x0 is None else np.asarray(x0, dtype=float)
         f_scale = 1.0 / X_SCALE
 
@@ -724,6 +866,8 @@ class Plant:
             raise ValidRegionError(f"no steady state found for u = {u}, d = {d} "
                                    f"(residual {res:.3g})")
         self.check_state(x)
+        if memo is not None:
+            self._steady_memo[memo] = (x.copy(), res)
         return SteadyState(x=x, u=u, d=d, y=self.outputs(x), cycle=self.cycle_variables(x, u, d),
                            residual=res)
 
@@ -732,7 +876,7 @@ class Plant:
         x0's charge), then move the charge to the target in small Newton steps."""
         x = np.asarray(x0, dtype=float)
         for _ in range(int(settle_s / self.Ts_s)):
-            x = np.asarray(self._F(x, u, d)).ravel()
+            x = np.asarray(self._step(x, u, d)[0]).ravel()
         if not np.all(np.isfinite(x)):
             raise ValidRegionError(f"no steady state found for u = {u}, d = {d}: the dynamics "
                                    "leave the valid region from the initial guess")
@@ -754,31 +898,6 @@ class Plant:
         return Linearization(A=A, B_u=Bu, B_d=Bd, C=C, D_u=np.zeros((2, 2)),
                              D_d=np.zeros((2, 4)), charge_gradient=g, V=V,
                              A_r=V.T @ A @ V, B_ur=V.T @ Bu, B_dr=V.T @ Bd, C_r=C @ V)
-
-
-def _maybe_jit(f, x, u, d):
-    """f compiled to C by CasADi's JIT with the system compiler, or f itself if that fails."""
-    import os
-    import warnings
-
-    cwd = os.getcwd()
-    try:
-        # CasADi writes its C source and object files into the working directory (and removes
-        # them when the function is freed): compile in refrig's cache folder so that nothing
-        # lands beside the user's files
-        jit_dir = _props.cache_dir() / "jit"
-        jit_dir.mkdir(parents=True, exist_ok=True)
-        os.chdir(jit_dir)
-        try:
-            return ca.Function("f_jit", [x, u, d], [f(x, u, d)],
-                               {"jit": True, "compiler": "shell",
-                                "jit_options": {"flags": ["-O1"], "verbose": False}})
-        finally:
-            os.chdir(cwd)
-    except (RuntimeError, OSError) as err:  # no working C compiler, or no writable cache
-        warnings.warn(f"refrig.plant.model: JIT compilation failed, using the interpreter ({err})",
-                      RuntimeWarning, stacklevel=3)
-        return f
 
 
 def _p_at_saturation(T_sat_of_p, T_K):
@@ -814,9 +933,10 @@ def calibrate(plant: Plant, u=U_NOMINAL, d=D_NOMINAL, y_target=Y_TARGET,
     x_sym = ca.SX.sym("x", N_STATES)
     th = ca.SX.sym("theta", 2)
     target = ca.SX.sym("target", 3)
-    f = plant._f_theta(x_sym, u, d, th) / X_SCALE
-    res = ca.vertcat(f, plant._y_theta(x_sym, u, th) - target[:2],
-                     plant._subcool_theta(x_sym, u, th) - target[2])
+    sym = plant.symbolic
+    f = sym["f_theta"](x_sym, u, d, th) / X_SCALE
+    res = ca.vertcat(f, sym["y_theta"](x_sym, u, th) - target[:2],
+                     sym["subcool_theta"](x_sym, u, th) - target[2])
     z = ca.vertcat(x_sym, th)
     fun = ca.Function("calib", [z, target], [res, ca.jacobian(res, z)])
     theta0 = plant.theta
@@ -925,10 +1045,10 @@ class PlantSimulator:
         """Hold u (Av %, N Hz; saturated inside) and d over one sample; return the outputs."""
         if self.x is None:
             raise RuntimeError("PlantSimulator.step called before reset")
-        self.x = self.plant.step_state(self.x, u, d)
+        self.x, y = self.plant.step_state_outputs(self.x, u, d)
         self._u = np.clip(np.asarray(u, dtype=float), U_MIN, U_MAX)
         self._d = np.asarray(d, dtype=float)
-        return self.plant.outputs(self.x)
+        return y
 
     def outputs(self) -> np.ndarray:
         return self.plant.outputs(self.x)
@@ -1022,11 +1142,12 @@ def inputs_for_outputs(plant: Plant, y_target, d=D_NOMINAL, u_start=U_NOMINAL,
     ss = plant.steady_state(u_start, d)
     x_sym, u_sym, tgt = ca.SX.sym("x", N_STATES), ca.SX.sym("u", 2), ca.SX.sym("y", 2)
     th = ca.DM(plant.theta)
-    # _f saturates u to the input box, so a u outside it acts as its saturated value: Newton
+    # f saturates u to the input box, so a u outside it acts as its saturated value: Newton
     # can only find steady states that the box allows (the docstring's "confined to the box")
-    res = ca.vertcat(plant._f(x_sym, u_sym, d) / X_SCALE,
-                     plant._charge(x_sym) - plant.params.charge_kg,
-                     plant._y_theta(x_sym, u_sym, th) - tgt)
+    sym = plant.symbolic
+    res = ca.vertcat(sym["f"](x_sym, u_sym, d) / X_SCALE,
+                     sym["charge"](x_sym) - plant.params.charge_kg,
+                     sym["y_theta"](x_sym, u_sym, th) - tgt)
     z = ca.vertcat(x_sym, u_sym)
     fun = ca.Function("io", [z, tgt], [res, ca.jacobian(res, z)])
     zz = np.r_[ss.x, ss.u]

@@ -133,10 +133,15 @@ def _fit2d(x, y, f, box, deg):
 # --------------------------------------------------------------------------------------------
 # Building the fits from CoolProp
 # --------------------------------------------------------------------------------------------
-def _coolprop_version() -> str:
-    import CoolProp
+def coolprop_version() -> str:
+    """CoolProp's version, read from its package metadata: importing CoolProp takes seconds,
+    and a process that finds the fits cached never needs it."""
+    from importlib.metadata import PackageNotFoundError, version
 
-    return getattr(CoolProp, "__version__", "unknown")
+    try:
+        return version("CoolProp")
+    except PackageNotFoundError:
+        return "unknown"
 
 
 def _settings() -> dict:
@@ -147,7 +152,7 @@ def _settings() -> dict:
         "dh": (DH_VAP_LOW_J_KG, DH_VAP_HIGH_J_KG, DH_LIQ_HIGH_J_KG, DS_VAP_HIGH_J_KGK),
         "deg": (_DEG_SAT, _DEG_2D),
         "fit_version": _FIT_VERSION,
-        "coolprop": _coolprop_version(),
+        "coolprop": coolprop_version(),
     }
 
 
@@ -261,6 +266,10 @@ class R404A:
 
     def __init__(self):
         a = _load_arrays()
+        #: SHA-256 of the fit coefficients (what a compiled plant depends on)
+        self.fingerprint = hashlib.sha256(
+            b"".join(k.encode() + np.ascontiguousarray(a[k], dtype="<f8").tobytes()
+                     for k in sorted(a))).hexdigest()
         self._sat = {k[4:]: _c1(v) for k, v in a.items() if k.startswith("sat_")}
         self._2d = {k: _c2(v) for k, v in a.items() if not k.startswith("sat_")}
 
