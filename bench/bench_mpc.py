@@ -58,7 +58,7 @@ def step_times(ctrl: RMPC, model: LinearModel, references: np.ndarray) -> tuple[
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--solver", choices=("qp", "ipopt"), default="qp")
-    parser.add_argument("--qp-solver", default="osqp")
+    parser.add_argument("--qp-solver", default="daqp")
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--scenario", default="pid2018")
     parser.add_argument("--plant", action="store_true",

@@ -121,7 +121,9 @@ class RMPC:
         ``'qp'``: the problem condensed once and solved by a QP solver (:class:`CondensedQP`);
         ``'ipopt'``: direct multiple shooting with RK4 and IPOPT (:class:`MultipleShootingSolver`).
     qp_solver : str
-        ``casadi.conic`` plugin of the QP path (see :data:`refrig.control.ocp.QP_SOLVER_OPTIONS`).
+        QP solver of the QP path (see :data:`refrig.control.ocp.QP_SOLVERS`): ``'daqp'`` (an
+        exact active-set method, warm-started; the default) or a ``casadi.conic`` plugin such
+        as ``'osqp'`` (polished to the exact optimum) or ``'qpoases'``.
     rk4_steps : int
         RK4 steps per control interval of the IPOPT path.
     Ts_s : float
@@ -165,7 +167,7 @@ class RMPC:
     u_min: np.ndarray = field(default_factory=lambda: U_MIN.copy())
     u_max: np.ndarray = field(default_factory=lambda: U_MAX.copy())
     solver: str = "qp"
-    qp_solver: str = "osqp"
+    qp_solver: str = "daqp"
     rk4_steps: int = 4
     Ts_s: float = 1.0
     reference_preview: bool = False

@@ -43,7 +43,6 @@ the eigenvalues of ``Phi`` at ``exp(p_i Ts)``:
 
 from __future__ import annotations
 
-import control
 import numpy as np
 import scipy.linalg as sla
 
@@ -54,9 +53,11 @@ DISCRETIZATIONS = ("zoh", "foh", "predictor")
 
 
 def observer_gain(A: np.ndarray, C: np.ndarray, poles) -> np.ndarray:
-    """Gain ``G`` with the eigenvalues of ``A - G C`` at ``poles`` (python-control's ``place``).
+    """Gain ``G`` with the eigenvalues of ``A - G C`` at ``poles``.
 
-    By duality ``G = place(A', C', poles)'``.
+    By duality ``G = place(A', C', poles)'``, with SciPy's ``place_poles`` (method ``'YT'``),
+    which is what python-control's ``place`` calls (importing python-control would cost every
+    process a few seconds for this one call).
 
     Raises
     ------
@@ -70,7 +71,11 @@ def observer_gain(A: np.ndarray, C: np.ndarray, poles) -> np.ndarray:
             f"observer poles: {A.shape[0]} are needed (one per state), got {poles.size}"
         )
     try:
-        return np.asarray(control.place(A.T, C.T, poles)).T
+        from scipy.signal import place_poles
+
+        result = place_poles(np.asarray(A, dtype=float).T, np.asarray(C, dtype=float).T,
+                             np.atleast_1d(np.squeeze(poles)), method="YT")
+        return np.asarray(result.gain_matrix).T
     except ValueError as exc:
         raise ValueError(f"observer poles {poles} cannot be placed: {exc}") from exc
 

@@ -64,9 +64,15 @@ QP_SOLVER_OPTIONS: dict[str, dict] = {
         },
     },
     "qpoases": {"printLevel": "none", "sparse": False},
-    "daqp": {},
+    "daqp-casadi": {},
     "piqp": {"piqp": {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-10}},
 }
+#: CasADi's plugin behind each name of QP_SOLVER_OPTIONS that is not the plugin's own name.
+_CASADI_PLUGIN = {"daqp-casadi": "daqp"}
+#: QP solvers of ``CondensedQP``: ``'daqp'`` is DAQP through its own Python package (a dual
+#: active-set method: exact to rounding, and warm-started from the previous active set at the
+#: cost of a few microseconds per solve), the others ``casadi.conic`` plugins.
+QP_SOLVERS = ("daqp", *QP_SOLVER_OPTIONS)
 
 #: Default IPOPT options: quiet, tight, and never stepping outside the bounds at the end.
 IPOPT_OPTIONS: dict = {
@@ -670,14 +676,17 @@ class CondensedQP:
     lq : LinearQuadraticOCP
         The problem.
     solver : str
-        A ``casadi.conic`` plugin among :data:`QP_SOLVER_OPTIONS` (``'osqp'``, ``'qpoases'``,
-        ``'daqp'``, ``'piqp'``).
+        One of :data:`QP_SOLVERS`: ``'daqp'`` (DAQP's own Python package, the default) or a
+        ``casadi.conic`` plugin of :data:`QP_SOLVER_OPTIONS` (``'osqp'``, ``'qpoases'``,
+        ``'daqp-casadi'``, ``'piqp'``).
     solver_options : dict, optional
-        Overrides of the plugin's options (merged into :data:`QP_SOLVER_OPTIONS`; a nested
-        ``'osqp'`` or ``'piqp'`` dict is merged too).
+        Overrides of the solver's options: DAQP settings (see ``daqp.Model.settings``), or
+        options merged into :data:`QP_SOLVER_OPTIONS` (a nested ``'osqp'`` or ``'piqp'`` dict
+        is merged too).
     warm_start : bool
-        Start each solve from the previous solution shifted by one control interval (and, for
-        OSQP, from its previous multipliers).
+        DAQP: start each solve from the previous solve's active set. The CasADi plugins: start
+        from the previous solution shifted by one control interval (and, for OSQP, from its
+        previous multipliers).
 
     Examples
     --------
@@ -694,12 +703,10 @@ class CondensedQP:
     (True, (10, 1), True)
     """
 
-    def __init__(self, lq: LinearQuadraticOCP, solver: str = "osqp",
+    def __init__(self, lq: LinearQuadraticOCP, solver: str = "daqp",
                  solver_options: dict | None = None, warm_start: bool = True):
-        if solver not in QP_SOLVER_OPTIONS:
-            raise ValueError(
-                f"solver must be one of {tuple(QP_SOLVER_OPTIONS)}, got {solver!r}"
-            )
+        if solver not in QP_SOLVERS:
+            raise ValueError(f"solver must be one of {QP_SOLVERS}, got {solver!r}")
         self.lq = lq
         self.solver_name = solver
         self.warm_start = bool(warm_start)
@@ -721,12 +728,18 @@ class CondensedQP:
         self._t = np.linspace(lq.horizon[0], lq.horizon[1], lq.N_u + 1)
         # [Gx Gr] in one matrix so that a call does a single product
         self._G = np.hstack([self.Gx, self.Gr])
-        opts = _merge_options(QP_SOLVER_OPTIONS[solver], solver_options or {})
-        opts["error_on_fail"] = False
         nU = self.H.shape[0]
-        self._qp = ca.conic(
-            "mpc_qp", solver, {"h": ca.Sparsity.dense(nU, nU), "a": ca.Sparsity(0, nU)}, opts
-        )
+        self._qp = self._daqp = None
+        if solver == "daqp":
+            self._daqp_options = dict(solver_options or {})
+            self._new_daqp()
+        else:
+            opts = _merge_options(QP_SOLVER_OPTIONS[solver], solver_options or {})
+            opts["error_on_fail"] = False
+            self._qp = ca.conic(
+                "mpc_qp", _CASADI_PLUGIN.get(solver, solver),
+                {"h": ca.Sparsity.dense(nU, nU), "a": ca.Sparsity(0, nU)}, opts,
+            )
         self._H_dm = ca.DM(self.H)
         self._prev_U = None
         self._prev_lam = None
@@ -740,6 +753,23 @@ class CondensedQP:
         """Forget the previous solution (the next solve starts cold)."""
         self._prev_U = None
         self._prev_lam = None
+        if self._daqp is not None:
+            self._new_daqp()
+
+    def _new_daqp(self) -> None:
+        """A DAQP workspace for the box QP, its active set empty."""
+        import daqp
+
+        n = self.H.shape[0]
+        self._daqp = daqp.Model()
+        # DAQP keeps H and the bounds; each solve only changes the linear term
+        flag, _ = self._daqp.setup(self.H, np.zeros(n), np.zeros((0, n)), self.ubU, self.lbU)
+        if flag < 0:
+            raise ValueError(f"DAQP could not set up the QP (exit flag {flag}): is H positive "
+                             "definite?")
+        if self._daqp_options:
+            self._daqp.settings = self._daqp_options
+        self._daqp_started = False
 
     def _shifted(self, vec: np.ndarray) -> np.ndarray:
         m = self._m
@@ -765,6 +795,8 @@ class CondensedQP:
                 f"x0 must have {lq.n_x} entries and r {lq.n_z}, got {x0.shape} and {r.shape}"
             )
         g = self._G @ np.concatenate([x0, r])
+        if self._daqp is not None:
+            return self._solve_daqp(x0, r, g)
         args = {"h": self._H_dm, "g": g, "lbx": self._lbU_dm, "ubx": self._ubU_dm}
         if self.warm_start and self._prev_U is not None:
             args["x0"] = self._shifted(self._prev_U)
@@ -791,6 +823,28 @@ class CondensedQP:
             status=str(stats.get("return_status", "")), solve_time_s=elapsed,
             iterations=int(stats.get("iter_count", -1)) if "iter_count" in stats else -1,
             extra={"polished": polished},
+        )
+
+
+    def _solve_daqp(self, x0, r, g) -> OCPSolution:
+        lq = self.lq
+        t0 = time.perf_counter()
+        if self._daqp_started and not self.warm_start:
+            self._new_daqp()
+        self._daqp.update(f=g)
+        U, _fval, flag, info = self._daqp.solve()
+        elapsed = time.perf_counter() - t0
+        self._daqp_started = True
+        U = np.asarray(U, dtype=float)
+        success = flag == 1 and bool(np.all(np.isfinite(U)))
+        if success:
+            self._prev_U = U
+        Um = U.reshape(lq.n_controls, lq.n_u)
+        return OCPSolution(
+            t=self._t, x=self.predict(x0, Um), u=Um, control=lq.control,
+            cost=self.cost(x0, r, Um), success=success,
+            status="optimal" if flag == 1 else f"DAQP exit flag {flag}", solve_time_s=elapsed,
+            iterations=int(info["iterations"]), extra={"polished": False},
         )
 
 
