@@ -24,3 +24,4 @@ dependencies:
       - nfoursid==1.0.2
       - ipykernel==7.4.0
       - ruff==0.17.7
+      - daqp==0.11.0

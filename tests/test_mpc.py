@@ -185,13 +185,33 @@ def test_ipopt_path_gives_the_same_inputs():
     np.testing.assert_allclose(us_ip, us_qp, atol=1e-6)
 
 
-@pytest.mark.parametrize("qp_solver", ["daqp", "qpoases"])
+@pytest.mark.parametrize("qp_solver", ["osqp", "qpoases", "daqp-casadi"])
 def test_other_qp_solvers_give_the_same_run(qp_solver):
     m = synthetic_model()
     r = lambda k: Y0 + np.array([-3.0, 4.0]) * (k >= 2)
-    _, us_osqp, _ = run_loop(RMPC(model=m), m, 40, r)
+    _, us_default, _ = run_loop(RMPC(model=m), m, 40, r)
     _, us_other, _ = run_loop(RMPC(model=m, qp_solver=qp_solver), m, 40, r)
-    np.testing.assert_allclose(us_other, us_osqp, atol=1e-8)
+    np.testing.assert_allclose(us_other, us_default, atol=1e-8)
+
+
+def test_warm_started_daqp_is_exact_on_recorded_problems():
+    """Every problem of a closed-loop run with saturation (the recorded estimate and r_MPC of
+    each step), solved again cold by qpOASES, gives the warm-started DAQP answer to 1e-9, and
+    DAQP's bounds are met exactly."""
+    from refrig.control.ocp import CondensedQP
+
+    m = synthetic_model()
+    c = RMPC(model=m)
+    assert c.qp_solver == "daqp"
+    r = lambda k: Y0 + (np.array([-6.0, 8.0]) if 10 <= k < 60 else np.array([5.0, -6.0]))
+    run_loop(c, m, 120, r)
+    ref = CondensedQP(c.lq, solver="qpoases", warm_start=False)
+    n_at_bound = 0
+    for h in c.history:
+        sol = ref.solve(h.x_hat, h.r_mpc - m.y_op)
+        np.testing.assert_allclose(h.u_plan - m.u_op, sol.u, rtol=0, atol=1e-9)
+        n_at_bound += int(np.sum((h.u_plan == U_MIN) | (h.u_plan == U_MAX)))
+    assert n_at_bound > 100, "the run must exercise the bounds"
 
 
 def test_linear_controls_run():

@@ -55,8 +55,9 @@ CASES = [
 ]
 
 
+@pytest.mark.parametrize("solver", ["daqp", "osqp"])
 @pytest.mark.parametrize("control, M", [("constant", 20), ("linear", 80)])
-def test_qp_and_ipopt_agree_on_the_paper_mpc_problem(control, M):
+def test_qp_and_ipopt_agree_on_the_paper_mpc_problem(control, M, solver):
     """Both paths solve the same problem to 1e-6 in every control value.
 
     The QP path is exact (matrix exponentials). The IPOPT path integrates states and cost with
@@ -66,7 +67,7 @@ def test_qp_and_ipopt_agree_on_the_paper_mpc_problem(control, M):
     in the controls, 20 and 80 steps leave at most 2e-7 and 4e-7, hence these M.
     """
     lq = paper_mpc_problem(control)
-    qp = CondensedQP(lq, solver="osqp")
+    qp = CondensedQP(lq, solver=solver)
     nlp = MultipleShootingSolver(lq.to_ocp(), M=M, ipopt_options={"tol": 1e-12})
     n_active = 0
     for x0, r in CASES:
@@ -83,7 +84,8 @@ def test_qp_and_ipopt_agree_on_the_paper_mpc_problem(control, M):
 def test_qp_solvers_agree_and_are_optimal():
     """OSQP (polished), DAQP and qpOASES give the same controls; the KKT residual is ~0."""
     lq = paper_mpc_problem()
-    solvers = {name: CondensedQP(lq, solver=name) for name in ("osqp", "daqp", "qpoases")}
+    names = ("osqp", "daqp", "qpoases", "daqp-casadi")
+    solvers = {name: CondensedQP(lq, solver=name) for name in names}
     rng = np.random.default_rng(0)
     for _ in range(20):
         x0, r = rng.normal(size=4) * 4, rng.normal(size=2) * 2
@@ -95,6 +97,7 @@ def test_qp_solvers_agree_and_are_optimal():
                                 sol.u.ravel()) < 1e-10, name
         np.testing.assert_allclose(sols["daqp"].u, sols["osqp"].u, atol=1e-9)
         np.testing.assert_allclose(sols["qpoases"].u, sols["osqp"].u, atol=1e-9)
+        np.testing.assert_allclose(sols["daqp-casadi"].u, sols["osqp"].u, atol=1e-9)
 
 
 def test_qp_cost_and_prediction_match_simulation():
@@ -233,13 +236,14 @@ def test_closed_form_sampled_data_lq():
 # --- bounds ----------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("solver", ["osqp", "daqp", "qpoases"])
+@pytest.mark.parametrize("solver", ["osqp", "daqp", "qpoases", "daqp-casadi"])
 @pytest.mark.parametrize("control", ["constant", "linear"])
 def test_qp_bounds_never_violated(solver, control):
     """Over many random states and references, large enough to saturate, no bound is crossed.
 
-    Tolerance: 1e-9 of the bound's size. Polished OSQP and qpOASES return active entries
-    exactly at the bound; DAQP's iterates may overshoot by rounding (6e-12 seen).
+    Tolerance: 1e-9 of the bound's size. Polished OSQP, qpOASES and DAQP through its own package
+    (CondensedQP puts its active entries on the bound) return active entries exactly at the
+    bound; DAQP through CasADi may overshoot by rounding (6e-12 seen).
     """
     lq = paper_mpc_problem(control)
     qp = CondensedQP(lq, solver=solver)

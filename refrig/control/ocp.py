@@ -67,6 +67,9 @@ QP_SOLVER_OPTIONS: dict[str, dict] = {
     "daqp-casadi": {},
     "piqp": {"piqp": {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-10}},
 }
+#: Settings of DAQP's own package in ``CondensedQP``: an inactive bound may be violated by at
+#: most ``primal_tol`` (its default, 1e-6, would be far from exact for controls of order 1-100).
+DAQP_OPTIONS: dict = {"primal_tol": 1e-10}
 #: CasADi's plugin behind each name of QP_SOLVER_OPTIONS that is not the plugin's own name.
 _CASADI_PLUGIN = {"daqp-casadi": "daqp"}
 #: QP solvers of ``CondensedQP``: ``'daqp'`` is DAQP through its own Python package (a dual
@@ -767,8 +770,7 @@ class CondensedQP:
         if flag < 0:
             raise ValueError(f"DAQP could not set up the QP (exit flag {flag}): is H positive "
                              "definite?")
-        if self._daqp_options:
-            self._daqp.settings = self._daqp_options
+        self._daqp.settings = {**DAQP_OPTIONS, **self._daqp_options}
         self._daqp_started = False
 
     def _shifted(self, vec: np.ndarray) -> np.ndarray:
@@ -838,6 +840,13 @@ class CondensedQP:
         U = np.asarray(U, dtype=float)
         success = flag == 1 and bool(np.all(np.isfinite(U)))
         if success:
+            # DAQP works on the dual: a bound in its active set (nonzero multiplier) comes back
+            # within rounding (1e-12) of the bound, on either side; put it on the bound, and
+            # the others inside (they are, to DAQP_OPTIONS' primal tolerance)
+            active = np.asarray(info["lam"]) != 0.0
+            lower = np.abs(U - self.lbU) <= np.abs(U - self.ubU)
+            U = np.where(active, np.where(lower, self.lbU, self.ubU), U)
+            U = np.clip(U, self.lbU, self.ubU)
             self._prev_U = U
         Um = U.reshape(lq.n_controls, lq.n_u)
         return OCPSolution(
