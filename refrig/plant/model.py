@@ -819,7 +819,13 @@ class Plant:
 
         Solves dx/dt = 0 together with charge(x) = charge_kg by damped Gauss-Newton on scaled
         variables (the charge condition replaces the balance that mass conservation makes
-        redundant). ``x0`` is the starting state (default: a rough physical guess).
+        redundant). ``x0`` is the starting state. By default Newton's method starts from the
+        nominal steady state (stored with the compiled plant), which takes milliseconds near
+        it, and, if that fails, from a rough physical guess with a continuation fallback
+        (about a second). The default start is the same fixed point whatever was computed
+        before, so a steady state is the same to the last bit in every call and every process;
+        it differs from the one reached from the rough guess only by the solver's tolerance
+        (relative differences of about 1e-12 measured).
 
         Examples
         --------
@@ -848,7 +854,13 @@ class Plant:
             x = x.copy()
             return SteadyState(x=x, u=u, d=d, y=self.outputs(x),
                                cycle=self.cycle_variables(x, u, d), residual=res)
-        x0 = self.initial_guess(u, d) if x0 is None else np.asarray(x0, dtype=float)
+        warm = None
+        if x0 is None:
+            if memo != self._memo_key(U_NOMINAL, D_NOMINAL, self.params.charge_kg, 1e-10):
+                warm = self.steady_state().x
+            x0 = self.initial_guess(u, d)
+        else:
+            x0 = np.asarray(x0, dtype=float)
         f_scale = 1.0 / X_SCALE
 
         def rj(z):
@@ -858,10 +870,18 @@ class Plant:
             g = np.asarray(self._jac_charge(z)).ravel()
             return np.r_[fx, c], np.vstack([A, g])
 
-        try:
-            x, res = self._newton(rj, x0, X_SCALE, tol=tol)
-        except ValidRegionError:
-            x, res = self._steady_state_by_continuation(u, d, charge, x0, tol)
+        x = None
+        if warm is not None:
+            try:
+                x, res = self._newton(rj, warm, X_SCALE, tol=tol)
+                self.check_state(x)
+            except ValidRegionError:
+                x = None
+        if x is None:
+            try:
+                x, res = self._newton(rj, x0, X_SCALE, tol=tol)
+            except ValidRegionError:
+                x, res = self._steady_state_by_continuation(u, d, charge, x0, tol)
         if res > 1e-6:
             raise ValidRegionError(f"no steady state found for u = {u}, d = {d} "
                                    f"(residual {res:.3g})")
