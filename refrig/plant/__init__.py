@@ -2,8 +2,9 @@
 
 Modules: :mod:`~refrig.plant.signals` (names, units, limits, operating point),
 :mod:`~refrig.plant.properties` (fluid property fits), :mod:`~refrig.plant.model` (the
-moving-boundary model, steady states, linearization, simulation), :mod:`~refrig.plant.analysis`
-(RGA, steady-state maps, reachability of references).
+moving-boundary model, steady states, linearization, simulation), :mod:`~refrig.plant.compiled`
+(the on-disk cache of its compiled functions), :mod:`~refrig.plant.analysis` (RGA, steady-state
+maps, reachability of references).
 """
 
 from refrig._exports import lazy_exports
