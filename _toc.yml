@@ -15,6 +15,7 @@ parts:
       - file: book/tuning
   - caption: Appendix
     chapters:
+      - file: book/z_performance
       - file: book/z_reproducibility
   - caption: Back matter
     chapters:
