@@ -456,9 +456,20 @@ class Plant:
         point is about -19 1/s (refrigerant pressure and wall modes), so 12 substeps
         (h = 1/12 s, |lambda h| about 1.6, inside RK4's stability interval of 2.78) are stable;
         doubling them changes a step response by less than 1e-4 K (tests/test_plant.py).
+        Error against a tight reference (RK4 with 96 substeps, itself within 1e-6 K of 192),
+        over 600 s with the inputs jumping every second (``python bench/bench_plant.py``):
+        at most 7e-4 K on Tsec_evap_out and 1.4e-4 K on TSH for jumps within ±3 % / ±1 Hz of
+        the operating point, 1.5e-2 K and 7e-3 K for jumps within ±10 % / ±5 Hz. Cheaper
+        integrators were measured against the same reference and kept out: 8 RK4 substeps
+        are unstable after large jumps and 10 triple the error; L-stable Rosenbrock methods
+        (ROS3, RODAS3, RODAS4 with 1 to 4 substeps and an exact Jacobian per substep) are no
+        more accurate at the same cost, because every input jump excites the fast modes, which
+        any method must resolve.
     jit : bool
-        Compile the right-hand side to C with the system compiler (CasADi's JIT) for speed;
-        falls back to CasADi's interpreter when no compiler works.
+        Compile the model's numerical functions to C with the system compiler and cache them
+        on disk (:mod:`refrig.plant.compiled`): a later process loads them in milliseconds.
+        Falls back to CasADi's interpreter (same numbers, about five times slower) when no
+        compiler works.
     """
 
     def __init__(self, params: PlantParameters | str | Path | None = None, Ts_s: float = 1.0,
