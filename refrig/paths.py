@@ -20,6 +20,8 @@ BASELINES_DIR: Path = DATA_DIR / "baselines"
 PUBLISHED_DIR: Path = DATA_DIR / "published"
 PLANT_PARAMETERS_FILE: Path = DATA_DIR / "plant" / "parameters.toml"
 IDENTIFIED_MODEL_FILE: Path = DATA_DIR / "models" / "identified_4th_order.json"
+#: The stored side-by-side timing of refrig and the peer MPC tools (``bench/peers.py --write``).
+PEERS_FILE: Path = DATA_DIR / "bench" / "peers.json"
 
 
 def data_path(*parts: str) -> Path:

@@ -21,11 +21,12 @@ import numpy as np
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``refrig identify``."""
-    # the default is resolved in run(): importing the identification module (SciPy's signal
-    # and optimize packages) here would cost every refrig command a second or more at start
-    parser.add_argument("--out", type=Path, default=None,
-                        help="model file (JSON) to write (default: "
-                             "data/models/identified_4th_order.json)")
+    # the default from refrig.paths: importing the identification module (SciPy's signal and
+    # optimize packages) here would cost every refrig command a second or more at start
+    from refrig.paths import IDENTIFIED_MODEL_FILE
+
+    parser.add_argument("--out", type=Path, default=IDENTIFIED_MODEL_FILE,
+                        help="model file (JSON) to write (default: %(default)s)")
     parser.add_argument("--av-step", type=float, default=5.0, metavar="PCT",
                         help="size of the identification steps on Av, %% (default: %(default)s; "
                              "validation steps are 3/5 of it)")
@@ -53,10 +54,6 @@ def run(args: argparse.Namespace) -> int:
     _check("--av-step", args.av_step, 0.1, 20.0, "%")
     _check("--n-step", args.n_step, 0.1, 10.0, "Hz")
     _check("--duration", args.duration, 60.0, 7200.0, "s")
-    if args.out is None:
-        from refrig.identification.state_space import DEFAULT_MODEL_PATH
-
-        args.out = DEFAULT_MODEL_PATH
     out = Path(args.out)
     if out.is_dir():
         raise ValueError(f"--out {out} is a directory, not a file")

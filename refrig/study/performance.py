@@ -27,10 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from refrig.paths import DATA_DIR
-
-#: Where ``bench/peers.py`` stores its result.
-PEERS_FILE = DATA_DIR / "bench" / "peers.json"
+from refrig.paths import PEERS_FILE
 
 
 def machine_load() -> str:
