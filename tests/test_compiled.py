@@ -53,10 +53,10 @@ def test_build_installs_a_checked_artefact_and_load_finds_it(cache):
     assert loaded is not None and float(loaded[0]["twice"](2.0)) == 4.0
 
 
-def test_missing_artefact_loads_as_none_quietly(cache):
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
+def test_missing_artefact_loads_as_none_with_one_warning(cache):
+    with pytest.warns(CacheWarning, match="no compiled plant") as record:
         assert compiled.load(compiled.artefact_key({"never": "built"}), NAMES) is None
+    assert len(record) == 1 and "\n" not in str(record[0].message)
 
 
 def _damage_library(folder):

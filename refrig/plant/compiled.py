@@ -24,7 +24,7 @@ by one atomic rename, so a reader sees either no artefact or a complete one. Two
 that build the same artefact at once both end with a good one (the second rename finds the
 first one's artefact, checks it and uses it). On loading, the manifest, the versions, the
 library's hash and its functions are checked; an artefact that is missing, unreadable,
-incomplete or wrong is rebuilt, with one warning line saying why.
+incomplete or wrong is (re)built, with one warning line saying why.
 
 ``-fno-math-errno`` lets the compiler use the processor's square root instead of a library
 call that sets ``errno``; it changes no result (IEEE square roots are exact), and the flags
@@ -135,11 +135,13 @@ def _load_dir(folder: Path, key: str, names: tuple[str, ...]) -> tuple[dict, dic
 def load(key: str, names: tuple[str, ...]) -> tuple[dict, dict] | None:
     """The functions ``names`` and the stored extra data of artefact ``key``, or None.
 
-    None when the artefact does not exist (quietly) or cannot be used (with one warning line
-    saying why); the caller then builds it with :func:`build`.
+    None, with one warning line saying why, when the artefact does not exist or cannot be used;
+    the caller then builds it with :func:`build`.
     """
     folder = cache_root() / key
     if not folder.exists():
+        warnings.warn(f"refrig.plant: no compiled plant in {folder} yet; compiling it (once, "
+                      "up to a minute)", CacheWarning, stacklevel=3)
         return None
     try:
         return _load_dir(folder, key, names)
