@@ -498,6 +498,10 @@ class Plant:
         self._validity_names = tuple(ranges)
         self._validity_lo = np.array([r[0] for r in ranges.values()])
         self._validity_hi = np.array([r[1] for r in ranges.values()])
+        # bounds of the whole validity vector: zone fractions, inlet quality (checked apart,
+        # strictly inside (0, 1)), fit coordinates
+        self._v_lo = np.r_[[ZONE_MIN_FRACTION] * 5, -np.inf, self._validity_lo]
+        self._v_hi = np.r_[[np.inf] * 5, np.inf, self._validity_hi]
         loaded = None
         self.compiled_key = None
         if self.jit:
@@ -753,9 +757,8 @@ class Plant:
 
     def _check_validity(self, x: np.ndarray, v: np.ndarray | None) -> None:
         """check_state with the validity quantities ``v`` of x already computed."""
-        if v is not None and (np.isfinite(x).all() and (v[:5] >= ZONE_MIN_FRACTION).all()
-                              and 0.0 < v[5] < 1.0 and (v[6:] >= self._validity_lo).all()
-                              and (v[6:] <= self._validity_hi).all()):
+        if (v is not None and 0.0 < v[5] < 1.0 and np.isfinite(x).all()
+                and (v >= self._v_lo).all() and (v <= self._v_hi).all()):
             return  # the common case, without a loop in Python
         if not np.all(np.isfinite(x)):
             bad = [n for n, val in zip(STATE_NAMES, x) if not math.isfinite(val)]
