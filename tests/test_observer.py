@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+import warnings
+
 import numpy as np
 import pytest
 from fakes import synthetic_model
@@ -284,3 +287,59 @@ def test_bounded_error_on_the_plant():
     bias = y_err[-1]
     assert np.all(np.abs(y_err[-50:] - bias).max(axis=0) < 0.01 * excursion)  # settled
     assert np.all(np.abs(bias) < excursion)
+
+
+# --- the on-disk store of observer gains ------------------------------------------------------
+
+
+def test_gain_is_stored_and_read_back_exactly(tmp_path, monkeypatch):
+    import scipy.signal
+
+    from refrig.control import observer as obs
+    from refrig.errors import CacheWarning
+
+    monkeypatch.setenv("REFRIG_CACHE", str(tmp_path))
+    A, C = synthetic_model().A, synthetic_model().C
+    poles = (-1.0, -2.0, -3.0, -4.0)
+    G = obs.observer_gain(A, C, poles)
+    files = list((tmp_path / "observer-gains").glob("*.json"))
+    assert len(files) == 1
+
+    def fail(*args, **kwargs):
+        raise AssertionError("the stored gain must be used")
+
+    with monkeypatch.context() as m:
+        m.setattr(scipy.signal, "place_poles", fail)
+        np.testing.assert_array_equal(obs.observer_gain(A, C, poles), G)
+    # another pole set is another entry
+    obs.observer_gain(A, C, (-1.0, -2.0, -3.0, -5.0))
+    assert len(list((tmp_path / "observer-gains").glob("*.json"))) == 2
+    # a damaged entry: one warning, computed again, the same numbers, the file healed
+    entry = json.loads(files[0].read_text())
+    entry["gain_hex"][0][0] = (2.0 * G[0, 0] + 1.0).hex()  # one altered coefficient
+    files[0].write_text(json.dumps(entry))
+    with pytest.warns(CacheWarning) as record:
+        np.testing.assert_array_equal(obs.observer_gain(A, C, poles), G)
+    assert len(record) == 1 and "\n" not in str(record[0].message)
+    files[0].write_bytes(b"\xff\x00")
+    with pytest.warns(CacheWarning):
+        np.testing.assert_array_equal(obs.observer_gain(A, C, poles), G)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        np.testing.assert_array_equal(obs.observer_gain(A, C, poles), G)
+
+
+def test_a_new_process_with_the_stored_gain_does_not_import_scipy_signal(tmp_path):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = ("import sys\nfrom refrig.control.mpc import RMPC\nRMPC()\n"
+            "print('scipy.signal' in sys.modules)")
+    env = {**os.environ, "REFRIG_CACHE": str(tmp_path),
+           "PYTHONPATH": str(Path(__file__).resolve().parent.parent)}
+    runs = [subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                           text=True, timeout=120, check=True).stdout.split()[-1]
+            for _ in range(2)]
+    assert runs == ["True", "False"]  # the first computes the gain, the second reads it

@@ -43,10 +43,17 @@ the eigenvalues of ``Phi`` at ``exp(p_i Ts)``:
 
 from __future__ import annotations
 
+import hashlib
+import json
+import warnings
+from pathlib import Path
+
 import numpy as np
 import scipy.linalg as sla
 
 from refrig.control.lti import LinearModel, zoh_discretize
+from refrig.errors import CacheWarning
+from refrig.files import write_text_atomic
 from refrig.published import PAPER_CONTROLLER
 
 DISCRETIZATIONS = ("zoh", "foh", "predictor")
@@ -57,7 +64,9 @@ def observer_gain(A: np.ndarray, C: np.ndarray, poles) -> np.ndarray:
 
     By duality ``G = place(A', C', poles)'``, with SciPy's ``place_poles`` (method ``'YT'``),
     which is what python-control's ``place`` calls (importing python-control would cost every
-    process a few seconds for this one call).
+    process a few seconds for this one call). Importing SciPy's signal package alone costs a
+    process about half a second, so the gains are also kept on disk (:func:`_cached_gain`):
+    a later process with the same ``(A, C, poles)`` and SciPy reads the same numbers exactly.
 
     Raises
     ------
@@ -65,19 +74,94 @@ def observer_gain(A: np.ndarray, C: np.ndarray, poles) -> np.ndarray:
         If the number of poles is not the number of states, or the placement fails (for
         instance ``(A, C)`` not observable or a pole repeated more than ``rank(C)`` times).
     """
+    A = np.asarray(A, dtype=float)
+    C = np.asarray(C, dtype=float)
     poles = np.asarray(poles)
     if poles.shape != (A.shape[0],):
         raise ValueError(
             f"observer poles: {A.shape[0]} are needed (one per state), got {poles.size}"
         )
+    key = _gain_key(A, C, poles)
+    G = _cached_gain(key, (A.shape[0], C.shape[0]))
+    if G is not None:
+        return G
     try:
         from scipy.signal import place_poles
 
-        result = place_poles(np.asarray(A, dtype=float).T, np.asarray(C, dtype=float).T,
-                             np.atleast_1d(np.squeeze(poles)), method="YT")
-        return np.asarray(result.gain_matrix).T
+        result = place_poles(A.T, C.T, np.atleast_1d(np.squeeze(poles)), method="YT")
     except ValueError as exc:
         raise ValueError(f"observer poles {poles} cannot be placed: {exc}") from exc
+    G = np.asarray(result.gain_matrix, dtype=float).T
+    _store_gain(key, G)
+    return G
+
+
+_GAIN_FORMAT = 1
+
+
+def _scipy_version() -> str:
+    from importlib.metadata import version
+
+    return version("scipy")
+
+
+def _gain_key(A: np.ndarray, C: np.ndarray, poles: np.ndarray) -> str:
+    h = hashlib.sha256(json.dumps([_GAIN_FORMAT, _scipy_version(), "YT", A.shape, C.shape]
+                                  ).encode())
+    for arr in (A, C, np.asarray(poles, dtype=complex)):
+        h.update(np.ascontiguousarray(arr).tobytes())
+    return h.hexdigest()
+
+
+def _gain_file(key: str) -> Path:
+    from refrig.plant.properties import cache_dir
+
+    return cache_dir() / "observer-gains" / f"{key}.json"
+
+
+def _gain_payload(gain_hex) -> str:
+    return hashlib.sha256(json.dumps(gain_hex).encode()).hexdigest()
+
+
+def _cached_gain(key: str, shape: tuple[int, int]) -> np.ndarray | None:
+    """The stored gain of ``key``, or None: quietly when there is none (computing one takes
+    milliseconds), with one warning line when the file is unreadable, incomplete or wrong
+    (then it is computed and written again)."""
+    path = _gain_file(key)
+    if not path.exists():
+        return None
+    try:
+        entry = json.loads(path.read_text())
+        gain_hex = entry["gain_hex"]
+        ok = (entry.get("format") == _GAIN_FORMAT and entry.get("key") == key
+              and entry.get("scipy_version") == _scipy_version()
+              and entry.get("sha256") == _gain_payload(gain_hex))
+        G = np.array([[float.fromhex(v) for v in row] for row in gain_hex]) if ok else None
+        if G is not None and G.shape != shape:
+            G = None
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError):
+        G = None
+    if G is None:
+        warnings.warn(f"refrig.control.observer: the stored observer gain {path} is unreadable "
+                      "or wrong; computing it again", CacheWarning, stacklevel=3)
+    return G
+
+
+def _store_gain(key: str, G: np.ndarray) -> None:
+    """Keep the gain on disk (atomically, with its hash and the versions that made it); a
+    cache that cannot be written only costs the next process the computation."""
+    from refrig import __version__
+
+    gain_hex = [[float(v).hex() for v in row] for row in G]
+    entry = {"format": _GAIN_FORMAT, "key": key, "scipy_version": _scipy_version(),
+             "refrig_version": __version__, "method": "YT", "gain_hex": gain_hex,
+             "sha256": _gain_payload(gain_hex)}
+    path = _gain_file(key)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(json.dumps(entry), path)
+    except OSError:
+        pass
 
 
 class LuenbergerObserver:
