@@ -173,7 +173,7 @@ def solver_agreement(rmpc, t_s: float, M: int = 80, tol: float = 1e-12) -> Solve
         raise ValueError(f"no recorded step at t = {t_s} s")
     m = rmpc.model
     r_dev = rec.r_mpc - m.y_op
-    qp = CondensedQP(rmpc.lq, solver="osqp")
+    qp = CondensedQP(rmpc.lq, solver=rmpc.qp_solver if rmpc.solver == "qp" else "daqp")
     s_qp = qp.solve(rec.x_hat, r_dev)
     nlp = MultipleShootingSolver(rmpc.lq.to_ocp(), M=M, ipopt_options={"tol": tol})
     s_nlp = nlp.solve(rec.x_hat, r_dev)
