@@ -1,4 +1,5 @@
-"""Writing files safely: check the destination first, never leave a half-written file.
+"""Writing files safely: check the destination first, never leave a half-written file; and a
+small TOML writer (:func:`dumps_toml`: the standard library reads TOML but does not write it).
 
 Every write that replaces a file in place (results, caches, models, parameter files) goes through
 :func:`write_atomic`: the content is written to a temporary file in the destination's folder, which
@@ -19,10 +20,14 @@ Examples
 
 from __future__ import annotations
 
+import json
+import math
 import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+
+import numpy as np
 
 
 def check_writable_file(path: str | Path, option: str) -> Path:
@@ -84,3 +89,43 @@ def write_text_atomic(text: str, path: str | Path, newline: str | None = None) -
 def write_bytes_atomic(data: bytes, path: str | Path) -> Path:
     """Write ``data`` to ``path`` through :func:`write_atomic`."""
     return write_atomic(path, lambda tmp: tmp.write_bytes(data))
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        v = float(v)
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)  # shortest round-trip form; valid TOML (e.g. 1e-05, 0.1)
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)  # JSON string escapes are valid TOML
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def dumps_toml(data: dict, _prefix: str = "") -> str:
+    """Write a mapping of scalars, lists, tables and arrays of tables as TOML text."""
+    lines, tables, arrays = [], [], []
+    for key, value in data.items():
+        if isinstance(value, dict):
+            tables.append((key, value))
+        elif isinstance(value, list) and value and all(isinstance(x, dict) for x in value):
+            arrays.append((key, value))
+        else:
+            lines.append(f"{key} = {_toml_value(value)}")
+    out = "\n".join(lines) + ("\n" if lines else "")
+    for key, value in tables:
+        name = f"{_prefix}{key}"
+        out += f"\n[{name}]\n" + dumps_toml(value, name + ".")
+    for key, items in arrays:
+        name = f"{_prefix}{key}"
+        for item in items:
+            out += f"\n[[{name}]]\n" + dumps_toml(item, name + ".")
+    return out

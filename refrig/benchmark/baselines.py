@@ -46,7 +46,7 @@ from refrig.control.pid import (
     static_decoupler,
 )
 from refrig.control.protocol import ControllerError
-from refrig.files import write_text_atomic
+from refrig.files import dumps_toml, write_text_atomic
 from refrig.identification.fopdt import FOPDT, FOPDTFit, fit_fopdt
 from refrig.plant.signals import D0, INPUTS, OUTPUTS, U0
 
@@ -503,108 +503,3 @@ def make_c1():
 def make_c2():
     """C2, the multivariable PI baseline, from ``data/baselines/c2.toml``."""
     return load_baseline("c2").controller()
-
-
-# --- a small TOML writer (the standard library reads TOML but does not write it) --------------
-
-
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, np.integer)):
-        return str(int(v))
-    if isinstance(v, (float, np.floating)):
-        v = float(v)
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)  # shortest round-trip form; valid TOML (e.g. 1e-05, 0.1)
-    if isinstance(v, str):
-        import json
-
-        return json.dumps(v, ensure_ascii=False)  # JSON string escapes are valid TOML
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(f"cannot write {type(v).__name__} to TOML")
-
-
-def dumps_toml(data: dict, _prefix: str = "") -> str:
-    """Write a mapping of scalars, lists, tables and arrays of tables as TOML text."""
-    lines, tables, arrays = [], [], []
-    for key, value in data.items():
-        if isinstance(value, dict):
-            tables.append((key, value))
-        elif isinstance(value, list) and value and all(isinstance(x, dict) for x in value):
-            arrays.append((key, value))
-        else:
-            lines.append(f"{key} = {_toml_value(value)}")
-    out = "\n".join(lines) + ("\n" if lines else "")
-    for key, value in tables:
-        name = f"{_prefix}{key}"
-        out += f"\n[{name}]\n" + dumps_toml(value, name + ".")
-    for key, items in arrays:
-        name = f"{_prefix}{key}"
-        for item in items:
-            out += f"\n[[{name}]]\n" + dumps_toml(item, name + ".")
-    return out
-
-
-# --- the choice of R (spec section 3) ----------------------------------------------------------
-
-#: Candidates for the r2 reference from t = 540 s, in the order the spec's rule tries them, K.
-R_CANDIDATES_K = (10.65, 9.65, 8.65, 7.65)
-#: Time after which N must reach a limit, s, and the distance to a limit that counts as "at" it
-#: (Hz): the runner clips N to [30, 50] exactly, so a saturated sample is at distance 0; 1e-6 Hz
-#: only absorbs rounding.
-R_AFTER_S = 540.0
-N_LIMIT_TOL_HZ = 1e-6
-
-
-def n_limit_samples(run: pd.DataFrame, after_s: float = R_AFTER_S,
-                    tol_hz: float = N_LIMIT_TOL_HZ) -> np.ndarray:
-    """Times (s) of the samples with ``t > after_s`` at which the applied N (column ``u2``) is
-    within ``tol_hz`` of 30 Hz or 50 Hz ("N in a limit", the spec's rule for R)."""
-    from refrig.plant.signals import U_MAX, U_MIN
-
-    t = run["t"].to_numpy()
-    n = run["u2"].to_numpy()
-    at = (np.abs(n - U_MIN[1]) <= tol_hz) | (np.abs(n - U_MAX[1]) <= tol_hz)
-    return t[(t > after_s) & at]
-
-
-def choose_R(scenario, controllers: dict, plant_factory=None, candidates=R_CANDIDATES_K):
-    """Apply the spec's rule for R: the first candidate for which every controller drives N into
-    a limit after 540 s (:func:`n_limit_samples` not empty); the last one if none does.
-
-    Parameters
-    ----------
-    scenario : Scenario
-        Has an ``r2`` event at 540 s whose value is replaced by each candidate.
-    controllers : dict
-        Name -> factory of a new controller (e.g. ``{"c1": make_c1, "c2": make_c2}``).
-    plant_factory : callable, optional
-        Makes a new plant for every run (the runner's default plant if omitted).
-
-    Returns
-    -------
-    R_K : float
-    trials : list of dict
-        For each candidate tried: ``R_K`` and, per controller, the number of samples after
-        540 s with N in a limit and the first such time (or None).
-    """
-    from refrig.benchmark.runner import run_closed_loop
-
-    trials = []
-    for R in candidates:
-        sc = scenario.with_event_value(R_AFTER_S, "r2", R)
-        trial = {"R_K": float(R)}
-        for name, factory in controllers.items():
-            plant = None if plant_factory is None else plant_factory()
-            hits = n_limit_samples(run_closed_loop(factory(), sc, plant=plant).data)
-            trial[name] = {"n_samples": int(hits.size),
-                           "first_s": float(hits[0]) if hits.size else None}
-        trials.append(trial)
-        if all(trial[name]["n_samples"] > 0 for name in controllers):
-            return float(R), trials
-    return float(candidates[-1]), trials

@@ -1,12 +1,12 @@
 """Test scenarios: the schedule of references and disturbances a closed-loop run follows.
 
-A scenario is a TOML file (``data/scenarios/pid2018.toml`` is the project's own, spec section 3)
-with a run length ``duration_s``, a sampling period ``Ts_s``, the initial value of every
+A scenario is a TOML file (``data/scenarios/pid2018.toml`` is the project's own benchmark
+schedule, stated in the book's benchmark chapter) with a run length ``duration_s``, a sampling period ``Ts_s``, the initial value of every
 reference, input and disturbance, a list of events (time, signal, value) and the ITAE windows of
 the indices. :func:`load_scenario` reads and checks one; a bad file raises :class:`ScenarioError`
 whose message names the file, the entry and the allowed range.
 
-Timing (spec section 3): the samples are ``t_k = k Ts`` for ``k = 0 .. N`` with
+Timing (the book's benchmark chapter): the samples are ``t_k = k Ts`` for ``k = 0 .. N`` with
 ``N = duration_s / Ts_s``. An event at time ``t`` takes effect from the sample at ``t`` on, so
 :meth:`Scenario.references` and :meth:`Scenario.disturbances` give, for every sample, the value in
 force at that sample; the runner holds the disturbance of sample ``k`` over ``[t_k, t_k+1)``.
@@ -30,11 +30,12 @@ INITIAL_SIGNALS = REFERENCES + INPUTS + DISTURBANCES
 
 #: Top-level keys of a scenario file; the ones without a default are required.
 _REQUIRED_KEYS = ("duration_s", "Ts_s", "initial")
-_OPTIONAL_KEYS = ("name", "description", "ritae_window_s", "events", "ritae")
+_OPTIONAL_KEYS = ("name", "description", "ritae_window_s", "events", "ritae",
+                  "saturation_segments_s")
 _EVENT_KEYS = ("t_s", "signal", "value")
 _RITAE_KEYS = ("output", "t_c_s")
 
-#: Default ITAE window length (spec section 4).
+#: Default ITAE window length, s (the indices of the book's benchmark chapter).
 DEFAULT_RITAE_WINDOW_S = 150.0
 
 #: Upper bound on the number of samples of a run, so that a typo (Ts_s = 1e-9) fails early
@@ -105,6 +106,11 @@ class Scenario:
         Length of every ITAE window, s.
     description : str
         Free text.
+    saturation_segments_s : tuple of float
+        Start times (s, event times) of the segments the scenario means as saturation episodes:
+        no steady state meets their references with N <= 50 Hz, so that N saturates under every
+        controller. Every other segment must be held with margin (the margin rule,
+        :func:`refrig.benchmark.margin.check_margin`).
     source : str
         Where the scenario came from (a file path or ``<mapping>``), quoted in error messages.
     """
@@ -117,6 +123,7 @@ class Scenario:
     ritae: tuple[RitaeWindow, ...] = ()
     ritae_window_s: float = DEFAULT_RITAE_WINDOW_S
     description: str = ""
+    saturation_segments_s: tuple[float, ...] = ()
     source: str = field(default="<mapping>", compare=False)
 
     def __post_init__(self):
@@ -125,6 +132,8 @@ class Scenario:
         object.__setattr__(self, "initial", {k: float(v) for k, v in self.initial.items()})
         object.__setattr__(self, "events", tuple(self.events))
         object.__setattr__(self, "ritae", tuple(self.ritae))
+        object.__setattr__(self, "saturation_segments_s",
+                           tuple(float(t) for t in self.saturation_segments_s))
         _check_values(self)
 
     # --- construction -----------------------------------------------------------------------
@@ -188,6 +197,15 @@ class Scenario:
                 RitaeWindow(output=output, t_c_s=_number(source, f"{entry} t_c_s", raw["t_c_s"]))
             )
 
+        raw_sat = data.get("saturation_segments_s", [])
+        if not isinstance(raw_sat, list):
+            raise ScenarioError(source, "saturation_segments_s",
+                                "expected an array of event times, e.g. [540.0]")
+        saturation = tuple(
+            _number(source, f"saturation_segments_s entry {i}", t)
+            for i, t in enumerate(raw_sat, start=1)
+        )
+
         name = data.get("name", Path(source).stem if source != "<mapping>" else "scenario")
         description = data.get("description", "")
         for key, value in (("name", name), ("description", description)):
@@ -200,6 +218,7 @@ class Scenario:
             initial=initial,
             events=tuple(events),
             ritae=tuple(windows),
+            saturation_segments_s=saturation,
             ritae_window_s=window,
             description=description,
             source=source,
@@ -216,6 +235,7 @@ class Scenario:
             "initial": dict(self.initial),
             "events": [{"t_s": e.t_s, "signal": e.signal, "value": e.value} for e in self.events],
             "ritae": [{"output": w.output, "t_c_s": w.t_c_s} for w in self.ritae],
+            "saturation_segments_s": list(self.saturation_segments_s),
         }
 
     def with_event_value(self, t_s: float, signal: str, value: float) -> Scenario:
@@ -536,3 +556,318 @@ def _check_values(sc: Scenario) -> None:
         if key in seen_windows:
             raise ScenarioError(src, entry, "the same window twice")
         seen_windows.add(key)
+
+    event_times = [e.t_s for e in sc.events]
+    for i, t in enumerate(sc.saturation_segments_s, start=1):
+        entry = f"saturation_segments_s entry {i} ({t:g} s)"
+        if not any(_same_time(t, te) for te in event_times) or _same_time(t, sc.duration_s):
+            raise ScenarioError(src, entry, "must be the time of an event before the end of the "
+                                "run (a saturation segment starts with an event)")
+        if any(_same_time(t, u) for u in sc.saturation_segments_s[:i - 1]):
+            raise ScenarioError(src, entry, "the same segment twice")
+
+
+# --- random scenarios under the margin rule -------------------------------------------------
+
+#: The eight kinds of event of the benchmark schedule (``pid2018``), in its order: a step of each
+#: reference (r2 three times) and of each secondary-flux input. A random scenario has the same
+#: eight, in a random order.
+EVENT_KINDS = ("r1", "Tsec_cond_in_C", "r2", "msec_evap_kg_s", "r2", "Tsec_evap_in_C", "r2",
+               "msec_cond_kg_s")
+
+#: Size of a random step, (smallest, largest) magnitude, drawn uniformly with a random sign:
+#: K for the temperatures and the superheat, a fraction of the value before the step for the
+#: mass flows. Each range brackets the size of the same event in ``pid2018`` (r1: 0.3 K;
+#: r2: 1.5, 3.5 and 2 K; Tsec_cond_in: 2 K; msec_evap: 10 %; Tsec_evap_in: 0.3 K; msec_cond:
+#: 6.7 %).
+STEP_SIZES = {
+    "r1": (0.1, 0.5),
+    "r2": (1.0, 3.5),
+    "Tsec_cond_in_C": (1.0, 3.0),
+    "msec_evap_kg_s": (0.05, 0.15),
+    "Tsec_evap_in_C": (0.1, 0.5),
+    "msec_cond_kg_s": (0.03, 0.10),
+}
+_RELATIVE_STEPS = ("msec_evap_kg_s", "msec_cond_kg_s")
+#: Band each signal of a random scenario stays in, around the operating point of ``pid2018``
+#: (r1 -22.15 °C, r2 14.65 K, Tsec_evap_in -20 °C, msec_evap 64.503 g/s, Tsec_cond_in 30 °C,
+#: msec_cond 150 g/s), so that a validation scenario asks for moves of the size the benchmark
+#: asks for, where the controllers' models were identified.
+RANDOM_BANDS = {
+    "r1": (-23.15, -21.15),
+    "r2": (10.65, 18.65),
+    "Tsec_cond_in_C": (26.0, 34.0),
+    "msec_evap_kg_s": (0.050, 0.080),
+    "Tsec_evap_in_C": (-21.0, -19.0),
+    "msec_cond_kg_s": (0.120, 0.180),
+}
+#: Decimals a random value is rounded to before it is checked (0.01 K; 0.01 g/s).
+_DECIMALS = {"r1": 2, "r2": 2, "Tsec_cond_in_C": 2, "Tsec_evap_in_C": 2, "msec_evap_kg_s": 5,
+             "msec_cond_kg_s": 5}
+
+#: Timing of a random scenario, s: the run length of ``pid2018``, events at least
+#: ``RANDOM_MIN_GAP_S`` apart (and after t = 0), the last segment at least
+#: ``RANDOM_LAST_SEGMENT_S`` long so that every ITAE window lies in the run.
+RANDOM_DURATION_S = 1400.0
+RANDOM_MIN_GAP_S = 100.0
+RANDOM_LAST_SEGMENT_S = 150.0
+
+#: Shortfall of a saturation episode, K: Tsec_evap_out at N = 50 Hz with the valve holding the
+#: new r2 is warmer than r1 by an amount drawn from this range (0.076 K in ``pid2018``).
+SATURATION_SHORTFALL_K = (0.03, 0.20)
+
+#: Draws of one event's size before the scenario is started again with new times and order.
+_MAX_DRAWS = 20
+_MAX_RESTARTS = 25
+
+#: The validation scenarios: generated with these seeds, stored in ``data/scenarios/validation``
+#: (never used by any tuning or search).
+VALIDATION_SEEDS = tuple(range(1001, 1051))
+
+
+def validation_dir() -> Path:
+    """The folder of the stored validation scenarios (``data/scenarios/validation``)."""
+    return scenario_dir() / "validation"
+
+
+def validation_path(seed: int, folder: str | Path | None = None) -> Path:
+    """The file of the validation scenario of ``seed``: ``seed-<seed>.toml``."""
+    return (validation_dir() if folder is None else Path(folder)) / f"seed-{seed}.toml"
+
+
+def write_validation_set(folder: str | Path | None = None, seeds=VALIDATION_SEEDS,
+                         progress: bool = False) -> list[Path]:
+    """Generate the validation scenarios and write them as ``seed-<seed>.toml`` into ``folder``.
+
+    The command ``refrig scenario validation`` calls this; each file's header also gives the
+    command that writes that file alone. Every path is checked before anything is generated.
+
+    Parameters
+    ----------
+    folder : str or pathlib.Path, optional
+        Default: :func:`validation_dir`.
+    seeds : iterable of int
+        Default: :data:`VALIDATION_SEEDS`.
+    progress : bool
+        Show a progress bar.
+    """
+    from tqdm.auto import tqdm
+
+    from refrig.files import check_writable_file
+
+    folder = validation_dir() if folder is None else Path(folder)
+    if not folder.is_dir():
+        raise ValueError(f"folder {folder} does not exist")
+    seeds = [int(s) for s in seeds]
+    paths = [check_writable_file(validation_path(s, folder), "folder") for s in seeds]
+    for seed, path in zip(tqdm(seeds, desc="validation scenarios", disable=not progress), paths,
+                          strict=True):
+        write_scenario(random_scenario(seed), path, header=validation_header(seed))
+    return paths
+
+
+def validation_header(seed: int) -> str:
+    """The comment at the top of a stored validation scenario."""
+    return (f"Validation scenario of seed {seed} (the validation set is seeds "
+            f"{VALIDATION_SEEDS[0]} to {VALIDATION_SEEDS[-1]}; never used by any tuning).\n"
+            f"Written by `refrig scenario validation` (all of them) or, this one alone, by\n"
+            f"`{random_command(seed, validation_path(seed).relative_to(_repo_root()))}`.\n"
+            "Every segment is held with margin (`refrig scenario check` on this file).\n"
+            "Format: see data/scenarios/pid2018.toml; "
+            "refrig.benchmark.scenario.load_scenario reads it.")
+
+
+def _repo_root() -> Path:
+    from refrig.paths import REPO_ROOT
+
+    return REPO_ROOT
+
+
+def random_command(seed: int, out: str | Path, saturation_episode: bool = False) -> str:
+    """The command line that writes the random scenario of ``seed`` to ``out``."""
+    flag = " --saturation-episode" if saturation_episode else ""
+    return f"refrig scenario random --seed {seed}{flag} --out {out}"
+
+
+def random_scenario(seed: int, *, saturation_episode: bool = False, plant=None) -> Scenario:
+    """A random scenario that obeys the margin rule, reproducible from ``seed``.
+
+    From the operating point of ``pid2018`` (its initial values, duration and sampling), the
+    eight kinds of event of :data:`EVENT_KINDS` in a random order, at random integer times at
+    least :data:`RANDOM_MIN_GAP_S` apart (the last segment at least
+    :data:`RANDOM_LAST_SEGMENT_S` long), each a step of random size (:data:`STEP_SIZES`, random
+    sign) from the value before it, inside :data:`RANDOM_BANDS`. Each step is drawn again until its segment is held with
+    margin (:func:`refrig.benchmark.margin.check_segment`); after :data:`_MAX_DRAWS` failures
+    the scenario starts again with new times and order. The ITAE windows start at the reference
+    changes (output 1 at the r1 step, output 2 at the three r2 steps), as in ``pid2018``.
+
+    Parameters
+    ----------
+    seed : int
+        Seed of the :class:`numpy.random.Generator`; the same seed gives the same scenario.
+    saturation_episode : bool
+        Make one of the r2 steps that are not the last event a step up to a superheat the
+        plant cannot hold with N <= 50 Hz at r1 (a shortfall drawn from
+        :data:`SATURATION_SHORTFALL_K`, found by the secant method), declared in
+        ``saturation_segments_s``; the event after it must make the references reachable with
+        margin again.
+    plant : refrig.plant.model.Plant or PlantSimulator, optional
+        Default: the project's plant.
+
+    Returns
+    -------
+    Scenario
+        Named ``seed-<seed>``; its description gives the command that writes it.
+
+    Raises
+    ------
+    ValueError
+        If ``seed`` is not an integer >= 0.
+    RuntimeError
+        If no scenario obeying the rule was found in :data:`_MAX_RESTARTS` attempts.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    from refrig.benchmark.margin import DEFAULT_RULE, check_segment
+    from refrig.plant.analysis import Segment
+
+    if plant is None:
+        from refrig.plant.model import default_plant
+
+        plant = default_plant()
+    plant = getattr(plant, "plant", plant)
+    base = load_scenario("pid2018")
+    rng = np.random.default_rng(int(seed))
+
+    def segment(values, t0, t1):
+        r = np.array([values[s] for s in REFERENCES])
+        d = np.array([values[s] for s in DISTURBANCES])
+        return Segment(t_start_s=t0, t_end_s=t1, r=r, d=d)
+
+    def held(values, t0, t1):
+        return check_segment(plant, segment(values, t0, t1), False, DEFAULT_RULE,
+                             explain=False).ok
+
+    for _ in range(_MAX_RESTARTS):
+        order = [str(k) for k in rng.permutation(EVENT_KINDS)]
+        slack = RANDOM_DURATION_S - len(order) * RANDOM_MIN_GAP_S - RANDOM_LAST_SEGMENT_S
+        extra = np.floor(rng.dirichlet(np.ones(len(order) + 1)) * slack)
+        times = [float(t) for t in np.cumsum(RANDOM_MIN_GAP_S + extra[:-1])]
+        ends = times[1:] + [RANDOM_DURATION_S]
+        r2_positions = [i for i, k in enumerate(order) if k == "r2" and i < len(order) - 1]
+        sat_at = int(rng.choice(r2_positions)) if saturation_episode else -1
+        values = dict(base.initial)
+        events = []
+        for i, (kind, t0, t1) in enumerate(zip(order, times, ends, strict=True)):
+            value = None
+            if i == sat_at:
+                value = _saturating_r2(plant, values, t0, t1, rng, segment)
+                later = [p for p in r2_positions if p > i]
+                if value is None and later:  # not from here: the episode moves to a later r2
+                    sat_at = later[0]
+            if value is None and i != sat_at:
+                for _draw in range(_MAX_DRAWS):
+                    candidate = _random_step(kind, values[kind], rng)
+                    if candidate is not None and held({**values, kind: candidate}, t0, t1):
+                        value = candidate
+                        break
+            if value is None:
+                break
+            values[kind] = value
+            events.append(Event(t_s=t0, signal=kind, value=value))
+        else:
+            windows = [RitaeWindow(output=1 if e.signal == "r1" else 2, t_c_s=e.t_s)
+                       for e in events if e.signal in REFERENCES]
+            windows.sort(key=lambda w: (w.output, w.t_c_s))
+            command = random_command(seed, f"seed-{seed}.toml", saturation_episode)
+            episode = " with one saturation episode" if saturation_episode else ""
+            return Scenario(
+                name=f"seed-{seed}",
+                duration_s=RANDOM_DURATION_S,
+                Ts_s=base.Ts_s,
+                initial=dict(base.initial),
+                events=tuple(events),
+                ritae=tuple(windows),
+                ritae_window_s=base.ritae_window_s,
+                description=(f"Random scenario of seed {seed}{episode} under the margin rule: "
+                             f"`{command}`"),
+                saturation_segments_s=(times[sat_at],) if saturation_episode else (),
+                source=f"<random seed {seed}>",
+            )
+    raise RuntimeError(f"no random scenario obeying the margin rule found for seed {seed} in "
+                       f"{_MAX_RESTARTS} attempts")
+
+
+def _random_step(kind: str, before: float, rng: np.random.Generator) -> float | None:
+    """A step of random size and sign from ``before``, rounded; None if out of its band."""
+    lo, hi = STEP_SIZES[kind]
+    size = rng.uniform(lo, hi) * rng.choice((-1.0, 1.0))
+    value = before * (1.0 + size) if kind in _RELATIVE_STEPS else before + size
+    value = round(float(value), _DECIMALS[kind])
+    lo, hi = RANDOM_BANDS[kind]
+    return value if lo <= value <= hi else None
+
+
+def _saturating_r2(plant, values, t0, t1, rng, segment) -> float | None:
+    """The r2 of a saturation episode: a step up after which Tsec_evap_out at N = 50 Hz, with
+    the valve holding r2, is warmer than r1 by a random shortfall; None if not found."""
+    from refrig.benchmark.margin import DEFAULT_RULE, check_segment
+    from refrig.errors import ValidRegionError
+    from refrig.plant.analysis import valve_for_superheat
+
+    target = rng.uniform(*SATURATION_SHORTFALL_K)
+    r1, r2_before = values["r1"], values["r2"]
+    d = np.array([values[s] for s in DISTURBANCES])
+
+    def miss(r2):  # shortfall at r2 minus the target, K
+        ss = valve_for_superheat(plant, DEFAULT_RULE.N_saturation_Hz, r2, d)
+        return ss.y[0] - r1 - target
+
+    lo_step, hi_step = 0.5, 6.0  # K: the step up must be a reference change, not a jump
+    try:
+        a, b = r2_before + 1.0, r2_before + 3.0
+        fa, fb = miss(a), miss(b)
+        for _ in range(6):
+            if abs(fb) < 0.005 or fb == fa:
+                break
+            a, b, fa = b, b - fb * (b - a) / (fb - fa), fb
+            if not (r2_before + lo_step <= b <= r2_before + hi_step):
+                return None
+            fb = miss(b)
+    except ValidRegionError:
+        return None
+    r2 = round(float(b), _DECIMALS["r2"])
+    band = RANDOM_BANDS["r2"]
+    if not (r2_before + lo_step <= r2 <= r2_before + hi_step and band[0] <= r2 <= band[1]):
+        return None
+    check = check_segment(plant, segment({**values, "r2": r2}, t0, t1), True, DEFAULT_RULE)
+    return r2 if check.ok else None
+
+
+def write_scenario(scenario: Scenario, path: str | Path, header: str | None = None) -> Path:
+    """Write a scenario as a TOML file that :func:`load_scenario` reads back equal.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    path : str or pathlib.Path
+        The file to write; its folder must exist. Written atomically (never half-written).
+    header : str, optional
+        Comment lines for the top of the file (without ``#``); by default the scenario's name,
+        its description and where the format is described.
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    from refrig.files import check_writable_file, dumps_toml, write_text_atomic
+
+    path = check_writable_file(path, "path")
+    if header is None:
+        header = (f"Scenario {scenario.name}: {scenario.description}\n"
+                  "Format: see data/scenarios/pid2018.toml; "
+                  "refrig.benchmark.scenario.load_scenario reads it.")
+    comment = "".join(f"# {line}".rstrip() + "\n" for line in header.splitlines())
+    text = comment + "\n" + dumps_toml(scenario.to_mapping())
+    write_text_atomic(text, path)
+    return path

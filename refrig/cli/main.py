@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import refrig.cli.bench as cli_bench
 import refrig.cli.identify as cli_identify
 import refrig.cli.plant as cli_plant
+import refrig.cli.scenario as cli_scenario
 from refrig import __version__
 
 #: Exit code for usage errors and for bad input reported by a command (argparse's convention).
@@ -70,6 +71,8 @@ COMMANDS: list[Command] = [
             cli_plant.add_calibrate_arguments, cli_plant.run_calibrate),
     Command("identify", "Identify the 4th-order model from step experiments; write it to data/",
             cli_identify.add_arguments, cli_identify.run),
+    Command("scenario", "Random scenarios (random), the margin rule (check), the validation set",
+            cli_scenario.add_arguments, cli_scenario.run),
 ]
 
 
