@@ -1,5 +1,7 @@
-"""The frozen baselines on the real plant (refrig.plant.model): reproducible tuning, complete runs of the
-pid2018 scenario, the choice of R and J(C2 vs C1) < 1 (spec sections 3 and 5).
+"""The frozen baselines on the real plant (refrig.plant.model): reproducible tuning, complete runs of
+the pid2018 scenario, the benchmark chapter's acceptance on it (C2 ends every segment but the
+saturation segment [540, 700) with both errors below 0.02; N reaches 50 Hz in [540, 700) under
+C1 and C2) and J(C2 vs C1) < 1.
 
 The plant is built once per process (a few seconds); a scenario run takes about a second.
 """
@@ -10,19 +12,24 @@ import pytest
 from refrig.benchmark.baselines import (
     C1_RULE,
     C2_RULE,
-    R_AFTER_S,
-    R_CANDIDATES_K,
-    choose_R,
     load_baseline,
     make_c1,
     make_c2,
-    n_limit_samples,
     tune_c1,
     tune_c2,
 )
 from refrig.benchmark.indices import combined_index, raw_indices, relative_indices
 from refrig.benchmark.runner import run_closed_loop
 from refrig.benchmark.scenario import load_scenario
+from refrig.plant.analysis import scenario_segments
+from refrig.plant.signals import U_MAX
+from refrig.study.mpc_report import segment_errors
+
+#: The acceptance threshold on the error each segment ends with (mean of its last 10 samples),
+#: in °C and K: a fifth of the paper's smaller e_th (0.05 °C), well above the steady-state error
+#: of an integrating controller and well below the size of any step of the schedule (0.3 K).
+END_ERROR_MAX = 0.02
+END_SAMPLES = 10
 
 
 @pytest.fixture(scope="module")
@@ -45,29 +52,22 @@ def test_runs_complete_in_the_valid_region(runs, scenario):
         assert data["y2_true"].min() > 0  # superheat kept
 
 
-def test_N_reaches_a_limit_after_540_s_under_c1_and_c2(runs, scenario):
-    R = scenario.references()[scenario.t == R_AFTER_S, 1][0]
-    assert R == R_CANDIDATES_K[0]  # the scenario holds the R that the rule chose
-    for data in runs.values():
-        hits = n_limit_samples(data)
-        assert hits.size > 0 and hits.min() > R_AFTER_S
+def test_N_reaches_50_Hz_in_the_saturation_segment(runs, scenario):
+    (t0,) = scenario.saturation_segments_s
+    seg = next(s for s in scenario_segments(scenario) if s.t_start_s == t0)
+    for name, data in runs.items():
+        inside = (data["t"] >= seg.t_start_s) & (data["t"] < seg.t_end_s)
+        assert data.loc[inside, "u2"].max() == U_MAX[1], name  # the runner clips at exactly 50
 
 
-def test_choose_R_gives_the_scenario_value(scenario):
-    # The first candidate qualifies, so the rule stops there (one run per controller); this
-    # re-runs the rule rather than trusting the file.
-    R, trials = choose_R(scenario, {"c1": make_c1, "c2": make_c2})
-    assert R == scenario.references()[scenario.t == R_AFTER_S, 1][0]
-    assert [t["R_K"] for t in trials] == [R]
-
-
-def test_n_limit_samples_definition():
-    import pandas as pd
-
-    run = pd.DataFrame({"t": [539.0, 540.0, 541.0, 542.0, 543.0],
-                        "u2": [50.0, 50.0, 50.0 - 2e-6, 30.0 + 5e-7, 49.0]})
-    # 540 itself is not "after 540 s"; 2e-6 Hz from the limit is not at it, 5e-7 Hz is.
-    np.testing.assert_array_equal(n_limit_samples(run), [542.0])
+def test_c2_ends_every_segment_but_the_saturation_one_with_small_errors(runs, scenario):
+    errs = segment_errors(runs["c2"], scenario_segments(scenario), tail_s=END_SAMPLES * scenario.Ts_s)
+    held = ~errs["from (s)"].isin(scenario.saturation_segments_s)
+    assert held.sum() == 8
+    bad = errs[held & ((errs["e1"].abs() >= END_ERROR_MAX) | (errs["e2"].abs() >= END_ERROR_MAX))]
+    assert bad.empty, bad[["from (s)", "e1", "e2"]]
+    # in the saturation segment the glycol error is unavoidable, and C2 shows it
+    assert errs.loc[~held, "e1"].abs().min() > END_ERROR_MAX
 
 
 def test_c2_beats_c1(runs, scenario):

@@ -32,7 +32,7 @@ def nominal(plant):
 
 
 def test_calibrated_operating_point(nominal):
-    # spec section 2: each output within 0.01 of the paper's operating point
+    # the calibration of the book's plant chapter: each output within 0.01 of the paper's operating point
     assert abs(nominal.y[0] - Y_TARGET[0]) < 0.01
     assert abs(nominal.y[1] - Y_TARGET[1]) < 0.01
 

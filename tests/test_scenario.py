@@ -1,4 +1,5 @@
-"""Scenario files: the project's schedule (spec section 3), the loader and its error messages."""
+"""Scenario files: the project's schedule (the book's benchmark chapter, data/scenarios/pid2018.toml),
+the capacity stress case, the loader and its error messages, and written scenarios."""
 
 import copy
 import tomllib
@@ -10,9 +11,23 @@ from refrig.benchmark.scenario import Scenario, ScenarioError, load_scenario
 from refrig.paths import data_path
 from refrig.plant.signals import D0, RANGES, U0, Y0
 
-SPEC_EVENTS = [  # spec section 3, t (s), signal, value; R (540 s) is checked separately
+# The benchmark schedule (second version), t (s), signal, value, written out here independently
+# of the file so that an edit of the file is caught.
+PID2018_EVENTS = [
+    (100.0, "r1", -22.45),
+    (300.0, "Tsec_cond_in_C", 32.0),
+    (540.0, "r2", 16.15),
+    (700.0, "msec_evap_kg_s", 0.05805),
+    (840.0, "r2", 12.65),
+    (1000.0, "Tsec_evap_in_C", -19.7),
+    (1140.0, "r2", 14.65),
+    (1300.0, "msec_cond_kg_s", 0.140),
+]
+# The first schedule, kept as the capacity stress case.
+CAPACITY_STRESS_EVENTS = [
     (100.0, "r1", -23.15),
     (300.0, "Tsec_cond_in_C", 33.0),
+    (540.0, "r2", 10.65),
     (700.0, "msec_evap_kg_s", 0.05805),
     (840.0, "r2", 12.65),
     (1000.0, "Tsec_evap_in_C", -18.5),
@@ -32,17 +47,19 @@ def mapping():
         return tomllib.load(fh)
 
 
-def test_pid2018_matches_spec(pid2018):
-    sc = pid2018
+@pytest.mark.parametrize("name, events, saturation", [
+    ("pid2018", PID2018_EVENTS, (540.0,)),
+    ("capacity-stress", CAPACITY_STRESS_EVENTS, ()),
+])
+def test_named_schedules(name, events, saturation):
+    sc = load_scenario(name)
+    assert sc.name == name
     assert sc.duration_s == 1400.0 and sc.Ts_s == 1.0 and sc.n_steps == 1400
     np.testing.assert_array_equal(sc.r0, Y0)
     np.testing.assert_array_equal(sc.u0, U0)
     np.testing.assert_array_equal(sc.d0, D0)
-    events = [(e.t_s, e.signal, e.value) for e in sc.events if e.t_s != 540.0]
-    assert events == SPEC_EVENTS
-    r540 = [e for e in sc.events if e.t_s == 540.0]
-    assert len(r540) == 1 and r540[0].signal == "r2"
-    assert r540[0].value in (10.65, 9.65, 8.65, 7.65)  # the spec's candidates for R
+    assert [(e.t_s, e.signal, e.value) for e in sc.events] == events
+    assert sc.saturation_segments_s == saturation
     assert [(w.output, w.t_c_s) for w in sc.ritae] == [(1, 100), (2, 540), (2, 840), (2, 1140)]
     assert sc.ritae_window_s == 150.0
     assert sc.ritae_keys() == ("ITAE1", "ITAE2_540", "ITAE2_840", "ITAE2_1140")
@@ -52,12 +69,12 @@ def test_event_takes_effect_from_its_sample_on(pid2018):
     R = pid2018.references()
     D = pid2018.disturbances()
     assert R.shape == (1401, 2) and D.shape == (1401, 4)
-    assert R[99, 0] == -22.15 and R[100, 0] == -23.15
-    assert D[299, 2] == 30.0 and D[300, 2] == 33.0
-    assert D[1299, 3] == 0.15 and D[1300, 3] == 0.135 and D[1400, 3] == 0.135
+    assert R[99, 0] == -22.15 and R[100, 0] == -22.45
+    assert D[299, 2] == 30.0 and D[300, 2] == 32.0
+    assert D[1299, 3] == 0.15 and D[1300, 3] == 0.14 and D[1400, 3] == 0.14
     assert R[1139, 1] == 12.65 and R[1140, 1] == 14.65
     r, d = pid2018.signals_at(100.0)
-    assert r[0] == -23.15
+    assert r[0] == -22.45
     r, d = pid2018.signals_at(99.999)
     assert r[0] == -22.15
     for k in (0, 100, 299, 300, 700, 1400):
@@ -244,3 +261,31 @@ def test_head_keeps_the_events_and_windows_inside(pid2018):
     np.testing.assert_array_equal(short.references(), pid2018.references()[:short.n_steps + 1])
     with pytest.raises(ValueError, match="duration_s"):
         pid2018.head(pid2018.duration_s + 1)
+
+
+def test_saturation_segments_field(mapping):
+    m = copy.deepcopy(mapping)
+    m["saturation_segments_s"] = [541.0]
+    msg = _error(m)
+    assert "saturation_segments_s entry 1 (541 s)" in msg and "time of an event" in msg
+    m["saturation_segments_s"] = [540.0, 540.0]
+    assert "the same segment twice" in _error(m)
+    m["saturation_segments_s"] = 540.0
+    assert "saturation_segments_s: expected an array" in _error(m)
+    m["saturation_segments_s"] = ["540"]
+    assert "saturation_segments_s entry 1: expected a number" in _error(m)
+    del m["saturation_segments_s"]
+    assert Scenario.from_mapping(m).saturation_segments_s == ()
+
+
+def test_write_scenario_round_trip(tmp_path, pid2018):
+    from refrig.benchmark.scenario import write_scenario
+
+    path = write_scenario(pid2018, tmp_path / "copy.toml", header="a copy\nof pid2018")
+    text = path.read_text()
+    assert text.startswith("# a copy\n# of pid2018\n")
+    again = load_scenario(path)
+    assert again == pid2018 and again.saturation_segments_s == (540.0,)
+    with pytest.raises(ValueError, match="folder .* does not exist"):
+        write_scenario(pid2018, tmp_path / "no" / "x.toml")
+    assert not (tmp_path / "no").exists()

@@ -1,4 +1,4 @@
-"""The baseline controllers C1 and C2 (spec section 5): tuning, freezing and loading.
+"""The baseline controllers C1 and C2 (the book's benchmark chapter): tuning, freezing and loading.
 
 Both are tuned once, by a named rule, from step-response models of the plant at the operating
 point, and frozen in ``data/baselines/`` (``c1.toml``, ``c2.toml``, with the step tests that gave
@@ -138,11 +138,14 @@ C1_RULE = TuningRule(tau_c_factor=1.0, tau_c_min_s=(200.0, 0.0))
 #: for the RGA; 5 s (about 3 theta_eff, SIMC "smooth" rather than "tight") because the decoupler
 #: is exact only at steady state (the valve's inverse response on Tsec_evap_out remains in
 #: the first seconds). Loop 2 (TSH) is tuned, SIMC tight, on the open-loop model TSH <- Av,
-#: the plant it acts on whenever N is saturated: in the pid2018 scenario N is at 50 Hz most of
-#: the time (r1 = -23.15 °C has no steady state at most events), and then C2 falls back to the
-#: valve alone on TSH (see refrig.control.pid). Tuned on the decoupled loop 2 test instead (mostly an
-#: N step), loop 2 was underdamped on the valve and C2 lost to C1 (J about 1.2 to 1.8 for tau_c
-#: of loop 2 from 0.01 to 1 s).
+#: the plant it acts on whenever N is saturated, and then C2 falls back to the valve alone on TSH
+#: (see refrig.control.pid). That choice was made on the first schedule (now the scenario
+#: capacity-stress), where N was at 50 Hz most of the time; tuned on the decoupled loop 2 test
+#: instead (mostly an N step), loop 2 was underdamped on the valve there and C2 lost to C1 (J
+#: about 1.2 to 1.8 for tau_c of loop 2 from 0.01 to 1 s). It is kept on the benchmark
+#: schedule pid2018: the rule takes nothing from a scenario (step tests at the operating point
+#: only), N still saturates in pid2018's saturation segment, and re-choosing it by its J on one
+#: schedule would tune the baseline to that schedule.
 C2_RULE = TuningRule(tau_c_factor=1.0, tau_c_min_s=(5.0, 0.0),
                      c2_loop_models=("decoupled", "paired"))
 

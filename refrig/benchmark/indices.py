@@ -1,4 +1,5 @@
-"""Performance indices of a closed-loop run and their combination J (spec section 4).
+"""Performance indices of a closed-loop run and their combination J (this project's decision,
+stated in the book's benchmark chapter).
 
 For output i with the error ``e_i(k) = r_i(t_k) - y_i(t_k)`` at every sample ``k = 0 .. N``:
 
@@ -27,7 +28,7 @@ import pandas as pd
 
 from refrig.benchmark.scenario import Scenario
 
-#: Weight of each kind of relative entry in J (spec section 4).
+#: Weight of each kind of relative entry in J (this project's choice; the book's benchmark chapter).
 WEIGHTS = {"RIAE": 1.0, "RITAE": 0.75, "RIAVU": 0.25}
 
 # A sample belongs to an ITAE window if t_c <= t_k <= t_c + window up to this absolute
@@ -112,7 +113,7 @@ def raw_indices(
         Gives ``Ts_s``, the ITAE windows and their length.
     outputs : tuple of str
         The columns used as y1 and y2: the measured outputs by default (what the controller
-        saw, the spec's definition); ``("y1_true", "y2_true")`` for the noise-free ones.
+        saw, the definition of the book's benchmark chapter); ``("y1_true", "y2_true")`` for the noise-free ones.
 
     Returns
     -------
@@ -201,7 +202,7 @@ def weight_of(key: str) -> float:
 
 
 def combined_index(relative: Mapping[str, float]) -> float:
-    """J, the weighted mean of the relative entries (spec section 4).
+    """J, the weighted mean of the relative entries (the book's benchmark chapter).
 
     Parameters
     ----------

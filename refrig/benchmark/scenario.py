@@ -274,6 +274,8 @@ class Scenario:
         data["events"] = [e for e in data["events"] if e["t_s"] <= duration_s]
         data["ritae"] = [w for w in data["ritae"]
                          if w["t_c_s"] + self.ritae_window_s <= duration_s]
+        data["saturation_segments_s"] = [t for t in data["saturation_segments_s"]
+                                         if t < duration_s and not _same_time(t, duration_s)]
         return Scenario.from_mapping(data, source=f"{self.source} (first {duration_s:g} s)")
 
     # --- sampled signals --------------------------------------------------------------------

@@ -254,7 +254,7 @@ class PIDMatrixController:
         return {"Kp": self.M * kc, "Ki": self.M * ki, "Kd": self.M * kd}
 
 
-#: Pairing of C1 (spec section 5): output index -> input index. y1 (Tsec_evap_out) <- N (u2),
+#: Pairing of C1 (the book's benchmark chapter): output index -> input index. y1 (Tsec_evap_out) <- N (u2),
 #: y2 (TSH) <- Av (u1).
 C1_PAIRING = {0: 1, 1: 0}
 
