@@ -31,7 +31,7 @@ import pandas as pd
 
 from refrig.errors import ValidRegionError
 from refrig.plant.analysis import Segment, reachability, scenario_segments, valve_for_superheat
-from refrig.plant.signals import U_MAX
+from refrig.plant.signals import DISTURBANCE_DISPLAY_SCALE, DISTURBANCE_LABELS, U_MAX
 
 
 @dataclass(frozen=True)
@@ -206,8 +206,8 @@ class MarginReport:
             rows.append({
                 "from (s)": seg.t_start_s, "to (s)": seg.t_end_s,
                 "r1 (°C)": seg.r[0], "r2 (K)": seg.r[1],
-                "Tsec_evap_in (°C)": seg.d[0], "msec_evap (g/s)": 1e3 * seg.d[1],
-                "Tsec_cond_in (°C)": seg.d[2], "msec_cond (g/s)": 1e3 * seg.d[3],
+                **{label: v * scale for label, v, scale
+                   in zip(DISTURBANCE_LABELS, seg.d, DISTURBANCE_DISPLAY_SCALE, strict=True)},
                 "rule": "saturation" if s.saturation else "margin",
                 "Av (%)": np.nan if s.u is None else s.u[0],
                 "N (Hz)": np.nan if s.u is None else s.u[1],
