@@ -672,17 +672,11 @@ def validation_header(seed: int) -> str:
     """The comment at the top of a stored validation scenario."""
     return (f"Validation scenario of seed {seed} (the validation set is seeds "
             f"{VALIDATION_SEEDS[0]} to {VALIDATION_SEEDS[-1]}; never used by any tuning).\n"
-            f"Written by `refrig scenario validation` (all of them) or, this one alone, by\n"
-            f"`{random_command(seed, validation_path(seed).relative_to(_repo_root()))}`.\n"
+            "Written by `refrig scenario validation` (all of them); the same scenario, with a\n"
+            f"shorter header, by `{random_command(seed, 'FILE.toml')}`.\n"
             "Every segment is held with margin (`refrig scenario check` on this file).\n"
             "Format: see data/scenarios/pid2018.toml; "
             "refrig.benchmark.scenario.load_scenario reads it.")
-
-
-def _repo_root() -> Path:
-    from refrig.paths import REPO_ROOT
-
-    return REPO_ROOT
 
 
 def random_command(seed: int, out: str | Path, saturation_episode: bool = False) -> str:
