@@ -77,10 +77,10 @@ def test_acceptance_seeds_obey_the_rule_and_c2_settles(acceptance, plant):
         assert bad.empty, (seed, bad[["from (s)", "e1", "e2"]])
 
 
-def test_same_seed_same_scenario_other_seed_other(acceptance, plant):
-    # the stored file of seed 1001 was written by another process: determinism across runs
-    assert random_scenario(1, plant=plant) == acceptance[1]
-    assert acceptance[1] != acceptance[2]
+def test_other_seed_other_scenario(acceptance):
+    # the same seed giving the same scenario is checked against the stored files, written by
+    # another process (test_stored_validation_files_regenerate_identically)
+    assert acceptance[1] != acceptance[2] != acceptance[3]
 
 
 def test_saturation_episode(plant):
