@@ -16,6 +16,8 @@ DATA_DIR: Path = REPO_ROOT / "data"
 
 #: The named places under ``data/`` that the package reads and writes (the one list of them).
 SCENARIOS_DIR: Path = DATA_DIR / "scenarios"
+#: The stored validation scenarios (seeds 1001-1050; refrig.benchmark.scenario writes them).
+VALIDATION_SCENARIOS_DIR: Path = SCENARIOS_DIR / "validation"
 BASELINES_DIR: Path = DATA_DIR / "baselines"
 PUBLISHED_DIR: Path = DATA_DIR / "published"
 PLANT_PARAMETERS_FILE: Path = DATA_DIR / "plant" / "parameters.toml"

@@ -629,7 +629,9 @@ VALIDATION_SEEDS = tuple(range(1001, 1051))
 
 def validation_dir() -> Path:
     """The folder of the stored validation scenarios (``data/scenarios/validation``)."""
-    return scenario_dir() / "validation"
+    from refrig.paths import VALIDATION_SCENARIOS_DIR
+
+    return VALIDATION_SCENARIOS_DIR
 
 
 def validation_path(seed: int, folder: str | Path | None = None) -> Path:
