@@ -3,8 +3,8 @@
 Usage: ``python bench/peers.py [--stride 5] [--write]`` after ``pip install -e .[bench]``.
 
 The problem is the one the ``rmpc`` controller solves at every sample: the identified
-4th-order model (``data/models/identified_4th_order.json``), the paper's cost (output weight
-diag(2.5, 2) on the integral over the 10-s horizon and on the end point), ten 1-s intervals of
+4th-order model (``data/models/identified_4th_order.json``), the paper's cost (the paper's output weight,
+from refrig.published, on the integral over the 10-s horizon and on the end point), ten 1-s intervals of
 piecewise-constant inputs, the input bounds of the benchmark. It is given to every tool in the
 same exact discrete-time form: the model sampled with a zero-order hold, and the integral of
 each interval's cost written as a quadratic form in (state, input, reference) by Van Loan's

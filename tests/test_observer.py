@@ -300,7 +300,7 @@ def test_gain_is_stored_and_read_back_exactly(tmp_path, monkeypatch):
 
     monkeypatch.setenv("REFRIG_CACHE", str(tmp_path))
     A, C = synthetic_model().A, synthetic_model().C
-    poles = (-1.0, -2.0, -3.0, -4.0)
+    poles = (-1.5, -2.5, -3.5, -4.5)  # any stable set: the store is what is tested
     G = obs.observer_gain(A, C, poles)
     files = list((tmp_path / "observer-gains").glob("*.json"))
     assert len(files) == 1

@@ -1,7 +1,7 @@
 """The paper's MPC problem solved by refrig and by peer tools, timed side by side.
 
 The problem is the one the ``rmpc`` controller solves at every sample: the identified
-4th-order model, the paper's cost (output weight diag(2.5, 2) on the integral over the 10-s
+4th-order model, the paper's cost (the paper's output weight, from refrig.published, on the integral over the 10-s
 horizon and on the end point), ten 1-s intervals of piecewise-constant inputs, the benchmark's
 input bounds. :func:`exact_discrete_problem` writes it in the same exact discrete-time form for
 every tool: the model sampled with a zero-order hold, and the integral of each interval's cost
