@@ -25,3 +25,5 @@ dependencies:
       - ipykernel==7.4.0
       - ruff==0.17.7
       - daqp==0.11.0
+      - sphinx-mathjax-offline==0.0.2
+      - playwright==1.66.0

@@ -63,7 +63,7 @@ def test_core_dependencies_are_pinned():
     core = {
         "numpy", "scipy", "pandas", "matplotlib", "control", "casadi", "coolprop",
         "jupyter-book", "jupytext", "nbclient", "nbval", "pytest", "tqdm",
-        "nfoursid", "ipykernel", "ruff",
+        "nfoursid", "ipykernel", "ruff", "sphinx-mathjax-offline", "playwright",
     }
     pins = requirements_pins()
     assert core <= set(pins), f"not pinned: {sorted(core - set(pins))}"
