@@ -7,7 +7,7 @@ network switched off, after MathJax has typeset it. A page fails when
 - raw TeX is left in its text: ``\\(``, ``\\[`` or ``$$`` outside rendered math, code and scripts
   (the math did not render, e.g. MathJax did not load), or MathJax reports a TeX error;
 - an image is broken (did not load, or has no size);
-- a figure is missing: a ``<figure>`` with no loaded image in it, or a matplotlib figure printed as
+- a figure is missing: a ``<figure>`` with no loaded image (nor table) in it, or a matplotlib figure printed as
   text (``<Figure size 640x480 with 1 Axes>``) instead of drawn;
 - an internal link is broken: its target file is not in the build, or its ``#anchor`` is not an
   id on the target page;
@@ -85,7 +85,8 @@ async () => {
   }));
   const figures = Array.from(document.querySelectorAll("figure, div.figure")).map(fig => ({
     id: fig.id || (fig.querySelector("[id]") || {}).id || "",
-    drawn: Array.from(fig.querySelectorAll("img, svg, object, canvas"))
+    // a figure shows a loaded image, a drawing, or (a captioned table glued as a figure) a table
+    drawn: Array.from(fig.querySelectorAll("img, svg, object, canvas, table"))
       .some(el => el.tagName !== "IMG" || (el.complete && el.naturalWidth > 0)),
   }));
   const links = Array.from(document.querySelectorAll("a[href]")).map(a => a.href);
@@ -226,6 +227,7 @@ _PAGE = """<!DOCTYPE html><html><head><meta charset="utf-8">
 <p>Inline <span class="math notranslate nohighlight">\\(A_v\\)</span> and a display</p>
 <div class="math notranslate nohighlight">\\[\\frac{{dM}}{{dt}} = \\dot m\\]</div>
 <figure id="fig-dot"><img src="dot.png" alt="a dot"><figcaption>A dot.</figcaption></figure>
+<figure id="tbl-one"><table><tr><td>1</td></tr></table><figcaption>A table.</figcaption></figure>
 <p><a href="good.html#top">a link</a></p>
 {extra}
 </article></div></body></html>
