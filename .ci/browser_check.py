@@ -11,6 +11,8 @@ network switched off, after MathJax has typeset it. A page fails when
   text (``<Figure size 640x480 with 1 Axes>``) instead of drawn;
 - an internal link is broken: its target file is not in the build, or its ``#anchor`` is not an
   id on the target page;
+- code, a table or an image is wider than the text column at 1400 px (the reader would scroll
+  sideways);
 - JavaScript raises, logs an error to the console, or a resource fails to load;
 - the page asks for anything on the network (the book must read offline).
 
@@ -75,10 +77,15 @@ async () => {
   }
   const outputText = Array.from(document.querySelectorAll(".cell_output, .output"))
     .map(el => el.innerText).join("\n");
-  // Code, tables, outputs and images wider than their box make the reader scroll sideways.
+  // Code, tables and images wider than their box, or reaching past the text column, make the
+  // reader scroll sideways.
+  const article = document.querySelector("article");
+  const right = article ? article.getBoundingClientRect().right : window.innerWidth;
   const wide = Array.from(document.querySelectorAll("article pre, article table, article img"))
-    .filter(el => el.offsetParent !== null && el.scrollWidth > el.clientWidth + 1)
-    .map(el => el.tagName.toLowerCase() + ": " + el.innerText.slice(0, 60).replace(/\s+/g, " "));
+    .filter(el => el.offsetParent !== null && (el.scrollWidth > el.clientWidth + 1 ||
+                                               el.getBoundingClientRect().right > right + 1))
+    .map(el => el.tagName.toLowerCase() + (el.closest("[id]") ? " in #" + el.closest("[id]").id : "")
+         + ": " + (el.innerText || el.getAttribute("alt") || "").slice(0, 60).replace(/\s+/g, " "));
   const images = Array.from(document.images).map(img => ({
     src: img.currentSrc || img.src,
     ok: img.complete && img.naturalWidth > 0 && img.naturalHeight > 0,
@@ -110,7 +117,6 @@ class PageResult:
     failures: list[str] = field(default_factory=list)
     links: list[str] = field(default_factory=list)
     ids: set[str] = field(default_factory=set)
-    notes: list[str] = field(default_factory=list)  # reported, not failures
 
 
 def pages_of(html_dir: Path) -> list[Path]:
@@ -165,7 +171,8 @@ def check_page(context, path: Path, timeout_ms: int, screenshot: Path | None) ->
             result.failures.append(f"figure without a drawn image: #{figure['id']}")
     for match in PRINTED_FIGURE.finditer(data["outputText"]):
         result.failures.append(f"figure printed as text instead of drawn: {match.group(0)}")
-    result.notes = [f"scrolls sideways at 1400 px: {w}" for w in data["wide"]]
+    for wide in data["wide"]:
+        result.failures.append(f"scrolls sideways at 1400 px: {wide}")
     result.links = data["links"]
     result.ids = set(data["ids"])
     return result
@@ -244,6 +251,7 @@ _FAULTS = {
     "broken_link": ('<p><a href="no-such-page.html">x</a></p>', "broken link"),
     "broken_anchor": ('<p><a href="good.html#no-such-id">x</a></p>', "broken link"),
     "js_error": ("<script>undefinedFunction();</script>", "JavaScript error"),
+    "too_wide": ('<pre style="white-space: pre">' + "x" * 400 + "</pre>", "scrolls sideways"),
     "network": ('<script src="http://127.0.0.1:9/x.js"></script>', "network request"),
 }
 
@@ -308,8 +316,6 @@ def main(argv: list[str] | None = None) -> int:
     failed = 0
     for path, result in results.items():
         rel = path.relative_to(html_dir)
-        for note in result.notes:
-            print(f"note {rel}: {note}")
         if result.failures:
             failed += 1
             for failure in dict.fromkeys(result.failures):  # each distinct failure once
