@@ -27,3 +27,7 @@ dependencies:
       - daqp==0.11.0
       - sphinx-mathjax-offline==0.0.2
       - playwright==1.66.0
+      - optuna==5.1.0
+      - cmaes==0.13.1
+      - dask==2026.11.0
+      - distributed==2026.11.0

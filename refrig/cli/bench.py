@@ -9,6 +9,9 @@ controller under test and each reference controller on the same plant, scenario 
 the eight relative entries and J against each reference, and writes them to JSON together with
 the raw IAE, ITAE and IAVU of every run.
 
+Both take ``--params FILE.toml``: the parameters of the controller under test, read and checked
+by :func:`refrig.control.parameters.read_params` (the file ``refrig tune --out`` writes).
+
 A controller is a registered name (``open-loop``, ``c1``, ``c2``, ...) or ``module:Class`` for a
 user's own (see :mod:`refrig.control.protocol`). Bad input (unknown controller, bad scenario file,
 unwritable output, noise without a seed) and a plant leaving its valid region are reported as one
@@ -51,6 +54,11 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
         help=f"plant simulator class, made without arguments (default: {DEFAULT_PLANT})",
     )
     parser.add_argument("--progress", action="store_true", help="show a progress bar per run")
+    parser.add_argument(
+        "--params", default=None, metavar="FILE.toml",
+        help="parameters of the controller (under test) from a TOML file, e.g. the one "
+             "`refrig tune --out` writes (see refrig.control.parameters)",
+    )
 
 
 def _parse_noise(text: str | None, seed: int | None):
@@ -78,11 +86,20 @@ def _plant_factory(spec: str):
         raise ValueError(f"--plant {spec}: {exc}") from exc
 
 
-def _make_controllers(specs) -> dict:
-    # All controllers are made before any run, so that a bad name fails at once.
+def _make_controllers(specs, params: dict | None = None) -> dict:
+    # All controllers are made before any run, so that a bad name fails at once. ``params``
+    # (keyword arguments) go to the first spec only: the controller under test.
     from refrig.control.protocol import make_controller
 
-    return {spec: make_controller(spec) for spec in dict.fromkeys(specs)}
+    specs = list(dict.fromkeys(specs))
+    return {spec: make_controller(spec, **(params or {}) if i == 0 else {})
+            for i, spec in enumerate(specs)}
+
+
+def _read_params(args: argparse.Namespace) -> dict | None:
+    from refrig.control.parameters import read_params
+
+    return None if args.params is None else read_params(args.params, args.controller)
 
 
 def _run(controller, scenario, plant_factory, noise, seed, progress):
@@ -114,7 +131,8 @@ def run_simulate(args: argparse.Namespace) -> int:
     noise = _parse_noise(args.noise, args.seed)
     scenario = load_scenario(args.scenario)
     plant_factory = _plant_factory(args.plant)
-    controller = _make_controllers([args.controller])[args.controller]
+    params = _read_params(args)
+    controller = _make_controllers([args.controller], params)[args.controller]
     result = _run(controller, scenario, plant_factory, noise, args.seed, args.progress)
     result.to_csv(out)
     meta = result.meta
@@ -150,12 +168,21 @@ def _finite_or_none(x: float):
     return x if math.isfinite(x) else None
 
 
+def _json_param(value):
+    # a parameter as JSON: tuples as lists, an infinite threshold (e_th = inf) as "inf"
+    if isinstance(value, tuple | list):
+        return [_json_param(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    return value
+
+
 def _csv_name(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name) + ".csv"
 
 
 def benchmark(controller: str, against, scenario, plant_factory, noise=None, seed=None,
-              progress=False):
+              progress=False, params: dict | None = None):
     """Run a controller and its references and compute the comparison.
 
     Parameters
@@ -169,6 +196,8 @@ def benchmark(controller: str, against, scenario, plant_factory, noise=None, see
         Makes a new plant for every run.
     noise, seed
         As for :func:`refrig.benchmark.runner.run_closed_loop` (the same noise for every run).
+    params : dict, optional
+        Keyword arguments of the controller under test (from ``--params``).
 
     Returns
     -------
@@ -181,7 +210,10 @@ def benchmark(controller: str, against, scenario, plant_factory, noise=None, see
     from refrig.benchmark.indices import raw_indices, relative_indices, weight_of
 
     # A controller named twice runs once (the runs are deterministic).
-    controllers = _make_controllers([controller, *against])
+    if params and controller in against:
+        raise ValueError(f"--params: {controller} is also a reference (--against); the "
+                         "parameters would apply to one of the two runs only")
+    controllers = _make_controllers([controller, *against], params)
     runs = {
         spec: _run(ctl, scenario, plant_factory, noise, seed, progress)
         for spec, ctl in controllers.items()
@@ -206,6 +238,7 @@ def benchmark(controller: str, against, scenario, plant_factory, noise=None, see
         },
         "noise_std": noise,
         "seed": seed,
+        "params": None if not params else {k: _json_param(v) for k, v in params.items()},
         "weights": {k: weight_of(k) for k in keys},
         "relative": {
             ref: {k: _finite_or_none(v) for k, v in rel.items()} for ref, rel in relative.items()
@@ -252,8 +285,9 @@ def run_benchmark(args: argparse.Namespace) -> int:
     noise = _parse_noise(args.noise, args.seed)
     scenario = load_scenario(args.scenario)
     plant_factory = _plant_factory(args.plant)
+    params = _read_params(args)
     report, runs = benchmark(args.controller, args.against, scenario, plant_factory, noise,
-                             args.seed, args.progress)
+                             args.seed, args.progress, params)
     print(format_table(report))
     if csv_dir is not None:
         names = {spec: _csv_name(spec) for spec in runs}

@@ -29,6 +29,7 @@ import refrig.cli.bench as cli_bench
 import refrig.cli.identify as cli_identify
 import refrig.cli.plant as cli_plant
 import refrig.cli.scenario as cli_scenario
+import refrig.cli.tune as cli_tune
 from refrig import __version__
 
 #: Exit code for usage errors and for bad input reported by a command (argparse's convention).
@@ -73,6 +74,8 @@ COMMANDS: list[Command] = [
             cli_identify.add_arguments, cli_identify.run),
     Command("scenario", "Random scenarios (random), the margin rule (check), the validation set",
             cli_scenario.add_arguments, cli_scenario.run),
+    Command("tune", "Search a controller's parameters with Optuna (resumable, local or on Dask)",
+            cli_tune.add_arguments, cli_tune.run),
 ]
 
 

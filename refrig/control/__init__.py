@@ -4,7 +4,8 @@ Modules: :mod:`~refrig.control.protocol` (what a controller is; the registry beh
 ``--controller``), :mod:`~refrig.control.lti` (linear models, discretization),
 :mod:`~refrig.control.pid`, :mod:`~refrig.control.observer`,
 :mod:`~refrig.control.conditional_integral`, :mod:`~refrig.control.ocp` (optimal-control problems
-and their solvers), :mod:`~refrig.control.mpc` (the paper's RMPC).
+and their solvers), :mod:`~refrig.control.mpc` (the paper's RMPC),
+:mod:`~refrig.control.parameters` (controller parameter files, ``--params``).
 """
 
 from refrig._exports import lazy_exports
@@ -19,4 +20,5 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "ocp": ("LinearQuadraticOCP", "MultipleShootingSolver", "CondensedQP", "condense",
             "solve_nlp"),
     "mpc": ("RMPC", "make_rmpc", "load_default_model"),
+    "parameters": ("ParamsFileError", "PARAMETER_SCHEMAS", "read_params", "params_toml"),
 })

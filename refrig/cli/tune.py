@@ -1,0 +1,173 @@
+"""The ``refrig tune`` subcommand: an Optuna search over a controller's parameters.
+
+``refrig tune --controller rmpc --trials N [--workers W] [--dask [ADDRESS]] [--storage FILE]
+[--seed S] --out best.toml`` runs (or resumes) the search of
+:mod:`refrig.study.optimized_tuning` and writes the best parameters in the format that
+``refrig benchmark|simulate --params best.toml`` reads.
+
+Where the trials run: a local process pool of W workers by default; with ``--dask ADDRESS`` on
+the Dask scheduler at that address (``Client(ADDRESS).get_executor()``); with ``--dask`` alone on
+a ``LocalCluster`` of W worker processes started for the search. The search is the same, and
+gives the same trials, on every one of them.
+
+The study is stored in ``--storage`` (default: the ``--out`` file with the suffix ``.journal``);
+running the same command again after an interruption resumes it, and ``--trials`` is the total
+the study ends with. A progress bar shows the trials done and the best J so far.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+import sys
+import time
+from pathlib import Path
+
+from refrig.files import check_writable_file, write_text_atomic
+
+#: ``--dask`` without an address.
+_LOCAL = "local"
+
+# The choices of the options, written out so that building the parser imports nothing heavy
+# (tests/test_optimized_tuning.py checks them against refrig.study.optimized_tuning).
+SAMPLERS = ("tpe", "cmaes")
+OBJECTIVES = ("J_c2", "J_c1")
+DEFAULT_BATCH_SIZE = 8
+DEFAULT_PLANT = "refrig.plant.model:PlantSimulator"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``refrig tune``."""
+    parser.add_argument("--controller", default="rmpc", metavar="NAME",
+                        help="the controller whose parameters are searched (only rmpc so far)")
+    parser.add_argument("--trials", type=int, required=True, metavar="N",
+                        help="number of trials the study ends with (a resumed study counts "
+                             "the ones it has)")
+    parser.add_argument("--workers", type=int, default=None, metavar="W",
+                        help="worker processes of the local pool or LocalCluster (default: "
+                             "the number of cores)")
+    parser.add_argument("--dask", nargs="?", const=_LOCAL, default=None, metavar="ADDRESS",
+                        help="run the trials on Dask: on the scheduler at ADDRESS "
+                             "(e.g. tcp://host:8786), or on a LocalCluster of W processes "
+                             "started here if no address is given")
+    parser.add_argument("--storage", default=None, metavar="FILE",
+                        help="Optuna storage of the study: a journal file, or SQLite if it "
+                             "ends in .db (default: the --out file with suffix .journal)")
+    parser.add_argument("--seed", type=int, default=0, metavar="S",
+                        help="seed of the sampler (default 0)")
+    parser.add_argument("--sampler", choices=SAMPLERS, default="tpe",
+                        help="Optuna sampler: TPE (default) or CMA-ES")
+    parser.add_argument("--batch-size", type=int, default=DEFAULT_BATCH_SIZE, metavar="B",
+                        help="trials asked, evaluated in parallel and told together (part of "
+                             f"the study's settings; default {DEFAULT_BATCH_SIZE})")
+    parser.add_argument("--objective", choices=OBJECTIVES, default="J_c2",
+                        help="minimized: J against C2 (default) or C1, mean over scenarios")
+    parser.add_argument("--scenario", action="append", default=None, metavar="NAME|FILE",
+                        help="a training scenario (repeat for several; default pid2018); "
+                             "the validation scenarios are refused")
+    parser.add_argument("--plant", default=DEFAULT_PLANT, metavar="MODULE:CLASS",
+                        help=f"plant simulator class (default: {DEFAULT_PLANT})")
+    parser.add_argument("--no-warm-start", action="store_true",
+                        help="do not make trial 0 the paper's parameters")
+    parser.add_argument("--no-cache", action="store_true",
+                        help="compute every run (the run cache is neither read nor written)")
+    parser.add_argument("--cache-dir", default=None, metavar="DIR",
+                        help="folder of the run cache (default: refrig.benchmark.sweeps')")
+    parser.add_argument("--trials-csv", default=None, metavar="FILE.csv",
+                        help="also write every trial (parameters, J, state) as CSV")
+    parser.add_argument("--out", required=True, metavar="FILE.toml",
+                        help="where the best parameters are written")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _executor(args, workers: int):
+    """``(executor, close)`` for the options."""
+    if args.dask is None:
+        from refrig.benchmark.sweeps import LazyProcessPool
+
+        pool = LazyProcessPool(workers)
+        return pool, pool.shutdown
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError as exc:
+        raise ValueError(f"--dask needs the distributed package: {exc}") from None
+    if args.dask == _LOCAL:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+
+        def close():
+            client.close()
+            cluster.close()
+    else:
+        try:
+            client = Client(args.dask, timeout="20s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise ValueError(f"--dask {args.dask}: cannot reach the scheduler: {exc}") from None
+        close = client.close
+    print(f"Dask: {client.scheduler_info().get('address', args.dask)}, "
+          f"{len(client.scheduler_info().get('workers', {}))} workers", file=sys.stderr)
+    return client.get_executor(), close
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``refrig tune``; raises ValueError on bad input (exit code 2)."""
+    from refrig.control.parameters import params_toml
+    from refrig.study.optimized_tuning import (
+        SearchSettings,
+        best_trial,
+        run_search,
+        to_params,
+        trials_table,
+    )
+
+    out = check_writable_file(Path(args.out), "--out")
+    storage = Path(args.storage) if args.storage else out.with_suffix(".journal")
+    check_writable_file(storage, "--storage")
+    csv = check_writable_file(Path(args.trials_csv), "--trials-csv") if args.trials_csv else None
+    if args.trials < 1:
+        raise ValueError(f"--trials must be >= 1, got {args.trials}")
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    if workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {workers}")
+    settings = SearchSettings(controller=args.controller, sampler=args.sampler, seed=args.seed,
+                              batch_size=args.batch_size, objective=args.objective,
+                              scenarios=tuple(args.scenario or ("pid2018",)),
+                              plant=args.plant, warm_start=not args.no_warm_start)
+    executor, close = _executor(args, workers)
+    t0 = time.perf_counter()
+    try:
+        study = run_search(settings, args.trials, storage=storage, executor=executor,
+                           cache_dir=args.cache_dir, cache=not args.no_cache,
+                           progress=not args.no_progress)
+    finally:
+        close()
+    wall_s = time.perf_counter() - t0
+    best = best_trial(study, args.trials)
+    table = trials_table(study, args.trials)
+    failed = int((table["state"] == "FAIL").sum())
+    command = "refrig tune " + " ".join(shlex.quote(a) for a in sys.argv[2:]) \
+        if len(sys.argv) > 2 and sys.argv[1] == "tune" else ""
+    provenance = {
+        "study": settings.study_name, "storage": storage.name, "trial": best.number,
+        "trials": args.trials, "failed_trials": failed, "sampler": settings.sampler,
+        "seed": settings.seed, "batch_size": settings.batch_size,
+        "objective": settings.objective, "scenarios": list(settings.scenarios),
+        "plant": settings.plant, "J_c2": best.user_attrs["J_c2"],
+        "J_c1": best.user_attrs["J_c1"], "search_space": "refrig.study.optimized_tuning."
+        "RMPC_SPACE",
+    }
+    if command:
+        provenance["command"] = command
+    text = params_toml(args.controller, to_params(best.params), provenance,
+                       comment=f"Best parameters of {args.controller} found by `refrig tune` "
+                               f"(study {settings.study_name}).\nRead by `refrig benchmark "
+                               f"--controller {args.controller} --params FILE`.")
+    write_text_atomic(text, out)
+    if csv is not None:
+        write_text_atomic(table.to_csv(index=False, float_format="%.17g"), csv)
+    print(f"{settings.study_name}: {len(table)} trials ({failed} failed) in {wall_s:.0f} s; "
+          f"best trial {best.number}: {settings.objective} = {best.value:.6f} "
+          f"(J_c2 {best.user_attrs['J_c2']:.6f}, J_c1 {best.user_attrs['J_c1']:.6f}) -> {out}")
+    return 0

@@ -1,0 +1,305 @@
+"""Tests of refrig.study.optimized_tuning and ``refrig tune``: the search space, determinism,
+resumption after an interruption, failed trials, the Dask executor, the parameter file.
+
+The searches run on the fake FOPDT plant of tests/fakes.py and the 300-s test scenario (each run
+well under a second), with few trials in small batches, so that the whole file takes about a
+minute on two cores; the Dask test starts a real 2-worker LocalCluster of processes.
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import Future, ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from refrig.benchmark.sweeps import LazyProcessPool, RunOutcome, run_spec
+from refrig.cli import tune as cli_tune
+from refrig.cli.main import main
+from refrig.control.parameters import read_params, read_provenance
+from refrig.study import optimized_tuning as ot
+from refrig.study.tuning import PAPER_PARAMS
+
+SCENARIO = str(Path(__file__).parent / "data" / "short_two_events.toml")
+FAKE_PLANT = "fakes:FakeFOPDTPlant"
+
+
+def settings(**kw) -> ot.SearchSettings:
+    base = {"seed": 7, "batch_size": 2, "scenarios": (SCENARIO,), "plant": FAKE_PLANT}
+    return ot.SearchSettings(**{**base, **kw})
+
+
+def search(n, executor, **kw):
+    return ot.run_search(kw.pop("settings", settings()), n, executor=executor, cache=False,
+                         progress=False, **kw)
+
+
+def table(study) -> pd.DataFrame:
+    return ot.trials_table(study)
+
+
+# --- the search space -----------------------------------------------------------------------
+
+
+def test_space_round_trip_and_paper_point():
+    point = ot.from_params(PAPER_PARAMS)
+    assert point["W_y_ratio"] == pytest.approx(1.25) and point["pole_scale"] == 1.0
+    back = ot.to_params(point)
+    for k in ("K_I", "e_th", "N_p_s", "N_u", "observer_poles"):
+        assert back[k] == pytest.approx(PAPER_PARAMS[k])
+    assert back["W_y"] == (1.25, 1.0)  # the ratio: the cost has no input weight
+    for d in ot.RMPC_SPACE:  # the paper's parameters are a point of the space (warm start)
+        assert d.low <= point[d.name] <= d.high, d.name
+    with pytest.raises(ValueError, match="not a multiple"):
+        ot.from_params({**PAPER_PARAMS, "observer_poles": (-1.0, -2.0, -3.0, -5.0)})
+
+
+def test_trial_seeds_differ_per_trial_and_repeat():
+    seeds = [ot.trial_seed(0, n) for n in range(50)]
+    assert len(set(seeds)) == 50 and seeds == [ot.trial_seed(0, n) for n in range(50)]
+    assert ot.trial_seed(1, 0) != ot.trial_seed(0, 0)
+
+
+def test_cli_choices_match_the_module():
+    assert cli_tune.SAMPLERS == ot.SAMPLERS and cli_tune.OBJECTIVES == ot.OBJECTIVES
+    assert cli_tune.DEFAULT_BATCH_SIZE == ot.DEFAULT_BATCH_SIZE
+    from refrig.benchmark.sweeps import DEFAULT_PLANT
+
+    assert cli_tune.DEFAULT_PLANT == DEFAULT_PLANT
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"sampler": "grid"}, "sampler must be one of"),
+    ({"seed": -1}, "--seed must be an integer >= 0"),
+    ({"batch_size": 0}, "batch size must be an integer"),
+    ({"controller": "c2"}, "only rmpc has a search space"),
+    ({"scenarios": ()}, "at least one training scenario"),
+])
+def test_bad_settings(kw, match):
+    with pytest.raises(ot.SearchError, match=match):
+        settings(**kw)
+
+
+def test_validation_scenarios_are_refused():
+    for s in ("seed-1001", "data/scenarios/validation/seed-1050.toml", "seed-01017"):
+        with pytest.raises(ot.SearchError, match="validation scenario"):
+            ot.check_training_scenarios([s])
+    ot.check_training_scenarios(["pid2018", "seed-2001", "seed-1000"])
+
+
+# --- determinism and resumption -------------------------------------------------------------
+
+
+def test_same_seed_same_trials_and_resumption_mid_batch(tmp_path):
+    with ThreadPoolExecutor(2) as pool:
+        direct = table(search(5, pool))
+        path = tmp_path / "study.journal"
+        # 3 trials (the second batch half asked), then on to 5: the same trials as in one go
+        first = table(search(3, pool, storage=path))
+        assert len(first) == 3
+        resumed = table(search(5, pool, storage=path))
+        again = table(search(5, pool, storage=path))  # nothing left to do
+    pd.testing.assert_frame_equal(direct, resumed)
+    pd.testing.assert_frame_equal(direct, again)
+    assert direct["origin"].iloc[0] == "paper"  # the warm start
+    assert direct["number"].tolist() == list(range(5))
+    # different trials come from a different seed
+    with ThreadPoolExecutor(2) as pool:
+        other = table(search(3, pool, settings=settings(seed=8)))
+    assert not np.allclose(other["K_I_1"].iloc[1:], direct["K_I_1"].iloc[1:3])
+
+
+class BreakingExecutor(ThreadPoolExecutor):
+    """A thread pool whose tasks fail like a killed process pool after ``ok`` submissions."""
+
+    def __init__(self, ok: int):
+        super().__init__(2)
+        self.ok = ok
+
+    def submit(self, fn, /, *args, **kwargs):
+        self.ok -= 1
+        if self.ok >= 0:
+            return super().submit(fn, *args, **kwargs)
+        from concurrent.futures.process import BrokenProcessPool
+
+        fut = Future()
+        fut.set_exception(BrokenProcessPool("a worker died"))
+        return fut
+
+
+def test_a_broken_executor_leaves_the_batch_running_and_resumption_finishes_it(tmp_path):
+    path = tmp_path / "study.sqlite3"  # the SQLite storage this time
+    with ThreadPoolExecutor(2) as pool:
+        direct = table(search(4, pool))
+    # references (2 runs) and the first batch (2 runs) complete, the second batch breaks
+    with BreakingExecutor(ok=4) as broken, pytest.raises(RuntimeError, match="executor failed"):
+        search(4, broken, storage=path)
+    import optuna
+
+    stored = optuna.load_study(study_name=settings().study_name, storage=ot.open_storage(path))
+    states = [t.state.name for t in stored.get_trials()]
+    assert states == ["COMPLETE", "COMPLETE", "RUNNING", "RUNNING"]
+    with ThreadPoolExecutor(2) as pool:
+        resumed = table(search(4, pool, storage=path))
+    pd.testing.assert_frame_equal(direct, resumed)
+
+
+def test_other_settings_on_the_same_storage_are_refused(tmp_path):
+    path = tmp_path / "s.journal"
+    with ThreadPoolExecutor(2) as pool:
+        search(1, pool, storage=path)
+        with pytest.raises(ot.SearchError, match="batch_size differ"):
+            search(2, pool, storage=path, settings=settings(batch_size=3))
+
+
+# --- failed trials --------------------------------------------------------------------------
+
+
+def failing_worker(spec):
+    """run_spec, except that an RMPC with N_u <= 7 "leaves the valid region" and one with
+    N_u >= 13 has "QP failures"."""
+    if spec.controller == "rmpc" and spec.kwargs["N_u"] <= 7:
+        return RunOutcome(spec=spec, ok=False, error="ValidRegionError: superheat lost")
+    out = run_spec(spec)
+    if spec.controller == "rmpc" and spec.kwargs["N_u"] >= 13:
+        out.stats["failures"] = 3
+    return out
+
+
+def test_failed_runs_are_failed_trials_never_good_values():
+    with ThreadPoolExecutor(2) as pool:
+        study = search(8, pool, worker=failing_worker)
+    t = table(study)
+    failed = t[t["state"] == "FAIL"]
+    assert len(failed) >= 2 and len(failed) < len(t)
+    assert failed["value"].isna().all() and failed["J_c2"].isna().all()
+    small = failed["N_u"] <= 7
+    assert failed.loc[small, "fail_reason"].str.contains("superheat lost").all()
+    assert failed.loc[~small, "fail_reason"].str.contains("QP solver failed at 3 steps").all()
+    ok = t[t["state"] == "COMPLETE"]
+    assert ((ok["N_u"] > 7) & (ok["N_u"] < 13)).all()
+    best = ot.best_trial(study)
+    assert best.value == ok["value"].min() and 7 < best.params["N_u"] < 13
+    assert t["best_so_far"].dropna().is_monotonic_decreasing
+
+
+# --- Dask: the same search on a LocalCluster of processes -----------------------------------
+
+
+def test_dask_local_cluster_gives_the_process_pool_results():
+    distributed = pytest.importorskip("distributed")  # pinned in environment/: always there
+    s = settings(seed=11)
+    with LazyProcessPool(2) as pool:
+        expected = table(search(4, pool, settings=s))
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        assert len(client.scheduler_info()["workers"]) == 2
+        got = table(search(4, client.get_executor(), settings=s))
+    pd.testing.assert_frame_equal(expected, got)
+    assert (got["state"] == "COMPLETE").all()
+
+
+# --- distribution ---------------------------------------------------------------------------
+
+
+def test_distribution_median_p90_worst_and_failures():
+    j = np.arange(1.0, 11.0)
+    rows = [{"params": "a", "scenario": f"s{i}", "J_c2": v} for i, v in enumerate(j)]
+    rows += [{"params": "b", "scenario": f"s{i}", "J_c2": (math.nan if i == 9 else v)}
+             for i, v in enumerate(j)]
+    d = ot.distribution(pd.DataFrame(rows))
+    assert d.loc["a", "median"] == 5.5 and d.loc["a", "p90"] == pytest.approx(9.1)
+    assert d.loc["a", "worst"] == 10.0 and d.loc["a", "failed"] == 0
+    assert d.loc["b", "failed"] == 1 and d.loc["b", "worst"] == math.inf
+    assert d.loc["b", "p90"] == math.inf  # the failed run is the worst, 90 % is above 9
+
+
+# --- the command line -----------------------------------------------------------------------
+
+
+def tune_args(tmp_path, trials, *extra):
+    return ["tune", "--controller", "rmpc", "--trials", str(trials), "--workers", "2",
+            "--batch-size", "2", "--seed", "5", "--scenario", SCENARIO, "--plant", FAKE_PLANT,
+            "--no-cache", "--no-progress", "--storage", str(tmp_path / "study.journal"),
+            "--out", str(tmp_path / "best.toml"), "--trials-csv", str(tmp_path / "trials.csv"),
+            *extra]
+
+
+def test_cli_tune_resumes_to_the_trial_count_and_benchmark_reads_the_result(tmp_path, capsys):
+    one_go = tmp_path / "one_go"
+    one_go.mkdir()
+    assert main(tune_args(one_go, 4)) == 0
+    assert main(tune_args(tmp_path, 2)) == 0  # stopped after 2 trials ...
+    assert len(pd.read_csv(tmp_path / "trials.csv")) == 2
+    assert main(tune_args(tmp_path, 4)) == 0  # ... and resumed to 4
+    out = capsys.readouterr().out
+    assert "4 trials" in out and "best trial" in out
+    trials = pd.read_csv(tmp_path / "trials.csv")
+    pd.testing.assert_frame_equal(trials, pd.read_csv(one_go / "trials.csv"))
+    assert (tmp_path / "best.toml").read_text() != ""
+    params = read_params(tmp_path / "best.toml", "rmpc")
+    prov = read_provenance(tmp_path / "best.toml")
+    assert prov["trials"] == 4 and prov["objective"] == "J_c2"
+    best = trials.loc[trials["value"].idxmin()]
+    assert prov["trial"] == best["number"] and prov["J_c2"] == pytest.approx(best["J_c2"],
+                                                                             rel=1e-12)
+    assert params["N_u"] == best["N_u"]
+    # refrig benchmark --params reproduces the stored J (same plant, scenario, controller)
+    js = tmp_path / "bench.json"
+    assert main(["benchmark", "--controller", "rmpc", "--params", str(tmp_path / "best.toml"),
+                 "--scenario", SCENARIO, "--plant", FAKE_PLANT, "--json", str(js)]) == 0
+    import json
+
+    report = json.loads(js.read_text())
+    assert report["relative"]["c2"]["J"] == pytest.approx(prov["J_c2"], abs=1e-9)
+    assert report["relative"]["c1"]["J"] == pytest.approx(prov["J_c1"], abs=1e-9)
+    assert report["params"]["N_u"] == params["N_u"]
+
+
+@pytest.mark.parametrize("text, match", [
+    ('controller = "rmpc"\n[params]\nN_u = 0\n', r"params.N_u = 0 .*integer in \[1, 200\]"),
+    ('controller = "rmpc"\n[params]\nW_z = [1.0, 1.0]\n', "unknown field params.W_z"),
+    ('controller = "rmpc"\n[params]\nK_I = [0.2]\n', r"params.K_I = \[0.2\]: expected 2"),
+    ('controller = "rmpc"\n[params]\nobserver_poles = [-1.0, -2.0, -3.0, 1.0]\n',
+     "observer_poles .*out of range"),
+    ('controller = "c2"\n[params]\nN_u = 3\n', "controller = 'c2'"),
+    ('controller = "rmpc"\ncolour = 1\n[params]\n', "unknown top-level key 'colour'"),
+    ('controller = "rmpc"\n[params\n', "not valid TOML"),
+])
+def test_bad_params_file_is_one_line_exit_2(tmp_path, capsys, text, match):
+    f = tmp_path / "p.toml"
+    f.write_text(text)
+    out = tmp_path / "run.csv"
+    code = main(["simulate", "--controller", "rmpc", "--params", str(f), "--scenario", SCENARIO,
+                 "--plant", FAKE_PLANT, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and not out.exists()
+    assert len(err.strip().splitlines()) == 1 and str(f) in err
+    import re
+
+    assert re.search(match, err), err
+
+
+def test_params_file_round_trip(tmp_path):
+    from refrig.control.parameters import params_toml
+
+    f = tmp_path / "p.toml"
+    params = {**PAPER_PARAMS, "e_th": (0.1, math.inf), "reference_preview": True}
+    f.write_text(params_toml("rmpc", params, {"note": 'a "quoted" text', "J": 0.1 + 0.2}))
+    back = read_params(f, "rmpc")
+    assert back == {k: (tuple(v) if isinstance(v, list | tuple) else v)
+                    for k, v in params.items()}
+    assert read_provenance(f)["J"] == 0.1 + 0.2  # floats read back exactly
+
+
+def test_cli_tune_bad_input(tmp_path, capsys):
+    assert main(tune_args(tmp_path, 0)) == 2
+    assert "--trials must be >= 1" in capsys.readouterr().err
+    assert main(tune_args(tmp_path, 2, "--scenario", "seed-1003")) == 2
+    assert "validation scenario" in capsys.readouterr().err
+    assert main(tune_args(tmp_path / "missing", 2)) == 2
+    assert "does not exist" in capsys.readouterr().err
