@@ -10,7 +10,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.refrig-installed
 NBVAL_DIR := .nbval
 
-.PHONY: book test lint venv clean
+.PHONY: book test lint venv clean tuning-data
 
 venv: $(STAMP)
 
@@ -45,6 +45,20 @@ test: $(STAMP)
 		--nbval-cell-timeout=600 || status=1; \
 	if [ $$status -ne 0 ]; then echo "make test: FAILED (see above)" >&2; fi; \
 	exit $$status
+
+# The optimized-tuning study in data/tuning/, which the chapter "Optimized tuning" reads and
+# re-checks: the Optuna search from scratch (200 trials, seed 0, 2 workers), then the paper's
+# guideline procedure and the three parameter sets on the 50 validation scenarios. Roughly half an
+# hour on two free cores; re-run it when the chapter reports that the stored J no longer
+# reproduces (a change of the plant, the controller or its solver).
+TUNING := data/tuning
+tuning-data: $(STAMP)
+	rm -f $(TUNING)/rmpc_study.journal $(TUNING)/guideline_best.toml
+	$(BIN)/refrig tune --controller rmpc --trials 200 --workers 2 --seed 0 \
+		--storage $(TUNING)/rmpc_study.journal --out $(TUNING)/rmpc_best.toml \
+		--trials-csv $(TUNING)/rmpc_trials.csv
+	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc_best.toml \
+		--guideline $(TUNING)/guideline_best.toml --workers 2 --out $(TUNING)/validation.csv
 
 clean:
 	rm -rf _build $(NBVAL_DIR) .pytest_cache .ruff_cache

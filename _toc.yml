@@ -13,6 +13,7 @@ parts:
       - file: book/conditional_integral
       - file: book/results
       - file: book/tuning
+      - file: book/optimized_tuning
   - caption: Appendix
     chapters:
       - file: book/z_performance

@@ -303,3 +303,32 @@ def test_cli_tune_bad_input(tmp_path, capsys):
     assert "validation scenario" in capsys.readouterr().err
     assert main(tune_args(tmp_path / "missing", 2)) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_cli_tune_validate_runs_the_three_sets_on_every_scenario(tmp_path, capsys):
+    from refrig.control.parameters import params_toml
+
+    scen = tmp_path / "validation"
+    scen.mkdir()
+    text = Path(SCENARIO).read_text()
+    for seed in (1001, 1002):
+        (scen / f"seed-{seed}.toml").write_text(text.replace('"short_two_events"',
+                                                             f'"seed-{seed}"'))
+    tuned = tmp_path / "tuned.toml"
+    tuned.write_text(params_toml("rmpc", {**PAPER_PARAMS, "N_u": 3}))
+    guideline = tmp_path / "guideline.toml"  # given: the procedure itself needs the real plant
+    guideline.write_text(params_toml("rmpc", {**PAPER_PARAMS, "K_I": (0.5, 0.5)}))
+    out = tmp_path / "validation.csv"
+    args = ["tune-validate", "--tuned", str(tuned), "--guideline", str(guideline),
+            "--scenario-dir", str(scen), "--workers", "2", "--plant", FAKE_PLANT, "--out",
+            str(out)]
+    assert main(args) == 0
+    table = pd.read_csv(out)
+    assert sorted(table.params.unique()) == ["guideline", "paper", "tuned"]
+    assert sorted(table.scenario.unique()) == ["seed-1001", "seed-1002"]
+    assert len(table) == 6 and table.J_c2.notna().all()
+    # the two scenario files are the same schedule: the same J on both
+    for _, g in table.groupby("params"):
+        assert g.J_c2.iloc[0] == g.J_c2.iloc[1]
+    assert "median" in capsys.readouterr().out
+    assert main([*args[:-2], "--scenario-dir", str(tmp_path / "none"), "--out", str(out)]) == 2

@@ -76,6 +76,8 @@ COMMANDS: list[Command] = [
             cli_scenario.add_arguments, cli_scenario.run),
     Command("tune", "Search a controller's parameters with Optuna (resumable, local or on Dask)",
             cli_tune.add_arguments, cli_tune.run),
+    Command("tune-validate", "Paper, guideline and tuned rmpc parameters on the validation "
+            "scenarios", cli_tune.add_validate_arguments, cli_tune.run_validate),
 ]
 
 

@@ -13,6 +13,11 @@ gives the same trials, on every one of them.
 The study is stored in ``--storage`` (default: the ``--out`` file with the suffix ``.journal``);
 running the same command again after an interruption resumes it, and ``--trials`` is the total
 the study ends with. A progress bar shows the trials done and the best J so far.
+
+``refrig tune-validate --tuned best.toml --guideline guideline.toml --out validation.csv`` runs
+the paper's parameters, the guideline procedure's (found and written first if the file does
+not exist) and the tuned ones on the validation scenarios, and writes J against C1 and C2 of
+every run.
 """
 
 from __future__ import annotations
@@ -170,4 +175,82 @@ def run(args: argparse.Namespace) -> int:
     print(f"{settings.study_name}: {len(table)} trials ({failed} failed) in {wall_s:.0f} s; "
           f"best trial {best.number}: {settings.objective} = {best.value:.6f} "
           f"(J_c2 {best.user_attrs['J_c2']:.6f}, J_c1 {best.user_attrs['J_c1']:.6f}) -> {out}")
+    return 0
+
+
+# --- refrig tune-validate -------------------------------------------------------------------
+
+
+def add_validate_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``refrig tune-validate``."""
+    parser.add_argument("--tuned", required=True, metavar="FILE.toml",
+                        help="the parameters found by `refrig tune` (its --out)")
+    parser.add_argument("--guideline", required=True, metavar="FILE.toml",
+                        help="the parameters of the paper's guideline procedure: read if the "
+                             "file exists, else found by running the procedure on pid2018 "
+                             "and written there")
+    parser.add_argument("--scenario-dir", default=None, metavar="DIR",
+                        help="folder of the validation scenarios seed-XXXX.toml (default "
+                             "data/scenarios/validation)")
+    parser.add_argument("--workers", type=int, default=None, metavar="W",
+                        help="worker processes (default: the number of cores)")
+    parser.add_argument("--dask", nargs="?", const=_LOCAL, default=None, metavar="ADDRESS",
+                        help="run on Dask, as for `refrig tune`")
+    parser.add_argument("--plant", default=DEFAULT_PLANT, metavar="MODULE:CLASS",
+                        help=f"plant simulator class of the validation runs (default: "
+                             f"{DEFAULT_PLANT}; the guideline procedure needs the default)")
+    parser.add_argument("--cache-dir", default=None, metavar="DIR",
+                        help="folder of the run cache (default: refrig.benchmark.sweeps')")
+    parser.add_argument("--out", required=True, metavar="FILE.csv",
+                        help="J against C1 and C2 of each parameter set on each scenario")
+
+
+def run_validate(args: argparse.Namespace) -> int:
+    """Run ``refrig tune-validate``; raises ValueError on bad input (exit code 2)."""
+    from refrig.control.parameters import params_toml, read_params
+    from refrig.study.optimized_tuning import (
+        distribution,
+        evaluate_on,
+        guideline_tuning,
+        validation_scenarios,
+    )
+    from refrig.study.tuning import PAPER_PARAMS
+
+    out = check_writable_file(Path(args.out), "--out")
+    guideline_file = Path(args.guideline)
+    check_writable_file(guideline_file, "--guideline")
+    tuned = read_params(args.tuned, "rmpc")
+    try:
+        scenarios = validation_scenarios(args.scenario_dir)
+    except FileNotFoundError as exc:
+        raise ValueError(f"--scenario-dir: {exc}") from None
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    if workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {workers}")
+    executor, close = _executor(args, workers)
+    try:
+        if not guideline_file.exists():
+            if args.plant != DEFAULT_PLANT:
+                raise ValueError(f"--guideline {guideline_file}: no such file, and the "
+                                 "guideline procedure runs on the default plant only")
+            t0 = time.perf_counter()
+            res = guideline_tuning(executor=executor, cache_dir=args.cache_dir, progress=True)
+            provenance = {"procedure": "refrig.study.optimized_tuning.guideline_tuning",
+                          "settings": "refrig.study.tuning.GUIDELINE_SETTINGS",
+                          "scenario": "pid2018", "J_c2": res.J["J_c2"], "J_c1": res.J["J_c1"]}
+            text = params_toml("rmpc", res.params, provenance,
+                               comment="Parameters of the paper's guideline procedure on "
+                                       "pid2018 (written by `refrig tune-validate`).")
+            write_text_atomic(text, guideline_file)
+            print(f"guideline procedure: J_c2 {res.J['J_c2']:.6f}, J_c1 {res.J['J_c1']:.6f} "
+                  f"in {time.perf_counter() - t0:.0f} s -> {guideline_file}")
+        guideline = read_params(guideline_file, "rmpc")
+        sets = {"paper": dict(PAPER_PARAMS), "guideline": guideline, "tuned": tuned}
+        table = evaluate_on(sets, scenarios, plant=args.plant, executor=executor,
+                            cache_dir=args.cache_dir, progress=True)
+    finally:
+        close()
+    write_text_atomic(table.to_csv(index=False, float_format="%.17g"), out)
+    print(distribution(table).to_string(float_format=lambda x: f"{x:.4f}"))
+    print(f"{len(scenarios)} scenarios x {len(sets)} parameter sets -> {out}")
     return 0

@@ -691,21 +691,31 @@ def _num(x) -> float:
     return math.nan if x is None else float(x)
 
 
-def importances(study, n_trials: int | None = None) -> pd.Series:
+def importances(study) -> pd.Series:
     """Optuna's parameter importances (PED-ANOVA, deterministic) of the completed trials,
     largest first."""
     import optuna
     from optuna.importance import PedAnovaImportanceEvaluator
 
-    if n_trials is not None and len(study.get_trials(deepcopy=False)) > n_trials:
-        view = optuna.create_study(direction="minimize")
-        view.add_trials([t for t in study.get_trials() if t.number < n_trials])
-        study = view
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         imp = optuna.importance.get_param_importances(
             study, evaluator=PedAnovaImportanceEvaluator())
     return pd.Series(imp, name="importance").sort_values(ascending=False)
+
+
+def study_from_table(table: pd.DataFrame) -> optuna.Study:
+    """An in-memory study of the completed trials of a :func:`trials_table` (e.g. read back
+    from its CSV), for Optuna's analyses."""
+    import optuna
+
+    dists = distributions()
+    study = optuna.create_study(direction="minimize")
+    for _, r in table[table["state"] == "COMPLETE"].iterrows():
+        params = {d.name: int(r[d.name]) if d.integer else float(r[d.name]) for d in RMPC_SPACE}
+        study.add_trial(optuna.trial.create_trial(params=params, distributions=dists,
+                                                  value=float(r["value"])))
+    return study
 
 
 # --- generalization: parameter sets on scenarios the search never saw ---------------------
@@ -774,3 +784,52 @@ def distribution(table: pd.DataFrame, value: str = "J_c2") -> pd.DataFrame:
                      "p90": float(np.percentile(v, 90, method="higher" if failed else "linear")),
                      "worst": float(v.max())})
     return pd.DataFrame(rows).set_index("params")
+
+
+def relative_tables(param_sets: Mapping[str, Mapping], scenario: str = "pid2018",
+                    plant: str = DEFAULT_PLANT, executor: Executor | None = None,
+                    cache_dir=None, cache: bool = True) -> dict[str, pd.DataFrame]:
+    """The relative entries and J (rows ``RIAE1`` .. ``J``, columns ``c1``, ``c2``) of named
+    parameter sets on one scenario, as in the paper's Table 2.
+
+    Raises
+    ------
+    RuntimeError
+        If a run fails.
+    """
+    from refrig.benchmark.indices import relative_indices
+
+    ev = Evaluator(scenarios=[scenario], plant=plant, executor=executor, cache_dir=cache_dir,
+                   cache=cache)
+    refs = ev.references()[scenario]
+    names = list(param_sets)
+    out = ev._run([ev.spec(param_sets[n], scenario) for n in names], "Table 2")
+    tables = {}
+    for name, o in zip(names, out, strict=True):
+        why = _failure(o)
+        if why is not None:
+            raise RuntimeError(f"the run of {name} on {scenario} failed: {why}")
+        tables[name] = pd.DataFrame({k: relative_indices(o.indices, refs[k]) for k in refs})
+    return tables
+
+
+def guideline_tuning(scenario: str = "pid2018", executor: Executor | None = None,
+                     cache_dir=None, cache: bool = True, progress: bool = False):
+    """The paper's guideline procedure (:func:`refrig.study.tuning.tune`) with the settings of
+    the tuning chapter (:data:`refrig.study.tuning.GUIDELINE_SETTINGS`), on the project's plant,
+    without the sensitivity sweeps and solve-time replays (they change no parameter).
+
+    Returns
+    -------
+    refrig.study.tuning.TuningResult
+    """
+    from refrig.benchmark.scenario import load_scenario
+    from refrig.plant.model import default_plant
+    from refrig.study.tuning import GUIDELINE_SETTINGS, Study, controllable_outputs, tune
+
+    study = Study(scenario=scenario, executor=executor, cache_dir=cache_dir, cache=cache,
+                  progress=progress)
+    include = controllable_outputs(default_plant(), load_scenario(scenario))
+    s = GUIDELINE_SETTINGS
+    return tune(study, s["W_y_values"], s["K_I_values"], s["N_u_values"],
+                settle_s=s["settle_s"], include=include, nu_tol=s["nu_tol"], replay=False)

@@ -49,6 +49,19 @@ PAPER_PARAMS = {
     "N_p_s": PAPER_CONTROLLER.N_p_s, "N_u": 10, "observer_poles": PAPER_CONTROLLER.observer_poles,
 }
 
+#: The settings :func:`tune` runs with in the tuning chapter (and for the optimized tuning's
+#: comparison): grids of factors of 2 around the identity the paper starts from, N_u from 10
+#: down, "early settling" 60 s after each event, N_u lowered while J stays within 2 %.
+GUIDELINE_SETTINGS = {
+    "W_y_values": (0.25, 0.5, 1.0, 2.0, 4.0),
+    "K_I_values": (0.125, 0.25, 0.5, 1.0, 2.0),
+    "N_u_values": (10, 7, 5, 4, 3, 2, 1),
+    "N_p_values": (5.0, 7.5, 10.0, 15.0, 20.0),
+    "pole_factors": (0.25, 0.5, 1.0, 2.0, 4.0),
+    "settle_s": 60.0,
+    "nu_tol": 0.02,
+}
+
 #: Where the paper's procedure starts: W_y and K_I at the identity, the rest as the paper.
 START_PARAMS = {**PAPER_PARAMS, "W_y": (1.0, 1.0), "K_I": (1.0, 1.0)}
 
