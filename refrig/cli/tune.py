@@ -205,15 +205,28 @@ def add_validate_arguments(parser: argparse.ArgumentParser) -> None:
                         help="J against C1 and C2 of each parameter set on each scenario")
 
 
+def write_guideline(path: Path, executor=None, cache_dir=None) -> None:
+    """Run the paper's guideline procedure on pid2018 and write its parameters to ``path``."""
+    from refrig.control.parameters import params_toml
+    from refrig.study.optimized_tuning import guideline_tuning
+
+    t0 = time.perf_counter()
+    res = guideline_tuning(executor=executor, cache_dir=cache_dir, progress=True)
+    provenance = {"procedure": "refrig.study.optimized_tuning.guideline_tuning",
+                  "settings": "refrig.study.tuning.GUIDELINE_SETTINGS",
+                  "scenario": "pid2018", "J_c2": res.J["J_c2"], "J_c1": res.J["J_c1"]}
+    text = params_toml("rmpc", res.params, provenance,
+                       comment="Parameters of the paper's guideline procedure on pid2018 "
+                               "(written by `refrig tune-validate`).")
+    write_text_atomic(text, path)
+    print(f"guideline procedure: J_c2 {res.J['J_c2']:.6f}, J_c1 {res.J['J_c1']:.6f} in "
+          f"{time.perf_counter() - t0:.0f} s -> {path}")
+
+
 def run_validate(args: argparse.Namespace) -> int:
     """Run ``refrig tune-validate``; raises ValueError on bad input (exit code 2)."""
-    from refrig.control.parameters import params_toml, read_params
-    from refrig.study.optimized_tuning import (
-        distribution,
-        evaluate_on,
-        guideline_tuning,
-        validation_scenarios,
-    )
+    from refrig.control.parameters import read_params
+    from refrig.study.optimized_tuning import distribution, evaluate_on, validation_scenarios
     from refrig.study.tuning import PAPER_PARAMS
 
     out = check_writable_file(Path(args.out), "--out")
@@ -233,17 +246,7 @@ def run_validate(args: argparse.Namespace) -> int:
             if args.plant != DEFAULT_PLANT:
                 raise ValueError(f"--guideline {guideline_file}: no such file, and the "
                                  "guideline procedure runs on the default plant only")
-            t0 = time.perf_counter()
-            res = guideline_tuning(executor=executor, cache_dir=args.cache_dir, progress=True)
-            provenance = {"procedure": "refrig.study.optimized_tuning.guideline_tuning",
-                          "settings": "refrig.study.tuning.GUIDELINE_SETTINGS",
-                          "scenario": "pid2018", "J_c2": res.J["J_c2"], "J_c1": res.J["J_c1"]}
-            text = params_toml("rmpc", res.params, provenance,
-                               comment="Parameters of the paper's guideline procedure on "
-                                       "pid2018 (written by `refrig tune-validate`).")
-            write_text_atomic(text, guideline_file)
-            print(f"guideline procedure: J_c2 {res.J['J_c2']:.6f}, J_c1 {res.J['J_c1']:.6f} "
-                  f"in {time.perf_counter() - t0:.0f} s -> {guideline_file}")
+            write_guideline(guideline_file, executor, args.cache_dir)
         guideline = read_params(guideline_file, "rmpc")
         sets = {"paper": dict(PAPER_PARAMS), "guideline": guideline, "tuned": tuned}
         table = evaluate_on(sets, scenarios, plant=args.plant, executor=executor,
