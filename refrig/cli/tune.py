@@ -42,6 +42,16 @@ DEFAULT_BATCH_SIZE = 8
 DEFAULT_PLANT = "refrig.plant.model:PlantSimulator"
 
 
+def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--workers", type=int, default=None, metavar="W",
+                        help="worker processes of the local pool or LocalCluster (default: "
+                             "the number of cores)")
+    parser.add_argument("--dask", nargs="?", const=_LOCAL, default=None, metavar="ADDRESS",
+                        help="run the runs on Dask: on the scheduler at ADDRESS "
+                             "(e.g. tcp://host:8786), or on a LocalCluster of W processes "
+                             "started here if no address is given")
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``refrig tune``."""
     parser.add_argument("--controller", default="rmpc", metavar="NAME",
@@ -49,13 +59,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--trials", type=int, required=True, metavar="N",
                         help="number of trials the study ends with (a resumed study counts "
                              "the ones it has)")
-    parser.add_argument("--workers", type=int, default=None, metavar="W",
-                        help="worker processes of the local pool or LocalCluster (default: "
-                             "the number of cores)")
-    parser.add_argument("--dask", nargs="?", const=_LOCAL, default=None, metavar="ADDRESS",
-                        help="run the trials on Dask: on the scheduler at ADDRESS "
-                             "(e.g. tcp://host:8786), or on a LocalCluster of W processes "
-                             "started here if no address is given")
+    _add_executor_arguments(parser)
     parser.add_argument("--storage", default=None, metavar="FILE",
                         help="Optuna storage of the study: a journal file, or SQLite if it "
                              "ends in .db (default: the --out file with suffix .journal)")
@@ -86,8 +90,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def _executor(args, workers: int):
-    """``(executor, close)`` for the options."""
+def _executor(args):
+    """``(executor, close)`` for the options ``--workers`` and ``--dask``."""
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    if workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {workers}")
     if args.dask is None:
         from refrig.benchmark.sweeps import LazyProcessPool
 
@@ -133,14 +140,11 @@ def run(args: argparse.Namespace) -> int:
     csv = check_writable_file(Path(args.trials_csv), "--trials-csv") if args.trials_csv else None
     if args.trials < 1:
         raise ValueError(f"--trials must be >= 1, got {args.trials}")
-    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
-    if workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {workers}")
     settings = SearchSettings(controller=args.controller, sampler=args.sampler, seed=args.seed,
                               batch_size=args.batch_size, objective=args.objective,
                               scenarios=tuple(args.scenario or ("pid2018",)),
                               plant=args.plant, warm_start=not args.no_warm_start)
-    executor, close = _executor(args, workers)
+    executor, close = _executor(args)
     t0 = time.perf_counter()
     try:
         study = run_search(settings, args.trials, storage=storage, executor=executor,
@@ -192,10 +196,7 @@ def add_validate_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario-dir", default=None, metavar="DIR",
                         help="folder of the validation scenarios seed-XXXX.toml (default "
                              "data/scenarios/validation)")
-    parser.add_argument("--workers", type=int, default=None, metavar="W",
-                        help="worker processes (default: the number of cores)")
-    parser.add_argument("--dask", nargs="?", const=_LOCAL, default=None, metavar="ADDRESS",
-                        help="run on Dask, as for `refrig tune`")
+    _add_executor_arguments(parser)
     parser.add_argument("--plant", default=DEFAULT_PLANT, metavar="MODULE:CLASS",
                         help=f"plant simulator class of the validation runs (default: "
                              f"{DEFAULT_PLANT}; the guideline procedure needs the default)")
@@ -237,10 +238,7 @@ def run_validate(args: argparse.Namespace) -> int:
         scenarios = validation_scenarios(args.scenario_dir)
     except FileNotFoundError as exc:
         raise ValueError(f"--scenario-dir: {exc}") from None
-    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
-    if workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {workers}")
-    executor, close = _executor(args, workers)
+    executor, close = _executor(args)
     try:
         if not guideline_file.exists():
             if args.plant != DEFAULT_PLANT:
