@@ -105,6 +105,14 @@ def test_same_seed_same_trials_and_resumption_mid_batch(tmp_path):
     pd.testing.assert_frame_equal(direct, resumed)
     pd.testing.assert_frame_equal(direct, again)
     assert direct["origin"].iloc[0] == "paper"  # the warm start
+    # the trials CSV (as refrig tune writes it) reads back exactly, and gives the importances
+    csv = tmp_path / "trials.csv"
+    direct.to_csv(csv, index=False, float_format="%.17g")
+    back = pd.read_csv(csv)
+    names = [d.name for d in ot.RMPC_SPACE]
+    assert (back[names].to_numpy() == direct[names].to_numpy()).all()
+    imp = ot.importances(ot.study_from_table(back))
+    assert sorted(imp.index) == sorted(names) and imp.sum() == pytest.approx(1.0)
     assert direct["number"].tolist() == list(range(5))
     # different trials come from a different seed
     with ThreadPoolExecutor(2) as pool:

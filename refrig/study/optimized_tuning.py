@@ -709,6 +709,7 @@ def study_from_table(table: pd.DataFrame) -> optuna.Study:
     from its CSV), for Optuna's analyses."""
     import optuna
 
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
     dists = distributions()
     study = optuna.create_study(direction="minimize")
     for _, r in table[table["state"] == "COMPLETE"].iterrows():
