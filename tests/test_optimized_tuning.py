@@ -17,7 +17,6 @@ import pandas as pd
 import pytest
 
 from refrig.benchmark.sweeps import LazyProcessPool, RunOutcome, run_spec
-from refrig.cli import tune as cli_tune
 from refrig.cli.main import main
 from refrig.control.parameters import read_params, read_provenance
 from refrig.study import optimized_tuning as ot
@@ -61,14 +60,6 @@ def test_trial_seeds_differ_per_trial_and_repeat():
     seeds = [ot.trial_seed(0, n) for n in range(50)]
     assert len(set(seeds)) == 50 and seeds == [ot.trial_seed(0, n) for n in range(50)]
     assert ot.trial_seed(1, 0) != ot.trial_seed(0, 0)
-
-
-def test_cli_choices_match_the_module():
-    assert cli_tune.SAMPLERS == ot.SAMPLERS and cli_tune.OBJECTIVES == ot.OBJECTIVES
-    assert cli_tune.DEFAULT_BATCH_SIZE == ot.DEFAULT_BATCH_SIZE
-    from refrig.benchmark.sweeps import DEFAULT_PLANT
-
-    assert cli_tune.DEFAULT_PLANT == DEFAULT_PLANT
 
 
 @pytest.mark.parametrize("kw, match", [

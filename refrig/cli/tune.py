@@ -29,17 +29,12 @@ import sys
 import time
 from pathlib import Path
 
+from refrig.benchmark.sweeps import DEFAULT_PLANT
 from refrig.files import check_writable_file, write_text_atomic
+from refrig.study.optimized_tuning import DEFAULT_BATCH_SIZE, OBJECTIVES, SAMPLERS
 
 #: ``--dask`` without an address.
 _LOCAL = "local"
-
-# The choices of the options, written out so that building the parser imports nothing heavy
-# (tests/test_optimized_tuning.py checks them against refrig.study.optimized_tuning).
-SAMPLERS = ("tpe", "cmaes")
-OBJECTIVES = ("J_c2", "J_c1")
-DEFAULT_BATCH_SIZE = 8
-DEFAULT_PLANT = "refrig.plant.model:PlantSimulator"
 
 
 def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
