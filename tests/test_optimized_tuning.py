@@ -111,6 +111,17 @@ def test_same_seed_same_trials_and_resumption_mid_batch(tmp_path):
     assert not np.allclose(other["K_I_1"].iloc[1:], direct["K_I_1"].iloc[1:3])
 
 
+def test_cma_es_option_is_deterministic_and_stays_in_the_space():
+    s = settings(sampler="cmaes", batch_size=4, seed=4)
+    with ThreadPoolExecutor(2) as pool:
+        a = table(search(6, pool, settings=s))
+        b = table(search(6, pool, settings=s))
+    pd.testing.assert_frame_equal(a, b)
+    assert (a["state"] == "COMPLETE").all() and a["origin"].iloc[0] == "paper"
+    for d in ot.RMPC_SPACE:
+        assert a[d.name].between(d.low, d.high).all(), d.name
+
+
 class BreakingExecutor(ThreadPoolExecutor):
     """A thread pool whose tasks fail like a killed process pool after ``ok`` submissions."""
 
