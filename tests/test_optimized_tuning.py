@@ -66,6 +66,7 @@ def test_trial_seeds_differ_per_trial_and_repeat():
     ({"sampler": "grid"}, "sampler must be one of"),
     ({"seed": -1}, "--seed must be an integer >= 0"),
     ({"batch_size": 0}, "batch size must be an integer"),
+    ({"sampler": "cmaes", "batch_size": 3}, "CMA-ES needs a batch"),
     ({"controller": "c2"}, "only rmpc has a search space"),
     ({"scenarios": ()}, "at least one training scenario"),
 ])

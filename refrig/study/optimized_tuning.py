@@ -198,7 +198,7 @@ class SearchSettings:
     controller : str
         Only ``'rmpc'`` has a search space so far.
     sampler : {'tpe', 'cmaes'}
-        Optuna's TPE (multivariate) or CMA-ES (population = ``batch_size``).
+        Optuna's TPE (multivariate) or CMA-ES (population = ``batch_size``, at least 4).
     seed : int
     batch_size : int
         Trials per batch (see the module docstring).
@@ -234,6 +234,9 @@ class SearchSettings:
         if not (isinstance(self.batch_size, int) and 1 <= self.batch_size <= 1000):
             raise SearchError(f"batch size must be an integer in [1, 1000], got "
                               f"{self.batch_size!r}")
+        if self.sampler == "cmaes" and self.batch_size < 4:
+            raise SearchError(f"CMA-ES needs a batch (its population) of at least 4, got "
+                              f"{self.batch_size}")
         if not self.scenarios:
             raise SearchError("a search needs at least one training scenario")
         object.__setattr__(self, "scenarios", tuple(str(s) for s in self.scenarios))
