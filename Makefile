@@ -47,14 +47,14 @@ test: $(STAMP)
 	exit $$status
 
 # The optimized-tuning study in data/tuning/, which the chapter "Optimized tuning" reads and
-# re-checks: the Optuna search from scratch (320 trials, seed 0, 2 workers), then the paper's
+# re-checks: the Optuna search from scratch (400 trials, seed 0, 2 workers), then the paper's
 # guideline procedure and the three parameter sets on the 50 validation scenarios. About 80 min on
 # two heavily shared cores, some 20 min on free ones. Re-run it when the chapter reports that the
 # stored J no longer reproduces (a change of the plant, the controller or its solver).
 TUNING := data/tuning
 tuning-data: $(STAMP)
 	rm -f $(TUNING)/rmpc_study.journal $(TUNING)/guideline_best.toml
-	$(BIN)/refrig tune --controller rmpc --trials 320 --workers 2 --seed 0 \
+	$(BIN)/refrig tune --controller rmpc --trials 400 --workers 2 --seed 0 \
 		--storage $(TUNING)/rmpc_study.journal --out $(TUNING)/rmpc_best.toml \
 		--trials-csv $(TUNING)/rmpc_trials.csv
 	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc_best.toml \
