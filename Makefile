@@ -48,17 +48,28 @@ test: $(STAMP)
 
 # The optimized-tuning study in data/tuning/, which the chapter "Optimized tuning" reads and
 # re-checks: the Optuna search from scratch (400 trials, seed 0, 2 workers), then the paper's
-# guideline procedure and the three parameter sets on the 50 validation scenarios. About 80 min on
-# two heavily shared cores, some 20 min on free ones. Re-run it when the chapter reports that the
-# stored J no longer reproduces (a change of the plant, the controller or its solver).
+# guideline procedure and the three parameter sets on the 50 validation scenarios, then the same
+# with four training scenarios. About 25 min on two shared cores with the DAQP QP path. Re-run it
+# when the chapter reports that the stored J no longer reproduces (a change of the plant, the
+# controller or its solver).
+# The second study adds the training scenarios data/tuning/training/seed-2001..2004.toml (random
+# scenarios under the margin rule, `refrig scenario random --seed S`) to pid2018 in the objective.
 TUNING := data/tuning
+TRAINING_SEEDS := 2001 2002 2003 2004
 tuning-data: $(STAMP)
-	rm -f $(TUNING)/rmpc_study.journal $(TUNING)/guideline_best.toml
+	rm -f $(TUNING)/rmpc_study.journal $(TUNING)/rmpc_train_study.journal \
+		$(TUNING)/guideline_best.toml
 	$(BIN)/refrig tune --controller rmpc --trials 400 --workers 2 --seed 0 \
 		--storage $(TUNING)/rmpc_study.journal --out $(TUNING)/rmpc_best.toml \
 		--trials-csv $(TUNING)/rmpc_trials.csv
 	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc_best.toml \
 		--guideline $(TUNING)/guideline_best.toml --workers 2 --out $(TUNING)/validation.csv
+	$(BIN)/refrig tune --controller rmpc --trials 200 --workers 2 --seed 0 --scenario pid2018 \
+		$(foreach s,$(TRAINING_SEEDS),--scenario $(TUNING)/training/seed-$(s).toml) \
+		--storage $(TUNING)/rmpc_train_study.journal --out $(TUNING)/rmpc_train_best.toml \
+		--trials-csv $(TUNING)/rmpc_train_trials.csv
+	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc_train_best.toml \
+		--guideline $(TUNING)/guideline_best.toml --workers 2 --out $(TUNING)/validation_train.csv
 
 clean:
 	rm -rf _build $(NBVAL_DIR) .pytest_cache .ruff_cache
