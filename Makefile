@@ -64,7 +64,7 @@ tuning-data: $(STAMP)
 		--trials-csv $(TUNING)/rmpc_trials.csv
 	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc_best.toml \
 		--guideline $(TUNING)/guideline_best.toml --workers 2 --out $(TUNING)/validation.csv
-	$(BIN)/refrig tune --controller rmpc --trials 200 --workers 2 --seed 0 --scenario pid2018 \
+	$(BIN)/refrig tune --controller rmpc --trials 120 --workers 2 --seed 0 --scenario pid2018 \
 		$(foreach s,$(TRAINING_SEEDS),--scenario $(TUNING)/training/seed-$(s).toml) \
 		--storage $(TUNING)/rmpc_train_study.journal --out $(TUNING)/rmpc_train_best.toml \
 		--trials-csv $(TUNING)/rmpc_train_trials.csv
