@@ -31,6 +31,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from refrig.files import dumps_toml
+
 #: Top-level keys of a parameter file.
 _TOP_KEYS = ("controller", "params", "provenance")
 
@@ -217,27 +219,10 @@ def read_provenance(path: str | Path) -> dict:
     return dict(data.get("provenance", {}))
 
 
-def _toml_value(value: Any, where: str) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        if math.isnan(value):
-            raise ValueError(f"{where}: NaN cannot be written")
-        return repr(value) if math.isfinite(value) else ("inf" if value > 0 else "-inf")
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if hasattr(value, "tolist"):
-        return _toml_value(value.tolist(), where)
-    if isinstance(value, list | tuple):
-        return "[" + ", ".join(_toml_value(v, where) for v in value) + "]"
-    raise ValueError(f"{where}: {value!r} ({type(value).__name__}) cannot be written to TOML")
-
-
 def params_toml(controller: str, params: Mapping[str, Any],
                 provenance: Mapping[str, Any] | None = None, comment: str = "") -> str:
-    """The text of a parameter file (checked first; floats written so they read back exactly).
+    """The text of a parameter file (checked first; written by :func:`refrig.files.dumps_toml`,
+    floats in a form that reads back exactly).
 
     Parameters
     ----------
@@ -250,10 +235,8 @@ def params_toml(controller: str, params: Mapping[str, Any],
         Lines put at the top as TOML comments.
     """
     checked = check_params(controller, params)
-    lines = [f"# {line}".rstrip() for line in comment.splitlines()] if comment else []
-    lines += [f"controller = {_toml_value(controller, 'controller')}", "", "[params]"]
-    lines += [f"{k} = {_toml_value(v, k)}" for k, v in checked.items()]
+    doc: dict[str, Any] = {"controller": controller, "params": checked}
     if provenance:
-        lines += ["", "[provenance]"]
-        lines += [f"{k} = {_toml_value(v, k)}" for k, v in provenance.items()]
-    return "\n".join(lines) + "\n"
+        doc["provenance"] = dict(provenance)
+    head = "".join(f"# {line}".rstrip() + "\n" for line in comment.splitlines())
+    return head + dumps_toml(doc)
