@@ -51,9 +51,6 @@ from tqdm.auto import tqdm
 from refrig.files import write_bytes_atomic
 from refrig.paths import DATA_DIR, REPO_ROOT
 
-#: Controller kinds a spec may name (the names of :func:`refrig.control.protocol.make_controller`).
-CONTROLLER_KINDS = ("rmpc", "c1", "c2")
-
 #: The plant a spec uses unless it names another (``module:attribute`` of a factory).
 DEFAULT_PLANT = "refrig.plant.model:PlantSimulator"
 
@@ -99,8 +96,9 @@ class RunSpec:
 
     Parameters
     ----------
-    controller : {'rmpc', 'c1', 'c2'}
-        Controller kind (:func:`refrig.control.protocol.make_controller` name).
+    controller : str
+        A registered controller name (:func:`refrig.control.protocol.controller_names`:
+        ``c1``, ``c2``, ``rmpc``, ``ofmpc``, ...).
     params : tuple of (str, value)
         Keyword arguments of the controller's factory, sorted by name, values canonical
         (numbers, strings, tuples).
@@ -122,9 +120,12 @@ class RunSpec:
     seed: int | None = None
 
     def __post_init__(self):
-        if self.controller not in CONTROLLER_KINDS:
+        from refrig.control.protocol import controller_names
+
+        kinds = tuple(controller_names())
+        if self.controller not in kinds:
             raise ValueError(
-                f"controller must be one of {CONTROLLER_KINDS}, got {self.controller!r}"
+                f"controller must be one of {kinds}, got {self.controller!r}"
             )
         names = [k for k, _ in self.params]
         if names != sorted(set(names)):

@@ -60,7 +60,7 @@ def load_default_model() -> LinearModel:
     return LinearModel.load(existing(IDENTIFIED_MODEL_FILE))
 
 
-def _diag_weight(W, p: int, name: str) -> np.ndarray:
+def diag_weight(W, p: int, name: str) -> np.ndarray:
     W = np.asarray(W, dtype=float)
     if W.ndim == 1:
         W = np.diag(W)
@@ -69,6 +69,37 @@ def _diag_weight(W, p: int, name: str) -> np.ndarray:
     if not np.allclose(W, W.T) or np.linalg.eigvalsh(W).min() < 0:
         raise ValueError(f"{name} must be symmetric positive semi-definite, got {W.tolist()}")
     return W
+
+
+def run_summary(history, failures, solver: str) -> dict:
+    """Counts and timings of a run of an MPC-like controller, from its per-step records.
+
+    Parameters
+    ----------
+    history : sequence of StepRecord
+        One record per step (``step_time_s``, ``solve_time_s``).
+    failures : sequence of (float, str)
+        ``(t_s, status)`` of every step whose solve failed (the last input was held).
+    solver : str
+        Name of the solver, for the table.
+
+    Returns
+    -------
+    dict
+        ``steps``, ``failures``, ``failure_times_s``, ``median_step_time_s``,
+        ``max_step_time_s``, ``median_solve_time_s`` (s) and ``solver``.
+    """
+    steps = np.array([h.step_time_s for h in history])
+    solves = np.array([h.solve_time_s for h in history])
+    return {
+        "steps": len(history),
+        "failures": len(failures),
+        "failure_times_s": [t for t, _ in failures],
+        "median_step_time_s": float(np.median(steps)) if steps.size else float("nan"),
+        "max_step_time_s": float(np.max(steps)) if steps.size else float("nan"),
+        "median_solve_time_s": float(np.nanmedian(solves)) if solves.size else float("nan"),
+        "solver": solver,
+    }
 
 
 @dataclass
@@ -183,8 +214,8 @@ class RMPC:
             raise ValueError(f"N_p_s must be a positive horizon in seconds, got {self.N_p_s!r}")
         if self.solver not in SOLVERS:
             raise ValueError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
-        self._W_y = _diag_weight(self.W_y, p, "W_y")
-        self._W_end = self._W_y if self.W_end is None else _diag_weight(self.W_end, p, "W_end")
+        self._W_y = diag_weight(self.W_y, p, "W_y")
+        self._W_end = self._W_y if self.W_end is None else diag_weight(self.W_end, p, "W_end")
         u_min = np.asarray(self.u_min, dtype=float)
         u_max = np.asarray(self.u_max, dtype=float)
         if u_min.shape != (model.n_inputs,) or u_max.shape != (model.n_inputs,):
@@ -310,17 +341,8 @@ class RMPC:
 
     def summary(self) -> dict:
         """Counts and timings of the run so far (failures, median and max step and solve times)."""
-        steps = np.array([h.step_time_s for h in self.history])
-        solves = np.array([h.solve_time_s for h in self.history])
-        return {
-            "steps": len(self.history),
-            "failures": self.n_failures,
-            "failure_times_s": [t for t, _ in self.failures],
-            "median_step_time_s": float(np.median(steps)) if steps.size else float("nan"),
-            "max_step_time_s": float(np.max(steps)) if steps.size else float("nan"),
-            "median_solve_time_s": float(np.nanmedian(solves)) if solves.size else float("nan"),
-            "solver": self.solver if self.solver == "ipopt" else f"qp/{self.qp_solver}",
-        }
+        return run_summary(self.history, self.failures,
+                           self.solver if self.solver == "ipopt" else f"qp/{self.qp_solver}")
 
     def r_mpc_history(self) -> np.ndarray:
         """``r_MPC`` at every step so far (steps, outputs)."""

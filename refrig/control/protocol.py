@@ -82,6 +82,10 @@ _REGISTRY: dict[str, Callable[..., Controller] | str] = {
     "c1": "refrig.benchmark.baselines:make_c1",
     "c2": "refrig.benchmark.baselines:make_c2",
     "rmpc": "refrig.control.mpc:make_rmpc",
+    "ofmpc": "refrig.control.ofmpc:make_ofmpc",
+    "rmpc-sci": "refrig.control.rmpc_variants:make_rmpc_sci",
+    "rmpc-fci": "refrig.control.rmpc_variants:make_rmpc_fci",
+    "nmpc": "refrig.control.nmpc:make_nmpc",
 }
 
 

@@ -684,6 +684,18 @@ class Plant:
         return fn
 
     # ---------------------------------------------------------------------------------------
+    @property
+    def casadi_rhs(self) -> ca.Function:
+        """The right-hand side as a symbolic CasADi function ``f(x, u, d) -> dx/dt`` (SI;
+        differentiable), for controllers that predict with the plant's own equations. The
+        inputs are saturated inside, as in the plant."""
+        return self.symbolic["f"]
+
+    @property
+    def casadi_outputs(self) -> ca.Function:
+        """The outputs as a symbolic CasADi function ``y(x) -> (Tsec_evap_out °C, TSH K)``."""
+        return self.symbolic["y"]
+
     def rhs(self, x, u, d) -> np.ndarray:
         """dx/dt (SI) at state x, inputs u (Av %, N Hz) and disturbances d."""
         return np.asarray(self._f(x, u, d)).ravel()

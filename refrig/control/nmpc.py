@@ -1,0 +1,322 @@
+"""Nonlinear MPC on the plant's own equations: the reference of what a model-exact controller does.
+
+**Labelled as a reference, not as a practical controller.** ``nmpc`` predicts with the very
+equations and integrator that simulate the plant (:attr:`refrig.plant.model.Plant.casadi_rhs`
+with the plant's own fixed-step RK4, ``Plant.substeps`` steps per sample), and it is given the
+scenario's disturbances as measured at every sample (the secondary fluxes' inlet temperatures
+and flows at ``t_k``, held over the horizon, no preview). The linear controllers of the study see
+only the two outputs. So the gap between ``nmpc`` and them measures what model error and
+unmeasured disturbances cost, not a fair contest.
+
+The problem is the paper's: ``W_y = diag(2.5, 2)``, ``N_p = 10 s``, controls piecewise constant
+on ``N_p / Ts`` intervals of one sample, the input bounds, end-point term with ``W_end = W_y``.
+The integral of the cost is approximated by the node values (rectangle rule at the end of each
+interval), the only departure from the exact integral of the linear QP.
+
+The solver is one sequential-quadratic-programming iteration per sample (real-time iteration,
+Diehl et al. 2005) of direct multiple shooting with a Gauss-Newton Hessian:
+
+1. the states are estimated by an extended Kalman filter on the same discretized model,
+   started at the steady state of the initial inputs and disturbances;
+2. the dynamics are linearized on every shooting interval around the previous solution shifted
+   by one sample (the first node at the estimate); the interval maps and their sensitivities
+   ``∂x_{j+1}/∂(x_j, u_j)`` come from the plant's right-hand side and its Jacobian, compiled
+   once per process (CasADi JIT), propagated through the RK4 steps;
+3. the linearized problem is condensed (the shooting gaps enter as constants) into a bounded
+   linear least-squares problem in the control moves, solved exactly by the bounded-variable
+   least-squares method (``scipy.optimize.lsq_linear``, BVLS), with a Levenberg-Marquardt
+   term ``lm`` on the moves for conditioning;
+4. the first control is applied, the trajectory kept as the next guess.
+
+If the step fails (non-finite numbers, a least-squares failure, or the model evaluated outside
+its valid region), the last input is held, the failure is counted and the guess restarts from
+the estimate.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from scipy.optimize import lsq_linear
+
+from refrig.control.mpc import StepRecord, diag_weight, run_summary
+from refrig.plant.model import N_STATES, X_SCALE, Plant, default_plant, maybe_jit
+from refrig.plant.signals import U_MAX, U_MIN
+
+#: Compiled interval maps per plant object (one build, ~1 min of C compilation, per process).
+_FUNCTIONS: dict[int, tuple[Plant, dict]] = {}
+
+
+def interval_functions(plant: Plant) -> dict:
+    """CasADi functions of one sample of ``plant`` with forward sensitivities.
+
+    Returns
+    -------
+    dict
+        ``'G'``: ``(x, u, d) -> (x_next, S)`` with ``S = ∂x_next/∂(x, u)`` (n, n + 2), the
+        plant's RK4 over ``Ts_s`` with ``substeps`` steps; ``'Gmap'``: the same mapped over
+        columns; ``'Y'``: ``x -> [y, ∂y/∂x]`` (2, 1 + n).
+    """
+    key = id(plant)
+    if key in _FUNCTIONS and _FUNCTIONS[key][0] is plant:
+        return _FUNCTIONS[key][1]
+    n = N_STATES
+    f = plant.casadi_rhs
+    y = plant.casadi_outputs
+    xs, us, ds = ca.SX.sym("x", n), ca.SX.sym("u", 2), ca.SX.sym("d", 4)
+
+    def f_and_jacobian(x, u, d):
+        fe = f(x, u, d)
+        return ca.horzcat(fe, ca.jacobian(fe, ca.vertcat(x, u)))
+
+    def y_and_jacobian(x, u, d):
+        ye = y(x)
+        return ca.horzcat(ye, ca.jacobian(ye, x))
+
+    fj = maybe_jit(f_and_jacobian, xs, us, ds, name="nmpc_f_jac")
+    yj = maybe_jit(y_and_jacobian, xs, us, ds, name="nmpc_y_jac")
+    x, u, d = ca.MX.sym("x", n), ca.MX.sym("u", 2), ca.MX.sym("d", 4)
+    E = ca.DM(np.hstack([np.zeros((2, n)), np.eye(2)]))
+    S = ca.MX(ca.DM(np.hstack([np.eye(n), np.zeros((n, 2))])))
+    h = plant.Ts_s / plant.substeps
+    xk = x
+
+    def stage(xa, Sa):
+        out = fj(xa, u, d)
+        k, J = out[:, 0], out[:, 1:]
+        return k, ca.mtimes(J[:, :n], Sa) + ca.mtimes(J[:, n:], E)
+
+    for _ in range(plant.substeps):
+        k1, s1 = stage(xk, S)
+        k2, s2 = stage(xk + h / 2 * k1, S + h / 2 * s1)
+        k3, s3 = stage(xk + h / 2 * k2, S + h / 2 * s2)
+        k4, s4 = stage(xk + h * k3, S + h * s3)
+        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        S = S + h / 6 * (s1 + 2 * s2 + 2 * s3 + s4)
+    G = ca.Function("nmpc_interval", [x, u, d], [xk, S])
+    Y = ca.Function("nmpc_outputs", [x], [yj(x, ca.DM.zeros(2), ca.DM.zeros(4))])
+    funcs = {"G": G, "Y": Y}
+    _FUNCTIONS[key] = (plant, funcs)
+    return funcs
+
+
+@dataclass
+class NonlinearMPC:
+    """Nonlinear MPC (``nmpc``), real-time iterations of multiple shooting on the plant's model.
+
+    Parameters
+    ----------
+    W_y : tuple
+        Output weights (paper: 2.5, 2); also the end-point weight.
+    N_p_s : float
+        Horizon, s (paper: 10); a multiple of ``Ts_s`` (one shooting interval per sample).
+    lm : float
+        Levenberg-Marquardt weight on the control moves of an iteration (per %² and Hz²).
+    ekf_q : float
+        EKF process noise per sample, as a fraction of each state's scale.
+    ekf_r : tuple
+        EKF measurement noise (°C, K).
+    u_min, u_max : array_like
+        Input bounds.
+    plant : Plant, optional
+        The model; default :func:`refrig.plant.model.default_plant` (the simulated plant's
+        equations and parameters).
+    name : str
+    """
+
+    W_y: tuple = (2.5, 2.0)
+    N_p_s: float = 10.0
+    lm: float = 1e-6
+    ekf_q: float = 1e-4
+    ekf_r: tuple = (0.01, 0.01)
+    u_min: np.ndarray | None = None
+    u_max: np.ndarray | None = None
+    plant: Plant | None = None
+    name: str = "nmpc"
+
+    def __post_init__(self):
+        self.plant = default_plant() if self.plant is None else self.plant
+        self.Ts_s = self.plant.Ts_s
+        N = self.N_p_s / self.Ts_s
+        if not (np.isfinite(N) and N >= 1 and abs(N - round(N)) < 1e-9):
+            raise ValueError(f"N_p_s must be a positive multiple of Ts = {self.Ts_s:g} s, got "
+                             f"{self.N_p_s!r}")
+        self.N = round(N)
+        self._W = diag_weight(self.W_y, 2, "W_y")
+        self.u_min = np.asarray(U_MIN if self.u_min is None else self.u_min, dtype=float)
+        self.u_max = np.asarray(U_MAX if self.u_max is None else self.u_max, dtype=float)
+        if np.any(self.u_min >= self.u_max):
+            raise ValueError(f"u_min {self.u_min} must be below u_max {self.u_max}")
+        if not (self.lm >= 0 and self.ekf_q > 0 and np.all(np.asarray(self.ekf_r) > 0)):
+            raise ValueError("lm must be >= 0, ekf_q and ekf_r positive")
+        funcs = interval_functions(self.plant)
+        self._G, self._Y = funcs["G"], funcs["Y"]
+        self._Gmap = self._G.map(self.N)
+        self._Ymap = self._Y.map(self.N)
+        self._Q = np.diag((self.ekf_q * X_SCALE) ** 2)
+        self._R = np.diag(np.asarray(self.ekf_r, dtype=float) ** 2)
+        # residual weights of the node outputs: Ts per interval, plus 1 (end term) at the end
+        w = np.full(self.N, self.Ts_s)
+        w[-1] += 1.0
+        self._sqrtW = np.linalg.cholesky(self._W).T
+        self._node_weights = np.sqrt(w)
+        self.history: list[StepRecord] = []
+        self.failures: list[tuple[float, str]] = []
+        self.n_failures = 0
+        self._disturbances = None
+        self._u_prev = None
+
+    # --- protocol ---------------------------------------------------------------------------
+
+    def reset(self, y0, u0, scenario=None) -> None:
+        """Start at the plant's steady state for ``u0`` and the scenario's initial disturbances.
+
+        Raises
+        ------
+        ValueError
+            Without a scenario (its disturbances are measured), or if its period differs.
+        """
+        if scenario is None:
+            raise ValueError("nmpc measures the scenario's disturbances: reset needs the scenario")
+        if not np.isclose(scenario.Ts_s, self.Ts_s):
+            raise ValueError(f"nmpc samples every {self.Ts_s:g} s but the scenario every "
+                             f"{scenario.Ts_s:g} s")
+        u0 = np.asarray(u0, dtype=float).ravel()
+        self._disturbances = np.asarray(scenario.disturbances(), dtype=float)
+        ss = self.plant.steady_state(u0, self._disturbances[0])
+        self._x_hat = ss.x.copy()
+        self._P = np.diag((1e-3 * X_SCALE) ** 2)
+        self._u_prev = u0.copy()
+        self._d_prev = self._disturbances[0].copy()
+        self._cold_guess()
+        self._first = True
+        self.history = []
+        self.failures = []
+        self.n_failures = 0
+
+    def _cold_guess(self):
+        self._Xbar = np.tile(self._x_hat[:, None], (1, self.N + 1))
+        self._Ubar = np.tile(self._u_prev[:, None], (1, self.N))
+
+    def _ekf(self, y) -> None:
+        """Predict with the input held over the last sample, then correct with ``y``."""
+        if not self._first:
+            x_pred, S = self._G(self._x_hat, self._u_prev, self._d_prev)
+            x_pred, A = np.asarray(x_pred).ravel(), np.asarray(S)[:, :N_STATES]
+            self._P = A @ self._P @ A.T + self._Q
+            self._x_hat = x_pred
+        self._first = False
+        YJ = np.asarray(self._Y(self._x_hat))
+        H = YJ[:, 1:]
+        innov = y - YJ[:, 0]
+        Sinn = H @ self._P @ H.T + self._R
+        K = np.linalg.solve(Sinn, H @ self._P).T
+        self._x_hat = self._x_hat + K @ innov
+        IKH = np.eye(N_STATES) - K @ H
+        self._P = IKH @ self._P @ IKH.T + K @ self._R @ K.T
+
+    def _rti(self, d, r) -> tuple[np.ndarray, float]:
+        """One Gauss-Newton SQP iteration; returns the controls (2, N) and the solve time."""
+        n, N = N_STATES, self.N
+        Xbar, Ubar = self._Xbar, self._Ubar
+        Xbar[:, 0] = self._x_hat
+        D = np.tile(d[:, None], (1, N))
+        Xn, S = self._Gmap(Xbar[:, :N], Ubar, D)
+        Xn, S = np.asarray(Xn), np.asarray(S).reshape(n, N, n + 2, order="F")
+        if not (np.all(np.isfinite(Xn)) and np.all(np.isfinite(S))):
+            raise ArithmeticError("the model's prediction is not finite")
+        # condensing: dx_{j+1} = A_j dx_j + B_j du_j + c_j, dx_0 = 0
+        Xbar[:, N] = Xn[:, N - 1]
+        gaps = Xn - Xbar[:, 1:]
+        M = np.zeros((n, 2 * N))
+        v = np.zeros(n)
+        Ms, vs = [], []
+        for j in range(N):
+            A, B = S[:, j, :n], S[:, j, n:]
+            M = A @ M
+            M[:, 2 * j:2 * j + 2] += B
+            v = A @ v + gaps[:, j]
+            Ms.append(M.copy())
+            vs.append(v.copy())
+        YJ = np.asarray(self._Ymap(Xbar[:, 1:]))  # (2, N * (1 + n))
+        YJ = YJ.reshape(2, N, 1 + n, order="F")
+        rows, rhs = [], []
+        for j in range(N):
+            Hj = YJ[:, j, 1:]
+            scale = self._node_weights[j] * self._sqrtW
+            rows.append(scale @ Hj @ Ms[j])
+            rhs.append(-scale @ (YJ[:, j, 0] + Hj @ vs[j] - r))
+        A_ls = np.vstack(rows)
+        b_ls = np.concatenate(rhs)
+        if self.lm > 0:
+            A_ls = np.vstack([A_ls, np.sqrt(self.lm) * np.eye(2 * N)])
+            b_ls = np.concatenate([b_ls, np.zeros(2 * N)])
+        lb = (self.u_min[:, None] - Ubar).ravel(order="F")
+        ub = (self.u_max[:, None] - Ubar).ravel(order="F")
+        lb, ub = np.minimum(lb, 0.0), np.maximum(ub, 0.0)  # a guess outside the box is moved in
+        t0 = time.perf_counter()
+        res = lsq_linear(A_ls, b_ls, bounds=(lb, ub), method="bvls")
+        solve_s = time.perf_counter() - t0
+        if res.status < 0 or not np.all(np.isfinite(res.x)):
+            raise ArithmeticError(f"bounded least squares failed: {res.message}")
+        dU = res.x
+        U = np.clip(Ubar + dU.reshape(2, N, order="F"), self.u_min[:, None], self.u_max[:, None])
+        dX = np.column_stack([np.zeros(n)] + [Ms[j] @ dU + vs[j] for j in range(N)])
+        X = Xbar + dX
+        # the guess of the next sample: shifted by one interval
+        self._Xbar = np.column_stack([X[:, 1:], X[:, -1]])
+        self._Ubar = np.column_stack([U[:, 1:], U[:, -1]])
+        return U, solve_s
+
+    def step(self, t_s: float, y, r) -> np.ndarray:
+        """Estimate, one real-time iteration, apply the first control."""
+        t_start = time.perf_counter()
+        if self._u_prev is None:
+            raise RuntimeError("NonlinearMPC.step called before reset")
+        y = np.asarray(y, dtype=float).ravel()
+        r = np.asarray(r, dtype=float).ravel()
+        if y.shape != (2,) or not np.all(np.isfinite(y)):
+            raise ValueError(f"y must be 2 finite numbers at t = {t_s} s, got {y}")
+        if r.shape != (2,) or not np.all(np.isfinite(r)):
+            raise ValueError(f"r must be 2 finite numbers at t = {t_s} s, got {r}")
+        k = min(round(t_s / self.Ts_s), len(self._disturbances) - 1)
+        d = self._disturbances[k]
+        ok, status, solve_s = True, "", np.nan
+        try:
+            self._ekf(y)
+            if not np.all(np.isfinite(self._x_hat)):
+                raise ArithmeticError("the state estimate is not finite")
+            U, solve_s = self._rti(d, r)
+            u = U[:, 0].copy()
+        except (RuntimeError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            ok, status = False, f"{type(exc).__name__}: {exc}"
+            u = self._u_prev.copy()
+            self.n_failures += 1
+            self.failures.append((float(t_s), status))
+            if not np.all(np.isfinite(self._x_hat)):
+                # restart the estimate at the steady state of the held input
+                try:
+                    self._x_hat = self.plant.steady_state(u, d).x.copy()
+                except (RuntimeError, ValueError, ArithmeticError):
+                    self._x_hat = self._Xbar[:, 0].copy()
+                self._P = np.diag((1e-3 * X_SCALE) ** 2)
+            self._cold_guess()
+        self._u_prev = u.copy()
+        self._d_prev = d.copy()
+        rec = StepRecord(t_s=float(t_s), x_hat=self._x_hat.copy(), r_mpc=r.copy(), u=u.copy(),
+                         success=ok, status=status, solve_time_s=solve_s, step_time_s=np.nan)
+        self.history.append(rec)
+        rec.step_time_s = time.perf_counter() - t_start
+        return u
+
+    def summary(self) -> dict:
+        """Counts and timings of the run so far (as :meth:`refrig.control.mpc.RMPC.summary`)."""
+        return run_summary(self.history, self.failures, "rti/bvls")
+
+
+def make_nmpc(**kwargs) -> NonlinearMPC:
+    """Factory for the controller registry (``make_controller('nmpc', ...)``)."""
+    return NonlinearMPC(**kwargs)

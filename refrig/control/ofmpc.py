@@ -1,0 +1,451 @@
+"""Offset-free linear MPC: the identified model with a disturbance model, a Kalman filter of
+the augmented state, a steady-state target problem and the paper's QP.
+
+The paper removes the steady-state error of its MPC with a conditional integral on the
+reference. The textbook alternative (Muske and Badgwell 2002; Pannocchia and Rawlings 2003)
+puts the integral into the model: the identified model is augmented with ``n_d = p``
+(two) constant disturbances,
+
+    dx/dt = A x + B u + B_d d,   dd/dt = 0,   y = C x + D u + C_d d,
+
+the augmented state ``(x, d)`` is estimated from the measured outputs, and the MPC predicts
+with the estimate. Whatever the real cause of a mismatch (an unmeasured secondary-flux change,
+the identified model's error, the nonlinearity), the estimator turns a persisting output error
+into a disturbance estimate, and the controller holds ``y = r`` at every steady state it can
+reach: zero offset by construction.
+
+**The disturbance model.** Two classic choices, both implemented (``kind``):
+
+``'input'`` (the default): ``B_d = B``, ``C_d = 0``, a disturbance in input units (% and Hz)
+    that acts through the plant's dynamics like the inputs. The benchmark's disturbances (the
+    secondary fluxes' inlet temperatures and flows) act on the heat exchangers, so their effect
+    on the outputs builds up with the plant's slow time constants (35 s for the slowest pole of
+    the identified model), as the effect of the inputs does; an input disturbance predicts
+    that build-up. An output disturbance would see the same change as a step already complete
+    at the output, so the MPC would under-react while the real effect is still growing: the
+    known weakness of output disturbance models for slow plants (Muske and Badgwell 2002).
+``'output'``: ``B_d = 0``, ``C_d = I``, the classic DMC-like offset.
+
+Detectability: the augmented pair is detectable if and only if ``(A, C)`` is and
+``rank [[A, B_d], [C, C_d]] = n + n_d`` (continuous time: no pole at the origin of the
+augmented part, the discrete condition ``rank [[I - A_d, -B_d,d], [C, C_d]]`` is the same at
+``z = 1``). For the input model it says that the model's steady-state gain
+``G = D - C A^-1 B`` is non-singular; for the output model that ``A`` has no zero eigenvalue.
+:func:`augment` checks both and raises a ``ValueError`` otherwise.
+
+**The estimator.** A steady-state Kalman filter of the augmented model sampled with the input
+held (exact ZOH), in the filter form that uses the latest measurement: at ``t_k`` the
+prediction from ``t_k-1`` is corrected with ``y(t_k)``. Its design values are stated, not
+searched: measurement noise 0.01 °C and 0.01 K (the resolution the indices are read at),
+state noise 1 % of that per sample, disturbance noise ``sigma_d`` per sample in input units.
+
+**The target problem.** For the estimate ``d̂`` and the reference ``r``, the steady state
+``(x_s, u_s)`` of the model solves::
+
+    min_u_s  (y_s - r)' W_y (y_s - r)   s.t.  y_s = G u_s + G_d d̂,  u_min <= u_s <= u_max,
+
+with ``x_s = -A^-1 (B u_s + B_d d̂)`` and ``G_d = C_d - C A^-1 B_d``. With ``G`` non-singular
+the cost is strictly convex; when the unconstrained solution is inside the bounds ``y_s = r``
+exactly. It is a two-variable box QP, solved exactly by enumerating its active sets
+(:func:`solve_box_qp`): no iterations, no tolerance.
+
+**The MPC.** The paper's problem (W_y, N_p, N_u, input bounds), condensed exactly once by
+:class:`refrig.control.ocp.CondensedQP`, on the augmented model (the disturbance is a constant state of
+the prediction) with the reachable target output ``y_s`` as reference. With the target
+reachable and the prediction started at the steady state, applying ``u_s`` keeps ``y = r`` and
+costs zero, so the steady state of the loop is offset-free.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+
+from refrig.control.lti import LinearModel, zoh_discretize
+from refrig.control.mpc import StepRecord, diag_weight, load_default_model, run_summary
+from refrig.control.ocp import CondensedQP, LinearQuadraticOCP
+from refrig.plant.signals import U_MAX, U_MIN
+
+DISTURBANCE_KINDS = ("input", "output")
+
+
+@dataclass(frozen=True)
+class AugmentedModel:
+    """A :class:`LinearModel` with ``n_d`` constant disturbances (deviation variables).
+
+    Attributes
+    ----------
+    model : LinearModel
+    kind : str
+        ``'input'`` or ``'output'``.
+    Bd, Cd : ndarray
+        Continuous-time disturbance matrices (n, n_d), (p, n_d).
+    A_aug, B_aug, C_aug : ndarray
+        Continuous-time augmented model of ``(x, d)``: ``[[A, Bd], [0, 0]]``, ``[B; 0]``,
+        ``[C, Cd]``.
+    Ad_aug, Bd_aug : ndarray
+        Its exact ZOH sampling at ``Ts_s``.
+    Ts_s : float
+    detectability_rank : int
+        ``rank [[A, Bd], [C, Cd]]`` (equals ``n + n_d`` when detectable).
+    """
+
+    model: LinearModel
+    kind: str
+    Bd: np.ndarray
+    Cd: np.ndarray
+    A_aug: np.ndarray
+    B_aug: np.ndarray
+    C_aug: np.ndarray
+    Ad_aug: np.ndarray
+    Bd_aug: np.ndarray
+    Ts_s: float
+    detectability_rank: int
+
+    @property
+    def n_states(self) -> int:
+        return self.A_aug.shape[0]
+
+    def steady_state_gains(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(G, G_d)``: steady-state output per unit input and per unit disturbance."""
+        m = self.model
+        G = m.D - m.C @ np.linalg.solve(m.A, m.B)
+        Gd = self.Cd - m.C @ np.linalg.solve(m.A, self.Bd)
+        return G, Gd
+
+
+def _observable(A, C, tol=1e-9) -> bool:
+    """PBH test of detectability of ``(A, C)`` (continuous time): every eigenvalue with a
+    non-negative real part is observable."""
+    n = A.shape[0]
+    for lam in np.linalg.eigvals(A):
+        if lam.real < -tol:
+            continue
+        M = np.vstack([lam * np.eye(n) - A, C])
+        if np.linalg.matrix_rank(M, tol=1e-9 * max(1.0, np.abs(M).max())) < n:
+            return False
+    return True
+
+
+def augment(model: LinearModel, kind: str = "input", Ts_s: float = 1.0) -> AugmentedModel:
+    """The model augmented with ``p`` constant disturbances, detectability checked.
+
+    Parameters
+    ----------
+    model : LinearModel
+        Continuous-time model with as many inputs as outputs for ``'input'``.
+    kind : {'input', 'output'}
+        Disturbance model (see the module docstring).
+    Ts_s : float
+        Sampling period of the estimator, s.
+
+    Raises
+    ------
+    ValueError
+        If the kind is unknown, an input model is asked for a non-square model, or the
+        augmented model is not detectable (the rank condition or ``(A, C)`` fails).
+    """
+    if kind not in DISTURBANCE_KINDS:
+        raise ValueError(f"disturbance kind must be one of {DISTURBANCE_KINDS}, got {kind!r}")
+    if not (np.isfinite(Ts_s) and Ts_s > 0):
+        raise ValueError(f"Ts_s must be a positive number of seconds, got {Ts_s!r}")
+    A, B, C = model.A, model.B, model.C
+    n, m, p = model.n_states, model.n_inputs, model.n_outputs
+    if kind == "input":
+        if m != p:
+            raise ValueError(f"an input disturbance model needs as many inputs as outputs "
+                             f"({m} inputs, {p} outputs)")
+        Bd, Cd = B.copy(), np.zeros((p, p))
+    else:
+        Bd, Cd = np.zeros((n, p)), np.eye(p)
+    nd = p
+    if not _observable(A, C):
+        raise ValueError("the model (A, C) is not detectable: no estimator can be built")
+    M = np.block([[A, Bd], [C, Cd]])
+    rank = int(np.linalg.matrix_rank(M, tol=1e-9 * max(1.0, np.abs(M).max())))
+    if rank < n + nd:
+        raise ValueError(
+            f"the {kind} disturbance model is not detectable: rank [[A, Bd], [C, Cd]] = {rank} "
+            f"< n + n_d = {n + nd}" + (" (the steady-state gain is singular)" if kind == "input"
+                                      else " (A has an eigenvalue at 0)"))
+    A_aug = np.block([[A, Bd], [np.zeros((nd, n + nd))]])
+    B_aug = np.vstack([B, np.zeros((nd, m))])
+    C_aug = np.hstack([C, Cd])
+    Ad, Bdd = zoh_discretize(A_aug, B_aug, float(Ts_s))
+    return AugmentedModel(model=model, kind=kind, Bd=Bd, Cd=Cd, A_aug=A_aug, B_aug=B_aug,
+                          C_aug=C_aug, Ad_aug=Ad, Bd_aug=Bdd, Ts_s=float(Ts_s),
+                          detectability_rank=rank)
+
+
+def kalman_gain(aug: AugmentedModel, sigma_y, sigma_x, sigma_d) -> np.ndarray:
+    """Steady-state Kalman gain ``L`` of the filter form ``x̂ = x̂⁻ + L (y - C x̂⁻ - D u)``.
+
+    Parameters
+    ----------
+    aug : AugmentedModel
+    sigma_y : array_like
+        Measurement noise standard deviations (p,), output units.
+    sigma_x : float or array_like
+        Process noise on the model's states per sample (n,).
+    sigma_d : float or array_like
+        Process noise (random walk) on the disturbances per sample (n_d,), their units.
+
+    Returns
+    -------
+    ndarray
+        ``L`` (n + n_d, p) with ``P C' (C P C' + R)^-1``, ``P`` the predicted covariance from the
+        discrete algebraic Riccati equation.
+    """
+    n, nd = aug.model.n_states, aug.Cd.shape[1]
+    p = aug.model.n_outputs
+    sy = np.broadcast_to(np.asarray(sigma_y, dtype=float), (p,))
+    sx = np.broadcast_to(np.asarray(sigma_x, dtype=float), (n,))
+    sd = np.broadcast_to(np.asarray(sigma_d, dtype=float), (nd,))
+    for name, s in (("sigma_y", sy), ("sigma_x", sx), ("sigma_d", sd)):
+        if not (np.all(np.isfinite(s)) and np.all(s > 0)):
+            raise ValueError(f"{name} must be positive, got {s}")
+    Qw = np.diag(np.concatenate([sx, sd]) ** 2)
+    R = np.diag(sy ** 2)
+    Ad, C = aug.Ad_aug, aug.C_aug
+    P = sla.solve_discrete_are(Ad.T, C.T, Qw, R)
+    return P @ C.T @ np.linalg.inv(C @ P @ C.T + R)
+
+
+def solve_box_qp(H, g, lb, ub) -> np.ndarray:
+    """Exact minimizer of ``1/2 u' H u + g' u`` over the box ``lb <= u <= ub``.
+
+    For the small QPs of the target problem (a few variables, ``H`` positive definite): every
+    active set (each variable free, at its lower or at its upper bound) is tried, the free part
+    solved exactly, and the candidate that satisfies the KKT conditions returned; with ``H``
+    positive definite exactly one does (up to rounding, the feasible candidate of least cost is
+    taken, which is the same point).
+
+    Raises
+    ------
+    ValueError
+        If ``H`` is not positive definite or the shapes or the bounds are wrong.
+    """
+    H = np.atleast_2d(np.asarray(H, dtype=float))
+    g = np.asarray(g, dtype=float).ravel()
+    lb = np.asarray(lb, dtype=float).ravel()
+    ub = np.asarray(ub, dtype=float).ravel()
+    k = g.size
+    if H.shape != (k, k) or lb.shape != (k,) or ub.shape != (k,):
+        raise ValueError(f"box QP: H {H.shape}, g {g.shape}, lb {lb.shape}, ub {ub.shape} "
+                         "do not match")
+    if np.any(lb > ub):
+        raise ValueError(f"box QP: lb {lb} exceeds ub {ub}")
+    if k > 8:
+        raise ValueError(f"solve_box_qp enumerates 3^k active sets; k = {k} is too many")
+    Hs = (H + H.T) / 2
+    if np.linalg.eigvalsh(Hs).min() <= 0:
+        raise ValueError("box QP: H must be positive definite")
+    best, best_cost = None, np.inf
+    scale = max(1.0, float(np.abs(ub - lb)[np.isfinite(ub - lb)].max(initial=1.0)))
+    for pattern in itertools.product((0, -1, 1), repeat=k):
+        pat = np.array(pattern)
+        if np.any((pat == -1) & ~np.isfinite(lb)) or np.any((pat == 1) & ~np.isfinite(ub)):
+            continue
+        u = np.where(pat == -1, lb, np.where(pat == 1, ub, 0.0))
+        free = pat == 0
+        if free.any():
+            fixed = ~free
+            rhs = -(g[free] + Hs[np.ix_(free, fixed)] @ u[fixed])
+            u[free] = np.linalg.solve(Hs[np.ix_(free, free)], rhs)
+        tol = 1e-12 * scale
+        if np.any(u < lb - tol) or np.any(u > ub + tol):
+            continue
+        u = np.clip(u, lb, ub)
+        cost = 0.5 * u @ Hs @ u + g @ u
+        if cost < best_cost:
+            best, best_cost = u, cost
+    return best
+
+
+def steady_state_target(aug: AugmentedModel, d_hat, r, du_min, du_max, W) -> dict:
+    """The steady-state target ``(x_s, u_s, y_s)`` for the disturbance ``d_hat`` and ``r``.
+
+    All in the model's deviation variables (``r`` and ``y_s`` relative to ``y_op``, the bounds
+    relative to ``u_op``).
+
+    Returns
+    -------
+    dict
+        ``u_s`` (m,), ``x_s`` (n,), ``y_s`` (p,), ``reachable`` (bool: ``y_s = r`` to 1e-9 of
+        the reference's size, i.e. the unconstrained target is within the bounds).
+    """
+    m = aug.model
+    G, Gd = aug.steady_state_gains()
+    d_hat = np.asarray(d_hat, dtype=float).ravel()
+    r = np.asarray(r, dtype=float).ravel()
+    W = np.asarray(W, dtype=float)
+    offset = Gd @ d_hat - r
+    H = 2 * G.T @ W @ G
+    g = 2 * G.T @ W @ offset
+    u_s = solve_box_qp(H, g, du_min, du_max)
+    y_s = G @ u_s + Gd @ d_hat
+    x_s = -np.linalg.solve(m.A, m.B @ u_s + aug.Bd @ d_hat)
+    reachable = bool(np.all(np.abs(y_s - r) <= 1e-9 * max(1.0, float(np.abs(r).max()))))
+    return {"u_s": u_s, "x_s": x_s, "y_s": y_s, "reachable": reachable}
+
+
+@dataclass
+class OffsetFreeMPC:
+    """Offset-free MPC (``ofmpc``) on the identified model, as a benchmark controller.
+
+    Parameters
+    ----------
+    model : LinearModel, optional
+        The prediction model; default the identified 4th-order one (as the paper's RMPC).
+    disturbance : {'input', 'output'}
+        The disturbance model (see the module docstring).
+    W_y, N_p_s, N_u, control, u_min, u_max, qp_solver, Ts_s
+        The paper's problem, as in :class:`refrig.control.mpc.RMPC`.
+    sigma_y : tuple
+        Measurement noise of the Kalman design (°C, K).
+    sigma_x : float
+        Process noise of the model's states per sample (the states' units).
+    sigma_d : tuple
+        Random-walk noise of the disturbances per sample (% and Hz for ``'input'``, °C and K
+        for ``'output'``); the larger, the faster the offset is removed and the more the
+        estimate follows noise.
+    keep_predictions : bool
+        Keep the predicted outputs of every step.
+    name : str
+    """
+
+    model: LinearModel | None = None
+    disturbance: str = "input"
+    W_y: tuple = (2.5, 2.0)
+    N_p_s: float = 10.0
+    N_u: int = 10
+    control: str = "constant"
+    u_min: np.ndarray = field(default_factory=lambda: U_MIN.copy())
+    u_max: np.ndarray = field(default_factory=lambda: U_MAX.copy())
+    qp_solver: str = "osqp"
+    Ts_s: float = 1.0
+    sigma_y: tuple = (0.01, 0.01)
+    sigma_x: float = 1e-4
+    sigma_d: tuple = (0.05, 0.05)
+    W_target: tuple = (1.0, 1e4)
+    keep_predictions: bool = False
+    name: str = "ofmpc"
+
+    def __post_init__(self):
+        if self.model is None:
+            self.model = load_default_model()
+        m = self.model
+        p = m.n_outputs
+        if not (np.isfinite(self.N_p_s) and self.N_p_s > 0):
+            raise ValueError(f"N_p_s must be a positive horizon in seconds, got {self.N_p_s!r}")
+        self._W_y = diag_weight(self.W_y, p, "W_y")
+        self._W_target = diag_weight(self.W_target, p, "W_target")
+        if np.linalg.eigvalsh(self._W_target).min() <= 0:
+            raise ValueError(f"W_target must be positive definite, got {self.W_target}")
+        u_min = np.asarray(self.u_min, dtype=float).ravel()
+        u_max = np.asarray(self.u_max, dtype=float).ravel()
+        if u_min.shape != (m.n_inputs,) or u_max.shape != (m.n_inputs,) or np.any(u_min >= u_max):
+            raise ValueError(f"u_min {u_min} and u_max {u_max} must be {m.n_inputs} bounds with "
+                             "u_min < u_max")
+        self.u_min, self.u_max = u_min, u_max
+        self.aug = augment(m, self.disturbance, self.Ts_s)
+        self.L = kalman_gain(self.aug, self.sigma_y, self.sigma_x, self.sigma_d)
+        # the paper's problem on the augmented model: the disturbance is a constant state
+        self.lq = LinearQuadraticOCP(
+            A=self.aug.A_aug, B=self.aug.B_aug, Cz=self.aug.C_aug, Dz=m.D, Q=self._W_y,
+            Qf=self._W_y, horizon=(0.0, float(self.N_p_s)), N_u=self.N_u, control=self.control,
+            u_min=u_min - m.u_op, u_max=u_max - m.u_op,
+        )
+        self._qp = CondensedQP(self.lq, solver=self.qp_solver)
+        self.history: list[StepRecord] = []
+        self.n_failures = 0
+        self.failures: list[tuple[float, str]] = []
+        self._u_prev = None
+        self._z_pred = None
+
+    def reset(self, y0, u0, scenario=None) -> None:
+        """Start at the model's steady state for ``u0`` with zero disturbance estimate."""
+        m = self.model
+        u0 = np.asarray(u0, dtype=float).ravel()
+        if u0.shape != (m.n_inputs,) or not np.all(np.isfinite(u0)):
+            raise ValueError(f"u0 must be {m.n_inputs} finite numbers, got {u0}")
+        if scenario is not None and not np.isclose(scenario.Ts_s, self.Ts_s):
+            raise ValueError(f"ofmpc samples every {self.Ts_s:g} s but the scenario every "
+                             f"{scenario.Ts_s:g} s")
+        x0 = np.linalg.solve(m.A, -m.B @ (u0 - m.u_op))
+        self._z_pred = np.concatenate([x0, np.zeros(self.aug.Cd.shape[1])])
+        self._u_prev = u0.copy()
+        self._qp.reset()
+        self.history = []
+        self.n_failures = 0
+        self.failures = []
+
+    @property
+    def disturbance_estimate(self) -> np.ndarray:
+        """The current ``d̂`` (input or output units)."""
+        return self._z_pred[self.model.n_states:].copy()
+
+    def step(self, t_s: float, y, r) -> np.ndarray:
+        """Estimate, target, QP; returns the inputs to hold over ``[t_k, t_k+1)``."""
+        t_start = time.perf_counter()
+        if self._u_prev is None:
+            raise RuntimeError("OffsetFreeMPC.step called before reset")
+        m = self.model
+        y = np.asarray(y, dtype=float).ravel()
+        r = np.asarray(r, dtype=float).ravel()
+        p = m.n_outputs
+        if y.shape != (p,) or not np.all(np.isfinite(y)):
+            raise ValueError(f"y must be {p} finite numbers at t = {t_s} s, got {y}")
+        if r.shape != (p,) or not np.all(np.isfinite(r)):
+            raise ValueError(f"r must be {p} finite numbers at t = {t_s} s, got {r}")
+        du_prev = self._u_prev - m.u_op
+        # filter: correct the prediction with y(t_k) (the input in force was u(t_k-1))
+        innovation = (y - m.y_op) - self.aug.C_aug @ self._z_pred - m.D @ du_prev
+        z_hat = self._z_pred + self.L @ innovation
+        n = m.n_states
+        d_hat = z_hat[n:]
+        target = steady_state_target(self.aug, d_hat, r - m.y_op, self.u_min - m.u_op,
+                                     self.u_max - m.u_op, self._W_target)
+        sol, status = None, ""
+        try:
+            sol = self._qp.solve(z_hat, target["y_s"])
+            ok = sol.success and bool(np.all(np.isfinite(sol.u)))
+            status = sol.status
+        except (RuntimeError, ValueError, ArithmeticError) as exc:
+            ok, status = False, f"{type(exc).__name__}: {exc}"
+        if ok:
+            u = m.u_op + sol.u[0]
+        else:
+            u = self._u_prev.copy()
+            self.n_failures += 1
+            self.failures.append((float(t_s), status))
+        # predict to t_k+1 with the input now applied
+        self._z_pred = self.aug.Ad_aug @ z_hat + self.aug.Bd_aug @ (u - m.u_op)
+        self._u_prev = u.copy()
+        rec = StepRecord(
+            t_s=float(t_s), x_hat=z_hat, r_mpc=m.y_op + target["y_s"], u=u.copy(), success=ok,
+            status=status, solve_time_s=sol.solve_time_s if sol is not None else np.nan,
+            step_time_s=np.nan,
+        )
+        if self.keep_predictions and ok:
+            rec.t_pred_s = float(t_s) + sol.t
+            rec.u_plan = m.u_op + sol.u
+            nc = sol.u.shape[0]
+            u_nodes = sol.u[np.minimum(np.arange(len(sol.t)), nc - 1)]
+            rec.y_pred = m.y_op + sol.x @ self.aug.C_aug.T + u_nodes @ m.D.T
+        self.history.append(rec)
+        rec.step_time_s = time.perf_counter() - t_start
+        return u
+
+    def summary(self) -> dict:
+        """Counts and timings of the run so far (as :meth:`refrig.control.mpc.RMPC.summary`)."""
+        return run_summary(self.history, self.failures, f"qp/{self.qp_solver}")
+
+
+def make_ofmpc(**kwargs) -> OffsetFreeMPC:
+    """Factory for the controller registry (``make_controller('ofmpc', ...)``)."""
+    return OffsetFreeMPC(**kwargs)

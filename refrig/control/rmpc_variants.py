@@ -1,0 +1,80 @@
+"""The paper's RMPC with the conditional integrals of :mod:`refrig.control.integrals`.
+
+Everything but the conditional integral is the paper's controller (:class:`refrig.control.mpc.RMPC`:
+the identified model, the Luenberger observer, the QP, the bounds, Ts). Two registered variants:
+
+``rmpc-sci`` (settled conditional integral)
+    Sums an error sample when it is below ``e_th`` (the paper's condition) *or* when it has
+    settled: its range over the last ``settle_window`` samples is below ``settle_tol`` and no
+    input was at a bound meanwhile. The defaults are stated, not searched: a window of 30
+    samples (30 s, the order of the slowest time constant of the identified model, 35 s, so
+    that a transient still under way moves the error by more than the tolerance), and a
+    tolerance of a fifth of the paper's threshold (0.01 °C, 0.06 K): an error that varies by
+    less than that over half a minute is a steady offset. ``settle_tol = 0`` is the paper's law.
+``rmpc-fci`` (fractional conditional integral)
+    The paper's condition with the Grünwald-Letnikov sum of order ``alpha`` (default 0.5, the
+    middle of the range; the chapter "Beyond the paper" sweeps it) over the whole run
+    (``memory=None``). ``alpha = 1`` is the paper's law.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from refrig.control.integrals import GeneralizedConditionalIntegral
+from refrig.control.mpc import RMPC
+
+
+@dataclass
+class RMPCGeneralizedCI(RMPC):
+    """:class:`~refrig.control.mpc.RMPC` with a :class:`GeneralizedConditionalIntegral`.
+
+    Parameters
+    ----------
+    settle_window : int
+        Samples over which the error must have settled (``>= 2``).
+    settle_tol : tuple
+        Largest range of a settled error per output (°C, K); 0 switches the condition off.
+    alpha : float
+        Order of the Grünwald-Letnikov sum, in (0, 1].
+    memory : int or None
+        Samples in the Grünwald-Letnikov sum; None: the whole run.
+    **RMPC parameters
+        As :class:`~refrig.control.mpc.RMPC` (``K_I``, ``e_th``, weights, horizon, ...).
+    """
+
+    settle_window: int = 30
+    settle_tol: tuple = (0.0, 0.0)
+    alpha: float = 1.0
+    memory: int | None = None
+    name: str = "rmpc-gci"
+
+    def __post_init__(self):
+        super().__post_init__()
+        self.ci = GeneralizedConditionalIntegral(
+            K_I=self.K_I, e_th=self.e_th, settle_window=self.settle_window,
+            settle_tol=self.settle_tol, alpha=self.alpha, memory=self.memory,
+        )
+
+    def step(self, t_s: float, y, r) -> np.ndarray:
+        """The paper's step, then the applied input is noted for the anti-windup clause."""
+        u = super().step(t_s, y, r)
+        self.ci.note_input(u, self.u_min, self.u_max)
+        return u
+
+
+def make_rmpc_sci(**kwargs) -> RMPCGeneralizedCI:
+    """``rmpc-sci``: settled condition on (window 30 samples, tolerance e_th / 5), alpha 1."""
+    e_th = np.asarray(kwargs.get("e_th", RMPC.e_th), dtype=float)
+    kwargs.setdefault("settle_tol", tuple(e_th / 5))
+    kwargs.setdefault("name", "rmpc-sci")
+    return RMPCGeneralizedCI(**kwargs)
+
+
+def make_rmpc_fci(**kwargs) -> RMPCGeneralizedCI:
+    """``rmpc-fci``: the paper's condition, Grünwald-Letnikov sum of order 0.5, full memory."""
+    kwargs.setdefault("alpha", 0.5)
+    kwargs.setdefault("name", "rmpc-fci")
+    return RMPCGeneralizedCI(**kwargs)
