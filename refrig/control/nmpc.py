@@ -225,7 +225,7 @@ class NonlinearMPC:
         Xbar[:, 0] = self._x_hat
         D = np.tile(d[:, None], (1, N))
         Xn, S = self._Gmap(Xbar[:, :N], Ubar, D)
-        Xn, S = np.asarray(Xn), np.asarray(S).reshape(n, N, n + 2, order="F")
+        Xn, S = np.asarray(Xn), np.asarray(S).reshape(n, N, n + 2)
         if not (np.all(np.isfinite(Xn)) and np.all(np.isfinite(S))):
             raise ArithmeticError("the model's prediction is not finite")
         # condensing: dx_{j+1} = A_j dx_j + B_j du_j + c_j, dx_0 = 0
@@ -242,7 +242,7 @@ class NonlinearMPC:
             Ms.append(M.copy())
             vs.append(v.copy())
         YJ = np.asarray(self._Ymap(Xbar[:, 1:]))  # (2, N * (1 + n))
-        YJ = YJ.reshape(2, N, 1 + n, order="F")
+        YJ = YJ.reshape(2, N, 1 + n)
         rows, rhs = [], []
         for j in range(N):
             Hj = YJ[:, j, 1:]
