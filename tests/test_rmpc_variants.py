@@ -32,8 +32,8 @@ def test_registered_variants():
     sci = make_controller("rmpc-sci")
     fci = make_controller("rmpc-fci")
     assert sci.name == "rmpc-sci" and fci.name == "rmpc-fci"
-    np.testing.assert_allclose(sci.ci.settle_tol, np.array(RMPC.e_th) / 5)
-    assert sci.ci.alpha == 1.0 and sci.ci.settle_window == 30
+    np.testing.assert_allclose(sci.ci.settle_tol, 0.4 * np.array(RMPC.e_th))
+    assert sci.ci.alpha == 1.0 and sci.ci.settle_window == 15
     assert fci.ci.alpha == 0.5 and np.all(fci.ci.settle_tol == 0) and fci.ci.memory is None
 
 

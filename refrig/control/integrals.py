@@ -137,7 +137,7 @@ class GeneralizedConditionalIntegral:
         The thresholds in force (``e_th`` unless raised after a settled error).
     """
 
-    def __init__(self, K_I=(0.2, 0.25), e_th=(0.05, 0.3), settle_window: int = 30,
+    def __init__(self, K_I=(0.2, 0.25), e_th=(0.05, 0.3), settle_window: int = 15,
                  settle_tol=0.0, settle_margin: float = 1.5, alpha: float = 1.0,
                  memory: int | None = None):
         K_I = np.asarray(K_I, dtype=float)

@@ -4,13 +4,16 @@ Everything but the conditional integral is the paper's controller (:class:`refri
 the identified model, the Luenberger observer, the QP, the bounds, Ts). Two registered variants:
 
 ``rmpc-sci`` (settled conditional integral)
-    Sums an error sample when it is below ``e_th`` (the paper's condition) *or* when it has
-    settled: its range over the last ``settle_window`` samples is below ``settle_tol`` and no
-    input was at a bound meanwhile. The defaults are stated, not searched: a window of 30
-    samples (30 s, the order of the slowest time constant of the identified model, 35 s, so
-    that a transient still under way moves the error by more than the tolerance), and a
-    tolerance of a fifth of the paper's threshold (0.01 °C, 0.06 K): an error that varies by
-    less than that over half a minute is a steady offset. ``settle_tol = 0`` is the paper's law.
+    Sums an error sample when it is below ``e_th`` (the paper's condition), or below a threshold
+    raised to 1.5 times a settled error: one whose range over the last ``settle_window``
+    samples is below ``settle_tol`` while no input was at a bound (see
+    :mod:`refrig.control.integrals`). Defaults: a window of 15 samples (15 s, one and a half
+    prediction horizons) and a tolerance of two fifths of the paper's threshold (0.02 °C,
+    0.12 K). They were chosen among four candidates (windows of 15, 30 and 60 s with the
+    tolerance e_th / 5, and 15 s with 2 e_th / 5) on ten scenarios outside the validation set
+    (pid2018's kinds and times of events with random sizes, seeds 3001-3010), as the one with
+    the lowest median J against C2 and J < 1 on all ten; the validation scenarios were not
+    looked at. ``settle_tol = 0`` is the paper's law.
 ``rmpc-fci`` (fractional conditional integral)
     The paper's condition with the Grünwald-Letnikov sum of order ``alpha`` (default 0.5, the
     middle of the range; the chapter "Beyond the paper" sweeps it) over the whole run
@@ -45,7 +48,7 @@ class RMPCGeneralizedCI(RMPC):
         As :class:`~refrig.control.mpc.RMPC` (``K_I``, ``e_th``, weights, horizon, ...).
     """
 
-    settle_window: int = 30
+    settle_window: int = 15
     settle_tol: tuple = (0.0, 0.0)
     alpha: float = 1.0
     memory: int | None = None
@@ -66,9 +69,9 @@ class RMPCGeneralizedCI(RMPC):
 
 
 def make_rmpc_sci(**kwargs) -> RMPCGeneralizedCI:
-    """``rmpc-sci``: settled condition on (window 30 samples, tolerance e_th / 5), alpha 1."""
+    """``rmpc-sci``: settled condition on (window 15 samples, tolerance 2 e_th / 5), alpha 1."""
     e_th = np.asarray(kwargs.get("e_th", RMPC.e_th), dtype=float)
-    kwargs.setdefault("settle_tol", tuple(e_th / 5))
+    kwargs.setdefault("settle_tol", tuple(0.4 * e_th))
     kwargs.setdefault("name", "rmpc-sci")
     return RMPCGeneralizedCI(**kwargs)
 

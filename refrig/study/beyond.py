@@ -10,8 +10,9 @@ which writes ``data/results/beyond_runs.csv`` (one row per scenario and controll
 C1 and C2, the relative indices against C2, solver failures, step times, the worst end error
 over the reachable segments), ``data/results/beyond_segments.csv`` (one row per scenario,
 controller and segment: the mean error over the segment's last 10 samples, whether the segment
-is reachable) and ``data/results/beyond_meta.json`` (the command, the scenarios, the
-controllers). ``--nmpc-seeds N`` limits the nonlinear MPC to the first N validation seeds (it
+is reachable), ``data/results/beyond_nmpc_pid2018.csv`` (the nonlinear MPC's run on pid2018,
+for the chapter's figure) and ``data/results/beyond_meta.json`` (the command, the scenarios,
+the controllers). ``--nmpc-seeds N`` limits the nonlinear MPC to the first N validation seeds (it
 takes about a minute per run); the meta file says which ones were run.
 
 :func:`recheck` re-runs a few of the stored (scenario, controller) pairs and compares them with
@@ -48,6 +49,10 @@ RESULTS_DIR = DATA_DIR / "results"
 RUNS_FILE = RESULTS_DIR / "beyond_runs.csv"
 SEGMENTS_FILE = RESULTS_DIR / "beyond_segments.csv"
 META_FILE = RESULTS_DIR / "beyond_meta.json"
+#: The nonlinear MPC's run on pid2018 (too slow to repeat at build time; the chapter plots it).
+NMPC_RUN_FILE = RESULTS_DIR / "beyond_nmpc_pid2018.csv"
+#: Columns of a run kept in NMPC_RUN_FILE.
+RUN_COLUMNS = ("t", "r1", "r2", "y1", "y2", "u1", "u2")
 #: Relative agreement asked of a re-run with the stored numbers. The runs are deterministic
 #: on one machine (equal to the last digit); another machine's BLAS or compiler may round
 #: differently, and a closed loop carries such differences along, so the re-check allows 1e-6.
@@ -267,6 +272,11 @@ def main(argv=None) -> int:
     from refrig.files import write_text_atomic
 
     RESULTS_DIR.mkdir(parents=True, exist_ok=True)
+    if "nmpc" in CONTROLLERS:
+        (nmpc_run,) = run_many([RunSpec.make("nmpc")], cache_dir=args.cache_dir, progress=False)
+        if nmpc_run.ok:
+            write_text_atomic(nmpc_run.data[list(RUN_COLUMNS)].to_csv(
+                index=False, float_format="%.10g"), NMPC_RUN_FILE)
     write_text_atomic(runs.to_csv(index=False, float_format="%.10g"), RUNS_FILE)
     write_text_atomic(segments.to_csv(index=False, float_format="%.10g"), SEGMENTS_FILE)
     meta = {"command": "python -m refrig.study.beyond " + " ".join(argv or sys.argv[1:]),
