@@ -14,6 +14,7 @@ parts:
       - file: book/results
       - file: book/tuning
       - file: book/optimized_tuning
+      - file: book/beyond
   - caption: Appendix
     chapters:
       - file: book/z_performance
