@@ -9,8 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-import refrig.study.beyond as beyond
 from refrig.benchmark.scenario import load_scenario
+from refrig.study import beyond
 
 SHORT = Path(__file__).parent / "data" / "short_two_events.toml"
 

@@ -84,6 +84,13 @@ class ConditionalIntegral:
         ndarray
             ``r_d(k+1) + K_I Σ_i (r_d(i+1) - y(i))`` over the summed samples, this one included.
         """
+        r, e = self._error(r_d_next, y)
+        self.last_included = np.abs(e) < self.e_th
+        self.error_sum = self.error_sum + np.where(self.last_included, e, 0.0)
+        return r + self.K_I * self.error_sum
+
+    def _error(self, r_d_next, y) -> tuple[np.ndarray, np.ndarray]:
+        """``(r_d(k+1), r_d(k+1) - y(k))`` as arrays, after checking shapes and finiteness."""
         r = np.asarray(r_d_next, dtype=float).ravel()
         y = np.asarray(y, dtype=float).ravel()
         n = self.n_outputs
@@ -93,7 +100,4 @@ class ConditionalIntegral:
             )
         if not (np.all(np.isfinite(r)) and np.all(np.isfinite(y))):
             raise ValueError(f"r_d_next and y must be finite, got {r} and {y}")
-        e = r - y
-        self.last_included = np.abs(e) < self.e_th
-        self.error_sum = self.error_sum + np.where(self.last_included, e, 0.0)
-        return r + self.K_I * self.error_sum
+        return r, r - y

@@ -44,6 +44,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from refrig.control.conditional_integral import ConditionalIntegral
+
 
 def gl_weights(alpha: float, n: int) -> np.ndarray:
     """The first ``n`` Grünwald-Letnikov weights of the fractional integral of order ``alpha``.
@@ -100,11 +102,11 @@ def _check_alpha(alpha) -> float:
     return alpha
 
 
-class GeneralizedConditionalIntegral:
+class GeneralizedConditionalIntegral(ConditionalIntegral):
     """Conditional integral with a settled-error condition and a fractional order.
 
-    Same interface as :class:`refrig.control.conditional_integral.ConditionalIntegral` (``update``,
-    ``reset``, ``error_sum``, ``last_included``), plus :meth:`note_input` which the controller
+    A :class:`refrig.control.conditional_integral.ConditionalIntegral` (``update``, ``reset``,
+    ``error_sum``, ``last_included``) with :meth:`note_input` which the controller
     calls with the input it applied (for the anti-windup clause of the settled condition).
 
     Parameters
@@ -140,21 +142,9 @@ class GeneralizedConditionalIntegral:
     def __init__(self, K_I=(0.2, 0.25), e_th=(0.05, 0.3), settle_window: int = 15,
                  settle_tol=0.0, settle_margin: float = 1.5, alpha: float = 1.0,
                  memory: int | None = None):
-        K_I = np.asarray(K_I, dtype=float)
-        if K_I.ndim == 2:
-            if not np.allclose(K_I, np.diag(np.diag(K_I))):
-                raise ValueError(f"K_I must be diagonal, got {K_I.tolist()}")
-            K_I = np.diag(K_I).copy()
-        K_I = K_I.ravel()
-        e_th = np.asarray(e_th, dtype=float).ravel()
-        settle_tol = np.broadcast_to(np.asarray(settle_tol, dtype=float).ravel(), K_I.shape)
-        if K_I.shape != e_th.shape:
-            raise ValueError(f"K_I and e_th need one entry per output, got {K_I.shape} and "
-                             f"{e_th.shape}")
-        if not np.all(np.isfinite(K_I)):
-            raise ValueError(f"K_I must be finite, got {K_I}")
-        if np.any(np.isnan(e_th)) or np.any(e_th < 0):
-            raise ValueError(f"e_th must be >= 0 (inf allowed), got {e_th}")
+        super().__init__(K_I=K_I, e_th=e_th)  # checks K_I and e_th
+        settle_tol = np.broadcast_to(np.asarray(settle_tol, dtype=float).ravel(),
+                                     self.K_I.shape)
         if np.any(~np.isfinite(settle_tol)) or np.any(settle_tol < 0):
             raise ValueError(f"settle_tol must be finite and >= 0, got {settle_tol}")
         if not (np.isfinite(settle_margin) and settle_margin > 1):
@@ -164,18 +154,12 @@ class GeneralizedConditionalIntegral:
                              f"{settle_window!r}")
         if memory is not None and not (isinstance(memory, (int, np.integer)) and memory >= 1):
             raise ValueError(f"memory must be None or an integer >= 1 samples, got {memory!r}")
-        self.K_I = K_I
-        self.e_th = e_th
         self.settle_window = int(settle_window)
         self.settle_tol = settle_tol.copy()
         self.settle_margin = float(settle_margin)
         self.alpha = _check_alpha(alpha)
         self.memory = None if memory is None else int(memory)
         self.reset()
-
-    @property
-    def n_outputs(self) -> int:
-        return self.K_I.size
 
     def reset(self) -> None:
         """Empty the sum and the histories."""
@@ -213,29 +197,10 @@ class GeneralizedConditionalIntegral:
         return bool(self._saturated and self._saturated[-1])
 
     def update(self, r_d_next, y) -> np.ndarray:
-        """Count the current sample (if below the threshold in force) and return ``r_MPC(k+1)``.
-
-        Parameters
-        ----------
-        r_d_next : array_like
-            The desired reference ``r_d(k+1)``.
-        y : array_like
-            The measured output ``y(k)``.
-
-        Returns
-        -------
-        ndarray
-            ``r_d(k+1) + K_I S_alpha(k)``.
-        """
-        r = np.asarray(r_d_next, dtype=float).ravel()
-        y = np.asarray(y, dtype=float).ravel()
-        n = self.n_outputs
-        if r.shape != (n,) or y.shape != (n,):
-            raise ValueError(f"r_d_next and y need {n} entries, got shapes {r.shape} and "
-                             f"{y.shape}")
-        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(y))):
-            raise ValueError(f"r_d_next and y must be finite, got {r} and {y}")
-        e = r - y
+        """Count the current sample (if below the threshold in force) and return ``r_MPC(k+1)``,
+        that is ``r_d(k+1) + K_I S_alpha(k)`` (arguments as the paper's ``update``: the desired
+        reference ``r_d(k+1)`` and the measured output ``y(k)``)."""
+        r, e = self._error(r_d_next, y)
         self._errors.append(e)
         del self._errors[:-self.settle_window]
         mag = np.abs(e)
