@@ -97,7 +97,8 @@ def run_summary(history, failures, solver: str) -> dict:
         "failure_times_s": [t for t, _ in failures],
         "median_step_time_s": float(np.median(steps)) if steps.size else float("nan"),
         "max_step_time_s": float(np.max(steps)) if steps.size else float("nan"),
-        "median_solve_time_s": float(np.nanmedian(solves)) if solves.size else float("nan"),
+        "median_solve_time_s": (float(np.nanmedian(solves)) if np.isfinite(solves).any()
+                                else float("nan")),
         "solver": solver,
     }
 

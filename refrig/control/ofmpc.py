@@ -218,9 +218,10 @@ def kalman_gain(aug: AugmentedModel, sigma_y, sigma_x, sigma_d) -> np.ndarray:
 def solve_box_qp(H, g, lb, ub) -> np.ndarray:
     """Exact minimizer of ``1/2 u' H u + g' u`` over the box ``lb <= u <= ub``.
 
-    For the small QPs of the target problem (a few variables, ``H`` positive definite): every
-    active set (each variable free, at its lower or at its upper bound) is tried, the free part
-    solved exactly, and the candidate that satisfies the KKT conditions returned; with ``H``
+    For the small QPs of the target problem (a few variables, ``H`` positive definite): the
+    unconstrained minimizer is returned when it lies in the box; otherwise every active set
+    (each variable free, at its lower or at its upper bound) is tried, the free part solved
+    exactly, and the candidate that satisfies the KKT conditions returned; with ``H``
     positive definite exactly one does (up to rounding, the feasible candidate of least cost is
     taken, which is the same point).
 
@@ -244,6 +245,10 @@ def solve_box_qp(H, g, lb, ub) -> np.ndarray:
     Hs = (H + H.T) / 2
     if np.linalg.eigvalsh(Hs).min() <= 0:
         raise ValueError("box QP: H must be positive definite")
+    # the unconstrained minimizer, when inside the box, is the answer (the usual case)
+    u_free = np.linalg.solve(Hs, -g)
+    if np.all(u_free >= lb) and np.all(u_free <= ub):
+        return u_free
     best, best_cost = None, np.inf
     scale = max(1.0, float(np.abs(ub - lb)[np.isfinite(ub - lb)].max(initial=1.0)))
     for pattern in itertools.product((0, -1, 1), repeat=k):
