@@ -118,9 +118,10 @@ def run_study(scenarios: Sequence[str | Path], controllers: Sequence[str] = CONT
     scenarios : sequence
         Scenario names or paths.
     controllers : sequence of str
-        Registered controller names; ``c1`` and ``c2`` are always run (the references).
+        Registered controller names; ``c2`` is always run (the reference of J), ``c1`` where it
+        is not skipped (J against C1 is NaN where it is).
     skip : set of (scenario, controller), optional
-        Pairs not to run (their rows are absent).
+        Pairs not to run (their rows are absent); C2 is never skipped.
     executor, cache_dir, progress
         As :func:`refrig.benchmark.sweeps.run_many`.
 
@@ -132,7 +133,7 @@ def run_study(scenarios: Sequence[str | Path], controllers: Sequence[str] = CONT
     skip = skip or set()
     ctrls = list(dict.fromkeys(["c1", "c2", *controllers]))
     pairs = [(str(s), c) for s in scenarios for c in ctrls
-             if (str(s), c) not in skip or c in ("c1", "c2")]
+             if (str(s), c) not in skip or c == "c2"]
     outcomes = run_many([RunSpec.make(c, scenario=s) for s, c in pairs], executor=executor,
                         cache_dir=cache_dir, progress=progress, desc="beyond")
     by_pair = dict(zip(pairs, outcomes))
@@ -140,16 +141,17 @@ def run_study(scenarios: Sequence[str | Path], controllers: Sequence[str] = CONT
     for s in dict.fromkeys(str(x) for x in scenarios):
         scenario = load_scenario(s)
         reach = reachable_segments(scenario)
-        ref1, ref2 = by_pair[(s, "c1")], by_pair[(s, "c2")]
+        ref1, ref2 = by_pair.get((s, "c1")), by_pair[(s, "c2")]
         for c in ctrls:
             if (s, c) not in by_pair:
                 continue
             o = by_pair[(s, c)]
             row = {"scenario": scenario_label(s), "controller": c, "ok": o.ok,
                    "error": (o.error or "").splitlines()[0][:200] if not o.ok else ""}
-            if o.ok and ref1.ok and ref2.ok:
+            if o.ok and ref2.ok:
                 rel2 = relative_indices(o.indices, ref2.indices)
-                row["J_vs_C1"] = combined_index(relative_indices(o.indices, ref1.indices))
+                row["J_vs_C1"] = (combined_index(relative_indices(o.indices, ref1.indices))
+                                  if ref1 is not None and ref1.ok else math.nan)
                 row["J_vs_C2"] = combined_index(rel2)
                 row.update({f"{k}_vs_C2": v for k, v in rel2.items() if k != "J"})
             stats = o.stats or {}
@@ -254,6 +256,9 @@ def main(argv=None) -> int:
                         help="number of validation seeds from 1001 (default: all 50)")
     parser.add_argument("--nmpc-seeds", type=int, default=len(VALIDATION_SEEDS),
                         help="validation seeds on which nmpc runs (default: all)")
+    parser.add_argument("--validation-controllers", nargs="+", default=list(CONTROLLERS),
+                        choices=CONTROLLERS, metavar="NAME",
+                        help="controllers run on the validation seeds (default: all; C2 always)")
     parser.add_argument("--cache-dir", default=None, help="run cache (default: refrig's)")
     args = parser.parse_args(argv)
     if not 1 <= args.seeds <= len(VALIDATION_SEEDS):
@@ -266,6 +271,7 @@ def main(argv=None) -> int:
     paths = [str(validation_scenario(s)) for s in seeds]
     scenarios = ["pid2018", "capacity-stress", *paths]
     skip = {(p, "nmpc") for p in paths[args.nmpc_seeds:]}
+    skip |= {(p, c) for p in paths for c in CONTROLLERS if c not in args.validation_controllers}
     with LazyProcessPool(args.workers) as pool:
         runs, segments = run_study(scenarios, CONTROLLERS, skip=skip, executor=pool,
                                    cache_dir=args.cache_dir)
@@ -281,7 +287,11 @@ def main(argv=None) -> int:
     write_text_atomic(segments.to_csv(index=False, float_format="%.10g"), SEGMENTS_FILE)
     meta = {"command": "python -m refrig.study.beyond " + " ".join(argv or sys.argv[1:]),
             "scenarios": ["pid2018", "capacity-stress"] + [f"seed-{s}" for s in seeds],
-            "validation_seeds": list(seeds), "nmpc_validation_seeds": list(seeds[:args.nmpc_seeds]),
+            "validation_seeds": list(seeds),
+            "validation_controllers": sorted({"c2", *args.validation_controllers},
+                                             key=CONTROLLERS.index),
+            "nmpc_validation_seeds": (list(seeds[:args.nmpc_seeds])
+                                      if "nmpc" in args.validation_controllers else []),
             "controllers": list(CONTROLLERS), "end_samples": END_SAMPLES}
     write_text_atomic(json.dumps(meta, indent=1) + "\n", META_FILE)
     print(distribution(runs, [f"seed-{s}" for s in seeds]).round(3).to_string())
