@@ -6,7 +6,8 @@ import itertools
 
 import numpy as np
 import pytest
-from test_mpc import run_loop, synthetic_model
+from fakes import synthetic_model
+from test_mpc import run_loop
 
 from refrig.control.lti import LinearModel, zoh_discretize
 from refrig.control.ofmpc import (

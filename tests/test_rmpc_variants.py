@@ -4,7 +4,8 @@ case in closed loop, the registry, and the settled condition removing a frozen o
 from __future__ import annotations
 
 import numpy as np
-from test_mpc import run_loop, synthetic_model
+from fakes import synthetic_model
+from test_mpc import run_loop
 
 from refrig.control.lti import LinearModel
 from refrig.control.mpc import RMPC
