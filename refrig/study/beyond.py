@@ -230,8 +230,8 @@ def recheck(pairs: Sequence[tuple[str, str]], runs: pd.DataFrame, scenario_paths
     labels = list(dict.fromkeys(p[0] for p in pairs))
     ctrls = list(dict.fromkeys(p[1] for p in pairs))
     fresh, _ = run_study([scenario_paths[s] for s in labels], ctrls,
-                         skip={(str(scenario_paths[s]), c) for s in labels for c in ctrls
-                               if (s, c) not in pairs},
+                         skip={(str(scenario_paths[s]), c) for s in labels
+                               for c in ("c1", *ctrls) if (s, c) not in pairs},
                          executor=executor, cache_dir=cache_dir, progress=False)
     rows = []
     for s, c in pairs:
@@ -241,7 +241,8 @@ def recheck(pairs: Sequence[tuple[str, str]], runs: pd.DataFrame, scenario_paths
             raise ValueError(f"({s}, {c}) is not exactly once in the stored or the new table")
         for col in RECHECK_COLUMNS:
             a, b = float(old[col].iloc[0]), float(new[col].iloc[0])
-            agrees = math.isclose(a, b, rel_tol=rtol, abs_tol=1e-9)
+            agrees = (math.isnan(a) and math.isnan(b)) or math.isclose(a, b, rel_tol=rtol,
+                                                                         abs_tol=1e-9)
             rows.append({"scenario": s, "controller": c, "quantity": col, "stored": a,
                          "recomputed": b, "agrees": agrees})
     return pd.DataFrame(rows)
