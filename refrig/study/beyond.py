@@ -286,7 +286,12 @@ def main(argv=None) -> int:
                 index=False, float_format="%.10g"), NMPC_RUN_FILE)
     write_text_atomic(runs.to_csv(index=False, float_format="%.10g"), RUNS_FILE)
     write_text_atomic(segments.to_csv(index=False, float_format="%.10g"), SEGMENTS_FILE)
-    meta = {"command": "python -m refrig.study.beyond " + " ".join(argv or sys.argv[1:]),
+    # the command that regenerates the result (the cache folder does not change it: left out)
+    given = list(sys.argv[1:] if argv is None else argv)
+    if "--cache-dir" in given:
+        i = given.index("--cache-dir")
+        del given[i:i + 2]
+    meta = {"command": " ".join(["python -m refrig.study.beyond", *given]),
             "scenarios": ["pid2018", "capacity-stress"] + [f"seed-{s}" for s in seeds],
             "validation_seeds": list(seeds),
             "validation_controllers": sorted({"c2", *args.validation_controllers},
