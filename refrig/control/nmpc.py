@@ -35,7 +35,9 @@ the estimate.
 
 from __future__ import annotations
 
+import os
 import time
+import warnings
 from dataclasses import dataclass
 
 import casadi as ca
@@ -43,11 +45,32 @@ import numpy as np
 from scipy.optimize import lsq_linear
 
 from refrig.control.mpc import StepRecord, diag_weight, run_summary
-from refrig.plant.model import N_STATES, X_SCALE, Plant, default_plant, maybe_jit
+from refrig.plant.model import N_STATES, X_SCALE, Plant, default_plant
+from refrig.plant.properties import cache_dir
 from refrig.plant.signals import U_MAX, U_MIN
 
 #: Compiled interval maps per plant object (one build, ~1 min of C compilation, per process).
 _FUNCTIONS: dict[int, tuple[Plant, dict]] = {}
+
+
+def _compiled(build, x, u, d, name: str) -> ca.Function:
+    """``build(x, u, d)`` as a CasADi function compiled to C by CasADi's JIT (in refrig's
+    cache folder, so that no file lands beside the user's), or interpreted if that fails."""
+    cwd = os.getcwd()
+    try:
+        folder = cache_dir() / "jit"
+        folder.mkdir(parents=True, exist_ok=True)
+        os.chdir(folder)
+        try:
+            return ca.Function(name, [x, u, d], [build(x, u, d)],
+                               {"jit": True, "compiler": "shell",
+                                "jit_options": {"flags": ["-O1"], "verbose": False}})
+        finally:
+            os.chdir(cwd)
+    except (RuntimeError, OSError) as err:  # no working C compiler, or no writable cache
+        warnings.warn(f"refrig.control.nmpc: JIT compilation failed, using the interpreter "
+                      f"({err})", RuntimeWarning, stacklevel=3)
+        return ca.Function(name, [x, u, d], [build(x, u, d)])
 
 
 def interval_functions(plant: Plant) -> dict:
@@ -76,8 +99,8 @@ def interval_functions(plant: Plant) -> dict:
         ye = y(x)
         return ca.horzcat(ye, ca.jacobian(ye, x))
 
-    fj = maybe_jit(f_and_jacobian, xs, us, ds, name="nmpc_f_jac")
-    yj = maybe_jit(y_and_jacobian, xs, us, ds, name="nmpc_y_jac")
+    fj = _compiled(f_and_jacobian, xs, us, ds, "nmpc_f_jac")
+    yj = _compiled(y_and_jacobian, xs, us, ds, "nmpc_y_jac")
     x, u, d = ca.MX.sym("x", n), ca.MX.sym("u", 2), ca.MX.sym("d", 4)
     E = ca.DM(np.hstack([np.zeros((2, n)), np.eye(2)]))
     S = ca.MX(ca.DM(np.hstack([np.eye(n), np.zeros((n, 2))])))
