@@ -1,6 +1,8 @@
 """Speed of the paper's controller (rmpc): time per MPC step, and a whole scenario run.
 
-Usage: ``python bench/bench_mpc.py [--qp-solver daqp] [--solver qp] [--repeat 3] [--no-plant]``.
+Usage: ``python bench/bench_mpc.py [--controller rmpc] [--qp-solver daqp] [--solver qp]
+[--repeat 3] [--no-plant]``. ``--controller`` times another linear MPC of the study instead
+(``ofmpc``, ``rmpc-sci``, ``rmpc-fci``; the chapter "Beyond the paper") in the same way.
 
 1. Step time: the RMPC runs the scenario's reference schedule in closed loop on its own
    identified prediction model (sampled exactly), so that only the controller costs time. One
@@ -36,6 +38,8 @@ def _print_steps(res: dict) -> None:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--controller", choices=("rmpc", "ofmpc", "rmpc-sci", "rmpc-fci"),
+                        default="rmpc", help="the linear MPC to time (default: the paper's)")
     parser.add_argument("--solver", choices=("qp", "ipopt"), default="qp")
     parser.add_argument("--qp-solver", default="daqp")
     parser.add_argument("--repeat", type=int, default=3)
@@ -49,11 +53,14 @@ def main(argv=None) -> int:
 
     print(machine_load())
     print("model: identified (data/models/identified_4th_order.json)")
-    opts = {"solver": args.solver, "qp_solver": args.qp_solver}
-    res = mpc_step_times(scenario=args.scenario, repeat=args.repeat, **opts)
+    opts = {"qp_solver": args.qp_solver}
+    if args.controller != "ofmpc":  # ofmpc has the QP path only
+        opts["solver"] = args.solver
+    res = mpc_step_times(scenario=args.scenario, repeat=args.repeat,
+                         controller=args.controller, **opts)
     _print_steps(res)
     median = res["median_ms"]
-    print(f"MPC step ({res['solver']}): median {median:.4f} ms, 90 % {res['p90_ms']:.4f} ms, "
+    print(f"{args.controller} step ({res['solver']}): median {median:.4f} ms, 90 % {res['p90_ms']:.4f} ms, "
           f"solver alone {res['solver_median_ms']:.4f} ms (target: median <= "
           f"{args.max_median_ms:g} ms)")
     ok = median <= args.max_median_ms
@@ -65,7 +72,7 @@ def main(argv=None) -> int:
               f"{other['median_ms'] / median:.1f}x")
 
     if not args.no_plant:
-        run = scenario_speed("rmpc", args.scenario, args.repeat)
+        run = scenario_speed(args.controller, args.scenario, args.repeat)
         speed = run["speed"]["median"]
         ctrl = run["controller_s"]["median"] if run["controller_s"] else float("nan")
         print(f"scenario {run['scenario']!r} on the plant: median {run['wall_s']['median']:.3f} s "

@@ -53,27 +53,30 @@ def _summary(values, higher_is_better: bool = False) -> dict:
     return {"median": float(np.median(v)), "best": float(best), "all": v.tolist()}
 
 
-def mpc_step_times(model=None, scenario: str = "pid2018", repeat: int = 3, **rmpc_options
-                   ) -> dict:
-    """Time of an RMPC step in closed loop on its own prediction model (sampled exactly).
+def mpc_step_times(model=None, scenario: str = "pid2018", repeat: int = 3,
+                   controller: str = "rmpc", **rmpc_options) -> dict:
+    """Time of a linear MPC's step in closed loop on its own prediction model (sampled exactly).
 
-    The loop follows the scenario's reference schedule; a step is everything
-    :meth:`refrig.control.mpc.RMPC.step` does. Returns, in ms, the median, 90th percentile and
-    maximum of the step times and the median solver time, each the median over ``repeat``
-    runs, and the failures of the last run.
+    The loop follows the scenario's reference schedule; a step is everything the controller's
+    ``step`` does (for :meth:`refrig.control.mpc.RMPC.step`: observer, conditional integral,
+    QP). ``controller`` is a registered linear MPC made with ``model=model`` and the options
+    (``rmpc``, ``ofmpc``, ``rmpc-sci``, ``rmpc-fci``). Returns, in ms, the median, 90th
+    percentile and maximum of the step times and the median solver time, each the median over
+    ``repeat`` runs, and the failures of the last run.
     """
     from refrig.benchmark.scenario import load_scenario
     from refrig.control.lti import zoh_discretize
-    from refrig.control.mpc import RMPC, load_default_model
+    from refrig.control.mpc import load_default_model
+    from refrig.control.protocol import make_controller
     from refrig.plant.signals import U0
 
     model = load_default_model() if model is None else model
     references = load_scenario(scenario).references()
     runs = []
     for _ in range(int(repeat)):
-        ctrl = RMPC(model=model, **rmpc_options)
+        ctrl = make_controller(controller, model=model, **rmpc_options)
         Ad, Bd = zoh_discretize(model.A, model.B, ctrl.Ts_s)
-        x = ctrl.observer.steady_state(U0)
+        x = np.linalg.solve(model.A, -model.B @ (U0 - model.u_op))  # the steady state for U0
         ctrl.reset(model.y_op + model.C @ x, U0)
         for k, r in enumerate(references):
             u = ctrl.step(k * ctrl.Ts_s, model.y_op + model.C @ x, r)
