@@ -45,7 +45,8 @@ def _chapters() -> list[str]:
 # conditional_integral, results, tuning) were being rewritten for the second schedule when this
 # was written; each joins this list when its prose is converted, and the list is to end up equal
 # to _chapters() (test_converted_chapters_are_chapters keeps it honest).
-CONVERTED = ("book/intro", "book/identification", "book/mpc", "book/z_reproducibility")
+CONVERTED = ("book/intro", "book/identification", "book/mpc", "book/z_reproducibility",
+             "book/beyond")
 
 GLUE_USE = re.compile(r"\{glue:(?:text|md|any|)\}`([A-Za-z_][A-Za-z0-9_]*)(?::[^`]*)?`"
                       r"|```\{glue:(?:figure|md|any|)\}\s+([A-Za-z_][A-Za-z0-9_]*)")

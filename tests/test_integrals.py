@@ -98,7 +98,7 @@ def _settled_sequence(ci, offset, n, u=(50.0, 40.0)):
 
 
 def test_settled_error_raises_the_threshold_and_is_summed():
-    ci = GeneralizedConditionalIntegral(K_I=(0.1,), e_th=(0.05,), settle_window=5,
+    ci = GeneralizedConditionalIntegral(K_I=(0.1,), e_th=(0.04,), settle_window=5,
                                         settle_tol=(0.01,), settle_margin=1.5)
     # a constant offset of 0.2 (> e_th): the paper's law would never sum it
     _settled_sequence(ci, 0.2, 4)
@@ -115,21 +115,21 @@ def test_settled_error_raises_the_threshold_and_is_summed():
     # below e_th: back to the paper's regime and threshold
     ci.update([0.0], [-0.01])
     assert ci.last_included[0] and not ci.last_settled[0]
-    np.testing.assert_allclose(ci.threshold, [0.05])
+    np.testing.assert_allclose(ci.threshold, [0.04])
 
 
 def test_new_transient_releases_the_threshold():
-    ci = GeneralizedConditionalIntegral(K_I=(0.1,), e_th=(0.05,), settle_window=5,
+    ci = GeneralizedConditionalIntegral(K_I=(0.1,), e_th=(0.04,), settle_window=5,
                                         settle_tol=(0.01,))
     _settled_sequence(ci, 0.2, 5)
-    assert ci.threshold[0] > 0.05
+    assert ci.threshold[0] > 0.04
     ci.update([0.0], [-1.0])  # a new event
     assert not ci.last_included[0]
-    np.testing.assert_allclose(ci.threshold, [0.05])
+    np.testing.assert_allclose(ci.threshold, [0.04])
 
 
 def test_no_windup_while_an_input_is_at_a_bound():
-    ci = GeneralizedConditionalIntegral(K_I=(0.1,), e_th=(0.05,), settle_window=5,
+    ci = GeneralizedConditionalIntegral(K_I=(0.1,), e_th=(0.04,), settle_window=5,
                                         settle_tol=(0.01,))
     # constant error, but the input sits at its upper bound: never counted
     r = np.array([0.0])

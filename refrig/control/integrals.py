@@ -45,6 +45,7 @@ from __future__ import annotations
 import numpy as np
 
 from refrig.control.conditional_integral import ConditionalIntegral
+from refrig.published import PAPER_CONTROLLER
 
 
 def gl_weights(alpha: float, n: int) -> np.ndarray:
@@ -112,9 +113,9 @@ class GeneralizedConditionalIntegral(ConditionalIntegral):
     Parameters
     ----------
     K_I : array_like
-        Diagonal integral gain, one entry per output (paper: 0.2, 0.25).
+        Diagonal integral gain, one entry per output (default: the paper's).
     e_th : array_like
-        Thresholds of the paper's condition, ``>= 0`` (paper: 0.05 °C, 0.3 K).
+        Thresholds of the paper's condition, ``>= 0`` (default: the paper's, °C and K).
     settle_window : int
         Number of samples (this one included) over which the error must have settled, ``>= 2``.
     settle_tol : array_like
@@ -139,7 +140,8 @@ class GeneralizedConditionalIntegral(ConditionalIntegral):
         The thresholds in force (``e_th`` unless raised after a settled error).
     """
 
-    def __init__(self, K_I=(0.2, 0.25), e_th=(0.05, 0.3), settle_window: int = 15,
+    def __init__(self, K_I=PAPER_CONTROLLER.K_I, e_th=PAPER_CONTROLLER.e_th,
+                 settle_window: int = 15,
                  settle_tol=0.0, settle_margin: float = 1.5, alpha: float = 1.0,
                  memory: int | None = None):
         super().__init__(K_I=K_I, e_th=e_th)  # checks K_I and e_th

@@ -8,7 +8,8 @@ and flows at ``t_k``, held over the horizon, no preview). The linear controllers
 only the two outputs. So the gap between ``nmpc`` and them measures what model error and
 unmeasured disturbances cost, not a fair contest.
 
-The problem is the paper's: ``W_y = diag(2.5, 2)``, ``N_p = 10 s``, controls piecewise constant
+The problem is the paper's (weights ``W_y`` and horizon ``N_p`` of
+:data:`refrig.published.PAPER_CONTROLLER`), controls piecewise constant
 on ``N_p / Ts`` intervals of one sample, the input bounds, end-point term with ``W_end = W_y``.
 The integral of the cost is approximated by the node values (rectangle rule at the end of each
 interval), the only departure from the exact integral of the linear QP.
@@ -48,6 +49,7 @@ from refrig.control.mpc import StepRecord, diag_weight, run_summary
 from refrig.plant.model import N_STATES, X_SCALE, Plant, default_plant
 from refrig.plant.properties import cache_dir
 from refrig.plant.signals import U_MAX, U_MIN
+from refrig.published import PAPER_CONTROLLER
 
 #: Compiled interval maps per plant object (one build, ~1 min of C compilation, per process).
 _FUNCTIONS: dict[int, tuple[Plant, dict]] = {}
@@ -133,7 +135,7 @@ class NonlinearMPC:
     Parameters
     ----------
     W_y : tuple
-        Output weights (paper: 2.5, 2); also the end-point weight.
+        Output weights (default: the paper's); also the end-point weight.
     N_p_s : float
         Horizon, s (paper: 10); a multiple of ``Ts_s`` (one shooting interval per sample).
     lm : float
@@ -150,8 +152,8 @@ class NonlinearMPC:
     name : str
     """
 
-    W_y: tuple = (2.5, 2.0)
-    N_p_s: float = 10.0
+    W_y: tuple = PAPER_CONTROLLER.W_y
+    N_p_s: float = PAPER_CONTROLLER.N_p_s
     lm: float = 1e-6
     ekf_q: float = 1e-4
     ekf_r: tuple = (0.01, 0.01)

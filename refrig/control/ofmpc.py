@@ -69,6 +69,7 @@ from refrig.control.lti import LinearModel, zoh_discretize
 from refrig.control.mpc import StepRecord, diag_weight, load_default_model, run_summary
 from refrig.control.ocp import CondensedQP, LinearQuadraticOCP
 from refrig.plant.signals import U_MAX, U_MIN
+from refrig.published import PAPER_CONTROLLER
 
 DISTURBANCE_KINDS = ("input", "output")
 
@@ -325,8 +326,8 @@ class OffsetFreeMPC:
 
     model: LinearModel | None = None
     disturbance: str = "input"
-    W_y: tuple = (2.5, 2.0)
-    N_p_s: float = 10.0
+    W_y: tuple = PAPER_CONTROLLER.W_y
+    N_p_s: float = PAPER_CONTROLLER.N_p_s
     N_u: int = 10
     control: str = "constant"
     u_min: np.ndarray = field(default_factory=lambda: U_MIN.copy())
