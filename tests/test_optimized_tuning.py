@@ -274,7 +274,7 @@ def test_cli_tune_resumes_to_the_trial_count_and_benchmark_reads_the_result(tmp_
 @pytest.mark.parametrize("text, match", [
     ('controller = "rmpc"\n[params]\nN_u = 0\n', r"params.N_u = 0 .*integer in \[1, 200\]"),
     ('controller = "rmpc"\n[params]\nW_z = [1.0, 1.0]\n', "unknown field params.W_z"),
-    ('controller = "rmpc"\n[params]\nK_I = [0.2]\n', r"params.K_I = \[0.2\]: expected 2"),
+    ('controller = "rmpc"\n[params]\nK_I = [0.7]\n', r"params.K_I = \[0.7\]: expected 2"),
     ('controller = "rmpc"\n[params]\nobserver_poles = [-1.0, -2.0, -3.0, 1.0]\n',
      "observer_poles .*out of range"),
     ('controller = "c2"\n[params]\nN_u = 3\n', "controller = 'c2'"),

@@ -6,12 +6,12 @@
     controller = "rmpc"          # the controller the parameters are for
 
     [params]                     # keyword arguments of the controller's factory
-    W_y = [2.5, 2.0]
-    K_I = [0.2, 0.25]
-    e_th = [0.05, 0.3]
-    N_p_s = 10.0
-    N_u = 10
-    observer_poles = [-1.0, -2.0, -3.0, -4.0]
+    W_y = [4.0, 1.0]
+    K_I = [0.5, 0.1]
+    e_th = [0.1, 0.2]
+    N_p_s = 12.0
+    N_u = 6
+    observer_poles = [-1.5, -3.0, -4.5, -6.0]
 
     [provenance]                 # optional, free-form: where the parameters come from
     command = "refrig tune ..."

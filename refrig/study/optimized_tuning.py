@@ -138,7 +138,7 @@ RMPC_SPACE: tuple[Dimension, ...] = (
     Dimension("N_p_s", 4.0, 30.0, unit="s", meaning="prediction horizon N_p"),
     Dimension("N_u", 1, 15, integer=True, meaning="control intervals on the horizon"),
     Dimension("pole_scale", 0.25, 4.0, log=True,
-              meaning="observer poles = scale x (-1, -2, -3, -4) 1/s"),
+              meaning="observer poles = scale x the paper's poles, 1/s"),
 )
 
 
@@ -152,8 +152,8 @@ def to_params(values: Mapping[str, float]) -> dict:
 
     Examples
     --------
-    >>> to_params({"W_y_ratio": 2.0, "K_I_1": 0.2, "K_I_2": 0.25, "e_th_1": 0.05,
-    ...            "e_th_2": 0.3, "N_p_s": 10.0, "N_u": 10, "pole_scale": 0.5})["observer_poles"]
+    >>> to_params({"W_y_ratio": 2.0, "K_I_1": 0.5, "K_I_2": 0.1, "e_th_1": 0.1,
+    ...            "e_th_2": 0.2, "N_p_s": 12.0, "N_u": 6, "pole_scale": 0.5})["observer_poles"]
     (-0.5, -1.0, -1.5, -2.0)
     """
     return {
@@ -173,7 +173,7 @@ def from_params(params: Mapping[str, Any]) -> dict:
     Raises
     ------
     ValueError
-        If the poles are not a common multiple of (-1, -2, -3, -4).
+        If the poles are not a common multiple of the paper's (:data:`BASE_POLES`).
     """
     poles = np.asarray(params["observer_poles"], dtype=float)
     scale = float(poles[0] / BASE_POLES[0])
