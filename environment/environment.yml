@@ -27,3 +27,4 @@ dependencies:
       - daqp==0.11.0
       - sphinx-mathjax-offline==0.0.2
       - playwright==1.66.0
+      - hypothesis==6.170.15

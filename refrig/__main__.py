@@ -2,7 +2,10 @@
 
 import sys
 
-from refrig.cli.main import main
-
 if __name__ == "__main__":
+    try:
+        from refrig.cli.main import main
+    except KeyboardInterrupt:  # Ctrl-C while the command line is still being imported
+        print("refrig: interrupted (Ctrl-C); nothing written", file=sys.stderr)
+        sys.exit(130)
     sys.exit(main())

@@ -140,7 +140,9 @@ def test_bad_controller_output_is_an_error(scenario):
         def step(self, t_s, y, r):
             return np.array([np.nan, 40.0]) if t_s >= 3 else np.array([50.0, 40.0])
 
-    with pytest.raises(ValueError, match=r"returned .* at t = 3 s"):
+    # attributed: the controller's name, the class and method, the time and the value
+    with pytest.raises(ValueError, match=r"controller 'recorder': .*Bad\.step failed at t = 3 s: "
+                                         r"returned array\(\[nan, 40\.\]\); expected two finite"):
         run_closed_loop(Bad(), scenario, plant=FakeFOPDTPlant())
 
 

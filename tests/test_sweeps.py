@@ -7,6 +7,8 @@ goes through the default spawn process pool.
 
 from __future__ import annotations
 
+import os
+import signal
 import threading
 import time
 from concurrent.futures import Executor, Future, ThreadPoolExecutor
@@ -31,6 +33,7 @@ from refrig.benchmark.sweeps import (
     run_many,
     run_spec,
 )
+from refrig.errors import CacheWarning
 
 SCENARIO = str(Path(__file__).parent / "data" / "short_two_events.toml")
 FAKE_PLANT = "fakes:FakeFOPDTPlant"
@@ -193,9 +196,35 @@ def test_corrupt_entry_is_a_miss_and_is_rewritten(tmp_path):
     run_many(specs_x([1]), **kw)
     (entry,) = tmp_path.glob("*.pkl")
     entry.write_bytes(b"not a pickle")
-    out = run_many(specs_x([1]), **kw)
+    with pytest.warns(CacheWarning, match="not a cache entry"):
+        out = run_many(specs_x([1]), **kw)
     assert worker.total == 2 and out[0].ok and not out[0].cached
     assert run_many(specs_x([1]), **kw)[0].cached
+
+
+@pytest.mark.parametrize("damage, reason", [
+    (lambda b: b[: len(b) - 10], "incomplete (truncated)"),
+    (lambda b: b[:-1] + bytes([b[-1] ^ 0xFF]), "altered (its content does not match its hash)"),
+    (lambda b: b"", "not a cache entry"),
+    (lambda b: b"\x80\x05junk", "not a cache entry"),  # a bare pickle: the format before
+])
+def test_damaged_entry_is_recomputed_with_one_warning(damage, reason, tmp_path):
+    worker = CountingWorker()
+    kw = _opts(executor=InlineExecutor(), cache_dir=tmp_path, progress=False, worker=worker,
+              version="v1")
+    first = run_many(specs_x([1]), **kw)
+    (entry,) = tmp_path.glob("*.pkl")
+    entry.write_bytes(damage(entry.read_bytes()))
+    with pytest.warns(CacheWarning) as caught:
+        out = run_many(specs_x([1]), **kw)
+    assert len(caught) == 1
+    message = str(caught[0].message)
+    assert str(entry) in message and reason in message and "recomputing the run" in message
+    assert worker.total == 2 and out[0].ok and not out[0].cached
+    assert out[0].indices == first[0].indices
+    again = run_many(specs_x([1]), **kw)[0]
+    assert again.cached and worker.total == 2  # the rewritten entry verifies
+    assert sorted(p.name for p in tmp_path.iterdir()) == [entry.name]
 
 
 def test_key_depends_on_spec_version_and_scenario_contents(tmp_path):
@@ -294,3 +323,28 @@ def test_default_process_pool_and_lazy_pool(tmp_path):
     lazy.shutdown()
     for x, y in zip(out, fresh, strict=True):
         assert x.indices == y.indices  # another process, the same numbers
+
+
+def test_ctrl_c_ends_the_pool_workers(tmp_path, monkeypatch):
+    """Ctrl-C in the parent (here raised while it waits for results) ends the worker processes
+    at once and propagates, writing no cache entry; the workers ignore SIGINT themselves."""
+    from refrig.benchmark import sweeps
+
+    lazy = LazyProcessPool(max_workers=1)
+    lazy.submit(time.sleep, 0).result()  # start the worker
+    (proc,) = lazy._pool._processes.values()
+    os.kill(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C sends to the whole group
+    time.sleep(0.5)
+    assert proc.is_alive()  # ignored by the worker: the parent decides
+
+    def interrupted(futures):
+        raise KeyboardInterrupt
+        yield  # pragma: no cover
+
+    monkeypatch.setattr(sweeps, "as_completed", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run_many([RunSpec.make("c1", scenario=SCENARIO, plant=FAKE_PLANT)], executor=lazy,
+                 cache_dir=tmp_path, progress=False)
+    proc.join(timeout=30)
+    assert not proc.is_alive() and lazy._pool is None
+    assert list(tmp_path.iterdir()) == []

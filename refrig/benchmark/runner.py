@@ -24,9 +24,9 @@ import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
 
-from refrig.benchmark.scenario import Scenario
-from refrig.control.protocol import Controller
-from refrig.errors import ValidRegionError
+from refrig.benchmark.scenario import Scenario, ScenarioError
+from refrig.control.protocol import Controller, ControllerError, import_object
+from refrig.errors import UserCodeError, ValidRegionError, call_factory, call_user, qualified
 from refrig.files import write_atomic
 from refrig.plant.signals import DISTURBANCES, U_MAX, U_MIN
 
@@ -91,6 +91,67 @@ def new_simulator():
     return PlantSimulator()
 
 
+def real_pair(value) -> np.ndarray | str:
+    """``value`` as two finite real numbers, or what is wrong with it.
+
+    Accepts a sequence or array of two ints or floats (NumPy scalars included); refuses strings,
+    complex numbers, booleans, mappings, objects and anything not finite, rather than converting
+    them (``"48.79"`` or ``48.79 + 0j`` are bugs in the caller, not inputs).
+    """
+    if isinstance(value, (str, bytes, dict)):
+        return "expected two finite real numbers"
+    try:
+        arr = np.asarray(value)
+    except Exception:  # noqa: BLE001 - anything NumPy cannot read is refused
+        return "expected two finite real numbers"
+    if arr.dtype.kind not in "iuf":
+        kind = {"U": "text", "S": "bytes", "c": "complex", "b": "boolean", "O": "object",
+                "M": "datetime", "m": "timedelta"}.get(arr.dtype.kind, arr.dtype.name)
+        return f"expected two finite real numbers, got {kind} values"
+    if arr.shape != (2,):
+        return f"expected two finite real numbers, got shape {arr.shape}"
+    arr = arr.astype(float)
+    if not np.all(np.isfinite(arr)):
+        return "expected two finite real numbers"
+    return arr
+
+
+def _short_repr(value, limit: int = 80) -> str:
+    text = " ".join(repr(value).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _checked_outputs(value, plant, plant_name: str, method: str, t_s: float) -> np.ndarray:
+    y = real_pair(value)
+    if isinstance(y, str):
+        raise UserCodeError("plant", plant_name, qualified(plant, method), t_s,
+                            f"returned {_short_repr(value)}; {y} (y1 °C, y2 K)")
+    return y
+
+
+def make_plant(spec: str):
+    """A new plant from ``"module:Class"`` (or a factory), made without arguments and checked.
+
+    Raises
+    ------
+    ValueError
+        If the spec cannot be imported, or the object made lacks ``Ts_s``, ``reset`` or ``step``
+        (a :class:`~refrig.control.protocol.ControllerError`, message naming ``spec``).
+    UserCodeError
+        If importing the module or making the plant raises.
+    """
+    factory = import_object(spec, role="plant")
+    plant = call_factory("plant", spec, factory)
+    missing = [m for m in ("reset", "step") if not callable(getattr(plant, m, None))]
+    ts = getattr(plant, "Ts_s", None)
+    if isinstance(ts, bool) or not isinstance(ts, (int, float)) or not np.isfinite(ts) or ts <= 0:
+        missing.append("Ts_s (a sampling period > 0 s)")
+    if missing:
+        raise ControllerError(f"plant {spec!r} made a {type(plant).__name__} without "
+                              f"{', '.join(missing)} (see refrig.benchmark.runner)")
+    return plant
+
+
 def _noise(n_rows: int, noise_std, seed) -> np.ndarray:
     if noise_std is None:
         return np.zeros((n_rows, 2))
@@ -138,8 +199,14 @@ def run_closed_loop(
     Raises
     ------
     ValueError
-        If the plant's sampling period differs from the scenario's, the controller returns
-        something other than two finite numbers, or the noise is ill-specified.
+        If the plant's sampling period differs from the scenario's or the noise is
+        ill-specified.
+    ScenarioError
+        If the plant has no valid steady state at the scenario's ``[initial]`` point.
+    UserCodeError
+        If the controller or the plant raises in ``reset`` or ``step``, or returns something
+        other than two finite real numbers; the message names the class, the method, the time
+        and the exception.
     PartialRunError
         (a :class:`refrig.errors.ValidRegionError`) if the plant leaves its valid region; the
         message gives the time, the exception holds the partial record.
@@ -166,7 +233,9 @@ def run_closed_loop(
             f"{scenario.Ts_s:g} s"
         )
     name = getattr(controller, "name", type(controller).__name__)
+    plant_name = f"{type(plant).__module__}:{type(plant).__qualname__}"
     n_rows = scenario.n_steps + 1
+    step_s = np.full(n_rows, np.nan)  # wall time of each controller step, s
     t = scenario.t
     R = scenario.references()
     D = scenario.disturbances()
@@ -196,23 +265,35 @@ def run_closed_loop(
             "samples": n_done,
             "wall_s": float(wall_s),
             "speed_factor": float(t[n_done - 1] / wall_s) if wall_s > 0 and n_done else None,
+            "controller_step_max_s": float(np.nanmax(step_s[:n_done])) if n_done else None,
         }
         return RunResult(data=data, meta=meta)
 
     start = time.perf_counter()
-    y_true = np.asarray(plant.reset(scenario.u0.copy(), D[0].copy()), dtype=float)
-    controller.reset(y_true.copy(), scenario.u0.copy(), scenario)
+    try:
+        y_true = _checked_outputs(
+            call_user("plant", plant_name, plant, "reset", scenario.u0.copy(), D[0].copy(),
+                      t_s=0.0, passthrough=(ValidRegionError,)),
+            plant, plant_name, "reset", 0.0)
+    except ValidRegionError as exc:
+        raise ScenarioError(scenario.source, "[initial]",
+                            f"the plant has no valid steady state there: {exc}") from exc
+    call_user("controller", name, controller, "reset", y_true.copy(), scenario.u0.copy(),
+              scenario, t_s=0.0)
     bar = tqdm(total=n_rows, desc=f"{name} on {scenario.name}", disable=not progress,
                unit="sample", leave=False)
     try:
         for k in range(n_rows):
             y = y_true + noise[k]
-            u_cmd = np.asarray(controller.step(float(t[k]), y.copy(), R[k].copy()), dtype=float)
-            if u_cmd.shape != (2,) or not np.all(np.isfinite(u_cmd)):
-                raise ValueError(
-                    f"controller {name!r} returned {u_cmd!r} at t = {t[k]:g} s; expected two "
-                    "finite numbers (Av %, N Hz)"
-                )
+            t_k = float(t[k])
+            tic = time.perf_counter()
+            value = call_user("controller", name, controller, "step", t_k, y.copy(), R[k].copy(),
+                              t_s=t_k)
+            step_s[k] = time.perf_counter() - tic
+            u_cmd = real_pair(value)
+            if isinstance(u_cmd, str):
+                raise UserCodeError("controller", name, qualified(controller, "step"), t_k,
+                                    f"returned {_short_repr(value)}; {u_cmd} (Av %, N Hz)")
             u = np.clip(u_cmd, U_MIN, U_MAX)
             rec[k, 0:2] = y
             rec[k, 2:4] = y_true
@@ -220,7 +301,10 @@ def run_closed_loop(
             rec[k, 6:8] = u_cmd
             if k < n_rows - 1:
                 try:
-                    y_true = np.asarray(plant.step(u, D[k].copy()), dtype=float)
+                    y_true = _checked_outputs(
+                        call_user("plant", plant_name, plant, "step", u, D[k].copy(), t_s=t_k,
+                                  passthrough=(ValidRegionError,)),
+                        plant, plant_name, "step", t_k)
                 except ValidRegionError as exc:
                     partial = result(k + 1, time.perf_counter() - start)
                     raise PartialRunError(

@@ -412,6 +412,10 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         raise ScenarioError(source, "file", f"not valid TOML: {exc}") from exc
     except UnicodeDecodeError as exc:
         raise ScenarioError(source, "file", f"not UTF-8 text: {exc}") from exc
+    except (ValueError, RecursionError) as exc:  # e.g. an integer beyond Python's digit limit
+        raise ScenarioError(source, "file", f"not usable TOML: {exc}") from exc
+    except OSError as exc:
+        raise ScenarioError(source, "file", f"cannot be read: {exc.strerror or exc}") from exc
     return Scenario.from_mapping(data, source=source)
 
 
@@ -427,10 +431,21 @@ def _same_time(a: float, b: float) -> bool:
     return math.isclose(a, b, rel_tol=_GRID_RTOL, abs_tol=1e-12)
 
 
+def _digits(n: int) -> str:
+    try:
+        return str(len(str(abs(n))))
+    except ValueError:  # beyond Python's limit on int -> str conversion
+        return f"about {int(n.bit_length() * math.log10(2)) + 1}"
+
+
 def _number(source: str, entry: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ScenarioError(source, entry, f"expected a number, got {value!r}")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # a TOML integer too large for a float
+        raise ScenarioError(source, entry, f"expected a finite number, got an integer of "
+                            f"{_digits(value)} digits") from None
     if not math.isfinite(value):
         raise ScenarioError(source, entry, f"expected a finite number, got {value!r}")
     return value

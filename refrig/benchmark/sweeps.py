@@ -16,7 +16,10 @@ data files that affect a run (plant parameters, frozen baselines, identified mod
 scenarios) and the versions of Python and of the numerical libraries. Changing any of these
 gives new keys, so nothing stale is ever read back; old entries are simply not used (delete
 the folder to reclaim the space). A file is written to a temporary name and then renamed, so
-a crash never leaves a half-written entry. Successful runs are cached; a run that fails
+a crash never leaves a half-written entry, and it carries a header with its format, its key, the
+refrig version and the SHA-256 of its content, checked before the content is unpickled: an
+entry that is damaged (truncated, altered, unreadable) is a miss that says so in one warning
+line, and is recomputed and rewritten. A missing entry is the ordinary miss, without a warning. Successful runs are cached; a run that fails
 because the plant leaves its valid region (:class:`refrig.errors.ValidRegionError`, a
 deterministic property of the spec) is cached *as a failure*; any other error (a bug, a
 broken worker, a bad parameter) is returned as a failure and not cached, so that it is
@@ -65,7 +68,7 @@ RUN_DATA_DIRS = ("plant", "baselines", "models", "scenarios")
 _VERSIONED_LIBRARIES = ("numpy", "scipy", "pandas", "casadi", "CoolProp", "control")
 
 #: Bumped when the layout of a cache entry changes.
-_CACHE_FORMAT = 1
+_CACHE_FORMAT = 2
 
 
 # --- the run specification ------------------------------------------------------------------
@@ -323,16 +326,70 @@ def _cache_file(cache_dir: Path, key: str) -> Path:
     return cache_dir / f"{key}.pkl"
 
 
+#: First line of every cache entry; the second is a JSON header, the rest the pickled outcome.
+_MAGIC = b"refrig sweep cache entry\n"
+
+
+def _encode_entry(key: str, outcome: RunOutcome) -> bytes:
+    payload = pickle.dumps(outcome, protocol=pickle.HIGHEST_PROTOCOL)
+    header = {"format": _CACHE_FORMAT, "key": key, "refrig": _refrig_version(),
+              "size": len(payload), "sha256": hashlib.sha256(payload).hexdigest()}
+    return _MAGIC + json.dumps(header, sort_keys=True).encode() + b"\n" + payload
+
+
+def _refrig_version() -> str:
+    from refrig import __version__
+
+    return __version__
+
+
+def _decode_entry(data: bytes, key: str) -> RunOutcome:
+    """The outcome stored in an entry, verified before it is unpickled; ValueError says why."""
+    if not data.startswith(_MAGIC):
+        raise ValueError("not a cache entry (written by an older refrig, or damaged)")
+    header_line, sep, payload = data[len(_MAGIC):].partition(b"\n")
+    try:
+        header = json.loads(header_line)
+    except ValueError:
+        raise ValueError("its header is damaged") from None
+    if not sep or not isinstance(header, dict) or header.get("format") != _CACHE_FORMAT:
+        raise ValueError("of another cache format")
+    if header.get("key") != key:
+        raise ValueError("stored under another key")
+    if header.get("size") != len(payload):
+        raise ValueError("incomplete (truncated)")
+    if header.get("sha256") != hashlib.sha256(payload).hexdigest():
+        raise ValueError("altered (its content does not match its hash)")
+    try:
+        outcome = pickle.loads(payload)
+    except Exception as exc:
+        raise ValueError(f"unreadable ({type(exc).__name__})") from exc
+    if not isinstance(outcome, RunOutcome):
+        raise ValueError("not a run outcome")  # noqa: TRY004 - a damaged file, not a bad call
+    return outcome
+
+
 def _read_cache(cache_dir: Path, key: str, spec: RunSpec) -> RunOutcome | None:
+    """The cached outcome of ``spec``, or None (a miss). A damaged entry is a miss that says so
+    with one warning line; it is recomputed and rewritten by :func:`run_many`."""
+    from refrig.errors import CacheWarning, warn
+
     path = _cache_file(cache_dir, key)
     try:
-        with path.open("rb") as fh:
-            outcome = pickle.load(fh)
+        data = path.read_bytes()
     except FileNotFoundError:
         return None
-    except Exception:  # noqa: BLE001 - an unreadable entry is a miss, recomputed and rewritten
+    except OSError as exc:
+        warn(f"sweep cache entry {path} cannot be read ({exc.strerror}); recomputing the run",
+             CacheWarning)
         return None
-    if not isinstance(outcome, RunOutcome) or outcome.spec != spec:
+    try:
+        outcome = _decode_entry(data, key)
+    except ValueError as exc:
+        warn(f"sweep cache entry {path} is {exc}; recomputing the run", CacheWarning)
+        return None
+    if outcome.spec != spec:
+        warn(f"sweep cache entry {path} holds another run; recomputing the run", CacheWarning)
         return None
     outcome.cached = True
     return outcome
@@ -340,8 +397,7 @@ def _read_cache(cache_dir: Path, key: str, spec: RunSpec) -> RunOutcome | None:
 
 def _write_cache(cache_dir: Path, key: str, outcome: RunOutcome) -> None:
     cache_dir.mkdir(parents=True, exist_ok=True)
-    path = _cache_file(cache_dir, key)
-    write_bytes_atomic(pickle.dumps(outcome, protocol=pickle.HIGHEST_PROTOCOL), path)
+    write_bytes_atomic(_encode_entry(key, outcome), _cache_file(cache_dir, key))
 
 
 # --- the sweep ------------------------------------------------------------------------------
@@ -355,7 +411,27 @@ def default_executor(n_tasks: int) -> ProcessPoolExecutor:
     """
     workers = max(1, min(os.cpu_count() or 1, n_tasks))
     return ProcessPoolExecutor(max_workers=workers,
-                               mp_context=multiprocessing.get_context("spawn"))
+                               mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_ignore_sigint)
+
+
+def _ignore_sigint() -> None:
+    """Workers ignore Ctrl-C: the parent handles it (one line) and ends them (:func:`_abort`),
+    instead of every worker printing its own KeyboardInterrupt traceback."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _abort(pool: Executor) -> None:
+    """End a process pool at once after Ctrl-C: cancel what is queued, stop the workers."""
+    inner = pool._pool if isinstance(pool, LazyProcessPool) else pool
+    if isinstance(inner, ProcessPoolExecutor):
+        for proc in list((getattr(inner, "_processes", None) or {}).values()):
+            proc.terminate()
+        inner.shutdown(wait=False, cancel_futures=True)
+        if isinstance(pool, LazyProcessPool):
+            pool._pool = None
 
 
 class LazyProcessPool(Executor):
@@ -458,6 +534,9 @@ def run_many(
                     if cache and outcome.cacheable:
                         _write_cache(folder, keys[s], outcome)
                     bar.update(1)
+        except KeyboardInterrupt:
+            _abort(pool)
+            raise
         finally:
             if own:
                 pool.shutdown()

@@ -19,13 +19,14 @@ each atomically.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import re
 from pathlib import Path
 
 from refrig.benchmark.sweeps import DEFAULT_PLANT
-from refrig.files import check_writable_file, write_text_atomic
+from refrig.files import check_writable_dir, check_writable_file, write_text_atomic
 
 #: The plant used unless ``--plant`` says otherwise.
 
@@ -53,7 +54,17 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--progress", action="store_true", help="show a progress bar per run")
 
 
+#: Largest noise standard deviation accepted, °C or K: the outputs move by a few kelvin over a
+#: whole scenario, so a larger noise is a typing error, not an experiment.
+NOISE_MAX = 10.0
+#: Seeds accepted by ``--seed`` (NumPy's generator refuses negative seeds).
+SEED_RANGE = (0, 2**32 - 1)
+
+
 def _parse_noise(text: str | None, seed: int | None):
+    if seed is not None and not SEED_RANGE[0] <= seed <= SEED_RANGE[1]:
+        raise ValueError(f"--seed = {seed} is outside the allowed range "
+                         f"[{SEED_RANGE[0]}, {SEED_RANGE[1]}]")
     if text is None:
         if seed is not None:
             raise ValueError("--seed is given without --noise (the seed only drives the noise)")
@@ -62,20 +73,25 @@ def _parse_noise(text: str | None, seed: int | None):
         values = [float(v) for v in text.split(",")]
     except ValueError:
         raise ValueError(f"--noise {text!r}: expected SIGMA or SIGMA1,SIGMA2 (numbers)") from None
-    if len(values) not in (1, 2) or not all(math.isfinite(v) and v >= 0 for v in values):
-        raise ValueError(f"--noise {text!r}: expected one or two finite numbers >= 0")
+    if len(values) not in (1, 2) or not all(math.isfinite(v) and 0 <= v <= NOISE_MAX
+                                            for v in values):
+        raise ValueError(f"--noise {text!r}: expected one or two numbers in the allowed range "
+                         f"[0, {NOISE_MAX:g}] (°C, K)")
     if seed is None:
         raise ValueError("--noise needs --seed S, so that the run can be repeated")
     return values[0] if len(values) == 1 else values
 
 
 def _plant_factory(spec: str):
-    from refrig.control.protocol import import_object
+    """A callable making a new, checked plant from ``--plant``; the import is tried at once."""
+    from refrig.benchmark.runner import make_plant
+    from refrig.control.protocol import ControllerError, import_object
 
     try:
-        return import_object(spec)
-    except ValueError as exc:
+        import_object(spec, role="plant")
+    except ControllerError as exc:
         raise ValueError(f"--plant {spec}: {exc}") from exc
+    return functools.partial(make_plant, spec)
 
 
 def _make_controllers(specs) -> dict:
@@ -113,6 +129,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     check_writable_file(out, "--out")
     noise = _parse_noise(args.noise, args.seed)
     scenario = load_scenario(args.scenario)
+    check_writable_file(out, "--out", inputs=[scenario.source])
     plant_factory = _plant_factory(args.plant)
     controller = _make_controllers([args.controller])[args.controller]
     result = _run(controller, scenario, plant_factory, noise, args.seed, args.progress)
@@ -244,21 +261,26 @@ def run_benchmark(args: argparse.Namespace) -> int:
     from refrig.benchmark.scenario import load_scenario
 
     json_path = Path(args.json) if args.json else None
-    if json_path is not None:
-        check_writable_file(json_path, "--json")
-    csv_dir = Path(args.csv_dir) if args.csv_dir else None
-    if csv_dir is not None and not csv_dir.is_dir():
-        raise ValueError(f"--csv-dir {csv_dir}: no such folder")
     noise = _parse_noise(args.noise, args.seed)
     scenario = load_scenario(args.scenario)
+    if json_path is not None:
+        check_writable_file(json_path, "--json", inputs=[scenario.source])
+    csv_dir = Path(args.csv_dir) if args.csv_dir else None
+    names = {spec: _csv_name(spec) for spec in dict.fromkeys([args.controller, *args.against])}
+    if csv_dir is not None:
+        # every file is checked before the runs, so that a folder that cannot be written is
+        # found at once rather than after minutes of simulation
+        check_writable_dir(csv_dir, "--csv-dir")
+        if len(set(names.values())) != len(names):
+            raise ValueError(f"--csv-dir: controller names give the same file names {names}")
+        for name in names.values():
+            check_writable_file(csv_dir / name, "--csv-dir",
+                                inputs=[scenario.source, json_path])
     plant_factory = _plant_factory(args.plant)
     report, runs = benchmark(args.controller, args.against, scenario, plant_factory, noise,
                              args.seed, args.progress)
     print(format_table(report))
     if csv_dir is not None:
-        names = {spec: _csv_name(spec) for spec in runs}
-        if len(set(names.values())) != len(names):
-            raise ValueError(f"--csv-dir: controller names give the same file names {names}")
         for spec, run in runs.items():
             run.to_csv(csv_dir / names[spec])
             report["runs"][spec]["csv"] = names[spec]

@@ -13,15 +13,30 @@ code they drive and append a :class:`Command` here::
     COMMANDS.append(Command("simulate", "Simulate the plant ...", add_arguments, run))
 
 Import heavy libraries (CasADi, CoolProp) inside ``run`` or in the command's own module, so that
-``refrig --help`` stays quick. A ``ValueError`` raised by ``run`` (which includes
-``refrig.errors.ValidRegionError``) is reported as a one-line error and exit code 2, without a
-traceback; usage errors found by argparse also exit with 2.
+``refrig --help`` stays quick.
+
+One error path serves every command (:func:`run_command`), so a new command gets it for free:
+
+* a ``ValueError`` raised by ``run`` (bad input, ``refrig.errors.ValidRegionError``, and
+  ``refrig.errors.UserCodeError`` for a fault inside a user's controller or plant, which names
+  the class, the method, the time and the exception) and an ``OSError`` (a file that cannot be
+  read or written, a full disk) are reported as one line, exit code 2;
+* Ctrl-C (``KeyboardInterrupt``) is reported as one line, exit code 130;
+* any other exception is a bug in refrig: one line, exit code 1;
+* usage errors found by argparse also exit with 2;
+* warnings are printed as one line each (``refrig: warning: ...``).
+
+Tracebacks are shown only with ``--debug`` (before or after the command's name). Commands write
+their files only after the work succeeded, atomically (``refrig.files``), so none of these
+endings leaves a file written or a temporary file behind.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import traceback
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -30,9 +45,14 @@ import refrig.cli.identify as cli_identify
 import refrig.cli.plant as cli_plant
 import refrig.cli.scenario as cli_scenario
 from refrig import __version__
+from refrig.errors import describe, one_line
 
 #: Exit code for usage errors and for bad input reported by a command (argparse's convention).
 EXIT_USAGE = 2
+#: Exit code after Ctrl-C (128 + SIGINT, the shell's convention).
+EXIT_INTERRUPTED = 130
+#: Exit code for an unexpected exception (a bug in refrig).
+EXIT_BUG = 1
 
 
 @dataclass(frozen=True)
@@ -97,6 +117,8 @@ def build_parser(commands: Sequence[Command]) -> argparse.ArgumentParser:
         ),
     )
     parser.add_argument("--version", action="version", version=f"refrig {__version__}")
+    parser.add_argument("--debug", action="store_true", default=False,
+                        help="show the traceback of an error (for reporting a bug)")
     if commands:
         subparsers = parser.add_subparsers(title="commands", metavar="COMMAND")
         for command in commands:
@@ -104,6 +126,10 @@ def build_parser(commands: Sequence[Command]) -> argparse.ArgumentParser:
                 command.name, help=command.help, description=command.help
             )
             command.add_arguments(sub)
+            # also accepted after the command's name; SUPPRESS keeps the value given before it
+            if "--debug" not in sub._option_string_actions:  # unless the command has its own
+                sub.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                                 help="show the traceback of an error (for reporting a bug)")
             sub.set_defaults(_command=command)
     return parser
 
@@ -131,9 +157,59 @@ def main(argv: Sequence[str] | None = None, commands: Sequence[Command] | None =
         parser.print_help(sys.stderr)
         print("refrig: error: a command is required", file=sys.stderr)
         return EXIT_USAGE
-    try:
-        code = command.run(args)
-    except ValueError as exc:
-        print(f"refrig {command.name}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+    return run_command(command.name, command.run, args, debug=bool(args.debug))
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"refrig: warning: {one_line(str(message))}", file=sys.stderr if file is None else file)
+
+
+def run_command(name: str, run: Callable[[argparse.Namespace], int | None],
+                args: argparse.Namespace, debug: bool = False) -> int:
+    """Run one command with the error path of the module docstring.
+
+    Parameters
+    ----------
+    name : str
+        The command's name, for the messages.
+    run : callable
+        ``run(args)``.
+    args : argparse.Namespace
+        Its arguments.
+    debug : bool
+        Print the traceback before the one-line message.
+
+    Returns
+    -------
+    int
+        The command's exit code (0 if it returned ``None``), 2 for bad input, a fault in user
+        code or an OS error, 130 after Ctrl-C, 1 for any other exception.
+    """
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning
+        try:
+            code = run(args)
+        except KeyboardInterrupt:
+            if debug:
+                traceback.print_exc()
+            print(f"refrig {name}: interrupted (Ctrl-C); nothing written", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        except (ValueError, OSError) as exc:
+            if debug:
+                traceback.print_exc()
+            print(f"refrig {name}: error: {_message(exc)}", file=sys.stderr)
+            return EXIT_USAGE
+        except Exception as exc:  # noqa: BLE001 - a bug: still one line, traceback on --debug
+            if debug:
+                traceback.print_exc()
+            print(f"refrig {name}: internal error: {describe(exc)} (run again with --debug for "
+                  "the traceback, and please report it)", file=sys.stderr)
+            return EXIT_BUG
     return 0 if code is None else int(code)
+
+
+def _message(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.strerror:
+        where = f"{exc.filename}: " if exc.filename else ""
+        return one_line(f"{where}{exc.strerror}")
+    return one_line(str(exc)) or type(exc).__name__

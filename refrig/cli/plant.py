@@ -36,6 +36,8 @@ U_MAX = tuple(float(v) for v in _signals.U_MAX)
 U_NOMINAL = tuple(float(v) for v in _signals.U0)
 #: Time of the step in ``step-response`` (s): ten samples of the steady state before it.
 STEP_TIME_S = 10.0
+#: Sampling period of the default plant (s); ``--duration`` must be a whole number of them.
+TS_S = 1.0
 #: Longest ``--duration`` accepted (s): a day of samples at Ts = 1 s.
 MAX_DURATION_S = 86400.0
 
@@ -77,7 +79,7 @@ def format_table(values: dict[str, float]) -> str:
 
 def add_steady_state_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--av", type=float, default=U_NOMINAL[0], metavar="PCT",
-                        help=f"valve opening, % in [{U_MIN[0]:g}, {U_MAX[0]:g}] "
+                        help=f"valve opening, %% in [{U_MIN[0]:g}, {U_MAX[0]:g}] "
                              f"(default {U_NOMINAL[0]})")
     parser.add_argument("--n", type=float, default=U_NOMINAL[1], metavar="HZ",
                         help=f"compressor speed, Hz in [{U_MIN[1]:g}, {U_MAX[1]:g}] "
@@ -99,7 +101,12 @@ def steady_state_record(av_pct: float, n_hz: float) -> dict[str, float]:
 
     av = _check_range("--av", av_pct, U_MIN[0], U_MAX[0], "%")
     n = _check_range("--n", n_hz, U_MIN[1], U_MAX[1], "Hz")
-    ss = default_plant().steady_state(np.array([av, n]), D_NOMINAL)
+    plant = default_plant()
+    try:
+        ss = plant.steady_state(np.array([av, n]), D_NOMINAL)
+    except ValueError as exc:  # ValidRegionError included
+        raise ValueError(f"--av {av:g} %, --n {n:g} Hz: the plant has no valid steady state "
+                         f"there: {exc}") from exc
     record = {"Av_pct": av, "N_Hz": n}
     record.update({k: float(v) for k, v in zip(DISTURBANCE_NAMES, ss.d)})
     record.update({k: float(v) for k, v in zip(OUTPUT_NAMES, ss.y)})
@@ -141,8 +148,9 @@ def step_response_record(input_name: str, step: float, duration_s: float):
     Raises
     ------
     ValueError
-        If the step is not finite or takes the input out of its range, if the duration is not in
-        (STEP_TIME_S, MAX_DURATION_S], or if the plant leaves its valid region.
+        If the step is not finite or takes the input out of its range, if the duration is not
+        in [STEP_TIME_S + TS_S, MAX_DURATION_S] or not a whole number of samples, or if the
+        plant leaves its valid region (the message gives the time).
     """
     from refrig.plant.model import default_plant, step_response
 
@@ -155,9 +163,14 @@ def step_response_record(input_name: str, step: float, duration_s: float):
         raise ValueError(f"--step = {step:g} takes {('Av', 'N')[j]} from {U_NOMINAL[j]} to "
                          f"{after:g} {unit}, outside the allowed range [{U_MIN[j]:g}, "
                          f"{U_MAX[j]:g}] {unit}")
-    if not (math.isfinite(duration_s) and STEP_TIME_S < duration_s <= MAX_DURATION_S):
+    lo = STEP_TIME_S + TS_S
+    if not (math.isfinite(duration_s) and lo <= duration_s <= MAX_DURATION_S):
         raise ValueError(f"--duration = {duration_s} is outside the allowed range "
-                         f"({STEP_TIME_S:g}, {MAX_DURATION_S:g}] s")
+                         f"[{lo:g}, {MAX_DURATION_S:g}] s (the step is at t = {STEP_TIME_S:g} s)")
+    samples = duration_s / TS_S
+    if abs(samples - round(samples)) > 1e-9 * max(1.0, samples):
+        raise ValueError(f"--duration = {duration_s:g} is not a whole number of samples "
+                         f"(Ts = {TS_S:g} s); give e.g. {round(samples) * TS_S:g}")
     return step_response(default_plant(), input_name, step, duration_s=duration_s,
                          step_time_s=STEP_TIME_S, cycle=True)
 

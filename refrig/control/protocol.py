@@ -20,6 +20,8 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
+from refrig.errors import UserCodeError, call_factory, describe
+
 if TYPE_CHECKING:
     from refrig.benchmark.scenario import Scenario
 
@@ -108,13 +110,17 @@ def controller_names() -> list[str]:
     return list(_REGISTRY)
 
 
-def import_object(spec: str) -> Callable:
+def import_object(spec: str, role: str = "controller") -> Callable:
     """Import the callable named by ``"module:attribute"`` (dots allowed in both parts).
+
+    ``role`` (``"controller"`` or ``"plant"``) names what the object is in error messages.
 
     Raises
     ------
     ControllerError
-        If the form is wrong, the module cannot be imported or has no such callable.
+        If the form is wrong, the module cannot be found or has no such callable.
+    UserCodeError
+        If importing the module raises anything else (its own code failed).
     """
     module_name, _, attribute = spec.partition(":")
     if not module_name or not attribute:
@@ -123,6 +129,9 @@ def import_object(spec: str) -> Callable:
         module = importlib.import_module(module_name)
     except ImportError as exc:
         raise ControllerError(f"cannot import module {module_name!r} of {spec!r}: {exc}") from exc
+    except Exception as exc:
+        raise UserCodeError(role, spec, f"import of module {module_name}", None,
+                            describe(exc)) from exc
     obj = module
     for part in attribute.split("."):
         try:
@@ -154,6 +163,8 @@ def make_controller(name_or_spec: str, **kwargs) -> Controller:
     ------
     ControllerError
         If the name is unknown, the import fails, or the object made lacks ``reset``/``step``.
+    UserCodeError
+        If the factory (the class's ``__init__``) or the module's import raises.
     """
     if name_or_spec in _REGISTRY:
         factory = _REGISTRY[name_or_spec]
@@ -166,7 +177,8 @@ def make_controller(name_or_spec: str, **kwargs) -> Controller:
             f"unknown controller {name_or_spec!r} (registered: {', '.join(_REGISTRY)}; "
             "or give module:Class)"
         )
-    controller = factory(**kwargs)
+    controller = call_factory("controller", name_or_spec, factory,
+                              passthrough=(ControllerError,), **kwargs)
     missing = [m for m in ("reset", "step") if not callable(getattr(controller, m, None))]
     if missing:
         raise ControllerError(

@@ -1133,7 +1133,11 @@ def simulate_open_loop(plant: Plant, u_seq, d_seq=None, x0=None, cycle: bool = T
             row.update(dict(zip(OUTPUT_NAMES, plant.outputs(x))))
         rows.append(row)
         if k < n:
-            x = plant.step_state(x, uk, dk)
+            try:
+                x = plant.step_state(x, uk, dk)
+            except ValidRegionError as exc:
+                raise ValidRegionError(f"plant left its valid region in the step from "
+                                       f"t = {k * plant.Ts_s:g} s: {exc}") from exc
     return pd.DataFrame(rows)
 
 

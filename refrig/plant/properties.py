@@ -13,7 +13,10 @@ the fitted domain is a rectangle that hugs the dome. Outside a fit's rectangle t
 valid: :func:`R404A.check` names the offending quantity.
 
 The fits are cached as ``.npz`` under ``$REFRIG_CACHE`` (default ``~/.cache/refrig``), keyed by
-the CoolProp version and the fit settings; they rebuild in a few seconds when missing.
+the CoolProp version and the fit settings; they rebuild in a few seconds when missing. The file
+carries its format, the settings, the refrig version and a SHA-256 hash of its content, and is
+verified on every load: a file that is unreadable, incomplete or altered is rebuilt with one
+warning line (see :func:`_load_arrays`).
 
 R404A is a near-azeotropic blend; CoolProp treats it as a pseudo-pure fluid with a small glide
 (dew and bubble temperatures differ by about 0.7 K at evaporator pressures). Saturation
@@ -32,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from refrig.files import write_atomic
+from refrig.files import write_bytes_atomic
 from refrig.plant.signals import ZERO_CELSIUS_K
 
 FLUID = "R404A"
@@ -157,8 +160,20 @@ def _settings() -> dict:
 
 
 def cache_dir() -> Path:
-    """Folder of the cached property fits (``$REFRIG_CACHE`` or ``~/.cache/refrig``)."""
-    return Path(os.environ.get("REFRIG_CACHE", Path.home() / ".cache" / "refrig"))
+    """Folder of refrig's caches (``$REFRIG_CACHE`` or ``~/.cache/refrig``).
+
+    Raises
+    ------
+    ValueError
+        If the path exists and is not a folder (one line naming ``REFRIG_CACHE``).
+    """
+    env = os.environ.get("REFRIG_CACHE")
+    path = Path(env) if env else Path.home() / ".cache" / "refrig"
+    if path.exists() and not path.is_dir():
+        origin = f"REFRIG_CACHE={env}" if env else f"the cache folder {path}"
+        raise ValueError(f"{origin}: is a file, expected a folder (point REFRIG_CACHE at a "
+                         "folder, or unset it to use ~/.cache/refrig)")
+    return path
 
 
 def _build_arrays() -> dict[str, np.ndarray]:
@@ -236,16 +251,108 @@ def _build_arrays() -> dict[str, np.ndarray]:
     return arrays
 
 
+#: Format of the fit cache file; bumped when its layout changes.
+_CACHE_FORMAT = 2
+#: Entry of the cache file holding the JSON metadata (format, settings, content hash).
+_META = "_meta"
+#: Length of every cached array: a 1-D fit (a, b and the coefficients) or a 2-D one (box and
+#: coefficients), by name.
+_SAT_KEYS = ("T_bub", "T_dew", "h_f", "h_g", "rho_f", "ln_rho_g", "s_g")
+_EXPECTED_SIZES = {
+    **{f"sat_{k}": 2 + _DEG_SAT + 1 for k in _SAT_KEYS},
+    **{f"{r}_{q}": 4 + (_DEG_2D[0] + 1) * (_DEG_2D[1] + 1)
+       for r in ("vlo", "vhi", "lhi") for q in ("T", "ln_rho", "s")},
+    "vhi_h_of_s": 4 + (_DEG_2D[0] + 1) * (_DEG_2D[1] + 1),
+}
+
+
+class CacheDamaged(ValueError):
+    """A cache file that is unreadable, incomplete or does not match its content hash."""
+
+
+def _content_hash(arrays: dict[str, np.ndarray]) -> str:
+    h = hashlib.sha256()
+    for k in sorted(arrays):
+        a = np.ascontiguousarray(arrays[k], dtype=np.float64)
+        h.update(f"{k}:{a.shape}\0".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _metadata(settings: dict, arrays: dict[str, np.ndarray]) -> dict:
+    from refrig import __version__
+
+    return {"format": _CACHE_FORMAT, "settings": settings, "refrig": __version__,
+            "sha256": _content_hash(arrays)}
+
+
+def _encode(arrays: dict[str, np.ndarray], settings: dict) -> bytes:
+    import io
+
+    buf = io.BytesIO()
+    meta = json.dumps(_metadata(settings, arrays), sort_keys=True)
+    np.savez(buf, **arrays, **{_META: np.array(meta)})
+    return buf.getvalue()
+
+
+def _read_fits(path: Path, settings: dict) -> dict[str, np.ndarray]:
+    """The arrays of a fit cache file, verified; raises :class:`CacheDamaged` saying why."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            files = set(data.files)
+            arrays = {k: np.array(data[k]) for k in files}
+    except Exception as exc:
+        raise CacheDamaged(f"unreadable ({type(exc).__name__})") from exc
+    try:
+        meta = json.loads(str(arrays.pop(_META)))
+    except (KeyError, ValueError) as exc:
+        raise CacheDamaged("without its metadata (written by an older refrig)") from exc
+    if not isinstance(meta, dict) or meta.get("format") != _CACHE_FORMAT:
+        raise CacheDamaged("of another cache format")
+    if json.loads(json.dumps(settings)) != meta.get("settings"):
+        raise CacheDamaged("built with other settings")
+    if set(arrays) != set(_EXPECTED_SIZES):
+        raise CacheDamaged("incomplete (fits missing or extra)")
+    for k, a in arrays.items():
+        if a.dtype != np.float64 or a.shape != (_EXPECTED_SIZES[k],) or \
+                not np.all(np.isfinite(a)):
+            raise CacheDamaged(f"wrong in {k} (shape, type or non-finite values)")
+    if _content_hash(arrays) != meta.get("sha256"):
+        raise CacheDamaged("altered (its content does not match its hash)")
+    return arrays
+
+
+def fit_cache_path() -> Path:
+    """Path of the property-fit cache file for the current settings and CoolProp version."""
+    # the format is part of the name, so that an older refrig sharing the folder never meets a
+    # file it cannot read (and this one never meets the older format)
+    text = json.dumps({**_settings(), "cache_format": _CACHE_FORMAT}, sort_keys=True)
+    return cache_dir() / f"r404a-fits-{hashlib.sha256(text.encode()).hexdigest()[:16]}.npz"
+
+
 def _load_arrays() -> dict[str, np.ndarray]:
+    """The fits: read from the cache and verified, or built (and cached) when missing or bad.
+
+    A cache file that is unreadable, incomplete, of another format or settings, or whose
+    content does not match the hash it carries is rebuilt with one warning line. Written
+    atomically, so two processes building at once both end with a good file.
+    """
+    from refrig.errors import CacheWarning, warn
+
     settings = _settings()
-    key = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
-    path = cache_dir() / f"r404a-fits-{key}.npz"
+    path = fit_cache_path()
     if path.exists():
-        with np.load(path) as data:
-            return {k: data[k] for k in data.files}
+        try:
+            return _read_fits(path, settings)
+        except CacheDamaged as exc:
+            warn(f"property-fit cache {path} is {exc}; rebuilding it", CacheWarning)
     arrays = _build_arrays()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(path, lambda tmp: np.savez(tmp, **arrays))
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_bytes_atomic(_encode(arrays, settings), path)
+    except (OSError, ValueError) as exc:
+        warn(f"cannot write the property-fit cache {path} ({exc}); using the fits without "
+             "caching them", CacheWarning)
     return arrays
 
 

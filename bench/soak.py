@@ -1,0 +1,203 @@
+"""Soak run: every registered controller on many random validation scenarios, with noise.
+
+Usage::
+
+    python bench/soak.py [--scenarios 100] [--first-seed 5001] [--controllers c1 rmpc ...]
+                         [--noise 0.05] [--workers 2] [--json FILE]
+
+Each controller runs on the plant re-creation over the random scenarios of seeds
+``first-seed .. first-seed + scenarios - 1`` (``refrig.benchmark.scenario.random_scenario``;
+the default seeds 5001-5100 lie outside the validation set 1001-1050 and the tuning seeds
+2001+, so no tuning ever saw them), with Gaussian measurement noise of ``--noise`` on both
+outputs, seeded by the scenario's seed. Runs go through a process pool of at most
+``--workers`` (<= 2) processes, each building its plant once.
+
+Every run ends in one of:
+
+* ``ok``: it reached the end;
+* ``valid-region exit``: the plant left its valid region (a property of the controller and the
+  scenario, reported with its time);
+* ``crash``: any other exception (a bug in the controller or the harness), with its one line.
+
+Reported per controller: runs, ok, valid-region exits, crashes, solver failures (steps where the
+controller's solver failed and it held its input, from ``controller.summary()["failures"]``
+where it has one), and the worst and median per-run maximum wall time of one controller step.
+Exits with 1 if any run crashed. Not part of ``make test`` (it takes tens of minutes).
+
+If ``random_scenario`` is not available (the scenario generator not yet on this branch), the
+script says so and runs the ``pid2018`` scenario for every seed instead, so that only the noise
+differs between runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+#: Seeds of the soak scenarios: outside the validation set (1001-1050) and the tuning seeds.
+FIRST_SEED = 5001
+N_SCENARIOS = 100
+MAX_WORKERS = 2
+
+
+@dataclass
+class Outcome:
+    """The end of one run."""
+
+    controller: str
+    seed: int
+    status: str  # "ok", "valid-region exit" or "crash"
+    message: str = ""
+    t_end_s: float | None = None
+    solver_failures: int = 0
+    step_max_s: float | None = None
+    wall_s: float = 0.0
+
+
+def _scenario(seed: int):
+    from refrig.benchmark import scenario as sc
+
+    generator = getattr(sc, "random_scenario", None)
+    if generator is None:
+        return sc.load_scenario("pid2018")
+    return generator(seed)
+
+
+_PLANT = None
+
+
+def _plant():
+    global _PLANT
+    if _PLANT is None:
+        from refrig.benchmark.runner import new_simulator
+
+        _PLANT = new_simulator()
+    return _PLANT
+
+
+def _init_worker() -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+
+
+def run_one(controller: str, seed: int, noise: float) -> Outcome:
+    """Run one controller on one scenario; never raises (the ending is the outcome)."""
+    from refrig.benchmark.runner import PartialRunError, run_closed_loop
+    from refrig.control.protocol import make_controller
+    from refrig.errors import ValidRegionError, describe
+
+    start = time.perf_counter()
+    ctl = None
+    try:
+        scenario = _scenario(seed)
+        ctl = make_controller(controller)
+        result = run_closed_loop(ctl, scenario, plant=_plant(), noise_std=noise, seed=seed)
+        out = Outcome(controller, seed, "ok", t_end_s=float(scenario.duration_s),
+                      step_max_s=result.meta.get("controller_step_max_s"))
+    except PartialRunError as exc:
+        step = exc.partial.meta.get("controller_step_max_s")
+        out = Outcome(controller, seed, "valid-region exit", describe(exc), t_end_s=exc.t_s,
+                      step_max_s=step)
+    except ValidRegionError as exc:  # e.g. no steady state at the scenario's [initial]
+        out = Outcome(controller, seed, "valid-region exit", describe(exc))
+    except Exception as exc:  # noqa: BLE001 - a crash is what the soak looks for
+        out = Outcome(controller, seed, "crash", describe(exc))
+    summary = getattr(ctl, "summary", None)
+    if callable(summary):
+        try:
+            out.solver_failures = int(summary().get("failures", 0))
+        except Exception as exc:  # noqa: BLE001 - a summary that fails is a crash too
+            out.status, out.message = "crash", f"summary(): {describe(exc)}"
+    out.wall_s = time.perf_counter() - start
+    return out
+
+
+def report(outcomes: list[Outcome], controllers: list[str]) -> str:
+    """The per-controller table."""
+    head = (f"{'controller':<14}{'runs':>6}{'ok':>6}{'region':>8}{'crash':>7}{'solver':>8}"
+            f"{'step max ms':>13}{'median ms':>11}")
+    lines = [head, "-" * len(head)]
+    for name in controllers:
+        mine = [o for o in outcomes if o.controller == name]
+        steps = [o.step_max_s for o in mine if o.step_max_s is not None]
+        lines.append(
+            f"{name:<14}{len(mine):>6}{sum(o.status == 'ok' for o in mine):>6}"
+            f"{sum(o.status == 'valid-region exit' for o in mine):>8}"
+            f"{sum(o.status == 'crash' for o in mine):>7}"
+            f"{sum(o.solver_failures for o in mine):>8}"
+            f"{1e3 * max(steps) if steps else float('nan'):>13.2f}"
+            f"{1e3 * float(np.median(steps)) if steps else float('nan'):>11.2f}"
+        )
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    from tqdm.auto import tqdm
+
+    from refrig.benchmark import scenario as sc
+    from refrig.control.protocol import controller_names
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scenarios", type=int, default=N_SCENARIOS)
+    parser.add_argument("--first-seed", type=int, default=FIRST_SEED)
+    parser.add_argument("--controllers", nargs="+", default=None,
+                        help="default: every registered controller")
+    parser.add_argument("--noise", type=float, default=0.05,
+                        help="measurement noise standard deviation on both outputs (°C, K)")
+    parser.add_argument("--workers", type=int, default=MAX_WORKERS)
+    parser.add_argument("--json", default=None, help="also write every outcome to this file")
+    args = parser.parse_args(argv)
+    if not 1 <= args.workers <= MAX_WORKERS:
+        parser.error(f"--workers must be in [1, {MAX_WORKERS}] (the machine is shared)")
+    seeds = list(range(args.first_seed, args.first_seed + args.scenarios))
+    if set(seeds) & set(range(1001, 1051)):
+        parser.error("the seeds overlap the validation set 1001-1050")
+    controllers = args.controllers or controller_names()
+    generator = "random_scenario" if hasattr(sc, "random_scenario") else "pid2018 (no " \
+        "random_scenario on this branch: every seed runs pid2018, only the noise differs)"
+    print(f"soak: {len(controllers)} controllers x {len(seeds)} scenarios (seeds {seeds[0]}-"
+          f"{seeds[-1]}, {generator}), noise {args.noise:g}, {args.workers} workers")
+    tasks = [(c, s) for s in seeds for c in controllers]
+    outcomes: list[Outcome] = []
+    start = time.perf_counter()
+    pool = ProcessPoolExecutor(max_workers=args.workers, initializer=_init_worker,
+                               mp_context=multiprocessing.get_context("spawn"))
+    try:
+        futures = [pool.submit(run_one, c, s, args.noise) for c, s in tasks]
+        for fut in tqdm(as_completed(futures), total=len(futures), unit="run"):
+            outcomes.append(fut.result())
+    except KeyboardInterrupt:
+        for proc in list((getattr(pool, "_processes", None) or {}).values()):
+            proc.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        print("soak: interrupted (Ctrl-C)", file=sys.stderr)
+        return 130
+    pool.shutdown()
+    outcomes.sort(key=lambda o: (controllers.index(o.controller), o.seed))
+    print(report(outcomes, controllers))
+    print(f"wall time {time.perf_counter() - start:.0f} s")
+    for o in outcomes:
+        if o.status != "ok":
+            print(f"  {o.controller} seed {o.seed}: {o.status}: {o.message}")
+    if args.json:
+        from refrig.files import write_text_atomic
+
+        write_text_atomic(json.dumps({"controllers": controllers, "seeds": seeds,
+                                      "noise": args.noise, "scenario_source": generator,
+                                      "outcomes": [asdict(o) for o in outcomes]}, indent=1)
+                          + "\n", args.json)
+    crashes = sum(o.status == "crash" for o in outcomes)
+    print(f"crashes: {crashes}")
+    return 1 if crashes else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
