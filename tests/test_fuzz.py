@@ -41,6 +41,13 @@ EXAMPLES = {"scenario": 80, "bytes": 40, "controller": 80, "scenario_real_plant"
 _SCALE = max(1, int(os.environ.get("REFRIG_FUZZ_EXAMPLES", "1")))
 
 
+def _error_lines(err: str) -> list[str]:
+    """The lines of stderr that are not one-line warnings (``refrig: warning: ...``, e.g. the
+    compiled plant announcing its first build)."""
+    return [line for line in err.splitlines()
+            if line.strip() and not line.startswith("refrig: warning: ")]
+
+
 def _settings(kind: str):
     return settings(max_examples=EXAMPLES[kind] * _SCALE, derandomize=True, database=None,
                     deadline=None, suppress_health_check=[HealthCheck.too_slow,
@@ -184,7 +191,7 @@ def _check_simulate(path: Path, out: Path, capsys, plant=("--plant", "fakes:Fake
         event("ran to the end")
         return "ran"
     assert code == 2, err
-    lines = [line for line in err.splitlines() if line.strip()]
+    lines = _error_lines(err)
     assert len(lines) == 1, err
     region = "refrig simulate: error: plant left its valid region in the step from t = "
     if lines[0].startswith(region):
@@ -369,7 +376,7 @@ def test_faulty_controller_gives_the_attributed_line_or_a_valid_run(plan, short_
         return
     event(f"attributed error: {expected[0].split(' failed')[0]}")
     assert code == 2, err
-    lines = [line for line in err.splitlines() if line.strip()]
+    lines = _error_lines(err)
     assert len(lines) == 1, err
     assert lines[0].startswith("refrig simulate: error: controller 'faulty:Planned': "), lines[0]
     assert all(part in lines[0] for part in expected), (lines[0], expected)

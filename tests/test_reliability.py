@@ -27,11 +27,18 @@ SHORT = str(HERE / "data" / "short_two_events.toml")
 FAKE = ["--plant", "fakes:FakeFOPDTPlant"]
 
 
+def _error_lines(err: str) -> list[str]:
+    """The lines of stderr that are not one-line warnings (``refrig: warning: ...``, e.g. the
+    compiled plant announcing its first build)."""
+    return [line for line in err.splitlines()
+            if line.strip() and not line.startswith("refrig: warning: ")]
+
+
 def _one_line_error(capsys, code, expected_code=2) -> str:
     """The stderr of a finished command: exactly one line, no traceback, the expected code."""
     err = capsys.readouterr().err
     assert code == expected_code, err
-    lines = [line for line in err.splitlines() if line.strip()]
+    lines = _error_lines(err)
     assert len(lines) == 1, err
     assert "Traceback" not in err
     return lines[0]
