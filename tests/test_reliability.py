@@ -10,6 +10,7 @@ only with ``--debug``. Most runs use the fake plant of ``tests/fakes.py`` and th
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import stat
 import subprocess
@@ -349,3 +350,37 @@ def test_warnings_are_one_line(capsys):
 
     assert main(["w"], commands=[Command("w", "h", lambda p: None, run)]) == 0
     assert capsys.readouterr().err == "refrig: warning: first line second line\n"
+
+
+def test_ctrl_c_during_the_plant_compile(tmp_path):
+    """The issue's reproduction: Ctrl-C while the plant's C code compiles (a fresh cache) was
+    lost. Now: exit 130, one error line (after the compile's own one-line notice), no output,
+    nothing left of the build in the cache."""
+    import glob
+
+    import refrig.plant.properties as props
+
+    props.r404a()  # the fits exist in the user's cache; copy them so only the compile is new
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    shutil.copy(props.fit_cache_path(), cache / props.fit_cache_path().name)
+    out = tmp_path / "s.csv"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "refrig", "step-response", "--input", "n", "--step", "1",
+         "--duration", "60", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        env={**os.environ, "REFRIG_CACHE": str(cache)})
+    deadline = time.monotonic() + 300
+    while not glob.glob(str(cache / "plant" / ".build-*" / "*.c")) and proc.poll() is None \
+            and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(0.5)  # the compilers are running
+    assert proc.poll() is None, proc.communicate()
+    os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole group
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 130, err
+    assert _error_lines(err) == ["refrig step-response: interrupted (Ctrl-C); nothing written"]
+    assert "Traceback" not in err
+    assert not out.exists()
+    assert sorted(p.name for p in cache.iterdir()) == sorted([props.fit_cache_path().name, "plant"])
+    assert list((cache / "plant").iterdir()) == []
