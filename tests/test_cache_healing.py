@@ -57,9 +57,11 @@ def _same(a, b):
         np.testing.assert_array_equal(a[k], b[k])
 
 
-def test_missing_cache_is_built_silently_and_then_read(cache, genuine):
+def test_missing_cache_is_built_with_one_warning_and_then_read(cache, genuine):
     arrays, caught = _load_with_warnings()
-    assert cache == [1] and caught == []
+    assert cache == [1] and len(caught) == 1
+    assert str(caught[0].message).startswith(f"no property-fit cache {props.fit_cache_path()} "
+                                             "yet; building it")
     _same(arrays, genuine)
     arrays, caught = _load_with_warnings()
     assert cache == [1] and caught == []  # read back, verified, not rebuilt
@@ -94,7 +96,7 @@ def _drop_one_fit(path):
     (_drop_one_fit, "incomplete"),
 ])
 def test_damaged_cache_is_rebuilt_with_one_warning(damage, reason, cache, genuine):
-    props._load_arrays()
+    _load_with_warnings()  # the first build
     path = props.fit_cache_path()
     damage(path)
     arrays, caught = _load_with_warnings()
@@ -132,10 +134,12 @@ def test_two_builders_at_once_both_end_with_a_good_file(cache, genuine):
     results = []
     threads = [threading.Thread(target=lambda: results.append(props._load_arrays()))
                for _ in range(2)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
+    with warnings.catch_warnings():  # once, around both threads (it is not thread-safe)
+        warnings.simplefilter("ignore", CacheWarning)
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
     assert len(results) == 2 and cache == [1, 1]
     for arrays in results:
         _same(arrays, genuine)

@@ -333,8 +333,9 @@ def fit_cache_path() -> Path:
 def _load_arrays() -> dict[str, np.ndarray]:
     """The fits: read from the cache and verified, or built (and cached) when missing or bad.
 
-    A cache file that is unreadable, incomplete, of another format or settings, or whose
-    content does not match the hash it carries is rebuilt with one warning line. Written
+    A missing cache file is built with one warning line (it takes up to half a minute); one
+    that is unreadable, incomplete, of another format or settings, or whose content does not
+    match the hash it carries is rebuilt with one warning line. Written
     atomically, so two processes building at once both end with a good file.
     """
     from refrig.errors import CacheWarning, warn
@@ -346,6 +347,9 @@ def _load_arrays() -> dict[str, np.ndarray]:
             return _read_fits(path, settings)
         except CacheDamaged as exc:
             warn(f"property-fit cache {path} is {exc}; rebuilding it", CacheWarning)
+    else:
+        warn(f"no property-fit cache {path} yet; building it from CoolProp (once, up to half "
+             "a minute)", CacheWarning)
     arrays = _build_arrays()
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
