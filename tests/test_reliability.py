@@ -384,3 +384,15 @@ def test_ctrl_c_during_the_plant_compile(tmp_path):
     assert not out.exists()
     assert sorted(p.name for p in cache.iterdir()) == sorted([props.fit_cache_path().name, "plant"])
     assert list((cache / "plant").iterdir()) == []
+
+
+def test_tiny_sampling_period_is_refused(tmp_path, capsys):
+    """Found by tests/test_fuzz.py: Ts_s = 1e-320 made duration_s / Ts_s infinite and the
+    on-grid check crashed (OverflowError, exit 1)."""
+    text = Path(SHORT).read_text().replace("Ts_s = 1.0", "Ts_s = 1e-320")
+    bad = tmp_path / "tiny.toml"
+    bad.write_text(text)
+    code = main(["simulate", "--scenario", str(bad), "--controller", "open-loop", *FAKE,
+                 "--out", str(tmp_path / "x.csv")])
+    line = _one_line_error(capsys, code)
+    assert f"{bad}: duration_s: duration_s / Ts_s must be at most" in line

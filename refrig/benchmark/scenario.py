@@ -480,6 +480,8 @@ def _check_keys(source, entry, table, required, optional):
 
 
 def _on_grid(t_s: float, Ts_s: float) -> bool:
+    if not math.isfinite(t_s / Ts_s):
+        return False
     k = round(t_s / Ts_s)
     return math.isclose(k * Ts_s, t_s, rel_tol=_GRID_RTOL, abs_tol=1e-12)
 
@@ -501,13 +503,14 @@ def _check_values(sc: Scenario) -> None:
         raise ScenarioError(src, "Ts_s", f"must be > 0 s, got {sc.Ts_s:g}")
     if not (sc.duration_s > 0):
         raise ScenarioError(src, "duration_s", f"must be > 0 s, got {sc.duration_s:g}")
-    if not _on_grid(sc.duration_s, sc.Ts_s):
-        raise ScenarioError(
-            src, "duration_s", f"{sc.duration_s:g} s is not a multiple of Ts_s = {sc.Ts_s:g} s"
-        )
+    # the number of samples first: a tiny Ts_s makes duration_s / Ts_s overflow to infinity
     if sc.duration_s / sc.Ts_s > MAX_SAMPLES:
         raise ScenarioError(
             src, "duration_s", f"duration_s / Ts_s must be at most {MAX_SAMPLES} samples"
+        )
+    if not _on_grid(sc.duration_s, sc.Ts_s):
+        raise ScenarioError(
+            src, "duration_s", f"{sc.duration_s:g} s is not a multiple of Ts_s = {sc.Ts_s:g} s"
         )
     # Only its sign is checked here: whether each window fits in the run is checked per window.
     if not (sc.ritae_window_s > 0):
