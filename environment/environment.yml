@@ -31,3 +31,4 @@ dependencies:
       - cmaes==0.13.1
       - dask==2026.11.0
       - distributed==2026.11.0
+      - hypothesis==6.170.15

@@ -412,6 +412,10 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         raise ScenarioError(source, "file", f"not valid TOML: {exc}") from exc
     except UnicodeDecodeError as exc:
         raise ScenarioError(source, "file", f"not UTF-8 text: {exc}") from exc
+    except (ValueError, RecursionError) as exc:  # e.g. an integer beyond Python's digit limit
+        raise ScenarioError(source, "file", f"not usable TOML: {exc}") from exc
+    except OSError as exc:
+        raise ScenarioError(source, "file", f"cannot be read: {exc.strerror or exc}") from exc
     return Scenario.from_mapping(data, source=source)
 
 
@@ -427,10 +431,21 @@ def _same_time(a: float, b: float) -> bool:
     return math.isclose(a, b, rel_tol=_GRID_RTOL, abs_tol=1e-12)
 
 
+def _digits(n: int) -> str:
+    try:
+        return str(len(str(abs(n))))
+    except ValueError:  # beyond Python's limit on int -> str conversion
+        return f"about {int(n.bit_length() * math.log10(2)) + 1}"
+
+
 def _number(source: str, entry: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ScenarioError(source, entry, f"expected a number, got {value!r}")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # a TOML integer too large for a float
+        raise ScenarioError(source, entry, f"expected a finite number, got an integer of "
+                            f"{_digits(value)} digits") from None
     if not math.isfinite(value):
         raise ScenarioError(source, entry, f"expected a finite number, got {value!r}")
     return value
@@ -465,6 +480,8 @@ def _check_keys(source, entry, table, required, optional):
 
 
 def _on_grid(t_s: float, Ts_s: float) -> bool:
+    if not math.isfinite(t_s / Ts_s):
+        return False
     k = round(t_s / Ts_s)
     return math.isclose(k * Ts_s, t_s, rel_tol=_GRID_RTOL, abs_tol=1e-12)
 
@@ -486,13 +503,14 @@ def _check_values(sc: Scenario) -> None:
         raise ScenarioError(src, "Ts_s", f"must be > 0 s, got {sc.Ts_s:g}")
     if not (sc.duration_s > 0):
         raise ScenarioError(src, "duration_s", f"must be > 0 s, got {sc.duration_s:g}")
-    if not _on_grid(sc.duration_s, sc.Ts_s):
-        raise ScenarioError(
-            src, "duration_s", f"{sc.duration_s:g} s is not a multiple of Ts_s = {sc.Ts_s:g} s"
-        )
+    # the number of samples first: a tiny Ts_s makes duration_s / Ts_s overflow to infinity
     if sc.duration_s / sc.Ts_s > MAX_SAMPLES:
         raise ScenarioError(
             src, "duration_s", f"duration_s / Ts_s must be at most {MAX_SAMPLES} samples"
+        )
+    if not _on_grid(sc.duration_s, sc.Ts_s):
+        raise ScenarioError(
+            src, "duration_s", f"{sc.duration_s:g} s is not a multiple of Ts_s = {sc.Ts_s:g} s"
         )
     # Only its sign is checked here: whether each window fits in the run is checked per window.
     if not (sc.ritae_window_s > 0):
