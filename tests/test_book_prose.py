@@ -41,12 +41,11 @@ def _chapters() -> list[str]:
     return out
 
 
-# The chapters whose prose has been moved into Markdown so far. The others (plant, benchmark,
-# conditional_integral, results, tuning) were being rewritten for the second schedule when this
-# was written; each joins this list when its prose is converted, and the list is to end up equal
-# to _chapters() (test_converted_chapters_are_chapters keeps it honest).
-CONVERTED = ("book/intro", "book/identification", "book/mpc", "book/z_reproducibility",
-             "book/beyond")
+# The chapters whose prose has been moved into Markdown. A new chapter joins this list when its
+# prose is converted; test_every_chapter_is_converted keeps it equal to _chapters().
+CONVERTED = ("book/intro", "book/plant", "book/benchmark", "book/identification", "book/mpc",
+             "book/conditional_integral", "book/results", "book/tuning", "book/z_performance",
+             "book/z_reproducibility", "book/beyond")
 
 GLUE_USE = re.compile(r"\{glue:(?:text|md|any|)\}`([A-Za-z_][A-Za-z0-9_]*)(?::[^`]*)?`"
                       r"|```\{glue:(?:figure|md|any|)\}\s+([A-Za-z_][A-Za-z0-9_]*)")
@@ -55,6 +54,12 @@ GLUE_DEF = re.compile(r"""glue\(\s*(?:f?["'])([A-Za-z_][A-Za-z0-9_{}]*)["']""")
 
 def test_converted_chapters_are_chapters():
     assert set(CONVERTED) <= set(_chapters())
+
+
+def test_every_chapter_is_converted():
+    missing = sorted(set(_chapters()) - set(CONVERTED))
+    assert not missing, (f"chapters whose prose is not yet in Markdown (convert them and add them "
+                         f"to CONVERTED): {missing}")
 
 
 @pytest.mark.parametrize("chapter", CONVERTED)
