@@ -27,7 +27,7 @@ def test_steady_state_json_at_the_nominal_point(tmp_path, capsys):
     assert main(["steady-state", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
     assert set(REQUIRED) <= set(data)
-    # the calibration's tolerance (spec section 2): each output within 0.01 of the paper's
+    # the calibration's tolerance (the book's plant chapter): each output within 0.01 of the paper's
     assert data["Tsec_evap_out_C"] == pytest.approx(published.Y0[0], abs=0.01)
     assert data["TSH_K"] == pytest.approx(published.Y0[1], abs=0.01)
     assert (data["Av_pct"], data["N_Hz"]) == published.U0

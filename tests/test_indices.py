@@ -1,4 +1,5 @@
-"""Indices of spec section 4: closed-form cases, relative indices, J and the paper's Table 2."""
+"""Indices as the book's benchmark chapter defines them: closed-form cases, relative indices,
+J and the paper's Table 2."""
 
 import math
 
