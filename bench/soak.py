@@ -23,10 +23,6 @@ Reported per controller: runs, ok, valid-region exits, crashes, solver failures 
 controller's solver failed and it held its input, from ``controller.summary()["failures"]``
 where it has one), and the worst and median per-run maximum wall time of one controller step.
 Exits with 1 if any run crashed. Not part of ``make test`` (it takes tens of minutes).
-
-If ``random_scenario`` is not available (the scenario generator not yet on this branch), the
-script says so and runs the ``pid2018`` scenario for every seed instead, so that only the noise
-differs between runs.
 """
 
 from __future__ import annotations
@@ -64,10 +60,7 @@ class Outcome:
 def _scenario(seed: int):
     from refrig.benchmark import scenario as sc
 
-    generator = getattr(sc, "random_scenario", None)
-    if generator is None:
-        return sc.load_scenario("pid2018")
-    return generator(seed)
+    return sc.random_scenario(seed)
 
 
 _PLANT = None
@@ -158,13 +151,11 @@ def main(argv=None) -> int:
     if not 1 <= args.workers <= MAX_WORKERS:
         parser.error(f"--workers must be in [1, {MAX_WORKERS}] (the machine is shared)")
     seeds = list(range(args.first_seed, args.first_seed + args.scenarios))
-    if set(seeds) & set(range(1001, 1051)):
+    if set(seeds) & set(sc.VALIDATION_SEEDS):
         parser.error("the seeds overlap the validation set 1001-1050")
     controllers = args.controllers or controller_names()
-    generator = "random_scenario" if hasattr(sc, "random_scenario") else "pid2018 (no " \
-        "random_scenario on this branch: every seed runs pid2018, only the noise differs)"
     print(f"soak: {len(controllers)} controllers x {len(seeds)} scenarios (seeds {seeds[0]}-"
-          f"{seeds[-1]}, {generator}), noise {args.noise:g}, {args.workers} workers")
+          f"{seeds[-1]}, random_scenario), noise {args.noise:g}, {args.workers} workers")
     tasks = [(c, s) for s in seeds for c in controllers]
     outcomes: list[Outcome] = []
     start = time.perf_counter()
@@ -191,7 +182,7 @@ def main(argv=None) -> int:
         from refrig.files import write_text_atomic
 
         write_text_atomic(json.dumps({"controllers": controllers, "seeds": seeds,
-                                      "noise": args.noise, "scenario_source": generator,
+                                      "noise": args.noise, "scenario_source": "random_scenario",
                                       "outcomes": [asdict(o) for o in outcomes]}, indent=1)
                           + "\n", args.json)
     crashes = sum(o.status == "crash" for o in outcomes)

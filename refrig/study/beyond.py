@@ -32,7 +32,7 @@ import numpy as np
 import pandas as pd
 
 from refrig.benchmark.indices import combined_index, relative_indices
-from refrig.benchmark.scenario import load_scenario
+from refrig.benchmark.scenario import VALIDATION_SEEDS, load_scenario
 from refrig.benchmark.sweeps import LazyProcessPool, RunSpec, run_many
 from refrig.paths import DATA_DIR, SCENARIOS_DIR
 
@@ -40,8 +40,6 @@ from refrig.paths import DATA_DIR, SCENARIOS_DIR
 CONTROLLERS = ("c1", "c2", "rmpc", "ofmpc", "rmpc-sci", "rmpc-fci", "nmpc")
 #: The linear controllers (the step-time criterion of 1 ms applies to them).
 LINEAR_CONTROLLERS = ("c1", "c2", "rmpc", "ofmpc", "rmpc-sci", "rmpc-fci")
-#: The validation seeds (never used to choose a parameter).
-VALIDATION_SEEDS = tuple(range(1001, 1051))
 #: Samples at the end of each segment whose mean error is the segment's end error.
 END_SAMPLES = 10
 #: Where the stored study lives.

@@ -55,6 +55,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
+from refrig.benchmark.scenario import VALIDATION_SEEDS
 from refrig.benchmark.sweeps import DEFAULT_PLANT, RunOutcome, RunSpec, run_many, run_spec
 from refrig.study.tuning import PAPER_PARAMS, j_values
 
@@ -513,10 +514,6 @@ class Evaluator:
 # --- the search -----------------------------------------------------------------------------
 
 
-#: Seeds of the validation scenarios: never used by a search.
-VALIDATION_SEEDS = range(1001, 1051)
-
-
 def check_training_scenarios(scenarios: Sequence[str]) -> None:
     """Refuse a validation scenario as a training scenario.
 
@@ -538,7 +535,7 @@ def check_training_scenarios(scenarios: Sequence[str]) -> None:
         in_folder = p.suffix == ".toml" and p.resolve().parent == folder
         if in_folder or (m and int(m.group(1)) in VALIDATION_SEEDS):
             raise SearchError(f"--scenario {s}: a validation scenario (seeds "
-                              f"{VALIDATION_SEEDS.start}-{VALIDATION_SEEDS.stop - 1}) cannot "
+                              f"{VALIDATION_SEEDS[0]}-{VALIDATION_SEEDS[-1]}) cannot "
                               "be used by a search")
 
 
