@@ -56,6 +56,39 @@ def test_space_round_trip_and_paper_point():
         ot.from_params({**PAPER_PARAMS, "observer_poles": (-1.0, -2.0, -3.0, -5.0)})
 
 
+def test_rmpc_sci_space_round_trip_and_its_defaults_are_the_warm_start():
+    from refrig.control.rmpc_variants import make_rmpc_sci
+
+    start = ot.warm_start_params("rmpc-sci")
+    point = ot.from_params(start)
+    assert point["settle_window"] == 15 and point["settle_tol_ratio"] == pytest.approx(0.4)
+    for d in ot.RMPC_SCI_SPACE:  # rmpc-sci's defaults are a point of its space
+        assert d.low <= point[d.name] <= d.high, d.name
+    back = ot.to_params(point)
+    default = make_rmpc_sci()  # the registered controller with no parameters given
+    assert back["settle_window"] == default.settle_window
+    assert back["settle_tol"] == pytest.approx(default.settle_tol, rel=1e-12)
+    assert back["e_th"] == pytest.approx(default.e_th, rel=1e-12)
+    with pytest.raises(ValueError, match="not a multiple of e_th"):
+        ot.from_params({**start, "settle_tol": (0.02, 0.5)})
+    assert [d.name for d in ot.space_of("rmpc-sci")][:len(ot.RMPC_SPACE)] == \
+        [d.name for d in ot.RMPC_SPACE]
+
+
+def test_aggregates():
+    j = [0.7, 1.2, 0.8, 1.0]
+    assert ot.aggregate(j, "mean") == pytest.approx(0.925)
+    assert ot.aggregate(j, "worst") == 1.2
+    assert ot.aggregate(j, "balanced") == pytest.approx(1.0)  # max(0.7, mean(1.2, 0.8, 1.0))
+    assert ot.aggregate([1.3, 0.9, 0.9], "balanced") == 1.3  # the benchmark dominates
+    assert math.isnan(ot.aggregate([0.7, math.nan], "worst"))  # a failed run is not hidden
+    with pytest.raises(ot.SearchError, match="aggregate must be one of"):
+        ot.aggregate(j, "median")
+    # a mean study keeps the settings stored before the choice existed (resumable)
+    assert "aggregate" not in settings().attrs()
+    assert settings(aggregate="worst").attrs()["aggregate"] == "worst"
+
+
 def test_trial_seeds_differ_per_trial_and_repeat():
     seeds = [ot.trial_seed(0, n) for n in range(50)]
     assert len(set(seeds)) == 50 and seeds == [ot.trial_seed(0, n) for n in range(50)]
@@ -67,7 +100,8 @@ def test_trial_seeds_differ_per_trial_and_repeat():
     ({"seed": -1}, "--seed must be an integer >= 0"),
     ({"batch_size": 0}, "batch size must be an integer"),
     ({"sampler": "cmaes", "batch_size": 3}, "CMA-ES needs a batch"),
-    ({"controller": "c2"}, "only rmpc has a search space"),
+    ({"controller": "c2"}, "no search space .controllers with one: rmpc, rmpc-sci"),
+    ({"aggregate": "median"}, "--aggregate must be one of"),
     ({"scenarios": ()}, "at least one training scenario"),
 ])
 def test_bad_settings(kw, match):
@@ -269,6 +303,36 @@ def test_cli_tune_resumes_to_the_trial_count_and_benchmark_reads_the_result(tmp_
     assert report["relative"]["c2"]["J"] == pytest.approx(prov["J_c2"], abs=1e-9)
     assert report["relative"]["c1"]["J"] == pytest.approx(prov["J_c1"], abs=1e-9)
     assert report["params"]["N_u"] == params["N_u"]
+
+
+def test_cli_tune_rmpc_sci_balanced_writes_what_benchmark_reads(tmp_path):
+    import json
+
+    second = tmp_path / "second.toml"  # a second training scenario: another schedule
+    second.write_text(Path(SCENARIO).read_text().replace('"short_two_events"', '"second"')
+                      .replace("t_s = 50.0", "t_s = 90.0", 1))
+    out = tmp_path / "sci.toml"
+    args = ["tune", "--controller", "rmpc-sci", "--trials", "3", "--workers", "2",
+            "--batch-size", "2", "--seed", "3", "--aggregate", "balanced", "--scenario",
+            SCENARIO, "--scenario", str(second), "--plant", FAKE_PLANT, "--no-cache",
+            "--no-progress", "--out", str(out), "--trials-csv", str(tmp_path / "t.csv")]
+    assert main(args) == 0
+    params = read_params(out, "rmpc-sci")
+    prov = read_provenance(out)
+    assert prov["aggregate"] == "balanced" and prov["search_space"].endswith("RMPC_SCI_SPACE")
+    per = prov["per_scenario_J_c2"]
+    assert len(per) == 2 and prov["J_c2"] == pytest.approx(max(per[0], per[1]), rel=1e-12)
+    trials = pd.read_csv(tmp_path / "t.csv")
+    assert {"settle_window", "settle_tol_ratio"} <= set(trials.columns)
+    assert params["settle_tol"] == pytest.approx(
+        tuple(r * e for r, e in zip([trials.loc[trials.number == prov["trial"],
+                                                "settle_tol_ratio"].item()] * 2,
+                                    params["e_th"], strict=True)), rel=1e-12)
+    js = tmp_path / "bench.json"
+    assert main(["benchmark", "--controller", "rmpc-sci", "--params", str(out),
+                 "--scenario", SCENARIO, "--plant", FAKE_PLANT, "--json", str(js)]) == 0
+    report = json.loads(js.read_text())
+    assert report["relative"]["c2"]["J"] == pytest.approx(per[0], abs=1e-9)
 
 
 @pytest.mark.parametrize("text, match", [

@@ -31,7 +31,13 @@ from pathlib import Path
 
 from refrig.benchmark.sweeps import DEFAULT_PLANT
 from refrig.files import check_writable_file, write_text_atomic
-from refrig.study.optimized_tuning import DEFAULT_BATCH_SIZE, OBJECTIVES, SAMPLERS
+from refrig.study.optimized_tuning import (
+    AGGREGATES,
+    DEFAULT_BATCH_SIZE,
+    OBJECTIVES,
+    SAMPLERS,
+    SPACES,
+)
 
 #: ``--dask`` without an address.
 _LOCAL = "local"
@@ -50,7 +56,8 @@ def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``refrig tune``."""
     parser.add_argument("--controller", default="rmpc", metavar="NAME",
-                        help="the controller whose parameters are searched (only rmpc so far)")
+                        help="the controller whose parameters are searched: "
+                             + " or ".join(SPACES) + " (default: rmpc)")
     parser.add_argument("--trials", type=int, required=True, metavar="N",
                         help="number of trials the study ends with (a resumed study counts "
                              "the ones it has)")
@@ -67,6 +74,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"the study's settings; default {DEFAULT_BATCH_SIZE})")
     parser.add_argument("--objective", choices=OBJECTIVES, default="J_c2",
                         help="minimized: J against C2 (default) or C1, mean over scenarios")
+    parser.add_argument("--aggregate", choices=AGGREGATES, default="mean",
+                        help="how the training scenarios' J combine: their mean, their worst, "
+                             "or 'balanced' = max(J on the first scenario, mean J on the "
+                             "others) (default: mean)")
     parser.add_argument("--scenario", action="append", default=None, metavar="NAME|FILE",
                         help="a training scenario (repeat for several; default pid2018); "
                              "the validation scenarios are refused")
@@ -138,7 +149,8 @@ def run(args: argparse.Namespace) -> int:
     settings = SearchSettings(controller=args.controller, sampler=args.sampler, seed=args.seed,
                               batch_size=args.batch_size, objective=args.objective,
                               scenarios=tuple(args.scenario or ("pid2018",)),
-                              plant=args.plant, warm_start=not args.no_warm_start)
+                              plant=args.plant, warm_start=not args.no_warm_start,
+                              aggregate=args.aggregate)
     executor, close = _executor(args)
     t0 = time.perf_counter()
     try:
@@ -157,11 +169,16 @@ def run(args: argparse.Namespace) -> int:
         "study": settings.study_name, "storage": storage.name, "trial": best.number,
         "trials": args.trials, "failed_trials": failed, "sampler": settings.sampler,
         "seed": settings.seed, "batch_size": settings.batch_size,
-        "objective": settings.objective, "scenarios": list(settings.scenarios),
+        "objective": settings.objective, "aggregate": settings.aggregate,
+        "scenarios": list(settings.scenarios),
         "plant": settings.plant, "J_c2": best.user_attrs["J_c2"],
         "J_c1": best.user_attrs["J_c1"], "search_space": "refrig.study.optimized_tuning."
-        "RMPC_SPACE",
+        + ("RMPC_SCI_SPACE" if args.controller == "rmpc-sci" else "RMPC_SPACE"),
     }
+    per = best.user_attrs.get("per_scenario", [])
+    if len(per) > 1:
+        # in the order of `scenarios`
+        provenance["per_scenario_J_c2"] = [r["J_c2"] for r in per]
     if command:
         provenance["command"] = command
     text = params_toml(args.controller, to_params(best.params), provenance,
@@ -201,6 +218,31 @@ def add_validate_arguments(parser: argparse.ArgumentParser) -> None:
                         help="J against C1 and C2 of each parameter set on each scenario")
 
 
+def tuned_controller(path: str | Path) -> str:
+    """The controller a parameter file of ``refrig tune`` is for (its ``controller`` key;
+    ``rmpc`` if it has none).
+
+    Raises
+    ------
+    ValueError
+        If that controller has no search space.
+    """
+    import tomllib
+
+    from refrig.control.parameters import ParamsFileError
+
+    try:
+        name = tomllib.loads(Path(path).read_text(encoding="utf-8")).get("controller", "rmpc")
+    except FileNotFoundError:
+        raise ParamsFileError(f"--tuned {path}: no such file") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ParamsFileError(f"--tuned {path}: cannot read it: {exc}") from None
+    if name not in SPACES:
+        raise ParamsFileError(f"--tuned {path}: controller = {name!r}; tune-validate takes the "
+                              f"parameters of {' or '.join(SPACES)}")
+    return name
+
+
 def write_guideline(path: Path, executor=None, cache_dir=None) -> None:
     """Run the paper's guideline procedure on pid2018 and write its parameters to ``path``."""
     from refrig.control.parameters import params_toml
@@ -228,7 +270,8 @@ def run_validate(args: argparse.Namespace) -> int:
     out = check_writable_file(Path(args.out), "--out")
     guideline_file = Path(args.guideline)
     check_writable_file(guideline_file, "--guideline")
-    tuned = read_params(args.tuned, "rmpc")
+    controller = tuned_controller(args.tuned)
+    tuned = read_params(args.tuned, controller)
     try:
         scenarios = validation_scenarios(args.scenario_dir)
     except FileNotFoundError as exc:
@@ -241,9 +284,14 @@ def run_validate(args: argparse.Namespace) -> int:
                                  "guideline procedure runs on the default plant only")
             write_guideline(guideline_file, executor, args.cache_dir)
         guideline = read_params(guideline_file, "rmpc")
-        sets = {"paper": dict(PAPER_PARAMS), "guideline": guideline, "tuned": tuned}
+        sets = {"paper": dict(PAPER_PARAMS), "guideline": guideline}
+        controllers = {"tuned": controller}
+        if controller != "rmpc":
+            sets[f"{controller} default"] = {}
+            controllers[f"{controller} default"] = controller
+        sets["tuned"] = tuned
         table = evaluate_on(sets, scenarios, plant=args.plant, executor=executor,
-                            cache_dir=args.cache_dir, progress=True)
+                            cache_dir=args.cache_dir, progress=True, controllers=controllers)
     finally:
         close()
     write_text_atomic(table.to_csv(index=False, float_format="%.17g"), out)

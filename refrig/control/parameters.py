@@ -141,6 +141,11 @@ PARAMETER_SCHEMAS: dict[str, dict[str, Field]] = {
         Field("reference_preview", "bool"),
     )},
 }
+#: ``rmpc-sci`` takes ``rmpc``'s parameters and those of its settled condition.
+PARAMETER_SCHEMAS["rmpc-sci"] = {**PARAMETER_SCHEMAS["rmpc"], **{f.name: f for f in (
+    Field("settle_window", "int", 2, 100000, unit="samples"),
+    Field("settle_tol", "vector", 0.0, math.inf, size=2, unit="(°C, K)"),
+)}}
 
 
 def _schema(controller: str) -> dict[str, Field]:

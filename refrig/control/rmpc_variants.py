@@ -29,6 +29,9 @@ import numpy as np
 from refrig.control.integrals import GeneralizedConditionalIntegral
 from refrig.control.mpc import RMPC
 
+#: ``rmpc-sci``'s default tolerance of a settled error, as a fraction of ``e_th``.
+SCI_TOL_RATIO = 0.4
+
 
 @dataclass
 class RMPCGeneralizedCI(RMPC):
@@ -71,7 +74,7 @@ class RMPCGeneralizedCI(RMPC):
 def make_rmpc_sci(**kwargs) -> RMPCGeneralizedCI:
     """``rmpc-sci``: settled condition on (window 15 samples, tolerance 2 e_th / 5), alpha 1."""
     e_th = np.asarray(kwargs.get("e_th", RMPC.e_th), dtype=float)
-    kwargs.setdefault("settle_tol", tuple(0.4 * e_th))
+    kwargs.setdefault("settle_tol", tuple(SCI_TOL_RATIO * e_th))
     kwargs.setdefault("name", "rmpc-sci")
     return RMPCGeneralizedCI(**kwargs)
 

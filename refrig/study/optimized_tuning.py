@@ -3,9 +3,11 @@
 The paper tunes ``W_y`` and ``K_I`` by trial and error and names an optimized search as future
 work. This module does that search with Optuna over the parameters of ``rmpc``
 (:data:`RMPC_SPACE`: the ratio of the ``W_y`` entries, ``K_I``, ``e_th``, ``N_p``, ``N_u`` and a
-scale of the observer poles), minimizing J against C2 (the paper's stronger baseline; J against
-C1 is recorded too) on one or more training scenarios, and evaluates what it finds on scenarios
-it never saw (:func:`evaluate_on`, :func:`distribution`).
+scale of the observer poles) or of ``rmpc-sci`` (:data:`RMPC_SCI_SPACE`: the same and the two
+parameters of its settled condition), minimizing J against C2 (the paper's stronger baseline; J
+against C1 is recorded too) on one or more training scenarios, combined by their mean, their
+worst or the ``balanced`` rule (:func:`aggregate`), and evaluates what it finds on scenarios it
+never saw (:func:`evaluate_on`, :func:`distribution`).
 
 How a search runs (:func:`run_search`)
 --------------------------------------
@@ -142,6 +144,64 @@ RMPC_SPACE: tuple[Dimension, ...] = (
               meaning="observer poles = scale x the paper's poles, 1/s"),
 )
 
+#: The search space of ``rmpc-sci`` (:func:`refrig.control.rmpc_variants.make_rmpc_sci`): that
+#: of ``rmpc`` and the two parameters of the settled condition, the window and the tolerance
+#: (as a ratio to ``e_th``, the form of ``rmpc-sci``'s default ``settle_tol = 0.4 e_th``).
+RMPC_SCI_SPACE: tuple[Dimension, ...] = RMPC_SPACE + (
+    Dimension("settle_window", 5, 60, integer=True, unit="samples",
+              meaning="samples over which a settled error must stay within settle_tol"),
+    Dimension("settle_tol_ratio", 0.05, 2.0, log=True,
+              meaning="settle_tol = ratio x e_th"),
+)
+
+#: Search space of each controller ``refrig tune`` can search.
+SPACES: dict[str, tuple[Dimension, ...]] = {"rmpc": RMPC_SPACE, "rmpc-sci": RMPC_SCI_SPACE}
+
+#: How the J of the training scenarios combine into the minimized value:
+#: ``mean`` (their mean), ``worst`` (their largest), ``balanced`` (the larger of J on the first
+#: scenario, the benchmark, and the mean J on the others: a set must be good on the benchmark
+#: and on average elsewhere, and neither can buy the other).
+AGGREGATES = ("mean", "worst", "balanced")
+
+
+def space_of(controller: str) -> tuple[Dimension, ...]:
+    """The search space of a controller.
+
+    Raises
+    ------
+    SearchError
+        If the controller has none.
+    """
+    try:
+        return SPACES[controller]
+    except KeyError:
+        raise SearchError(f"--controller {controller}: no search space (controllers with "
+                          f"one: {', '.join(SPACES)})") from None
+
+
+def aggregate(values: Sequence[float], how: str = "mean") -> float:
+    """Combine per-scenario J into one value (:data:`AGGREGATES`).
+
+    Examples
+    --------
+    >>> aggregate([0.7, 1.0, 0.8], "mean"), aggregate([0.7, 1.0, 0.8], "worst")
+    (0.8333333333333334, 1.0)
+    >>> aggregate([0.7, 1.0, 0.8], "balanced")  # max(0.7, mean(1.0, 0.8))
+    0.9
+    >>> aggregate([0.95], "balanced")
+    0.95
+    """
+    v = np.asarray(values, dtype=float)
+    if v.size == 0:
+        raise ValueError("no values to aggregate")
+    if how == "mean":
+        return float(np.mean(v))
+    if how == "worst":
+        return float(np.max(v))
+    if how == "balanced":
+        return float(max(v[0], np.mean(v[1:]))) if v.size > 1 else float(v[0])
+    raise SearchError(f"aggregate must be one of {AGGREGATES}, got {how!r}")
+
 
 def distributions(space: Sequence[Dimension] = RMPC_SPACE) -> dict:
     """``{name: optuna distribution}`` of a space."""
@@ -149,15 +209,21 @@ def distributions(space: Sequence[Dimension] = RMPC_SPACE) -> dict:
 
 
 def to_params(values: Mapping[str, float]) -> dict:
-    """The ``rmpc`` keyword arguments of a point of :data:`RMPC_SPACE`.
+    """The controller keyword arguments of a point of :data:`RMPC_SPACE` (``rmpc``) or of
+    :data:`RMPC_SCI_SPACE` (``rmpc-sci``: the point has ``settle_window`` and
+    ``settle_tol_ratio`` too).
 
     Examples
     --------
     >>> to_params({"W_y_ratio": 2.0, "K_I_1": 0.5, "K_I_2": 0.1, "e_th_1": 0.1,
     ...            "e_th_2": 0.2, "N_p_s": 12.0, "N_u": 6, "pole_scale": 0.5})["observer_poles"]
     (-0.5, -1.0, -1.5, -2.0)
+    >>> to_params({"W_y_ratio": 2.0, "K_I_1": 0.5, "K_I_2": 0.1, "e_th_1": 0.1,
+    ...            "e_th_2": 0.2, "N_p_s": 12.0, "N_u": 6, "pole_scale": 0.5,
+    ...            "settle_window": 20, "settle_tol_ratio": 0.5})["settle_tol"]
+    (0.05, 0.1)
     """
-    return {
+    params = {
         "W_y": (float(values["W_y_ratio"]), 1.0),
         "K_I": (float(values["K_I_1"]), float(values["K_I_2"])),
         "e_th": (float(values["e_th_1"]), float(values["e_th_2"])),
@@ -165,26 +231,55 @@ def to_params(values: Mapping[str, float]) -> dict:
         "N_u": int(values["N_u"]),
         "observer_poles": tuple(float(values["pole_scale"]) * p for p in BASE_POLES),
     }
+    if "settle_window" in values:
+        ratio = float(values["settle_tol_ratio"])
+        params["settle_window"] = int(values["settle_window"])
+        params["settle_tol"] = tuple(ratio * e for e in params["e_th"])
+    return params
 
 
 def from_params(params: Mapping[str, Any]) -> dict:
-    """The point of :data:`RMPC_SPACE` of ``rmpc`` keyword arguments (the inverse of
-    :func:`to_params`; the observer poles must be a multiple of the paper's).
+    """The point of the search space of controller keyword arguments (the inverse of
+    :func:`to_params`; the observer poles must be a multiple of the paper's, and a
+    ``settle_tol``, if given, a multiple of ``e_th``).
 
     Raises
     ------
     ValueError
-        If the poles are not a common multiple of the paper's (:data:`BASE_POLES`).
+        If the poles are not a common multiple of the paper's (:data:`BASE_POLES`), or
+        ``settle_tol`` not a multiple of ``e_th``.
     """
     poles = np.asarray(params["observer_poles"], dtype=float)
     scale = float(poles[0] / BASE_POLES[0])
     if not np.allclose(poles, scale * np.asarray(BASE_POLES), rtol=1e-12, atol=0):
         raise ValueError(f"observer_poles {poles.tolist()} are not a multiple of {BASE_POLES}")
     w = params["W_y"]
-    return {"W_y_ratio": float(w[0]) / float(w[1]), "K_I_1": float(params["K_I"][0]),
-            "K_I_2": float(params["K_I"][1]), "e_th_1": float(params["e_th"][0]),
-            "e_th_2": float(params["e_th"][1]), "N_p_s": float(params["N_p_s"]),
-            "N_u": int(params["N_u"]), "pole_scale": scale}
+    point = {"W_y_ratio": float(w[0]) / float(w[1]), "K_I_1": float(params["K_I"][0]),
+             "K_I_2": float(params["K_I"][1]), "e_th_1": float(params["e_th"][0]),
+             "e_th_2": float(params["e_th"][1]), "N_p_s": float(params["N_p_s"]),
+             "N_u": int(params["N_u"]), "pole_scale": scale}
+    if "settle_window" in params:
+        tol = np.asarray(params["settle_tol"], dtype=float)
+        e_th = np.asarray(params["e_th"], dtype=float)
+        ratio = float(tol[0] / e_th[0])
+        if not np.allclose(tol, ratio * e_th, rtol=1e-12, atol=0):
+            raise ValueError(f"settle_tol {tol.tolist()} is not a multiple of e_th "
+                             f"{e_th.tolist()}")
+        point["settle_window"] = int(params["settle_window"])
+        point["settle_tol_ratio"] = ratio
+    return point
+
+
+def warm_start_params(controller: str) -> dict:
+    """The parameters of a search's trial 0: the paper's, with ``rmpc-sci``'s defaults for the
+    settled condition (:func:`refrig.control.rmpc_variants.make_rmpc_sci`)."""
+    params = dict(PAPER_PARAMS)
+    if controller == "rmpc-sci":
+        from refrig.control.rmpc_variants import SCI_TOL_RATIO, RMPCGeneralizedCI
+
+        params["settle_window"] = RMPCGeneralizedCI.settle_window
+        params["settle_tol"] = tuple(SCI_TOL_RATIO * float(e) for e in params["e_th"])
+    return params
 
 
 # --- settings and storage -------------------------------------------------------------------
@@ -197,14 +292,14 @@ class SearchSettings:
     Parameters
     ----------
     controller : str
-        Only ``'rmpc'`` has a search space so far.
+        A controller of :data:`SPACES` (``'rmpc'`` or ``'rmpc-sci'``).
     sampler : {'tpe', 'cmaes'}
         Optuna's TPE (multivariate) or CMA-ES (population = ``batch_size``, at least 4).
     seed : int
     batch_size : int
         Trials per batch (see the module docstring).
     objective : {'J_c2', 'J_c1'}
-        Minimized: the mean over ``scenarios`` of J against C2 (or C1).
+        Minimized: J against C2 (or C1) over ``scenarios``, combined by ``aggregate``.
     scenarios : tuple of str
         Training scenarios (names or paths). Never the validation seeds.
     plant : str
@@ -212,6 +307,8 @@ class SearchSettings:
     warm_start : bool
         Trial 0 is the paper's parameters (a point of the space), so the search starts from
         where the paper stopped.
+    aggregate : {'mean', 'worst', 'balanced'}
+        How the J of the scenarios combine (:func:`aggregate`).
     """
 
     controller: str = "rmpc"
@@ -222,10 +319,13 @@ class SearchSettings:
     scenarios: tuple = ("pid2018",)
     plant: str = DEFAULT_PLANT
     warm_start: bool = True
+    aggregate: str = "mean"
 
     def __post_init__(self):
-        if self.controller != "rmpc":
-            raise SearchError(f"--controller {self.controller}: only rmpc has a search space")
+        space_of(self.controller)
+        if self.aggregate not in AGGREGATES:
+            raise SearchError(f"--aggregate must be one of {AGGREGATES}, got "
+                              f"{self.aggregate!r}")
         if self.sampler not in SAMPLERS:
             raise SearchError(f"sampler must be one of {SAMPLERS}, got {self.sampler!r}")
         if self.objective not in OBJECTIVES:
@@ -251,7 +351,11 @@ class SearchSettings:
         """The settings as JSON-able study attributes (with the search space)."""
         d = asdict(self)
         d["scenarios"] = list(self.scenarios)
-        d["space"] = [[x.name, x.low, x.high, x.log, x.integer] for x in RMPC_SPACE]
+        d["space"] = [[x.name, x.low, x.high, x.log, x.integer]
+                      for x in space_of(self.controller)]
+        if self.aggregate == "mean":
+            # the studies stored before there was a choice are mean studies
+            del d["aggregate"]
         return d
 
 
@@ -300,7 +404,8 @@ def open_study(settings: SearchSettings, storage=None) -> optuna.Study:
                                 direction="minimize")
     study.set_user_attr("settings", settings.attrs())
     if settings.warm_start:
-        study.enqueue_trial(from_params(PAPER_PARAMS), user_attrs={"origin": "paper"})
+        study.enqueue_trial(from_params(warm_start_params(settings.controller)),
+                            user_attrs={"origin": "paper"})
     return study
 
 
@@ -387,7 +492,8 @@ class Evaluation:
     Attributes
     ----------
     J : dict
-        ``{"J_c1": mean, "J_c2": mean}`` over the scenarios (NaN if any run failed).
+        ``{"J_c1": value, "J_c2": value}``: the scenarios' J combined by the evaluator's
+        aggregate (NaN if any run failed).
     per_scenario : list of dict
         ``scenario``, ``J_c1``, ``J_c2``, ``solver_failures``, ``median_solve_time_s``.
     fail_reason : str or None
@@ -415,7 +521,8 @@ def _executor_broke(outcome: RunOutcome) -> bool:
 
 @dataclass
 class Evaluator:
-    """Runs RMPC parameter sets on scenarios through :func:`run_many`, with J against C1, C2.
+    """Runs a controller's parameter sets on scenarios through :func:`run_many`, with J
+    against C1 and C2.
 
     The C1 and C2 runs of every scenario are made once (on first use) and kept.
 
@@ -428,9 +535,13 @@ class Evaluator:
     cache_dir, cache, progress
         As for :func:`run_many`.
     fixed : mapping
-        RMPC keyword arguments added to every run.
+        Controller keyword arguments added to every run.
     worker : callable
         ``worker(spec) -> RunOutcome`` (:func:`run_many`'s; tests replace it).
+    controller : str
+        The registered controller the parameter sets are for.
+    aggregate : str
+        How the scenarios' J combine (:func:`aggregate`).
     """
 
     scenarios: Sequence[str] = ("pid2018",)
@@ -441,6 +552,8 @@ class Evaluator:
     progress: bool = False
     fixed: Mapping = field(default_factory=lambda: dict(FIXED_PARAMS))
     worker: Callable[[RunSpec], RunOutcome] = run_spec
+    controller: str = "rmpc"
+    aggregate: str = "mean"
     _refs: dict | None = field(default=None, init=False, repr=False)
 
     def _run(self, specs, desc):
@@ -469,9 +582,10 @@ class Evaluator:
             self._refs = refs
         return self._refs
 
-    def spec(self, params: Mapping, scenario: str) -> RunSpec:
-        """The run spec of a parameter set on a scenario."""
-        return RunSpec.make("rmpc", scenario=scenario, plant=self.plant,
+    def spec(self, params: Mapping, scenario: str, controller: str | None = None) -> RunSpec:
+        """The run spec of a parameter set on a scenario (of the evaluator's controller unless
+        another is named)."""
+        return RunSpec.make(controller or self.controller, scenario=scenario, plant=self.plant,
                             **{**self.fixed, **params})
 
     def evaluate(self, param_sets: Sequence[Mapping], desc: str = "trials"
@@ -502,7 +616,8 @@ class Evaluator:
                              "solver_failures": o.stats.get("failures", math.nan),
                              "median_solve_time_s": o.stats.get("median_solve_time_s",
                                                                 math.nan)})
-            means = {k: float(np.mean([r[k] for r in rows])) for k in ("J_c1", "J_c2")}
+            means = {k: aggregate([r[k] for r in rows], self.aggregate)
+                     for k in ("J_c1", "J_c2")}
             if reason is None and not all(math.isfinite(v) for v in means.values()):
                 reason = "J is not finite"
             if reason is not None:
@@ -582,8 +697,9 @@ def run_search(settings: SearchSettings, n_trials: int, storage=None,
     study = open_study(settings, storage)
     check_training_scenarios(settings.scenarios)
     evaluator = Evaluator(scenarios=settings.scenarios, plant=settings.plant,
-                          executor=executor, cache_dir=cache_dir, cache=cache, worker=worker)
-    dists = distributions()
+                          executor=executor, cache_dir=cache_dir, cache=cache, worker=worker,
+                          controller=settings.controller, aggregate=settings.aggregate)
+    dists = distributions(space_of(settings.controller))
     B = settings.batch_size
     trials = study.get_trials(deepcopy=False)
     done = sum(_finished(t) for t in trials)
@@ -710,10 +826,12 @@ def study_from_table(table: pd.DataFrame) -> optuna.Study:
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    dists = distributions()
+    # the largest space whose dimensions are all columns of the table
+    space = max((sp for sp in SPACES.values() if all(d.name in table for d in sp)), key=len)
+    dists = distributions(space)
     study = optuna.create_study(direction="minimize")
     for _, r in table[table["state"] == "COMPLETE"].iterrows():
-        params = {d.name: int(r[d.name]) if d.integer else float(r[d.name]) for d in RMPC_SPACE}
+        params = {d.name: int(r[d.name]) if d.integer else float(r[d.name]) for d in space}
         study.add_trial(optuna.trial.create_trial(params=params, distributions=dists,
                                                   value=float(r["value"])))
     return study
@@ -741,8 +859,12 @@ def validation_scenarios(folder: str | Path | None = None) -> list[Path]:
 
 def evaluate_on(param_sets: Mapping[str, Mapping], scenarios: Sequence[str | Path],
                 plant: str = DEFAULT_PLANT, executor: Executor | None = None,
-                cache_dir=None, cache: bool = True, progress: bool = False) -> pd.DataFrame:
+                cache_dir=None, cache: bool = True, progress: bool = False,
+                controllers: Mapping[str, str] | None = None) -> pd.DataFrame:
     """J of named parameter sets on every scenario (one :func:`run_many` call for all runs).
+
+    ``controllers`` names the controller of a parameter set (``{name: controller}``); the sets
+    it does not name are ``rmpc``'s.
 
     Returns
     -------
@@ -755,7 +877,8 @@ def evaluate_on(param_sets: Mapping[str, Mapping], scenarios: Sequence[str | Pat
                    cache=cache, progress=progress)
     names = list(param_sets)
     refs = ev.references()
-    specs = [ev.spec(param_sets[n], s) for n in names for s in scen]
+    controllers = controllers or {}
+    specs = [ev.spec(param_sets[n], s, controllers.get(n)) for n in names for s in scen]
     out = ev._run(specs, "validation")
     rows = []
     for k, o in enumerate(out):
@@ -789,9 +912,11 @@ def distribution(table: pd.DataFrame, value: str = "J_c2") -> pd.DataFrame:
 
 def relative_tables(param_sets: Mapping[str, Mapping], scenario: str = "pid2018",
                     plant: str = DEFAULT_PLANT, executor: Executor | None = None,
-                    cache_dir=None, cache: bool = True) -> dict[str, pd.DataFrame]:
+                    cache_dir=None, cache: bool = True,
+                    controllers: Mapping[str, str] | None = None) -> dict[str, pd.DataFrame]:
     """The relative entries and J (rows ``RIAE1`` .. ``J``, columns ``c1``, ``c2``) of named
-    parameter sets on one scenario, as in the paper's Table 2.
+    parameter sets on one scenario, as in the paper's Table 2 (``controllers`` as for
+    :func:`evaluate_on`).
 
     Raises
     ------
@@ -804,7 +929,9 @@ def relative_tables(param_sets: Mapping[str, Mapping], scenario: str = "pid2018"
                    cache=cache)
     refs = ev.references()[scenario]
     names = list(param_sets)
-    out = ev._run([ev.spec(param_sets[n], scenario) for n in names], "Table 2")
+    controllers = controllers or {}
+    out = ev._run([ev.spec(param_sets[n], scenario, controllers.get(n)) for n in names],
+                  "Table 2")
     tables = {}
     for name, o in zip(names, out, strict=True):
         why = _failure(o)
