@@ -310,3 +310,33 @@ def test_bad_calls():
     with pytest.raises(ValueError, match="reference_preview needs the scenario"):
         RMPC(model=synthetic_model(), reference_preview=True).reset(Y0, U0)
 
+
+
+def test_move_weight_zero_is_the_paper_controller_and_a_weight_moves_less():
+    from refrig.benchmark.scenario import load_scenario
+
+    scenario = load_scenario("pid2018")
+    y = scenario.r0 + np.array([0.0, 1.0])  # superheat 1 K above its reference
+
+    def first_moves(**kw):
+        c = RMPC(keep_predictions=False, **kw)
+        c.reset(scenario.r0, scenario.u0, scenario)
+        return np.array([c.step(float(k), y, scenario.r0) for k in range(5)]) - scenario.u0
+
+    paper = first_moves()
+    np.testing.assert_allclose(first_moves(W_du=(0.0, 0.0)), paper, atol=1e-9)
+    damped = first_moves(W_du=(1e-3, 1e-3))
+
+    def travel(u):  # the summed size of the moves, from u0
+        return np.abs(np.diff(np.vstack([np.zeros(2), u]), axis=0)).sum()
+
+    assert travel(paper) > 1e-3  # the paper's controller does move within 5 samples
+    assert travel(damped) < travel(paper)
+    # the valve opens in both (to lower the superheat), the damped one less far
+    assert paper[-1, 0] > damped[-1, 0] > 0
+    with pytest.raises(ValueError, match="needs solver='qp'"):
+        RMPC(W_du=(1e-3, 1e-3), solver="ipopt")
+    with pytest.raises(ValueError, match="W_du must be"):
+        RMPC(W_du=(1e-3, -1.0))
+    with pytest.raises(ValueError, match="previous input too"):
+        unconstrained_feedback(RMPC(W_du=(1e-3, 1e-3)))

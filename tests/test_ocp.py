@@ -411,3 +411,62 @@ def test_bad_lq_and_solve_arguments():
     nlp = MultipleShootingSolver(paper_mpc_problem().to_ocp())
     with pytest.raises(ValueError, match="fixed initial state"):
         nlp.solve(None, np.zeros(2))
+
+
+# --- the move weight R_du ------------------------------------------------------------------
+
+
+def _explicit_move_optimum(lq, x0, r, u_prev, R):
+    """The optimum of the paper's cost plus the moves, assembled term by term (a loop over the
+    moves, not CondensedQP's difference matrices) and solved by IPOPT."""
+    plain = CondensedQP(lq, solver="osqp")
+    nc, m = lq.n_controls, lq.n_u
+    U = ca.SX.sym("U", nc * m)
+    g0 = plain.Gx @ x0 + plain.Gr @ r
+    f = 0.5 * ca.mtimes([U.T, ca.DM(plain.H), U]) + ca.mtimes(ca.DM(g0).T, U)
+    prev = ca.DM(u_prev)
+    for j in range(nc):
+        du = U[j * m:(j + 1) * m] - prev
+        f += ca.mtimes([du.T, ca.DM(R), du])
+        prev = U[j * m:(j + 1) * m]
+    nlp = ca.nlpsol("moves", "ipopt", {"x": U, "f": f},
+                    {"ipopt.print_level": 0, "print_time": False, "ipopt.tol": 1e-12})
+    res = nlp(lbx=np.tile(lq.u_min, nc), ubx=np.tile(lq.u_max, nc))
+    return np.array(res["x"]).ravel().reshape(nc, m)
+
+
+@pytest.mark.parametrize("x0, r", CASES)
+def test_move_weight_against_an_explicit_formulation(x0, r):
+    lq = paper_mpc_problem()
+    R = np.diag([0.3, 0.05])
+    u_prev = np.array([4.0, -2.0])
+    want = _explicit_move_optimum(lq, x0, r, u_prev, R)
+    for solver in ("daqp", "osqp"):
+        sol = CondensedQP(lq, solver=solver, R_du=R).solve(x0, r, u_prev=u_prev)
+        assert sol.success, sol.status
+        # IPOPT's tolerance 1e-12 on a problem of this conditioning: agreement to 1e-6
+        np.testing.assert_allclose(sol.u, want, atol=1e-6)
+        # the reported cost includes the moves, computed independently here
+        moves = np.diff(np.vstack([u_prev, sol.u]), axis=0)
+        plain = CondensedQP(lq).cost(x0, r, sol.u)
+        assert sol.cost == pytest.approx(plain + np.einsum("ij,jk,ik->", moves, R, moves),
+                                         rel=1e-10)
+
+
+def test_move_weight_zero_is_the_paper_cost_and_a_larger_one_moves_less():
+    lq = paper_mpc_problem()
+    x0, r = CASES[0]
+    u_prev = np.zeros(2)
+    paper = CondensedQP(lq).solve(x0, r)
+    zero = CondensedQP(lq, R_du=[0.0, 0.0]).solve(x0, r, u_prev=u_prev)
+    np.testing.assert_allclose(zero.u, paper.u, atol=1e-9)
+    def total_move(w):
+        u = CondensedQP(lq, R_du=[w, w]).solve(x0, r, u_prev=u_prev).u
+        return np.abs(np.diff(np.vstack([u_prev, u]), axis=0)).sum()
+
+    total = [total_move(w) for w in (0.0, 0.01, 0.1, 1.0)]
+    assert all(np.diff(total) < 0), total
+    with pytest.raises(ValueError, match="needs u_prev"):
+        CondensedQP(lq, R_du=[0.1, 0.1]).solve(x0, r)
+    with pytest.raises(ValueError, match="positive semidefinite"):
+        CondensedQP(lq, R_du=[-1.0, 0.1])

@@ -64,7 +64,9 @@ def test_rmpc_sci_space_round_trip_and_its_defaults_are_the_warm_start():
     assert point["settle_window"] == 15 and point["settle_tol_ratio"] == pytest.approx(0.4)
     for d in ot.RMPC_SCI_SPACE:  # rmpc-sci's defaults are a point of its space
         assert d.low <= point[d.name] <= d.high, d.name
+    assert point["W_du_1"] == point["W_du_2"] == ot.NO_MOVE_WEIGHT
     back = ot.to_params(point)
+    assert back["W_du"] == (ot.NO_MOVE_WEIGHT, ot.NO_MOVE_WEIGHT)
     default = make_rmpc_sci()  # the registered controller with no parameters given
     assert back["settle_window"] == default.settle_window
     assert back["settle_tol"] == pytest.approx(default.settle_tol, rel=1e-12)

@@ -145,6 +145,12 @@ class RMPC:
         Conditional-integral gains and thresholds; default: the paper's.
     observer_poles : sequence
         Eigenvalues of ``A - G C`` (1/s); default: the paper's.
+    W_du : array_like, optional
+        Weight of the input moves (per input, 1/%² and 1/Hz², or a 2x2 matrix), in the units
+        of the cost (``W_y`` times K² s): the cost gets ``sum_j du_j' W_du du_j`` over the
+        moves between consecutive control values, the first from the input applied at the
+        previous sample. None (the default): no such term, the paper's cost, whose output-only
+        weighting asks for deadbeat-like moves. QP path only.
     observer_discretization : {'foh', 'zoh', 'predictor'}
         How the continuous observer runs at the sampling; see :mod:`refrig.control.observer`.
     u_min, u_max : array_like
@@ -195,6 +201,7 @@ class RMPC:
     K_I: tuple = PAPER_CONTROLLER.K_I
     e_th: tuple = PAPER_CONTROLLER.e_th
     observer_poles: tuple = PAPER_CONTROLLER.observer_poles
+    W_du: tuple | None = None
     observer_discretization: str = "foh"
     u_min: np.ndarray = field(default_factory=lambda: U_MIN.copy())
     u_max: np.ndarray = field(default_factory=lambda: U_MAX.copy())
@@ -230,8 +237,13 @@ class RMPC:
             horizon=(0.0, float(self.N_p_s)), N_u=self.N_u, control=self.control,
             u_min=u_min - model.u_op, u_max=u_max - model.u_op,
         )
+        self._R_du = None
+        if self.W_du is not None:
+            self._R_du = diag_weight(self.W_du, model.n_inputs, "W_du")
+            if self.solver != "qp":
+                raise ValueError("W_du (a weight on the moves) needs solver='qp'")
         if self.solver == "qp":
-            self._qp = CondensedQP(self.lq, solver=self.qp_solver)
+            self._qp = CondensedQP(self.lq, solver=self.qp_solver, R_du=self._R_du)
             self._solve = self._qp.solve
         else:
             self._nlp = MultipleShootingSolver(self.lq.to_ocp(), M=self.rk4_steps)
@@ -302,7 +314,11 @@ class RMPC:
         r_mpc = self.ci.update(r_next, y)
         sol, status = None, ""
         try:
-            sol = self._solve(x_hat, r_mpc - self.model.y_op)
+            if self._R_du is None:
+                sol = self._solve(x_hat, r_mpc - self.model.y_op)
+            else:
+                sol = self._solve(x_hat, r_mpc - self.model.y_op,
+                                  u_prev=self._u_prev - self.model.u_op)
             ok = sol.success and bool(np.all(np.isfinite(sol.u)))
             status = sol.status
         except (RuntimeError, ValueError, ArithmeticError) as exc:
@@ -357,7 +373,15 @@ def unconstrained_feedback(rmpc: RMPC) -> tuple[np.ndarray, np.ndarray]:
     -------
     (K_x, K_r)
         ``u - u_op = K_x x̂ + K_r (r_MPC - y_op)``, from the condensed problem (exact).
+
+    Raises
+    ------
+    ValueError
+        If the RMPC weighs its moves (``W_du``): its law depends on the previous input too.
     """
+    if rmpc.W_du is not None:
+        raise ValueError("with W_du the first input depends on the previous input too; "
+                         "unconstrained_feedback covers the paper's cost only")
     cond = condense(rmpc.lq)
     P, iU, ix0, ir = cond["P"], cond["iU"], cond["ix0"], cond["ir"]
     H = 2 * P[iU, iU]

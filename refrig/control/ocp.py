@@ -690,6 +690,11 @@ class CondensedQP:
         DAQP: start each solve from the previous solve's active set. The CasADi plugins: start
         from the previous solution shifted by one control interval (and, for OSQP, from its
         previous multipliers).
+    R_du : array_like, optional
+        Weight (n_u, n_u), or its diagonal, of the moves: the cost gets
+        ``sum_j (u_j - u_{j-1})' R_du (u_j - u_{j-1})`` over the control values, with
+        ``u_{-1}`` the input applied before (``u_prev`` of :meth:`solve`). None: no such term
+        (the paper's cost).
 
     Examples
     --------
@@ -707,7 +712,8 @@ class CondensedQP:
     """
 
     def __init__(self, lq: LinearQuadraticOCP, solver: str = "daqp",
-                 solver_options: dict | None = None, warm_start: bool = True):
+                 solver_options: dict | None = None, warm_start: bool = True,
+                 R_du=None):
         if solver not in QP_SOLVERS:
             raise ValueError(f"solver must be one of {QP_SOLVERS}, got {solver!r}")
         self.lq = lq
@@ -722,6 +728,25 @@ class CondensedQP:
         self._X = cond["X"]
         self._idx = (ix0, iU, ir)
         m, nc = lq.n_u, lq.n_controls
+        self._move = None
+        self.Gu = np.zeros((nc * m, m))
+        if R_du is not None:
+            R = np.asarray(R_du, dtype=float)
+            R = np.diag(R) if R.ndim == 1 else R
+            if R.shape != (m, m) or not np.all(np.isfinite(R)) or not np.allclose(R, R.T) \
+                    or np.linalg.eigvalsh(R).min() < 0:
+                raise ValueError(f"R_du must be a symmetric positive semidefinite {m}x{m} "
+                                 f"weight (or its {m} diagonal entries), got {R_du!r}")
+            # moves = D U - E u_prev: D takes differences of consecutive control values, E
+            # puts u_prev against the first one
+            D = np.eye(nc * m) - np.eye(nc * m, k=-m)
+            E = np.zeros((nc * m, m))
+            E[:m] = np.eye(m)
+            Rb = np.kron(np.eye(nc), R)
+            self.H = self.H + 2 * D.T @ Rb @ D
+            self.Gu = -2 * D.T @ Rb @ E
+            self._move = (D, E, Rb)
+        self._u_prev_solve = None
         self.lbU = np.tile(lq.u_min, nc)
         self.ubU = np.tile(lq.u_max, nc)
         # where a value counts as being at its bound, for polishing (see polish_box_qp)
@@ -777,18 +802,25 @@ class CondensedQP:
         m = self._m
         return np.concatenate([vec[m:], vec[-m:]])
 
-    def cost(self, x0, r, U) -> float:
-        """The exact cost of the control values ``U`` (n_controls, n_u) from ``x0`` for ``r``."""
+    def cost(self, x0, r, U, u_prev=None) -> float:
+        """The exact cost of the control values ``U`` (n_controls, n_u) from ``x0`` for ``r``
+        (with the moves from ``u_prev`` if the problem weighs them)."""
         v = np.concatenate([np.ravel(x0), np.ravel(U), np.ravel(r)])
-        return float(v @ self._Pc @ v)
+        c = float(v @ self._Pc @ v)
+        if self._move is not None:
+            D, E, Rb = self._move
+            du = D @ np.ravel(U) - E @ np.ravel(u_prev)
+            c += float(du @ Rb @ du)
+        return c
 
     def predict(self, x0, U) -> np.ndarray:
         """States at the nodes (N_u + 1, n) from ``x0`` under the control values ``U``."""
         ix0, iU, _ = self._idx
         return self._X[:, :, ix0] @ np.ravel(x0) + self._X[:, :, iU] @ np.ravel(U)
 
-    def solve(self, x0, r) -> OCPSolution:
-        """Solve from the initial state ``x0`` (n,) for the reference ``r`` (nz,)."""
+    def solve(self, x0, r, u_prev=None) -> OCPSolution:
+        """Solve from the initial state ``x0`` (n,) for the reference ``r`` (nz,); ``u_prev``
+        (n_u,), the input applied before, is needed when the moves are weighed (``R_du``)."""
         lq = self.lq
         x0 = np.asarray(x0, dtype=float).ravel()
         r = np.asarray(r, dtype=float).ravel()
@@ -797,6 +829,14 @@ class CondensedQP:
                 f"x0 must have {lq.n_x} entries and r {lq.n_z}, got {x0.shape} and {r.shape}"
             )
         g = self._G @ np.concatenate([x0, r])
+        if self._move is not None:
+            if u_prev is None:
+                raise ValueError("this problem weighs the moves (R_du): solve needs u_prev")
+            u_prev = np.asarray(u_prev, dtype=float).ravel()
+            if u_prev.shape != (lq.n_u,) or not np.all(np.isfinite(u_prev)):
+                raise ValueError(f"u_prev must be {lq.n_u} finite numbers, got {u_prev}")
+            g = g + self.Gu @ u_prev
+        self._u_prev_solve = u_prev
         if self._daqp is not None:
             return self._solve_daqp(x0, r, g)
         args = {"h": self._H_dm, "g": g, "lbx": self._lbU_dm, "ubx": self._ubU_dm}
@@ -821,7 +861,7 @@ class CondensedQP:
         Um = U.reshape(lq.n_controls, lq.n_u)
         return OCPSolution(
             t=self._t, x=self.predict(x0, Um), u=Um, control=lq.control,
-            cost=self.cost(x0, r, Um), success=success,
+            cost=self.cost(x0, r, Um, self._u_prev_solve), success=success,
             status=str(stats.get("return_status", "")), solve_time_s=elapsed,
             iterations=int(stats.get("iter_count", -1)) if "iter_count" in stats else -1,
             extra={"polished": polished},
@@ -851,7 +891,7 @@ class CondensedQP:
         Um = U.reshape(lq.n_controls, lq.n_u)
         return OCPSolution(
             t=self._t, x=self.predict(x0, Um), u=Um, control=lq.control,
-            cost=self.cost(x0, r, Um), success=success,
+            cost=self.cost(x0, r, Um, self._u_prev_solve), success=success,
             status="optimal" if flag == 1 else f"DAQP exit flag {flag}", solve_time_s=elapsed,
             iterations=int(info["iterations"]), extra={"polished": False},
         )

@@ -136,6 +136,7 @@ PARAMETER_SCHEMAS: dict[str, dict[str, Field]] = {
         Field("K_I", "vector", 0.0, 1e3, size=2),
         Field("e_th", "vector", 0.0, math.inf, size=2, unit="(°C, K)"),
         Field("observer_poles", "vector", -1e3, 0.0, size=4, unit="1/s"),
+        Field("W_du", "vector", 0.0, 1e6, size=2, unit="(1/%², 1/Hz²)"),
         Field("observer_discretization", "choice", choices=("foh", "zoh", "predictor")),
         Field("solver", "choice", choices=("qp", "ipopt")),
         Field("reference_preview", "bool"),

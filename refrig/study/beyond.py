@@ -246,6 +246,67 @@ def recheck(pairs: Sequence[tuple[str, str]], runs: pd.DataFrame, scenario_paths
     return pd.DataFrame(rows)
 
 
+#: The settled-condition settings among which ``rmpc-sci``'s defaults were chosen:
+#: (``settle_window`` in samples, ``settle_tol`` as a fraction of ``e_th``).
+SCI_CANDIDATES = ((15, 0.2), (30, 0.2), (60, 0.2), (15, 0.4))
+#: Where their comparison on the training scenarios is stored.
+SCI_CANDIDATES_FILE = RESULTS_DIR / "beyond_sci_candidates.csv"
+
+
+def sci_candidate_name(window: int, ratio: float) -> str:
+    """The label of a candidate of :data:`SCI_CANDIDATES`, e.g. ``'15 s, 0.4 e_th'``."""
+    return f"{window} s, {ratio:g} e_th"
+
+
+def training_scenarios() -> list[Path]:
+    """The training scenarios ``data/tuning/training/seed-*.toml`` (never validation seeds)."""
+    files = sorted((DATA_DIR / "tuning" / "training").glob("seed-*.toml"))
+    if not files:
+        raise FileNotFoundError("no training scenario in data/tuning/training/")
+    return files
+
+
+def compare_sci_candidates(scenarios: Sequence[str | Path], candidates=SCI_CANDIDATES,
+                           plant: str | None = None, executor=None, cache_dir=None,
+                           progress: bool = False) -> pd.DataFrame:
+    """J of ``rmpc-sci`` with each candidate setting on each scenario (the paper's other
+    parameters).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Tidy, as :func:`refrig.study.optimized_tuning.evaluate_on`: ``params`` (the candidate's
+        label), ``scenario``, ``J_c1``, ``J_c2``, ``fail_reason``.
+    """
+    from refrig.benchmark.sweeps import DEFAULT_PLANT
+    from refrig.control.mpc import RMPC
+    from refrig.study.optimized_tuning import evaluate_on
+
+    e_th = np.asarray(RMPC.e_th, dtype=float)
+    sets = {sci_candidate_name(w, r): {"settle_window": int(w),
+                                       "settle_tol": tuple(float(r) * e_th)}
+            for w, r in candidates}
+    return evaluate_on(sets, scenarios, plant=plant or DEFAULT_PLANT, executor=executor,
+                       cache_dir=cache_dir, progress=progress,
+                       controllers=dict.fromkeys(sets, "rmpc-sci"))
+
+
+def choose_sci_candidate(table: pd.DataFrame) -> str:
+    """The rule by which ``rmpc-sci``'s defaults were chosen: among the candidates with J < 1
+    against C2 on every scenario, the lowest median J; if none has, the lowest median.
+
+    Examples
+    --------
+    >>> t = pd.DataFrame({"params": ["a", "a", "b", "b"], "J_c2": [0.5, 1.1, 0.8, 0.9]})
+    >>> choose_sci_candidate(t)  # a has the lower median but loses once
+    'b'
+    """
+    g = table.groupby("params", sort=False)["J_c2"]
+    med, worst = g.median(), g.max()
+    pool = med[worst < 1] if (worst < 1).any() else med
+    return str(pool.idxmin())
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m refrig.study.beyond",
@@ -259,7 +320,12 @@ def main(argv=None) -> int:
                         choices=CONTROLLERS, metavar="NAME",
                         help="controllers run on the validation seeds (default: all; C2 always)")
     parser.add_argument("--cache-dir", default=None, help="run cache (default: refrig's)")
+    parser.add_argument("--sci-candidates", action="store_true",
+                        help="instead: compare rmpc-sci's candidate settled-condition settings "
+                             f"on the training scenarios and write {SCI_CANDIDATES_FILE.name}")
     args = parser.parse_args(argv)
+    if args.sci_candidates:
+        return _main_sci_candidates(args)
     if not 1 <= args.seeds <= len(VALIDATION_SEEDS):
         parser.error(f"--seeds must be in 1..{len(VALIDATION_SEEDS)}")
     if not 0 <= args.nmpc_seeds <= args.seeds:
@@ -300,6 +366,22 @@ def main(argv=None) -> int:
     write_text_atomic(json.dumps(meta, indent=1) + "\n", META_FILE)
     print(distribution(runs, [f"seed-{s}" for s in seeds]).round(3).to_string())
     print(f"wrote {RUNS_FILE}, {SEGMENTS_FILE}, {META_FILE}")
+    return 0
+
+
+def _main_sci_candidates(args) -> int:
+    from refrig.files import write_text_atomic
+
+    scenarios = ["pid2018", *map(str, training_scenarios())]
+    with LazyProcessPool(args.workers) as pool:
+        table = compare_sci_candidates(scenarios, executor=pool, cache_dir=args.cache_dir,
+                                       progress=True)
+    RESULTS_DIR.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(table.to_csv(index=False, float_format="%.17g"), SCI_CANDIDATES_FILE)
+    g = table.groupby("params", sort=False)["J_c2"]
+    print(pd.DataFrame({"median J": g.median(), "worst J": g.max(),
+                        "J < 1": g.apply(lambda v: int((v < 1).sum()))}).round(4).to_string())
+    print(f"chosen by the rule: {choose_sci_candidate(table)} -> {SCI_CANDIDATES_FILE}")
     return 0
 
 

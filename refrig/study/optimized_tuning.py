@@ -145,14 +145,24 @@ RMPC_SPACE: tuple[Dimension, ...] = (
 )
 
 #: The search space of ``rmpc-sci`` (:func:`refrig.control.rmpc_variants.make_rmpc_sci`): that
-#: of ``rmpc`` and the two parameters of the settled condition, the window and the tolerance
-#: (as a ratio to ``e_th``, the form of ``rmpc-sci``'s default ``settle_tol = 0.4 e_th``).
+#: of ``rmpc``, the two parameters of the settled condition, the window and the tolerance (as a
+#: ratio to ``e_th``, the form of ``rmpc-sci``'s default ``settle_tol = 0.4 e_th``), and the
+#: weights of the input moves ``W_du`` (:class:`refrig.control.mpc.RMPC`), which the paper's
+#: cost does not have: without them the output-only cost asks for deadbeat-like moves, which
+#: ring on the plant that the identified model only approximates. Their lower end, 1e-6, is
+#: negligible against the output terms (the warm start uses it for "no weight").
 RMPC_SCI_SPACE: tuple[Dimension, ...] = RMPC_SPACE + (
     Dimension("settle_window", 5, 60, integer=True, unit="samples",
               meaning="samples over which a settled error must stay within settle_tol"),
     Dimension("settle_tol_ratio", 0.05, 2.0, log=True,
               meaning="settle_tol = ratio x e_th"),
+    Dimension("W_du_1", 1e-6, 1e-2, log=True, unit="1/%²",
+              meaning="weight of the valve moves"),
+    Dimension("W_du_2", 1e-6, 1e-2, log=True, unit="1/Hz²",
+              meaning="weight of the compressor-speed moves"),
 )
+#: The move weight that stands for "none" in a point of :data:`RMPC_SCI_SPACE`.
+NO_MOVE_WEIGHT = 1e-6
 
 #: Search space of each controller ``refrig tune`` can search.
 SPACES: dict[str, tuple[Dimension, ...]] = {"rmpc": RMPC_SPACE, "rmpc-sci": RMPC_SCI_SPACE}
@@ -235,6 +245,8 @@ def to_params(values: Mapping[str, float]) -> dict:
         ratio = float(values["settle_tol_ratio"])
         params["settle_window"] = int(values["settle_window"])
         params["settle_tol"] = tuple(ratio * e for e in params["e_th"])
+    if "W_du_1" in values:
+        params["W_du"] = (float(values["W_du_1"]), float(values["W_du_2"]))
     return params
 
 
@@ -267,18 +279,22 @@ def from_params(params: Mapping[str, Any]) -> dict:
                              f"{e_th.tolist()}")
         point["settle_window"] = int(params["settle_window"])
         point["settle_tol_ratio"] = ratio
+    if "W_du" in params:
+        point["W_du_1"], point["W_du_2"] = (float(w) for w in params["W_du"])
     return point
 
 
 def warm_start_params(controller: str) -> dict:
     """The parameters of a search's trial 0: the paper's, with ``rmpc-sci``'s defaults for the
-    settled condition (:func:`refrig.control.rmpc_variants.make_rmpc_sci`)."""
+    settled condition (:func:`refrig.control.rmpc_variants.make_rmpc_sci`) and the smallest
+    move weight of its space (:data:`NO_MOVE_WEIGHT`)."""
     params = dict(PAPER_PARAMS)
     if controller == "rmpc-sci":
         from refrig.control.rmpc_variants import SCI_TOL_RATIO, RMPCGeneralizedCI
 
         params["settle_window"] = RMPCGeneralizedCI.settle_window
         params["settle_tol"] = tuple(SCI_TOL_RATIO * float(e) for e in params["e_th"])
+        params["W_du"] = (NO_MOVE_WEIGHT, NO_MOVE_WEIGHT)
     return params
 
 
