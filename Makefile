@@ -10,7 +10,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.refrig-installed
 NBVAL_DIR := .nbval
 
-.PHONY: book test lint venv clean tuning-data
+.PHONY: book test lint venv clean tuning-data tuning-data-13
 
 venv: $(STAMP)
 
@@ -70,6 +70,28 @@ tuning-data: $(STAMP)
 		--trials-csv $(TUNING)/rmpc_train_trials.csv
 	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc_train_best.toml \
 		--guideline $(TUNING)/guideline_best.toml --workers 2 --out $(TUNING)/validation_train.csv
+	$(MAKE) tuning-data-13
+
+# The two searches on pid2018 and the twelve training scenarios seed-2001..2012: rmpc with the
+# balanced aggregate (max of J on pid2018 and the mean J on the others), and rmpc-sci (its space
+# adds the settled condition and the move weights) with the worst J over the thirteen. About
+# 40 min on two cores. Also the comparison of rmpc-sci's candidate default settings.
+TRAINING_SEEDS_13 := $(shell seq 2001 2012)
+TRAINING_13 := --scenario pid2018 $(foreach s,$(TRAINING_SEEDS_13),--scenario $(TUNING)/training/seed-$(s).toml)
+tuning-data-13: $(STAMP)
+	rm -f $(TUNING)/rmpc_balanced_study.journal $(TUNING)/rmpc-sci_study.journal
+	$(BIN)/refrig tune --controller rmpc --aggregate balanced --trials 160 --workers 2 --seed 0 \
+		$(TRAINING_13) --storage $(TUNING)/rmpc_balanced_study.journal \
+		--out $(TUNING)/rmpc_balanced_best.toml --trials-csv $(TUNING)/rmpc_balanced_trials.csv
+	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc_balanced_best.toml \
+		--guideline $(TUNING)/guideline_best.toml --workers 2 \
+		--out $(TUNING)/validation_balanced.csv
+	$(BIN)/refrig tune --controller rmpc-sci --aggregate worst --trials 200 --workers 2 --seed 0 \
+		$(TRAINING_13) --storage $(TUNING)/rmpc-sci_study.journal \
+		--out $(TUNING)/rmpc-sci_best.toml --trials-csv $(TUNING)/rmpc-sci_trials.csv
+	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc-sci_best.toml \
+		--guideline $(TUNING)/guideline_best.toml --workers 2 --out $(TUNING)/validation_sci.csv
+	$(BIN)/python -m refrig.study.beyond --sci-candidates --workers 2
 
 clean:
 	rm -rf _build $(NBVAL_DIR) .pytest_cache .ruff_cache

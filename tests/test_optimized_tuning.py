@@ -86,8 +86,14 @@ def test_aggregates():
     assert math.isnan(ot.aggregate([0.7, math.nan], "worst"))  # a failed run is not hidden
     with pytest.raises(ot.SearchError, match="aggregate must be one of"):
         ot.aggregate(j, "median")
-    # a mean study keeps the settings stored before the choice existed (resumable)
-    assert "aggregate" not in settings().attrs()
+    # a mean study on the controller's own space keeps the settings stored before the
+    # choices existed (resumable)
+    assert "aggregate" not in settings().attrs() and "space_name" not in settings().attrs()
+    moves = settings(space="rmpc-moves")
+    assert moves.attrs()["space_name"] == "rmpc-moves"
+    assert moves.study_name.startswith("rmpc-moves-")
+    assert [d[0] for d in moves.attrs()["space"]][-2:] == ["W_du_1", "W_du_2"]
+    assert ot.warm_start_params("rmpc-moves")["W_du"] == (ot.NO_MOVE_WEIGHT,) * 2
     assert settings(aggregate="worst").attrs()["aggregate"] == "worst"
 
 
@@ -104,6 +110,7 @@ def test_trial_seeds_differ_per_trial_and_repeat():
     ({"sampler": "cmaes", "batch_size": 3}, "CMA-ES needs a batch"),
     ({"controller": "c2"}, "no search space .controllers with one: rmpc, rmpc-sci"),
     ({"aggregate": "median"}, "--aggregate must be one of"),
+    ({"space": "rmpc-sci"}, "not a search space of rmpc .those that are: rmpc, rmpc-moves"),
     ({"scenarios": ()}, "at least one training scenario"),
 ])
 def test_bad_settings(kw, match):
@@ -330,6 +337,15 @@ def test_cli_tune_rmpc_sci_balanced_writes_what_benchmark_reads(tmp_path):
         tuple(r * e for r, e in zip([trials.loc[trials.number == prov["trial"],
                                                 "settle_tol_ratio"].item()] * 2,
                                     params["e_th"], strict=True)), rel=1e-12)
+    # the stored objective is reproduced by recheck_stored, and a changed one is caught
+    res = ot.recheck_stored(out, cache=False)
+    assert [r["J_c2"] for r in res.per_scenario] == pytest.approx(per, abs=1e-9)
+    text = out.read_text()
+    stored_line = next(line for line in text.splitlines() if line.startswith("J_c2 = "))
+    out.write_text(text.replace(stored_line, f"J_c2 = {prov['J_c2'] + 1e-5!r}"))
+    with pytest.raises(ot.SearchError, match="J_c2 is now"):
+        ot.recheck_stored(out, cache=False)
+    out.write_text(text)
     js = tmp_path / "bench.json"
     assert main(["benchmark", "--controller", "rmpc-sci", "--params", str(out),
                  "--scenario", SCENARIO, "--plant", FAKE_PLANT, "--json", str(js)]) == 0

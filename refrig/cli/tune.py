@@ -36,7 +36,7 @@ from refrig.study.optimized_tuning import (
     DEFAULT_BATCH_SIZE,
     OBJECTIVES,
     SAMPLERS,
-    SPACES,
+    SPACE_CONTROLLER,
 )
 
 #: ``--dask`` without an address.
@@ -56,8 +56,8 @@ def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``refrig tune``."""
     parser.add_argument("--controller", default="rmpc", metavar="NAME",
-                        help="the controller whose parameters are searched: "
-                             + " or ".join(SPACES) + " (default: rmpc)")
+                        help="the controller whose parameters are searched: rmpc or "
+                             "rmpc-sci (default: rmpc)")
     parser.add_argument("--trials", type=int, required=True, metavar="N",
                         help="number of trials the study ends with (a resumed study counts "
                              "the ones it has)")
@@ -74,6 +74,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"the study's settings; default {DEFAULT_BATCH_SIZE})")
     parser.add_argument("--objective", choices=OBJECTIVES, default="J_c2",
                         help="minimized: J against C2 (default) or C1, mean over scenarios")
+    parser.add_argument("--space", default="", metavar="NAME",
+                        help="the search space: the controller's own (default), or "
+                             "rmpc-moves (rmpc's and its two move weights W_du)")
     parser.add_argument("--aggregate", choices=AGGREGATES, default="mean",
                         help="how the training scenarios' J combine: their mean, their worst, "
                              "or 'balanced' = max(J on the first scenario, mean J on the "
@@ -150,7 +153,7 @@ def run(args: argparse.Namespace) -> int:
                               batch_size=args.batch_size, objective=args.objective,
                               scenarios=tuple(args.scenario or ("pid2018",)),
                               plant=args.plant, warm_start=not args.no_warm_start,
-                              aggregate=args.aggregate)
+                              aggregate=args.aggregate, space=args.space)
     executor, close = _executor(args)
     t0 = time.perf_counter()
     try:
@@ -173,7 +176,7 @@ def run(args: argparse.Namespace) -> int:
         "scenarios": list(settings.scenarios),
         "plant": settings.plant, "J_c2": best.user_attrs["J_c2"],
         "J_c1": best.user_attrs["J_c1"], "search_space": "refrig.study.optimized_tuning."
-        + ("RMPC_SCI_SPACE" if args.controller == "rmpc-sci" else "RMPC_SPACE"),
+        + settings.space.upper().replace("-", "_") + "_SPACE",
     }
     per = best.user_attrs.get("per_scenario", [])
     if len(per) > 1:
@@ -237,9 +240,9 @@ def tuned_controller(path: str | Path) -> str:
         raise ParamsFileError(f"--tuned {path}: no such file") from None
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ParamsFileError(f"--tuned {path}: cannot read it: {exc}") from None
-    if name not in SPACES:
+    if name not in SPACE_CONTROLLER.values():
         raise ParamsFileError(f"--tuned {path}: controller = {name!r}; tune-validate takes the "
-                              f"parameters of {' or '.join(SPACES)}")
+                              "parameters of rmpc or rmpc-sci")
     return name
 
 

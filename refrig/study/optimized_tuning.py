@@ -164,8 +164,15 @@ RMPC_SCI_SPACE: tuple[Dimension, ...] = RMPC_SPACE + (
 #: The move weight that stands for "none" in a point of :data:`RMPC_SCI_SPACE`.
 NO_MOVE_WEIGHT = 1e-6
 
-#: Search space of each controller ``refrig tune`` can search.
-SPACES: dict[str, tuple[Dimension, ...]] = {"rmpc": RMPC_SPACE, "rmpc-sci": RMPC_SCI_SPACE}
+#: ``rmpc``'s space with the two move weights of :data:`RMPC_SCI_SPACE`: the paper's
+#: controller with the one knob its cost lacks (``refrig tune --space rmpc-moves``).
+RMPC_MOVES_SPACE: tuple[Dimension, ...] = RMPC_SPACE + RMPC_SCI_SPACE[-2:]
+
+#: The search spaces ``refrig tune`` knows, by name; a controller's own space has its name.
+SPACES: dict[str, tuple[Dimension, ...]] = {"rmpc": RMPC_SPACE, "rmpc-sci": RMPC_SCI_SPACE,
+                                            "rmpc-moves": RMPC_MOVES_SPACE}
+#: The controller each space's points are parameters of.
+SPACE_CONTROLLER = {"rmpc": "rmpc", "rmpc-sci": "rmpc-sci", "rmpc-moves": "rmpc"}
 
 #: How the J of the training scenarios combine into the minimized value:
 #: ``mean`` (their mean), ``worst`` (their largest), ``balanced`` (the larger of J on the first
@@ -175,7 +182,7 @@ AGGREGATES = ("mean", "worst", "balanced")
 
 
 def space_of(controller: str) -> tuple[Dimension, ...]:
-    """The search space of a controller.
+    """The search space of a controller, or a space of :data:`SPACES` by name.
 
     Raises
     ------
@@ -186,7 +193,7 @@ def space_of(controller: str) -> tuple[Dimension, ...]:
         return SPACES[controller]
     except KeyError:
         raise SearchError(f"--controller {controller}: no search space (controllers with "
-                          f"one: {', '.join(SPACES)})") from None
+                          f"one: {', '.join(sorted(set(SPACE_CONTROLLER.values())))})") from None
 
 
 def aggregate(values: Sequence[float], how: str = "mean") -> float:
@@ -284,12 +291,14 @@ def from_params(params: Mapping[str, Any]) -> dict:
     return point
 
 
-def warm_start_params(controller: str) -> dict:
+def warm_start_params(space: str) -> dict:
     """The parameters of a search's trial 0: the paper's, with ``rmpc-sci``'s defaults for the
     settled condition (:func:`refrig.control.rmpc_variants.make_rmpc_sci`) and the smallest
     move weight of its space (:data:`NO_MOVE_WEIGHT`)."""
     params = dict(PAPER_PARAMS)
-    if controller == "rmpc-sci":
+    if space == "rmpc-moves":
+        params["W_du"] = (NO_MOVE_WEIGHT, NO_MOVE_WEIGHT)
+    if space == "rmpc-sci":
         from refrig.control.rmpc_variants import SCI_TOL_RATIO, RMPCGeneralizedCI
 
         params["settle_window"] = RMPCGeneralizedCI.settle_window
@@ -325,6 +334,9 @@ class SearchSettings:
         where the paper stopped.
     aggregate : {'mean', 'worst', 'balanced'}
         How the J of the scenarios combine (:func:`aggregate`).
+    space : str
+        The search space, a name of :data:`SPACES` for ``controller``; empty: the
+        controller's own.
     """
 
     controller: str = "rmpc"
@@ -336,9 +348,17 @@ class SearchSettings:
     plant: str = DEFAULT_PLANT
     warm_start: bool = True
     aggregate: str = "mean"
+    space: str = ""
 
     def __post_init__(self):
         space_of(self.controller)
+        if not self.space:
+            object.__setattr__(self, "space", self.controller)
+        if SPACE_CONTROLLER.get(self.space) != self.controller:
+            raise SearchError(f"--space {self.space}: not a search space of {self.controller} "
+                              f"(those that are: " + ", ".join(
+                                  k for k, c in SPACE_CONTROLLER.items()
+                                  if c == self.controller) + ")")
         if self.aggregate not in AGGREGATES:
             raise SearchError(f"--aggregate must be one of {AGGREGATES}, got "
                               f"{self.aggregate!r}")
@@ -361,17 +381,19 @@ class SearchSettings:
     @property
     def study_name(self) -> str:
         """The study's name in its storage."""
-        return f"{self.controller}-{self.sampler}-seed{self.seed}"
+        return f"{self.space}-{self.sampler}-seed{self.seed}"
 
     def attrs(self) -> dict:
         """The settings as JSON-able study attributes (with the search space)."""
         d = asdict(self)
         d["scenarios"] = list(self.scenarios)
         d["space"] = [[x.name, x.low, x.high, x.log, x.integer]
-                      for x in space_of(self.controller)]
+                      for x in SPACES[self.space]]
+        # the studies stored before there was a choice: mean, the controller's own space
         if self.aggregate == "mean":
-            # the studies stored before there was a choice are mean studies
             del d["aggregate"]
+        if self.space != self.controller:
+            d["space_name"] = self.space
         return d
 
 
@@ -420,7 +442,7 @@ def open_study(settings: SearchSettings, storage=None) -> optuna.Study:
                                 direction="minimize")
     study.set_user_attr("settings", settings.attrs())
     if settings.warm_start:
-        study.enqueue_trial(from_params(warm_start_params(settings.controller)),
+        study.enqueue_trial(from_params(warm_start_params(settings.space)),
                             user_attrs={"origin": "paper"})
     return study
 
@@ -715,7 +737,7 @@ def run_search(settings: SearchSettings, n_trials: int, storage=None,
     evaluator = Evaluator(scenarios=settings.scenarios, plant=settings.plant,
                           executor=executor, cache_dir=cache_dir, cache=cache, worker=worker,
                           controller=settings.controller, aggregate=settings.aggregate)
-    dists = distributions(space_of(settings.controller))
+    dists = distributions(SPACES[settings.space])
     B = settings.batch_size
     trials = study.get_trials(deepcopy=False)
     done = sum(_finished(t) for t in trials)
@@ -851,6 +873,51 @@ def study_from_table(table: pd.DataFrame) -> optuna.Study:
         study.add_trial(optuna.trial.create_trial(params=params, distributions=dists,
                                                   value=float(r["value"])))
     return study
+
+
+def recheck_stored(params_file: str | Path, executor: Executor | None = None,
+                   cache_dir=None, cache: bool = True, tol: float = 1e-6) -> Evaluation:
+    """Run the best parameters stored by ``refrig tune`` again on the study's own training
+    scenarios, and check that they give the stored objective.
+
+    The file's provenance names the controller, the scenarios (paths relative to the repository
+    or absolute), the plant and the aggregate; J against C1 and C2 must both agree with the
+    stored ones to ``tol``. The runs are deterministic, so a difference means that the plant,
+    the controller or its solver changed since the study was made.
+
+    Returns
+    -------
+    Evaluation
+
+    Raises
+    ------
+    SearchError
+        If a run fails or a J differs from the stored one by more than ``tol``.
+    """
+    import tomllib
+
+    from refrig.control.parameters import read_params
+    from refrig.paths import REPO_ROOT
+
+    path = Path(params_file)
+    data = tomllib.loads(path.read_text(encoding="utf-8"))
+    controller = data.get("controller", "rmpc")
+    prov = data.get("provenance", {})
+    params = read_params(path, controller)
+    scenarios = [s if s == Path(s).stem and not s.endswith(".toml") else
+                 str(Path(s) if Path(s).is_absolute() else REPO_ROOT / s)
+                 for s in prov["scenarios"]]
+    ev = Evaluator(scenarios=scenarios, plant=prov.get("plant", DEFAULT_PLANT),
+                   executor=executor, cache_dir=cache_dir, cache=cache, controller=controller,
+                   aggregate=prov.get("aggregate", "mean"))
+    res = ev.evaluate([params], desc=f"re-check {path.name}")[0]
+    if res.fail_reason is not None:
+        raise SearchError(f"{path}: the stored parameters now fail: {res.fail_reason}")
+    for k in ("J_c1", "J_c2"):
+        if not abs(res.J[k] - float(prov[k])) <= tol:
+            raise SearchError(f"{path}: {k} is now {res.J[k]:.9g}, stored {prov[k]:.9g} "
+                              f"(more than {tol:g} apart): regenerate the study")
+    return res
 
 
 # --- generalization: parameter sets on scenarios the search never saw ---------------------
