@@ -64,3 +64,27 @@ def test_stored_study_is_complete():
                     *(f"seed-{s}" for s in meta["nmpc_validation_seeds"])}
     assert set(segments["controller"]) == set(beyond.CONTROLLERS)
     assert beyond.NMPC_RUN_FILE.exists()
+
+
+def test_sci_defaults_are_the_stored_comparisons_choice():
+    from refrig.control.rmpc_variants import SCI_TOL_RATIO, make_rmpc_sci
+
+    table = pd.read_csv(beyond.SCI_CANDIDATES_FILE)
+    names = [beyond.sci_candidate_name(w, r) for w, r in beyond.SCI_CANDIDATES]
+    assert list(dict.fromkeys(table["params"])) == names
+    training = {p.stem for p in beyond.training_scenarios()}
+    assert set(table["scenario"]) == {"pid2018", *training}
+    assert not any(s.startswith("seed-10") for s in table["scenario"])  # no validation seed
+    assert table["J_c2"].notna().all()
+    default = make_rmpc_sci()
+    assert beyond.choose_sci_candidate(table) == beyond.sci_candidate_name(
+        default.settle_window, SCI_TOL_RATIO)
+
+
+def test_compare_sci_candidates_runs_rmpc_sci_with_each_setting():
+    scenario = str(Path(__file__).parent / "data" / "short_two_events.toml")
+    cands = ((15, 0.4), (5, 0.0))  # the second: tolerance 0, the paper's law
+    table = beyond.compare_sci_candidates([scenario], cands, plant="fakes:FakeFOPDTPlant",
+                                          cache=False)
+    assert list(table["params"]) == ["15 s, 0.4 e_th", "5 s, 0 e_th"]
+    assert table["J_c2"].notna().all() and (table["fail_reason"] == "").all()

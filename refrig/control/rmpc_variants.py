@@ -9,11 +9,13 @@ the identified model, the Luenberger observer, the QP, the bounds, Ts). Two regi
     samples is below ``settle_tol`` while no input was at a bound (see
     :mod:`refrig.control.integrals`). Defaults: a window of 15 samples (15 s, one and a half
     prediction horizons) and a tolerance of two fifths of the paper's threshold (0.02 °C,
-    0.12 K). They were chosen among four candidates (windows of 15, 30 and 60 s with the
-    tolerance e_th / 5, and 15 s with 2 e_th / 5) on ten scenarios outside the validation set
-    (pid2018's kinds and times of events with random sizes, seeds 3001-3010), as the one with
-    the lowest median J against C2 and J < 1 on all ten; the validation scenarios were not
-    looked at. ``settle_tol = 0`` is the paper's law.
+    0.12 K), the one of four candidates (windows of 15, 30 and 60 s with the tolerance
+    e_th / 5, and 15 s with 2 e_th / 5; :data:`refrig.study.beyond.SCI_CANDIDATES`) with the
+    lowest median J against C2 on pid2018 and the twelve training scenarios of
+    ``data/tuning/training/`` (:func:`refrig.study.beyond.choose_sci_candidate`; stored in
+    ``data/results/beyond_sci_candidates.csv`` by ``python -m refrig.study.beyond
+    --sci-candidates``). The validation scenarios were not looked at. ``settle_tol = 0`` is
+    the paper's law.
 ``rmpc-fci`` (fractional conditional integral)
     The paper's condition with the Grünwald-Letnikov sum of order ``alpha`` (default 0.5, the
     middle of the range; the chapter "Beyond the paper" sweeps it) over the whole run

@@ -268,7 +268,7 @@ def training_scenarios() -> list[Path]:
 
 def compare_sci_candidates(scenarios: Sequence[str | Path], candidates=SCI_CANDIDATES,
                            plant: str | None = None, executor=None, cache_dir=None,
-                           progress: bool = False) -> pd.DataFrame:
+                           cache: bool = True, progress: bool = False) -> pd.DataFrame:
     """J of ``rmpc-sci`` with each candidate setting on each scenario (the paper's other
     parameters).
 
@@ -287,7 +287,7 @@ def compare_sci_candidates(scenarios: Sequence[str | Path], candidates=SCI_CANDI
                                        "settle_tol": tuple(float(r) * e_th)}
             for w, r in candidates}
     return evaluate_on(sets, scenarios, plant=plant or DEFAULT_PLANT, executor=executor,
-                       cache_dir=cache_dir, progress=progress,
+                       cache_dir=cache_dir, cache=cache, progress=progress,
                        controllers=dict.fromkeys(sets, "rmpc-sci"))
 
 
