@@ -2,7 +2,8 @@
 
 Usage: ``python bench/bench_mpc.py [--controller rmpc] [--qp-solver daqp] [--solver qp]
 [--repeat 3] [--no-plant]``. ``--controller`` times another linear MPC of the study instead
-(``ofmpc``, ``rmpc-sci``, ``rmpc-fci``; the chapter "Beyond the paper") in the same way.
+(``ofmpc``, ``rmpc-sci``, ``rmpc-fci``; the chapter "Beyond the paper") in the same way, and
+``--params FILE`` with the parameters of a file (``refrig tune``'s output).
 
 1. Step time: the RMPC runs the scenario's reference schedule in closed loop on its own
    identified prediction model (sampled exactly), so that only the controller costs time. One
@@ -47,6 +48,9 @@ def main(argv=None) -> int:
     parser.add_argument("--no-plant", action="store_true", help="skip the run on the plant")
     parser.add_argument("--compare", action="store_true",
                         help="also time the OSQP path in the same run")
+    parser.add_argument("--params", default=None, metavar="FILE.toml",
+                        help="the controller's parameters from a file (e.g. "
+                             "data/tuning/rmpc-sci_best.toml)")
     parser.add_argument("--max-median-ms", type=float, default=0.1)
     parser.add_argument("--min-speed", type=float, default=2000.0)
     args = parser.parse_args(argv)
@@ -56,6 +60,13 @@ def main(argv=None) -> int:
     opts = {"qp_solver": args.qp_solver}
     if args.controller != "ofmpc":  # ofmpc has the QP path only
         opts["solver"] = args.solver
+    params = {}
+    if args.params:
+        from refrig.control.parameters import read_params
+
+        params = read_params(args.params, args.controller)
+        print(f"parameters: {args.params}")
+    opts.update(params)
     res = mpc_step_times(scenario=args.scenario, repeat=args.repeat,
                          controller=args.controller, **opts)
     _print_steps(res)
@@ -72,7 +83,7 @@ def main(argv=None) -> int:
               f"{other['median_ms'] / median:.1f}x")
 
     if not args.no_plant:
-        run = scenario_speed(args.controller, args.scenario, args.repeat)
+        run = scenario_speed(args.controller, args.scenario, args.repeat, **params)
         speed = run["speed"]["median"]
         ctrl = run["controller_s"]["median"] if run["controller_s"] else float("nan")
         print(f"scenario {run['scenario']!r} on the plant: median {run['wall_s']['median']:.3f} s "

@@ -64,6 +64,9 @@ def test_stored_study_is_complete():
                     *(f"seed-{s}" for s in meta["nmpc_validation_seeds"])}
     assert set(segments["controller"]) == set(beyond.CONTROLLERS)
     assert beyond.NMPC_RUN_FILE.exists()
+    # every controller ran every scenario of the stored study to the end
+    crashed = runs.loc[~runs["ok"].astype(bool), ["scenario", "controller"]]
+    assert crashed.empty, crashed
 
 
 def test_sci_defaults_are_the_stored_comparisons_choice():

@@ -140,6 +140,13 @@ class NonlinearMPC:
         Horizon, s (paper: 10); a multiple of ``Ts_s`` (one shooting interval per sample).
     lm : float
         Levenberg-Marquardt weight on the control moves of an iteration (per %² and Hz²).
+        The default, 1e-4, damps the one Gauss-Newton step that a real-time iteration takes:
+        with 1e-6, the step taken in full drove the plant out of its valid region on three
+        of the 50 validation scenarios (seeds 1002, 1016 and 1018: evaporating pressure
+        below the property fits' 0.8 bar) and failed 13 solves on seed 1036; with 1e-4 those
+        four ran to the end without a failure, and J on pid2018 went from 3.74 to 3.92. This
+        value was chosen after seeing those validation runs (the chapter "Beyond the paper"
+        says so).
     ekf_q : float
         EKF process noise per sample, as a fraction of each state's scale.
     ekf_r : tuple
@@ -154,7 +161,7 @@ class NonlinearMPC:
 
     W_y: tuple = PAPER_CONTROLLER.W_y
     N_p_s: float = PAPER_CONTROLLER.N_p_s
-    lm: float = 1e-6
+    lm: float = 1e-4
     ekf_q: float = 1e-4
     ekf_r: tuple = (0.01, 0.01)
     u_min: np.ndarray | None = None

@@ -152,9 +152,10 @@ def integrator_error(plant=None, reference_substeps: int = 96, seconds: int = 60
             "half_width": list(half_width)}
 
 
-def scenario_speed(controller: str = "rmpc", scenario: str = "pid2018", repeat: int = 3
-                   ) -> dict:
-    """A closed-loop run of a registered controller over a scenario, inside this process.
+def scenario_speed(controller: str = "rmpc", scenario: str = "pid2018", repeat: int = 3,
+                   **options) -> dict:
+    """A closed-loop run of a registered controller (made with ``options``) over a scenario,
+    inside this process.
 
     The plant is built before the clock starts (once per process); each run includes the reset
     to the scenario's initial steady state. Returns the wall times (s) and speed factors
@@ -169,7 +170,7 @@ def scenario_speed(controller: str = "rmpc", scenario: str = "pid2018", repeat: 
     sim = PlantSimulator()
     walls, ctrl_s, cpu = [], [], []
     for _ in range(int(repeat)):
-        ctrl = make_controller(controller)
+        ctrl = make_controller(controller, **options)
         c0 = time.process_time()
         res = run_closed_loop(ctrl, sc, plant=sim)
         cpu.append(time.process_time() - c0)
