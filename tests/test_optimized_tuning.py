@@ -84,6 +84,10 @@ def test_aggregates():
     assert ot.aggregate(j, "balanced") == pytest.approx(1.0)  # max(0.7, mean(1.2, 0.8, 1.0))
     assert ot.aggregate([1.3, 0.9, 0.9], "balanced") == 1.3  # the benchmark dominates
     assert math.isnan(ot.aggregate([0.7, math.nan], "worst"))  # a failed run is not hidden
+    # guarded: the benchmark's J unless the others' median exceeds 1.25 times it
+    assert ot.aggregate([0.7, 0.8, 0.9, 5.0], "guarded") == 0.72
+    assert ot.aggregate([0.9, 0.8, 0.9, 5.0], "guarded") == 0.9
+    assert math.isnan(ot.aggregate([0.7, 0.8, math.nan, 0.9], "guarded"))
     with pytest.raises(ot.SearchError, match="aggregate must be one of"):
         ot.aggregate(j, "median")
     # a mean study on the controller's own space keeps the settings stored before the

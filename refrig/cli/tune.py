@@ -79,8 +79,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "rmpc-moves (rmpc's and its two move weights W_du)")
     parser.add_argument("--aggregate", choices=AGGREGATES, default="mean",
                         help="how the training scenarios' J combine: their mean, their worst, "
-                             "or 'balanced' = max(J on the first scenario, mean J on the "
-                             "others) (default: mean)")
+                             "'balanced' = max(J on the first scenario, mean J on the "
+                             "others), or 'guarded' = max(J on the first, median J on the "
+                             "others / 1.25) (default: mean)")
     parser.add_argument("--scenario", action="append", default=None, metavar="NAME|FILE",
                         help="a training scenario (repeat for several; default pid2018); "
                              "the validation scenarios are refused")

@@ -177,8 +177,13 @@ SPACE_CONTROLLER = {"rmpc": "rmpc", "rmpc-sci": "rmpc-sci", "rmpc-moves": "rmpc"
 #: How the J of the training scenarios combine into the minimized value:
 #: ``mean`` (their mean), ``worst`` (their largest), ``balanced`` (the larger of J on the first
 #: scenario, the benchmark, and the mean J on the others: a set must be good on the benchmark
-#: and on average elsewhere, and neither can buy the other).
-AGGREGATES = ("mean", "worst", "balanced")
+#: and on average elsewhere, and neither can buy the other), ``guarded`` (the larger of J on
+#: the first scenario and the median J on the others over :data:`GUARD_RATIO`: the benchmark's
+#: J, as low as it can be while the others' median stays within that ratio of it).
+AGGREGATES = ("mean", "worst", "balanced", "guarded")
+#: The ratio of the ``guarded`` aggregate: the optimized-tuning chapter's bound against
+#: overfitting (a median elsewhere at most 1.25 times the benchmark's J).
+GUARD_RATIO = 1.25
 
 
 def space_of(controller: str) -> tuple[Dimension, ...]:
@@ -207,6 +212,8 @@ def aggregate(values: Sequence[float], how: str = "mean") -> float:
     0.9
     >>> aggregate([0.95], "balanced")
     0.95
+    >>> aggregate([0.7, 1.0, 0.8, 2.0], "guarded")  # max(0.7, median(1.0, 0.8, 2.0) / 1.25)
+    0.8
     """
     v = np.asarray(values, dtype=float)
     if v.size == 0:
@@ -217,6 +224,12 @@ def aggregate(values: Sequence[float], how: str = "mean") -> float:
         return float(np.max(v))
     if how == "balanced":
         return float(max(v[0], np.mean(v[1:]))) if v.size > 1 else float(v[0])
+    if how == "guarded":
+        if v.size == 1:
+            return float(v[0])
+        if not np.all(np.isfinite(v)):
+            return math.nan  # a failed run is not hidden by the median
+        return float(max(v[0], np.median(v[1:]) / GUARD_RATIO))
     raise SearchError(f"aggregate must be one of {AGGREGATES}, got {how!r}")
 
 
