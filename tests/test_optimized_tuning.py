@@ -429,3 +429,31 @@ def test_cli_tune_validate_runs_the_three_sets_on_every_scenario(tmp_path, capsy
         assert g.J_c2.iloc[0] == g.J_c2.iloc[1]
     assert "median" in capsys.readouterr().out
     assert main([*args[:-2], "--scenario-dir", str(tmp_path / "none"), "--out", str(out)]) == 2
+
+
+def test_cli_tune_front_runs_the_good_trials_elsewhere(tmp_path, capsys):
+    assert main(tune_args(tmp_path, 4)) == 0
+    trials = pd.read_csv(tmp_path / "trials.csv")
+    done = trials[trials.state == "COMPLETE"]
+    cut = float(done.J_c2.median())
+    second = tmp_path / "second.toml"
+    second.write_text(Path(SCENARIO).read_text().replace('"short_two_events"', '"second"')
+                      .replace("t_s = 50.0", "t_s = 90.0", 1))
+    out = tmp_path / "front.csv"
+    args = ["tune-front", "--trials-csv", str(tmp_path / "trials.csv"), "--max-J", repr(cut),
+            "--scenario", str(second), "--workers", "2", "--plant", FAKE_PLANT, "--out",
+            str(out)]
+    assert main(args) == 0
+    front = pd.read_csv(out)
+    assert sorted(front.number) == sorted(done.number[done.J_c2 <= cut])
+    assert (front.J_c2 <= cut).all() and list(front.J_c2) == sorted(front.J_c2)
+    # the median elsewhere is that set's J on the second scenario (one scenario: its J)
+    best = read_params(tmp_path / "best.toml", "rmpc")
+    again = ot.evaluate_on({"b": best}, [str(second)], plant=FAKE_PLANT, cache=False)
+    row = front[front.number == read_provenance(tmp_path / "best.toml")["trial"]]
+    assert row["median"].item() == pytest.approx(again.J_c2.item(), rel=1e-12)
+    assert "trials with J_c2 <=" in capsys.readouterr().out
+    assert main([*args[:4], "-1", *args[5:]]) == 2
+    assert "--max-J must be a positive number" in capsys.readouterr().err
+    assert main([*args[:6], "seed-1001", *args[7:]]) == 2
+    assert "validation scenario" in capsys.readouterr().err

@@ -98,6 +98,8 @@ COMMANDS: list[Command] = [
             cli_tune.add_arguments, cli_tune.run),
     Command("tune-validate", "Paper, guideline and tuned rmpc parameters on the validation "
             "scenarios", cli_tune.add_validate_arguments, cli_tune.run_validate),
+    Command("tune-front", "The trials good on one scenario, run on others (overfitting check)",
+            cli_tune.add_front_arguments, cli_tune.run_front),
 ]
 
 

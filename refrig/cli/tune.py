@@ -302,3 +302,58 @@ def run_validate(args: argparse.Namespace) -> int:
     print(distribution(table).to_string(float_format=lambda x: f"{x:.4f}"))
     print(f"{len(scenarios)} scenarios x {len(sets)} parameter sets -> {out}")
     return 0
+
+
+# --- refrig tune-front ----------------------------------------------------------------------
+
+
+def add_front_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``refrig tune-front``."""
+    parser.add_argument("--trials-csv", required=True, metavar="FILE.csv",
+                        help="the trials of an rmpc study on one scenario (refrig tune's "
+                             "--trials-csv)")
+    parser.add_argument("--max-J", type=float, required=True, metavar="J",
+                        help="keep the completed trials with J against C2 at most this")
+    parser.add_argument("--scenario", action="append", required=True, metavar="NAME|FILE",
+                        help="a scenario to run the kept sets on (repeat it; never a "
+                             "validation scenario)")
+    _add_executor_arguments(parser)
+    parser.add_argument("--plant", default=DEFAULT_PLANT, metavar="MODULE:CLASS",
+                        help=f"plant simulator class (default: {DEFAULT_PLANT})")
+    parser.add_argument("--cache-dir", default=None, metavar="DIR",
+                        help="folder of the run cache (default: refrig.benchmark.sweeps')")
+    parser.add_argument("--out", required=True, metavar="FILE.csv",
+                        help="one row per kept trial: its J, the median and worst elsewhere")
+
+
+def run_front(args: argparse.Namespace) -> int:
+    """Run ``refrig tune-front``; raises ValueError on bad input (exit code 2)."""
+    import math
+
+    import pandas as pd
+
+    from refrig.study.optimized_tuning import benchmark_front
+
+    out = check_writable_file(Path(args.out), "--out")
+    if not (math.isfinite(args.max_J) and args.max_J > 0):
+        raise ValueError(f"--max-J must be a positive number, got {args.max_J}")
+    try:
+        trials = pd.read_csv(args.trials_csv)
+    except FileNotFoundError:
+        raise ValueError(f"--trials-csv {args.trials_csv}: no such file") from None
+    missing = {"number", "state", "J_c2"} - set(trials.columns)
+    if missing:
+        raise ValueError(f"--trials-csv {args.trials_csv}: not a trials table (no column "
+                         f"{min(missing)!r})")
+    executor, close = _executor(args)
+    try:
+        table = benchmark_front(trials, args.max_J, args.scenario, plant=args.plant,
+                                executor=executor, cache_dir=args.cache_dir, progress=True)
+    finally:
+        close()
+    write_text_atomic(table.to_csv(index=False, float_format="%.17g"), out)
+    print(f"{len(table)} trials with J_c2 <= {args.max_J:g}: median elsewhere "
+          f"{table['median'].min():.4f} to {table['median'].max():.4f}, "
+          f"{table['median_over_J'].min():.2f} to {table['median_over_J'].max():.2f} times "
+          f"their J -> {out}")
+    return 0

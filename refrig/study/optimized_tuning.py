@@ -933,6 +933,49 @@ def recheck_stored(params_file: str | Path, executor: Executor | None = None,
     return res
 
 
+def benchmark_front(trials: pd.DataFrame, max_J: float, scenarios: Sequence[str | Path],
+                    plant: str = DEFAULT_PLANT, executor: Executor | None = None,
+                    cache_dir=None, cache: bool = True, progress: bool = False
+                    ) -> pd.DataFrame:
+    """Every completed trial of a single-scenario study with J against C2 at most ``max_J``
+    there, run on other scenarios: does what is good on the benchmark hold elsewhere?
+
+    Parameters
+    ----------
+    trials : pandas.DataFrame
+        A :func:`trials_table` (e.g. read back from ``rmpc_trials.csv``) of an ``rmpc`` study.
+    max_J : float
+        Largest J against C2 on the study's scenario kept.
+    scenarios : sequence
+        Where the kept sets run (not the validation scenarios).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per kept trial, best first: ``number``, ``J_c2`` (the study's), ``median``
+        and ``worst`` J against C2 over ``scenarios``, ``median_over_J``.
+    """
+    check_training_scenarios([str(s) for s in scenarios])
+    kept = trials[(trials["state"] == "COMPLETE") & (trials["J_c2"] <= max_J)]
+    kept = kept.sort_values(["J_c2", "number"])
+    names = [d.name for d in RMPC_SPACE]
+    sets = {str(int(r["number"])): to_params({k: r[k] for k in names})
+            for _, r in kept.iterrows()}
+    if not sets:
+        raise SearchError(f"no completed trial has J_c2 <= {max_J:g}")
+    table = evaluate_on(sets, scenarios, plant=plant, executor=executor, cache_dir=cache_dir,
+                        cache=cache, progress=progress)
+    v = table["J_c2"].to_numpy(dtype=float)
+    table = table.assign(J_c2=np.where(np.isfinite(v), v, np.inf))  # a failed run: the worst
+    g = table.groupby("params", sort=False)["J_c2"]
+    out = pd.DataFrame({"number": [int(k) for k in sets],
+                        "J_c2": kept["J_c2"].to_numpy(dtype=float),
+                        "median": g.median().reindex(list(sets)).to_numpy(),
+                        "worst": g.max().reindex(list(sets)).to_numpy()})
+    out["median_over_J"] = out["median"] / out["J_c2"]
+    return out
+
+
 # --- generalization: parameter sets on scenarios the search never saw ---------------------
 
 
