@@ -337,10 +337,9 @@ def test_cli_tune_rmpc_sci_balanced_writes_what_benchmark_reads(tmp_path):
     assert len(per) == 2 and prov["J_c2"] == pytest.approx(max(per[0], per[1]), rel=1e-12)
     trials = pd.read_csv(tmp_path / "t.csv")
     assert {"settle_window", "settle_tol_ratio"} <= set(trials.columns)
-    assert params["settle_tol"] == pytest.approx(
-        tuple(r * e for r, e in zip([trials.loc[trials.number == prov["trial"],
-                                                "settle_tol_ratio"].item()] * 2,
-                                    params["e_th"], strict=True)), rel=1e-12)
+    ratio = trials.loc[trials.number == prov["trial"], "settle_tol_ratio"].item()
+    assert params["settle_tol"] == pytest.approx(tuple(ratio * e for e in params["e_th"]),
+                                                 rel=1e-12)
     # the stored objective is reproduced by recheck_stored, and a changed one is caught
     res = ot.recheck_stored(out, cache=False)
     assert [r["J_c2"] for r in res.per_scenario] == pytest.approx(per, abs=1e-9)

@@ -917,9 +917,8 @@ def recheck_stored(params_file: str | Path, executor: Executor | None = None,
     controller = data.get("controller", "rmpc")
     prov = data.get("provenance", {})
     params = read_params(path, controller)
-    scenarios = [s if s == Path(s).stem and not s.endswith(".toml") else
-                 str(Path(s) if Path(s).is_absolute() else REPO_ROOT / s)
-                 for s in prov["scenarios"]]
+    # a name (pid2018) as it is; a file relative to the repository, where the study ran
+    scenarios = [str(REPO_ROOT / s) if s.endswith(".toml") else s for s in prov["scenarios"]]
     ev = Evaluator(scenarios=scenarios, plant=prov.get("plant", DEFAULT_PLANT),
                    executor=executor, cache_dir=cache_dir, cache=cache, controller=controller,
                    aggregate=prov.get("aggregate", "mean"))
