@@ -258,14 +258,6 @@ def sci_candidate_name(window: int, ratio: float) -> str:
     return f"{window} s, {ratio:g} e_th"
 
 
-def training_scenarios() -> list[Path]:
-    """The training scenarios ``data/tuning/training/seed-*.toml`` (never validation seeds)."""
-    files = sorted((DATA_DIR / "tuning" / "training").glob("seed-*.toml"))
-    if not files:
-        raise FileNotFoundError("no training scenario in data/tuning/training/")
-    return files
-
-
 def compare_sci_candidates(scenarios: Sequence[str | Path], candidates=SCI_CANDIDATES,
                            plant: str | None = None, executor=None, cache_dir=None,
                            cache: bool = True, progress: bool = False) -> pd.DataFrame:
@@ -289,6 +281,23 @@ def compare_sci_candidates(scenarios: Sequence[str | Path], candidates=SCI_CANDI
     return evaluate_on(sets, scenarios, plant=plant or DEFAULT_PLANT, executor=executor,
                        cache_dir=cache_dir, cache=cache, progress=progress,
                        controllers=dict.fromkeys(sets, "rmpc-sci"))
+
+
+def sci_candidate_summary(table: pd.DataFrame) -> pd.DataFrame:
+    """Per candidate of a :func:`compare_sci_candidates` table: median and worst J against C2,
+    how many scenarios have J < 1, and how many scenarios there are.
+
+    Examples
+    --------
+    >>> t = pd.DataFrame({"params": ["a", "a", "b", "b"], "J_c2": [0.5, 1.1, 0.8, 0.9]})
+    >>> sci_candidate_summary(t)["J < 1"].tolist()
+    [1, 2]
+    """
+    g = table.groupby("params", sort=False)["J_c2"]
+    out = pd.DataFrame({"median J vs C2": g.median(), "worst J vs C2": g.max(),
+                        "J < 1": g.apply(lambda v: int((v < 1).sum())), "scenarios": g.size()})
+    out.index.name = "window, tolerance"
+    return out
 
 
 def choose_sci_candidate(table: pd.DataFrame) -> str:
@@ -371,6 +380,7 @@ def main(argv=None) -> int:
 
 def _main_sci_candidates(args) -> int:
     from refrig.files import write_text_atomic
+    from refrig.study.optimized_tuning import training_scenarios
 
     scenarios = ["pid2018", *map(str, training_scenarios())]
     with LazyProcessPool(args.workers) as pool:
@@ -378,9 +388,7 @@ def _main_sci_candidates(args) -> int:
                                        progress=True)
     RESULTS_DIR.mkdir(parents=True, exist_ok=True)
     write_text_atomic(table.to_csv(index=False, float_format="%.17g"), SCI_CANDIDATES_FILE)
-    g = table.groupby("params", sort=False)["J_c2"]
-    print(pd.DataFrame({"median J": g.median(), "worst J": g.max(),
-                        "J < 1": g.apply(lambda v: int((v < 1).sum()))}).round(4).to_string())
+    print(sci_candidate_summary(table).round(4).to_string())
     print(f"chosen by the rule: {choose_sci_candidate(table)} -> {SCI_CANDIDATES_FILE}")
     return 0
 

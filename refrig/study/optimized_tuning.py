@@ -4,10 +4,11 @@ The paper tunes ``W_y`` and ``K_I`` by trial and error and names an optimized se
 work. This module does that search with Optuna over the parameters of ``rmpc``
 (:data:`RMPC_SPACE`: the ratio of the ``W_y`` entries, ``K_I``, ``e_th``, ``N_p``, ``N_u`` and a
 scale of the observer poles) or of ``rmpc-sci`` (:data:`RMPC_SCI_SPACE`: the same and the two
-parameters of its settled condition), minimizing J against C2 (the paper's stronger baseline; J
-against C1 is recorded too) on one or more training scenarios, combined by their mean, their
-worst or the ``balanced`` rule (:func:`aggregate`), and evaluates what it finds on scenarios it
-never saw (:func:`evaluate_on`, :func:`distribution`).
+parameters of its settled condition and the move weights; :data:`RMPC_MOVES_SPACE` is ``rmpc``'s
+with the move weights), minimizing J against C2 (the paper's stronger baseline; J against C1 is
+recorded too) on one or more training scenarios, combined by one of :data:`AGGREGATES`, and
+evaluates what it finds on scenarios it never saw (:func:`evaluate_on`, :func:`distribution`,
+:func:`benchmark_front`).
 
 How a search runs (:func:`run_search`)
 --------------------------------------
@@ -239,9 +240,9 @@ def distributions(space: Sequence[Dimension] = RMPC_SPACE) -> dict:
 
 
 def to_params(values: Mapping[str, float]) -> dict:
-    """The controller keyword arguments of a point of :data:`RMPC_SPACE` (``rmpc``) or of
-    :data:`RMPC_SCI_SPACE` (``rmpc-sci``: the point has ``settle_window`` and
-    ``settle_tol_ratio`` too).
+    """The controller keyword arguments of a point of a space of :data:`SPACES` (a point of
+    :data:`RMPC_SCI_SPACE` has ``settle_window`` and ``settle_tol_ratio`` too, and one of it or
+    of :data:`RMPC_MOVES_SPACE` ``W_du_1`` and ``W_du_2``).
 
     Examples
     --------
@@ -330,7 +331,7 @@ class SearchSettings:
     Parameters
     ----------
     controller : str
-        A controller of :data:`SPACES` (``'rmpc'`` or ``'rmpc-sci'``).
+        ``'rmpc'`` or ``'rmpc-sci'`` (the controllers of :data:`SPACE_CONTROLLER`).
     sampler : {'tpe', 'cmaes'}
         Optuna's TPE (multivariate) or CMA-ES (population = ``batch_size``, at least 4).
     seed : int
@@ -345,7 +346,7 @@ class SearchSettings:
     warm_start : bool
         Trial 0 is the paper's parameters (a point of the space), so the search starts from
         where the paper stopped.
-    aggregate : {'mean', 'worst', 'balanced'}
+    aggregate : {'mean', 'worst', 'balanced', 'guarded'}
         How the J of the scenarios combine (:func:`aggregate`).
     space : str
         The search space, a name of :data:`SPACES` for ``controller``; empty: the
@@ -988,11 +989,29 @@ def validation_scenarios(folder: str | Path | None = None) -> list[Path]:
     """
     from refrig.paths import DATA_DIR
 
-    folder = Path(folder) if folder is not None else DATA_DIR / "scenarios" / "validation"
+    return _seed_files(folder or DATA_DIR / "scenarios" / "validation", "validation")
+
+
+def _seed_files(folder: str | Path, kind: str) -> list[Path]:
+    folder = Path(folder)
     files = sorted(folder.glob("seed-*.toml"))
     if not files:
-        raise FileNotFoundError(f"no validation scenario (seed-*.toml) in {folder}")
+        raise FileNotFoundError(f"no {kind} scenario (seed-*.toml) in {folder}")
     return files
+
+
+def training_scenarios(folder: str | Path | None = None) -> list[Path]:
+    """The training scenario files ``data/tuning/training/seed-XXXX.toml`` (seeds disjoint
+    from the validation seeds), by seed.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the folder has none.
+    """
+    from refrig.paths import DATA_DIR
+
+    return _seed_files(folder or DATA_DIR / "tuning" / "training", "training")
 
 
 def evaluate_on(param_sets: Mapping[str, Mapping], scenarios: Sequence[str | Path],
