@@ -57,13 +57,14 @@ test: $(STAMP)
 TUNING := data/tuning
 TRAINING_SEEDS := 2001 2002 2003 2004
 tuning-data: $(STAMP)
-	rm -f $(TUNING)/rmpc_study.journal $(TUNING)/rmpc_train_study.journal \
+	rm -f $(TUNING)/rmpc_pid2018_study.journal $(TUNING)/rmpc_train_study.journal \
 		$(TUNING)/guideline_best.toml
 	$(BIN)/refrig tune --controller rmpc --trials 400 --workers 2 --seed 0 \
-		--storage $(TUNING)/rmpc_study.journal --out $(TUNING)/rmpc_best.toml \
-		--trials-csv $(TUNING)/rmpc_trials.csv
-	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc_best.toml \
-		--guideline $(TUNING)/guideline_best.toml --workers 2 --out $(TUNING)/validation.csv
+		--storage $(TUNING)/rmpc_pid2018_study.journal --out $(TUNING)/rmpc_pid2018_best.toml \
+		--trials-csv $(TUNING)/rmpc_pid2018_trials.csv
+	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc_pid2018_best.toml \
+		--guideline $(TUNING)/guideline_best.toml --workers 2 \
+		--out $(TUNING)/validation_pid2018.csv
 	$(BIN)/refrig tune --controller rmpc --trials 120 --workers 2 --seed 0 --scenario pid2018 \
 		$(foreach s,$(TRAINING_SEEDS),--scenario $(TUNING)/training/seed-$(s).toml) \
 		--storage $(TUNING)/rmpc_train_study.journal --out $(TUNING)/rmpc_train_best.toml \
@@ -75,14 +76,16 @@ tuning-data: $(STAMP)
 # The searches on pid2018 and the twelve training scenarios seed-2001..2012: rmpc with the
 # balanced aggregate (max of J on pid2018 and the mean J on the others) and with the guarded one
 # (max of J on pid2018 and the others' median / 1.25), rmpc with the move weights (balanced),
+# rmpc with the move weights (guarded, 480 trials: the tuned rmpc, rmpc_best.toml),
 # and rmpc-sci (its space adds the settled condition and the move weights) with the worst J over
 # the thirteen; the pid2018-only trials with J <= 0.758 run on the twelve (tune-front); the
-# comparison of rmpc-sci's candidate default settings. About 30 min on two quiet cores.
+# comparison of rmpc-sci's candidate default settings. About 55 min on two quiet cores.
 TRAINING_SEEDS_13 := $(shell seq 2001 2012)
 TRAINING_13 := --scenario pid2018 $(foreach s,$(TRAINING_SEEDS_13),--scenario $(TUNING)/training/seed-$(s).toml)
 tuning-data-13: $(STAMP)
 	rm -f $(TUNING)/rmpc_balanced_study.journal $(TUNING)/rmpc_guarded_study.journal \
-		$(TUNING)/rmpc-moves_study.journal $(TUNING)/rmpc-sci_study.journal
+		$(TUNING)/rmpc-moves_study.journal $(TUNING)/rmpc_study.journal \
+		$(TUNING)/rmpc-sci_study.journal
 	$(BIN)/refrig tune --controller rmpc --aggregate balanced --trials 160 --workers 2 --seed 0 \
 		$(TRAINING_13) --storage $(TUNING)/rmpc_balanced_study.journal \
 		--out $(TUNING)/rmpc_balanced_best.toml --trials-csv $(TUNING)/rmpc_balanced_trials.csv
@@ -100,7 +103,12 @@ tuning-data-13: $(STAMP)
 		--out $(TUNING)/rmpc-moves_best.toml --trials-csv $(TUNING)/rmpc-moves_trials.csv
 	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc-moves_best.toml \
 		--guideline $(TUNING)/guideline_best.toml --workers 2 --out $(TUNING)/validation_moves.csv
-	$(BIN)/refrig tune-front --trials-csv $(TUNING)/rmpc_trials.csv --max-J 0.758 \
+	$(BIN)/refrig tune --controller rmpc --space rmpc-moves --aggregate guarded --trials 480 \
+		--workers 2 --seed 0 $(TRAINING_13) --storage $(TUNING)/rmpc_study.journal \
+		--out $(TUNING)/rmpc_best.toml --trials-csv $(TUNING)/rmpc_trials.csv
+	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc_best.toml \
+		--guideline $(TUNING)/guideline_best.toml --workers 2 --out $(TUNING)/validation.csv
+	$(BIN)/refrig tune-front --trials-csv $(TUNING)/rmpc_pid2018_trials.csv --max-J 0.758 \
 		$(foreach s,$(TRAINING_SEEDS_13),--scenario $(TUNING)/training/seed-$(s).toml) \
 		--workers 2 --out $(TUNING)/pid2018_front.csv
 	$(BIN)/refrig tune --controller rmpc-sci --aggregate worst --trials 200 --workers 2 --seed 0 \

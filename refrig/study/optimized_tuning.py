@@ -943,7 +943,8 @@ def benchmark_front(trials: pd.DataFrame, max_J: float, scenarios: Sequence[str 
     Parameters
     ----------
     trials : pandas.DataFrame
-        A :func:`trials_table` (e.g. read back from ``rmpc_trials.csv``) of an ``rmpc`` study.
+        A :func:`trials_table` (e.g. read back from ``rmpc_pid2018_trials.csv``) of an
+        ``rmpc`` study.
     max_J : float
         Largest J against C2 on the study's scenario kept.
     scenarios : sequence
