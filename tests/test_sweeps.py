@@ -345,6 +345,11 @@ def test_ctrl_c_ends_the_pool_workers(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         run_many([RunSpec.make("c1", scenario=SCENARIO, plant=FAKE_PLANT)], executor=lazy,
                  cache_dir=tmp_path, progress=False)
-    proc.join(timeout=30)
-    assert not proc.is_alive() and lazy._pool is None
+    # The executor's manager thread reaps the worker too: if it wins the race for waitpid, the
+    # Process object reads "alive" until that thread has stored the exit code, so wait for the
+    # exit code itself rather than trusting one join().
+    deadline = time.monotonic() + 30
+    while proc.exitcode is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert proc.exitcode is not None and lazy._pool is None
     assert list(tmp_path.iterdir()) == []
