@@ -91,3 +91,16 @@ def test_set_up_cell_is_hidden(chapter):
     tags = set(first.metadata.get("tags", []))
     assert tags & {"hide-input", "remove-input", "remove-cell"}, (
         f"{chapter}: its first code cell (the set-up) is shown in full; tag it hide-input")
+
+
+def test_intro_plan_names_every_chapter_in_order():
+    """The introduction's chapter plan lists each chapter of _toc.yml (but itself and the
+    references), in the table of contents' order, so that it cannot fall behind the book."""
+    toc = yaml.safe_load((REPO_ROOT / "_toc.yml").read_text(encoding="utf-8"))
+    expected = [e.split("/")[-1] for e in _toc_files(toc)
+                if e not in (toc["root"], "book/references")]
+    intro = (REPO_ROOT / "book" / "intro.md").read_text(encoding="utf-8")
+    plan = intro.split("## Chapter plan", 1)[1].split("\n## ", 1)[0]
+    named = re.findall(r"^\d+\. \*\*(?:Appendix: )?\{doc\}`([a-z_]+)`\*\*", plan,
+                       flags=re.MULTILINE)
+    assert named == expected, f"the intro's plan {named} is not the book's chapters {expected}"
