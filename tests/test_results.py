@@ -10,6 +10,7 @@ from refrig.study.results import (
     published_table2,
     saturation_episodes,
     saturation_summary,
+    table2_beside,
     table2_side_by_side,
 )
 
@@ -39,6 +40,24 @@ def test_side_by_side_differences():
     assert np.allclose(table["difference vs C2"], 1.0 - pub["vs_c2"].to_numpy())
     with pytest.raises(ValueError, match="missing rows"):
         table2_side_by_side(ours.drop(index="J"))
+
+
+def test_table2_beside_keeps_each_set_and_the_published_numbers():
+    a = pd.DataFrame({"c1": np.arange(9.0), "c2": np.ones(9)}, index=list(TABLE2_KEYS))
+    b = pd.DataFrame({"c2": 2 * np.ones(9), "c1": -np.arange(9.0)},
+                     index=list(reversed(TABLE2_KEYS)))  # other row and column order
+    table = table2_beside({"a": a, "b": b})
+    pub = published_table2()
+    assert list(table.columns) == ["paper label", "a vs C1", "a vs C2", "b vs C1", "b vs C2",
+                                   "published vs C1", "published vs C2"]
+    assert table.loc["J", "a vs C1"] == 8.0 and table.loc["RIAE1", "b vs C2"] == 2.0
+    assert table.loc["RIAE1", "b vs C1"] == -8.0  # matched by row key, not by position
+    assert np.array_equal(table["published vs C2"], pub["vs_c2"].to_numpy(dtype=float))
+    assert table.loc["RITAE2_1140", "paper label"] == "RITAE2 (3rd)"
+    with pytest.raises(ValueError, match="b: the table needs rows"):
+        table2_beside({"a": a, "b": b.drop(index="J")})
+    with pytest.raises(ValueError, match="sets"):
+        table2_beside({})
 
 
 def test_saturation_episodes_closed_form():

@@ -11,7 +11,7 @@ validation), :mod:`~refrig.study.reproducibility` (versions, machine, timings),
 from refrig._exports import lazy_exports
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, {
-    "results": ("published_table2", "table2_side_by_side", "saturation_episodes",
+    "results": ("published_table2", "table2_side_by_side", "table2_beside", "saturation_episodes",
                 "saturation_summary"),
     "benchmark_report": ("plot_scenario", "plot_runs", "comparison_table"),
     "mpc_report": ("output_estimates", "plan_vs_realised", "solver_agreement",

@@ -7,6 +7,7 @@ every number of the chapter is computed and unit-tested.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,10 +41,7 @@ def table2_side_by_side(ours: pd.DataFrame, published: pd.DataFrame | None = Non
         Default: :func:`published_table2`.
     """
     published = published_table2() if published is None else published
-    missing = [k for k in TABLE2_KEYS if k not in ours.index]
-    if missing or not {"c1", "c2"} <= set(ours.columns):
-        raise ValueError(f"the table needs rows {list(TABLE2_KEYS)} and columns c1, c2; "
-                         f"missing rows {missing}, columns {list(ours.columns)}")
+    _check_relative_table(ours, "ours")
     out = pd.DataFrame(index=list(TABLE2_KEYS))
     out["paper label"] = published.loc[list(TABLE2_KEYS), "label"].to_numpy()
     for ref in ("c1", "c2"):
@@ -52,6 +50,47 @@ def table2_side_by_side(ours: pd.DataFrame, published: pd.DataFrame | None = Non
             dtype=float)
         out[f"difference vs {ref.upper()}"] = out[f"ours vs {ref.upper()}"] - out[f"paper vs {ref.upper()}"]
     return out
+
+
+def table2_beside(sets: Mapping[str, pd.DataFrame],
+                  published: pd.DataFrame | None = None) -> pd.DataFrame:
+    """The relative entries of several controllers or parameter sets beside the published ones.
+
+    Parameters
+    ----------
+    sets : mapping of str to pandas.DataFrame
+        For each name, a relative table (rows ``RIAE1`` .. ``J``, columns ``c1``, ``c2``), as
+        :func:`refrig.benchmark.indices.relative_table` returns it.
+    published : pandas.DataFrame, optional
+        Default: :func:`published_table2`.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Indexed by :data:`TABLE2_KEYS`: ``paper label``, then ``<name> vs C1`` and
+        ``<name> vs C2`` for each set in the given order, then ``published vs C1`` and
+        ``published vs C2``.
+    """
+    if not sets:
+        raise ValueError("sets: give at least one relative table")
+    published = published_table2() if published is None else published
+    keys = list(TABLE2_KEYS)
+    out = pd.DataFrame(index=keys)
+    out["paper label"] = published.loc[keys, "label"].to_numpy()
+    for name, table in sets.items():
+        _check_relative_table(table, name)
+        for ref in ("c1", "c2"):
+            out[f"{name} vs {ref.upper()}"] = table.loc[keys, ref].to_numpy(dtype=float)
+    for ref in ("c1", "c2"):
+        out[f"published vs {ref.upper()}"] = published.loc[keys, f"vs_{ref}"].to_numpy(dtype=float)
+    return out
+
+
+def _check_relative_table(table: pd.DataFrame, name: str) -> None:
+    missing = [k for k in TABLE2_KEYS if k not in table.index]
+    if missing or not {"c1", "c2"} <= set(table.columns):
+        raise ValueError(f"{name}: the table needs rows {list(TABLE2_KEYS)} and columns c1, c2; "
+                         f"missing rows {missing}, columns {list(table.columns)}")
 
 
 @dataclass(frozen=True)
