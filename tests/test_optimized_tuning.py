@@ -456,3 +456,29 @@ def test_cli_tune_front_runs_the_good_trials_elsewhere(tmp_path, capsys):
     assert "--max-J must be a positive number" in capsys.readouterr().err
     assert main([*args[:6], "seed-1001", *args[7:]]) == 2
     assert "validation scenario" in capsys.readouterr().err
+
+
+def test_plot_search_history_draws_the_trials_the_running_best_and_the_failures():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    trials = pd.DataFrame({"number": [0, 1, 2, 3, 4],
+                           "state": ["COMPLETE", "FAIL", "COMPLETE", "COMPLETE", "FAIL"],
+                           "value": [3.0, math.nan, 5.0, 1.5, math.nan]})
+    trials["best_so_far"] = trials["value"].where(trials["state"] == "COMPLETE").cummin()
+    fig, ax = plt.subplots()
+    ot.plot_search_history(trials, ax)
+    lines = {line.get_label(): line for line in ax.get_lines()}
+    assert list(lines["trial"].get_xdata()) == [0, 2, 3]
+    assert list(lines["trial"].get_ydata()) == [3.0, 5.0, 1.5]
+    # as trials_table makes it: the running minimum, undefined on the failed rows
+    assert np.array_equal(lines["best so far"].get_ydata(), [3.0, np.nan, 3.0, 1.5, np.nan],
+                          equal_nan=True)
+    assert list(lines["failed trial"].get_xdata()) == [1, 4]
+    assert list(lines["failed trial"].get_ydata()) == [5.0 * 1.3] * 2  # above every dot
+    assert ax.get_yscale() == "log" and ax.get_xlabel() == "trial"
+    ot.plot_search_history(trials, ax, failed_at=42.0)
+    assert list(ax.get_lines()[-1].get_ydata()) == [42.0, 42.0]
+    plt.close(fig)

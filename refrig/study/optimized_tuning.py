@@ -859,6 +859,42 @@ def _num(x) -> float:
     return math.nan if x is None else float(x)
 
 
+def plot_search_history(trials: pd.DataFrame, ax, column: str = "value",
+                        failed_at: float | None = None):
+    """A search's history on a log axis: every completed trial's ``column``, the best so far,
+    and the failed trials as crosses at the height ``failed_at``.
+
+    Parameters
+    ----------
+    trials : pandas.DataFrame
+        A :func:`trials_table` (e.g. read back from a study's trials CSV).
+    ax : matplotlib.axes.Axes
+    column : str
+        What the dots show (default the minimized objective, ``value``).
+    failed_at : float, optional
+        Height of the crosses; default 1.3 times the largest completed ``column``, above every
+        dot.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        ``ax``, with the x label "trial" and a log-scaled y axis; the caller labels y and adds
+        its reference lines and legend.
+    """
+    done = trials[trials["state"] == "COMPLETE"]
+    failed = trials[trials["state"] == "FAIL"]
+    if failed_at is None:
+        failed_at = float(done[column].max()) * 1.3
+    ax.semilogy(done["number"], done[column], ".", color="0.6", label="trial")
+    ax.semilogy(trials["number"], trials["best_so_far"], "-", color="C0", lw=2,
+                label="best so far")
+    ax.plot(failed["number"], np.full(len(failed), failed_at), "x", color="C3",
+            label="failed trial")
+    ax.set_xlabel("trial")
+    ax.grid(alpha=0.3, which="both")
+    return ax
+
+
 def importances(study) -> pd.Series:
     """Optuna's parameter importances (PED-ANOVA, deterministic) of the completed trials,
     largest first."""
