@@ -22,6 +22,13 @@ BASELINES_DIR: Path = DATA_DIR / "baselines"
 PUBLISHED_DIR: Path = DATA_DIR / "published"
 PLANT_PARAMETERS_FILE: Path = DATA_DIR / "plant" / "parameters.toml"
 IDENTIFIED_MODEL_FILE: Path = DATA_DIR / "models" / "identified_4th_order.json"
+#: The training scenarios of the tuning searches (seeds 2001-2012; disjoint from the validation
+#: seeds; ``refrig scenario random --seed S``).
+TRAINING_SCENARIOS_DIR: Path = DATA_DIR / "tuning" / "training"
+#: The stored tuning studies (journals, best parameter sets, trial tables, validation runs).
+TUNING_RESULTS_DIR: Path = DATA_DIR / "tuning"
+#: The stored beyond-the-paper study (runs, segment errors, metadata).
+BEYOND_RESULTS_DIR: Path = DATA_DIR / "results"
 #: The stored side-by-side timing of refrig and the peer MPC tools (``bench/peers.py --write``).
 PEERS_FILE: Path = DATA_DIR / "bench" / "peers.json"
 

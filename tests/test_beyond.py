@@ -75,7 +75,7 @@ def test_sci_defaults_are_the_stored_comparisons_choice():
     table = pd.read_csv(beyond.SCI_CANDIDATES_FILE)
     names = [beyond.sci_candidate_name(w, r) for w, r in beyond.SCI_CANDIDATES]
     assert list(dict.fromkeys(table["params"])) == names
-    from refrig.study.optimized_tuning import training_scenarios
+    from refrig.benchmark.scenario import training_scenarios
 
     training = {p.stem for p in training_scenarios()}
     assert set(table["scenario"]) == {"pid2018", *training}

@@ -657,6 +657,39 @@ def validation_path(seed: int, folder: str | Path | None = None) -> Path:
     return (validation_dir() if folder is None else Path(folder)) / f"seed-{seed}.toml"
 
 
+def validation_scenarios(folder: str | Path | None = None) -> list[Path]:
+    """The validation scenario files ``seed-XXXX.toml`` (default: :func:`validation_dir`), by seed.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the folder has none.
+    """
+    return _seed_files(validation_dir() if folder is None else folder, "validation")
+
+
+def training_scenarios(folder: str | Path | None = None) -> list[Path]:
+    """The training scenario files ``seed-XXXX.toml`` of the tuning searches (seeds disjoint
+    from :data:`VALIDATION_SEEDS`; default folder: ``refrig.paths.TRAINING_SCENARIOS_DIR``).
+
+    Raises
+    ------
+    FileNotFoundError
+        If the folder has none.
+    """
+    from refrig.paths import TRAINING_SCENARIOS_DIR
+
+    return _seed_files(TRAINING_SCENARIOS_DIR if folder is None else folder, "training")
+
+
+def _seed_files(folder: str | Path, kind: str) -> list[Path]:
+    folder = Path(folder)
+    files = sorted(folder.glob("seed-*.toml"))
+    if not files:
+        raise FileNotFoundError(f"no {kind} scenario (seed-*.toml) in {folder}")
+    return files
+
+
 def write_validation_set(folder: str | Path | None = None, seeds=VALIDATION_SEEDS,
                          progress: bool = False) -> list[Path]:
     """Generate the validation scenarios and write them as ``seed-<seed>.toml`` into ``folder``.

@@ -267,8 +267,9 @@ def write_guideline(path: Path, executor=None, cache_dir=None) -> None:
 
 def run_validate(args: argparse.Namespace) -> int:
     """Run ``refrig tune-validate``; raises ValueError on bad input (exit code 2)."""
+    from refrig.benchmark.scenario import validation_scenarios
     from refrig.control.parameters import read_params
-    from refrig.study.optimized_tuning import distribution, evaluate_on, validation_scenarios
+    from refrig.study.optimized_tuning import distribution, evaluate_on
     from refrig.study.tuning import PAPER_PARAMS
 
     out = check_writable_file(Path(args.out), "--out")

@@ -34,7 +34,7 @@ import pandas as pd
 from refrig.benchmark.indices import combined_index, relative_indices
 from refrig.benchmark.scenario import VALIDATION_SEEDS, load_scenario
 from refrig.benchmark.sweeps import LazyProcessPool, RunSpec, run_many
-from refrig.paths import DATA_DIR, SCENARIOS_DIR
+from refrig.paths import BEYOND_RESULTS_DIR, SCENARIOS_DIR
 
 #: The controllers of the chapter, in table order (C1 and C2 are the references).
 CONTROLLERS = ("c1", "c2", "rmpc", "ofmpc", "rmpc-sci", "rmpc-fci", "nmpc")
@@ -43,7 +43,7 @@ LINEAR_CONTROLLERS = ("c1", "c2", "rmpc", "ofmpc", "rmpc-sci", "rmpc-fci")
 #: Samples at the end of each segment whose mean error is the segment's end error.
 END_SAMPLES = 10
 #: Where the stored study lives.
-RESULTS_DIR = DATA_DIR / "results"
+RESULTS_DIR = BEYOND_RESULTS_DIR
 RUNS_FILE = RESULTS_DIR / "beyond_runs.csv"
 SEGMENTS_FILE = RESULTS_DIR / "beyond_segments.csv"
 META_FILE = RESULTS_DIR / "beyond_meta.json"
@@ -379,8 +379,8 @@ def main(argv=None) -> int:
 
 
 def _main_sci_candidates(args) -> int:
+    from refrig.benchmark.scenario import training_scenarios
     from refrig.files import write_text_atomic
-    from refrig.study.optimized_tuning import training_scenarios
 
     scenarios = ["pid2018", *map(str, training_scenarios())]
     with LazyProcessPool(args.workers) as pool:

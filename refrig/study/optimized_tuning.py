@@ -693,9 +693,9 @@ def check_training_scenarios(scenarios: Sequence[str]) -> None:
     """
     import re
 
-    from refrig.paths import DATA_DIR
+    from refrig.paths import VALIDATION_SCENARIOS_DIR
 
-    folder = (DATA_DIR / "scenarios" / "validation").resolve()
+    folder = VALIDATION_SCENARIOS_DIR.resolve()
     for s in scenarios:
         p = Path(s)
         m = re.fullmatch(r"seed-0*(\d+)", p.stem)
@@ -1014,41 +1014,6 @@ def benchmark_front(trials: pd.DataFrame, max_J: float, scenarios: Sequence[str 
 
 
 # --- generalization: parameter sets on scenarios the search never saw ---------------------
-
-
-def validation_scenarios(folder: str | Path | None = None) -> list[Path]:
-    """The validation scenario files ``data/scenarios/validation/seed-XXXX.toml``, by seed.
-
-    Raises
-    ------
-    FileNotFoundError
-        If the folder has none.
-    """
-    from refrig.paths import DATA_DIR
-
-    return _seed_files(folder or DATA_DIR / "scenarios" / "validation", "validation")
-
-
-def _seed_files(folder: str | Path, kind: str) -> list[Path]:
-    folder = Path(folder)
-    files = sorted(folder.glob("seed-*.toml"))
-    if not files:
-        raise FileNotFoundError(f"no {kind} scenario (seed-*.toml) in {folder}")
-    return files
-
-
-def training_scenarios(folder: str | Path | None = None) -> list[Path]:
-    """The training scenario files ``data/tuning/training/seed-XXXX.toml`` (seeds disjoint
-    from the validation seeds), by seed.
-
-    Raises
-    ------
-    FileNotFoundError
-        If the folder has none.
-    """
-    from refrig.paths import DATA_DIR
-
-    return _seed_files(folder or DATA_DIR / "tuning" / "training", "training")
 
 
 def evaluate_on(param_sets: Mapping[str, Mapping], scenarios: Sequence[str | Path],
