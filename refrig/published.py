@@ -33,6 +33,22 @@ from refrig.paths import PUBLISHED_DIR, existing
 if TYPE_CHECKING:
     import pandas as pd
 
+__all__ = [
+    "FACTS_FILE",
+    "INPUT_LIMITS",
+    "OPERATING_POINT",
+    "OTHER_J",
+    "PAPER_CONTROLLER",
+    "SOURCE",
+    "TABLE2",
+    "TABLE2_BY_KEY",
+    "TABLE2_FILE",
+    "PaperController",
+    "PublishedJ",
+    "Table2Row",
+    "table2",
+]
+
 #: The paper's values other than Table 2.
 FACTS_FILE = PUBLISHED_DIR / "known_facts.toml"
 #: The paper's Table 2, one row per entry.
@@ -109,15 +125,14 @@ _FACTS = _load_facts()
 
 #: The paper's reference for these numbers.
 SOURCE: str = _FACTS["source"]
-#: Operating point (Table 1; printed as approximate): inputs (Av %, N Hz), outputs (°C, K).
-U0: tuple[float, float] = (_FACTS["operating_point"]["Av_pct"], _FACTS["operating_point"]["N_Hz"])
-Y0: tuple[float, float] = (_FACTS["operating_point"]["Tsec_evap_out_C"],
-                           _FACTS["operating_point"]["TSH_K"])
-#: Input limits (Av %, N Hz), saturated inside the benchmark's plant.
-U_MIN: tuple[float, float] = (_FACTS["input_limits"]["Av_pct"][0],
-                              _FACTS["input_limits"]["N_Hz"][0])
-U_MAX: tuple[float, float] = (_FACTS["input_limits"]["Av_pct"][1],
-                              _FACTS["input_limits"]["N_Hz"][1])
+#: Operating point (Table 1; printed as approximate), by signal name (``Av_pct``, ``N_Hz``,
+#: ``Tsec_evap_out_C``, ``TSH_K``). The vectors ``U0`` and ``Y0`` are made from it once, in
+#: :mod:`refrig.plant.signals`, in the order of the signals.
+OPERATING_POINT: dict[str, float] = {k: float(v) for k, v in _FACTS["operating_point"].items()}
+#: Input limits ``(low, high)`` by input name (``Av_pct``, ``N_Hz``), saturated inside the
+#: benchmark's plant; the vectors ``U_MIN`` and ``U_MAX`` are in :mod:`refrig.plant.signals`.
+INPUT_LIMITS: dict[str, tuple[float, float]] = {
+    k: (float(v[0]), float(v[1])) for k, v in _FACTS["input_limits"].items()}
 
 _pc = _FACTS["paper_controller"]
 #: The paper's controller parameters.

@@ -17,7 +17,8 @@ from refrig.plant.analysis import (
     time_constants_s,
     valve_for_superheat,
 )
-from refrig.plant.model import D_NOMINAL, U_NOMINAL, Y_TARGET, default_plant
+from refrig.plant.model import default_plant
+from refrig.plant.signals import D0, U0, Y0
 
 # --- closed forms -------------------------------------------------------------------------------
 
@@ -91,26 +92,26 @@ def plant():
 
 def test_grid_solves_the_nominal_point_and_blanks_an_invalid_one(plant):
     # Av = 10 % takes the evaporating pressure below the property fits at 36.45 Hz
-    g = steady_state_grid(plant, [U_NOMINAL[0], 40.0, 10.0], [U_NOMINAL[1]])
-    np.testing.assert_allclose(g.y[0, 0], Y_TARGET, atol=0.01)
+    g = steady_state_grid(plant, [U0[0], 40.0, 10.0], [U0[1]])
+    np.testing.assert_allclose(g.y[0, 0], Y0, atol=0.01)
     assert g.y[1, 0, 1] > g.y[0, 0, 1]  # a narrower valve: more superheat
     assert g.n_missing == 1 and np.isnan(g.y[2, 0]).all() and (2, 0) in g.errors
     assert g.cycle[2][0] is None and g.cycle[0][0]["COP"] > 0
     with pytest.raises(ValueError, match="av_pct"):
-        steady_state_grid(plant, [5.0], [U_NOMINAL[1]])
+        steady_state_grid(plant, [5.0], [U0[1]])
 
 
 def test_valve_for_superheat_holds_the_superheat(plant):
-    ss = valve_for_superheat(plant, 40.0, Y_TARGET[1], n_continuation=2)
+    ss = valve_for_superheat(plant, 40.0, Y0[1], n_continuation=2)
     assert ss.u[1] == pytest.approx(40.0)
-    assert ss.y[1] == pytest.approx(Y_TARGET[1], abs=1e-6)
-    assert ss.u[0] > U_NOMINAL[0]  # more compressor flow needs a wider valve for the same TSH
+    assert ss.y[1] == pytest.approx(Y0[1], abs=1e-6)
+    assert ss.u[0] > U0[0]  # more compressor flow needs a wider valve for the same TSH
 
 
 def test_reachability_of_the_nominal_point_and_of_an_unreachable_reference(plant):
-    segs = [Segment(0.0, 100.0, Y_TARGET.copy(), D_NOMINAL.copy()),
-            Segment(100.0, 300.0, Y_TARGET + [-1.0, 0.0], D_NOMINAL.copy())]
+    segs = [Segment(0.0, 100.0, Y0.copy(), D0.copy()),
+            Segment(100.0, 300.0, Y0 + [-1.0, 0.0], D0.copy())]
     res = reachability(plant, segs)
     assert res[0].reachable
-    np.testing.assert_allclose(res[0].steady_state.u, U_NOMINAL, atol=1e-3)
+    np.testing.assert_allclose(res[0].steady_state.u, U0, atol=1e-3)
     assert not res[1].reachable and res[1].steady_state is None and res[1].reason

@@ -9,13 +9,13 @@ import json
 import pandas as pd
 import pytest
 
-from refrig import published
 from refrig.cli.main import main
 from refrig.cli.plant import format_table, unit_of
-from refrig.plant.model import DISTURBANCE_NAMES, INPUT_NAMES, OUTPUT_NAMES, default_plant
+from refrig.plant.model import default_plant
+from refrig.plant.signals import DISTURBANCES, INPUTS, OUTPUTS, U0, Y0
 
 REQUIRED = [
-    "Av_pct", "N_Hz", *DISTURBANCE_NAMES, "Tsec_evap_out_C", "TSH_K", "P_evap_Pa", "P_cond_Pa",
+    "Av_pct", "N_Hz", *DISTURBANCES, "Tsec_evap_out_C", "TSH_K", "P_evap_Pa", "P_cond_Pa",
     "T_evap_sat_C", "T_cond_sat_C", "h_evap_out_J_kg", "h_comp_out_J_kg", "h_cond_out_J_kg",
     "m_dot_ref_kg_s", "Q_evap_W", "W_comp_W", "Q_cond_W", "COP", "L_evap_two_phase_m",
     "L_evap_superheated_m", "L_cond_superheated_m", "L_cond_two_phase_m", "L_cond_subcooled_m",
@@ -28,9 +28,9 @@ def test_steady_state_json_at_the_nominal_point(tmp_path, capsys):
     data = json.loads(out.read_text())
     assert set(REQUIRED) <= set(data)
     # the calibration's tolerance (the book's plant chapter): each output within 0.01 of the paper's
-    assert data["Tsec_evap_out_C"] == pytest.approx(published.Y0[0], abs=0.01)
-    assert data["TSH_K"] == pytest.approx(published.Y0[1], abs=0.01)
-    assert (data["Av_pct"], data["N_Hz"]) == published.U0
+    assert data["Tsec_evap_out_C"] == pytest.approx(Y0[0], abs=0.01)
+    assert data["TSH_K"] == pytest.approx(Y0[1], abs=0.01)
+    assert (data["Av_pct"], data["N_Hz"]) == tuple(U0)
     assert data["Tsec_evap_in_C"] == -20.0 and data["msec_cond_kg_s"] == 0.15
     # the model has no losses, so the energy balance closes to round-off
     assert data["Q_evap_W"] + data["W_comp_W"] == pytest.approx(data["Q_cond_W"], rel=1e-6)
@@ -47,7 +47,7 @@ def test_steady_state_other_inputs_move_the_outputs(tmp_path):
     data = json.loads(out.read_text())
     assert (data["Av_pct"], data["N_Hz"]) == (55.0, 40.0)
     # a wider valve lowers the superheat (the linearization's sign, tested in test_plant)
-    assert data["TSH_K"] < published.Y0[1] - 0.5
+    assert data["TSH_K"] < Y0[1] - 0.5
 
 
 @pytest.mark.parametrize("args, words", [
@@ -80,14 +80,14 @@ def test_step_response_csv_columns_and_length(tmp_path):
     df = pd.read_csv(out)
     assert len(df) == 61  # samples t = 0 .. 60 s
     assert df["t"].iloc[0] == 0.0 and df["t"].iloc[-1] == 60.0
-    for name in ("t", *INPUT_NAMES, *DISTURBANCE_NAMES, *OUTPUT_NAMES, "P_evap_Pa", "Q_cond_W",
+    for name in ("t", *INPUTS, *DISTURBANCES, *OUTPUTS, "P_evap_Pa", "Q_cond_W",
                  "COP", "L_cond_subcooled_m"):
         assert name in df.columns, name
     assert set(default_plant().cycle_names) <= set(df.columns)
     # the step is at t = 10 s: before it the nominal inputs and outputs, after it the new opening
-    assert (df.loc[df["t"] < 10, "Av_pct"] == published.U0[0]).all()
-    assert df.loc[df["t"] >= 10, "Av_pct"].to_numpy() == pytest.approx(published.U0[0] + 2)
-    assert df["TSH_K"].iloc[0] == pytest.approx(published.Y0[1], abs=0.01)
+    assert (df.loc[df["t"] < 10, "Av_pct"] == U0[0]).all()
+    assert df.loc[df["t"] >= 10, "Av_pct"].to_numpy() == pytest.approx(U0[0] + 2)
+    assert df["TSH_K"].iloc[0] == pytest.approx(Y0[1], abs=0.01)
     assert df["TSH_K"].iloc[-1] < df["TSH_K"].iloc[0]  # opening the valve lowers the superheat
 
 
@@ -126,7 +126,8 @@ def test_calibrate_reproduces_the_frozen_parameters(tmp_path, capsys):
     # gives them again (Newton converges to 1e-10, so 1e-6 relative is far above solver noise),
     # and the written copy differs from the file only in those three values
     from refrig.paths import PLANT_PARAMETERS_FILE
-    from refrig.plant.model import CALIBRATED, PlantParameters
+    from refrig.plant.calibration import CALIBRATED
+    from refrig.plant.equations import PlantParameters
 
     out = tmp_path / "parameters.toml"
     assert main(["calibrate", "--out", str(out)]) == 0

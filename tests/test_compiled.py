@@ -14,8 +14,9 @@ import pytest
 
 from refrig.errors import CacheWarning
 from refrig.plant import compiled
-from refrig.plant.model import D_NOMINAL, U_NOMINAL, Plant, default_plant
+from refrig.plant.model import Plant, default_plant
 from refrig.plant.properties import cache_dir
+from refrig.plant.signals import D0, U0
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -190,9 +191,9 @@ def test_compiled_step_equals_the_interpreter_bit_for_bit():
     x_c = x_i = compiled_plant.steady_state().x
     rng = np.random.default_rng(1)
     for _ in range(5):
-        u = U_NOMINAL + rng.uniform(-3.0, 3.0, 2)
-        x_c, y_c = compiled_plant.step_state_outputs(x_c, u, D_NOMINAL)
-        x_i, y_i = interpreted.step_state_outputs(x_i, u, D_NOMINAL)
+        u = U0 + rng.uniform(-3.0, 3.0, 2)
+        x_c, y_c = compiled_plant.step_state_outputs(x_c, u, D0)
+        x_i, y_i = interpreted.step_state_outputs(x_i, u, D0)
         np.testing.assert_array_equal(x_c, x_i)
         np.testing.assert_array_equal(y_c, y_i)
 
@@ -202,7 +203,7 @@ def test_steady_states_do_not_depend_on_what_was_computed_before():
     point computed after others equals the same point computed first, to the last bit."""
     u, d = np.array([55.0, 40.0]), np.array([-18.0, 0.06, 25.0, 0.15])
     a = Plant()
-    a.steady_state([40.0, 33.0], D_NOMINAL)
-    a.steady_state(U_NOMINAL, [-22.0, 0.07, 32.0, 0.14])
+    a.steady_state([40.0, 33.0], D0)
+    a.steady_state(U0, [-22.0, 0.07, 32.0, 0.14])
     first = Plant().steady_state(u, d)
     np.testing.assert_array_equal(a.steady_state(u, d).x, first.x)

@@ -258,21 +258,22 @@ def test_bounded_error_on_the_plant():
     of boundedness: the estimate neither diverges nor drifts, and the output bias settles to a
     constant smaller than the plant's own output excursion.
     """
-    from refrig.plant.model import D_NOMINAL, U_NOMINAL, PlantSimulator, default_plant
+    from refrig.plant.model import PlantSimulator, default_plant
+    from refrig.plant.signals import D0, U0
 
     plant = default_plant()
     sim = PlantSimulator(plant)
-    y0 = sim.reset(U_NOMINAL, D_NOMINAL)
-    lin = plant.linearize(plant.steady_state(U_NOMINAL, D_NOMINAL))
+    y0 = sim.reset(U0, D0)
+    lin = plant.linearize(plant.steady_state(U0, D0))
     A, B, C = _balanced_truncation(lin.A_r, lin.B_ur, lin.C_r, 4)
-    model = LinearModel(A, B, C, np.zeros((2, 2)), u_op=U_NOMINAL, y_op=y0)
+    model = LinearModel(A, B, C, np.zeros((2, 2)), u_op=U0, y_op=y0)
     obs = LuenbergerObserver(model, POLES, Ts_s=1.0)
-    obs.reset(u0=U_NOMINAL)
+    obs.reset(u0=U0)
     steps = np.array([[3.0, 0.0], [0.0, 1.0], [-3.0, 0.0], [0.0, -1.0], [3.0, 1.0]])
     y, ys, y_err, x_norm = y0, [], [], []
     for k in range(700):
-        u = U_NOMINAL + steps[min(k // 60, len(steps) - 1)]
-        d = D_NOMINAL + (np.array([0.0, 0.0, 3.0, 0.0]) if k >= 300 else 0.0)
+        u = U0 + steps[min(k // 60, len(steps) - 1)]
+        d = D0 + (np.array([0.0, 0.0, 3.0, 0.0]) if k >= 300 else 0.0)
         obs.update(y)
         y_err.append(obs.output_estimate(u) - y)
         x_norm.append(np.linalg.norm(obs.x_hat))

@@ -6,19 +6,10 @@ import numpy as np
 import pytest
 
 from refrig.errors import ValidRegionError
-from refrig.plant.model import (
-    D_NOMINAL,
-    U_MAX,
-    U_MIN,
-    U_NOMINAL,
-    X_SCALE,
-    Y_TARGET,
-    Plant,
-    PlantParameters,
-    PlantSimulator,
-    default_plant,
-    step_response,
-)
+from refrig.plant.equations import X_SCALE, PlantParameters
+from refrig.plant.model import Plant, PlantSimulator, default_plant
+from refrig.plant.responses import step_response
+from refrig.plant.signals import D0, U0, U_MAX, U_MIN, Y0
 
 
 @pytest.fixture(scope="module")
@@ -28,13 +19,13 @@ def plant():
 
 @pytest.fixture(scope="module")
 def nominal(plant):
-    return plant.steady_state(U_NOMINAL, D_NOMINAL)
+    return plant.steady_state(U0, D0)
 
 
 def test_calibrated_operating_point(nominal):
     # the calibration of the book's plant chapter: each output within 0.01 of the paper's operating point
-    assert abs(nominal.y[0] - Y_TARGET[0]) < 0.01
-    assert abs(nominal.y[1] - Y_TARGET[1]) < 0.01
+    assert abs(nominal.y[0] - Y0[0]) < 0.01
+    assert abs(nominal.y[1] - Y0[1]) < 0.01
 
 
 def test_energy_balance_closes(nominal):
@@ -58,10 +49,10 @@ def test_mass_flows_equal_at_steady_state(nominal):
 def test_physically_consistent_temperatures(nominal):
     c = nominal.cycle
     # counter-flow evaporator: the refrigerant leaves colder than the glycol enters
-    assert c["T_evap_sat_C"] < D_NOMINAL[0] - nominal.y[1]
-    assert c["T_evap_out_C"] < D_NOMINAL[0]
+    assert c["T_evap_sat_C"] < D0[0] - nominal.y[1]
+    assert c["T_evap_out_C"] < D0[0]
     # condensing above the air outlet; discharge above condensing
-    assert c["T_cond_sat_C"] > c["T_sec_cond_out_C"] > D_NOMINAL[2]
+    assert c["T_cond_sat_C"] > c["T_sec_cond_out_C"] > D0[2]
     assert c["T_comp_out_C"] > c["T_cond_sat_C"]
     # about half a kilowatt of cooling, a plausible COP
     assert 300 < c["Q_evap_W"] < 800
@@ -83,10 +74,10 @@ def test_charge_is_conserved_in_transients(plant, nominal):
     # error (measured: 1.2e-7 relative after this 120-s transient, hence 1e-6)
     g = np.asarray(plant._jac_charge(nominal.x)).ravel()
     u = np.array([60.0, 45.0])
-    assert abs(g @ plant.rhs(nominal.x, u, D_NOMINAL)) < 1e-12
+    assert abs(g @ plant.rhs(nominal.x, u, D0)) < 1e-12
     x = nominal.x
     for _ in range(120):
-        x = plant.step_state(x, u, D_NOMINAL)
+        x = plant.step_state(x, u, D0)
     assert plant.charge_kg(x) == pytest.approx(plant.charge_kg(nominal.x), rel=1e-6)
 
 
@@ -116,8 +107,8 @@ def test_dc_gains_agree_with_steady_state_differences(plant, nominal):
         um = nominal.u.copy()
         up[j] += du
         um[j] -= du
-        yp = plant.steady_state(up, D_NOMINAL, x0=nominal.x).y
-        ym = plant.steady_state(um, D_NOMINAL, x0=nominal.x).y
+        yp = plant.steady_state(up, D0, x0=nominal.x).y
+        ym = plant.steady_state(um, D0, x0=nominal.x).y
         # central difference: second-order error; the maps are smooth on this scale
         assert np.allclose((yp - ym) / (2 * du), K[:, j], rtol=2e-3, atol=1e-6)
 
@@ -138,7 +129,7 @@ def test_step_responses_settle(plant, nominal, name, step):
     j = 0 if name == "av" else 1
     u = nominal.u.copy()
     u[j] += step
-    ss = plant.steady_state(u, D_NOMINAL, x0=nominal.x)
+    ss = plant.steady_state(u, D0, x0=nominal.x)
     assert df["Tsec_evap_out_C"].iloc[-1] == pytest.approx(ss.y[0], abs=1e-3)
     assert df["TSH_K"].iloc[-1] == pytest.approx(ss.y[1], abs=1e-3)
 
@@ -151,22 +142,22 @@ def test_integration_converged(nominal):
     xa = xb = nominal.x
     worst = 0.0
     for _ in range(120):
-        xa = coarse.step_state(xa, u, D_NOMINAL)
-        xb = fine.step_state(xb, u, D_NOMINAL)
+        xa = coarse.step_state(xa, u, D0)
+        xb = fine.step_state(xb, u, D0)
         worst = max(worst, np.max(np.abs(coarse.outputs(xa) - fine.outputs(xb))))
     assert worst < 1e-4
 
 
 def test_inputs_saturate_inside_the_plant(plant, nominal):
-    x_hi = plant.step_state(nominal.x, [50.0, 80.0], D_NOMINAL)
-    x_max = plant.step_state(nominal.x, [50.0, U_MAX[1]], D_NOMINAL)
+    x_hi = plant.step_state(nominal.x, [50.0, 80.0], D0)
+    x_max = plant.step_state(nominal.x, [50.0, U_MAX[1]], D0)
     assert np.array_equal(x_hi, x_max)
-    x_lo = plant.step_state(nominal.x, [-5.0, 36.0], D_NOMINAL)
-    x_min = plant.step_state(nominal.x, [U_MIN[0], 36.0], D_NOMINAL)
+    x_lo = plant.step_state(nominal.x, [-5.0, 36.0], D0)
+    x_min = plant.step_state(nominal.x, [U_MIN[0], 36.0], D0)
     assert np.array_equal(x_lo, x_min)
     sim = PlantSimulator(plant)
     sim.reset()
-    sim.step([50.0, 10.0], D_NOMINAL)
+    sim.step([50.0, 10.0], D0)
     c = sim.cycle_variables()
     assert c["Av_applied_pct"] == 50.0 and c["N_applied_Hz"] == 30.0
 
@@ -179,12 +170,12 @@ def test_inputs_saturate_inside_the_plant(plant, nominal):
 ])
 def test_bad_disturbances_raise(plant, nominal, d, word):
     with pytest.raises(ValidRegionError, match=word):
-        plant.step_state(nominal.x, U_NOMINAL, d)
+        plant.step_state(nominal.x, U0, d)
 
 
 def test_nan_input_raises(plant, nominal):
     with pytest.raises(ValidRegionError, match="Av_pct"):
-        plant.step_state(nominal.x, [math.nan, 36.45], D_NOMINAL)
+        plant.step_state(nominal.x, [math.nan, 36.45], D0)
 
 
 def test_vanishing_zone_is_reported(plant, nominal):

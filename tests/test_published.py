@@ -18,6 +18,7 @@ from refrig.control.conditional_integral import ConditionalIntegral
 from refrig.control.mpc import RMPC
 from refrig.control.observer import LuenbergerObserver
 from refrig.paths import REPO_ROOT
+from refrig.plant.signals import INPUTS, OUTPUTS, U0, U_MAX, U_MIN
 from refrig.study.results import TABLE2_KEYS, published_table2
 from refrig.study.tuning import PAPER_PARAMS
 
@@ -31,8 +32,8 @@ def test_the_files_hold_the_expected_structure():
     assert PAPER.model_order == len(PAPER.observer_poles)
     assert len(PAPER.W_y) == len(PAPER.K_I) == len(PAPER.e_th) == 2
     assert all(p < 0 for p in PAPER.observer_poles)
-    assert np.all(np.array(published.U_MIN) < published.U0)
-    assert np.all(np.array(published.U0) < published.U_MAX)
+    assert set(published.OPERATING_POINT) == {*INPUTS, *OUTPUTS}
+    assert np.all(U_MIN < U0) and np.all(U0 < U_MAX)
     pub = published_table2()
     assert list(pub.index) == list(TABLE2_KEYS)
     assert pub["vs_c1"].tolist() == [row.vs_c1 for row in published.TABLE2]

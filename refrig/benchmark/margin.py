@@ -6,7 +6,7 @@ The rule (the book's benchmark chapter states it as this project's decision):
 * **margin:** every segment of a scenario (an interval of constant references and
   disturbances, :func:`refrig.plant.analysis.scenario_segments`) has a steady state that meets
   both references (:func:`refrig.plant.analysis.reachability`, which solves
-  :func:`refrig.plant.model.inputs_for_outputs`) with the inputs inside the margin box
+  :func:`refrig.plant.responses.inputs_for_outputs`) with the inputs inside the margin box
   N in [31, 48] Hz and Av in [15, 90] % (:data:`DEFAULT_RULE`), so that each index measures the
   controller and not the plant's capacity;
 * **saturation segments:** a segment the scenario declares a saturation episode (its
@@ -32,6 +32,15 @@ import pandas as pd
 from refrig.errors import ValidRegionError
 from refrig.plant.analysis import Segment, reachability, scenario_segments, valve_for_superheat
 from refrig.plant.signals import DISTURBANCE_DISPLAY_SCALE, DISTURBANCE_LABELS, U_MAX
+
+__all__ = [
+    "DEFAULT_RULE",
+    "MarginReport",
+    "MarginRule",
+    "SegmentMargin",
+    "check_margin",
+    "check_segment",
+]
 
 
 @dataclass(frozen=True)

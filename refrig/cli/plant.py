@@ -5,7 +5,7 @@ the inputs (default: the nominal operating point) and the nominal secondary flux
 outputs and the cycle variables as a table with units, and optionally writes them to JSON.
 
 ``refrig calibrate [--parameters FILE] [--out FILE]`` recomputes the calibrated entries of the
-parameter file (valve coefficient, displacement, charge: :func:`refrig.plant.model.calibrate`)
+parameter file (valve coefficient, displacement, charge: :func:`refrig.plant.calibration.calibrate`)
 and writes them into it (or into a copy), leaving every other line as it is.
 
 ``refrig step-response --input {av,n} --step DELTA [--duration S] --out FILE.csv`` runs an
@@ -26,14 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-import refrig.plant.signals as _signals
 from refrig.files import check_writable_file, write_text_atomic
+from refrig.plant.signals import D0, DISTURBANCES, OUTPUTS, U0, U_MAX, U_MIN
 
 # refrig.plant.model imports CasADi, so it is imported inside the run functions (``refrig --help``
-# stays quick); the limits and the nominal point come from refrig.plant.signals, which is light
-U_MIN = tuple(float(v) for v in _signals.U_MIN)
-U_MAX = tuple(float(v) for v in _signals.U_MAX)
-U_NOMINAL = tuple(float(v) for v in _signals.U0)
+# stays quick); the limits and the operating point come from refrig.plant.signals, which is light
 #: Time of the step in ``step-response`` (s): ten samples of the steady state before it.
 STEP_TIME_S = 10.0
 #: Sampling period of the default plant (s); ``--duration`` must be a whole number of them.
@@ -78,12 +75,12 @@ def format_table(values: dict[str, float]) -> str:
 
 
 def add_steady_state_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--av", type=float, default=U_NOMINAL[0], metavar="PCT",
+    parser.add_argument("--av", type=float, default=float(U0[0]), metavar="PCT",
                         help=f"valve opening, %% in [{U_MIN[0]:g}, {U_MAX[0]:g}] "
-                             f"(default {U_NOMINAL[0]})")
-    parser.add_argument("--n", type=float, default=U_NOMINAL[1], metavar="HZ",
+                             f"(default {U0[0]:g})")
+    parser.add_argument("--n", type=float, default=float(U0[1]), metavar="HZ",
                         help=f"compressor speed, Hz in [{U_MIN[1]:g}, {U_MAX[1]:g}] "
-                             f"(default {U_NOMINAL[1]})")
+                             f"(default {U0[1]:g})")
     parser.add_argument("--json", type=Path, default=None, metavar="FILE",
                         help="also write the inputs, disturbances, outputs and cycle variables "
                              "to this JSON file")
@@ -97,19 +94,19 @@ def steady_state_record(av_pct: float, n_hz: float) -> dict[str, float]:
     ValueError
         If an input is outside its range or not finite, or the plant has no valid steady state.
     """
-    from refrig.plant.model import D_NOMINAL, DISTURBANCE_NAMES, OUTPUT_NAMES, default_plant
+    from refrig.plant.model import default_plant
 
     av = _check_range("--av", av_pct, U_MIN[0], U_MAX[0], "%")
     n = _check_range("--n", n_hz, U_MIN[1], U_MAX[1], "Hz")
     plant = default_plant()
     try:
-        ss = plant.steady_state(np.array([av, n]), D_NOMINAL)
+        ss = plant.steady_state(np.array([av, n]), D0)
     except ValueError as exc:  # ValidRegionError included
         raise ValueError(f"--av {av:g} %, --n {n:g} Hz: the plant has no valid steady state "
                          f"there: {exc}") from exc
     record = {"Av_pct": av, "N_Hz": n}
-    record.update({k: float(v) for k, v in zip(DISTURBANCE_NAMES, ss.d)})
-    record.update({k: float(v) for k, v in zip(OUTPUT_NAMES, ss.y)})
+    record.update({k: float(v) for k, v in zip(DISTURBANCES, ss.d)})
+    record.update({k: float(v) for k, v in zip(OUTPUTS, ss.y)})
     record.update({k: float(v) for k, v in ss.cycle.items() if k not in record})
     record["residual"] = float(ss.residual)
     return record
@@ -143,7 +140,7 @@ def add_step_response_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def step_response_record(input_name: str, step: float, duration_s: float):
-    """The open-loop step response as a DataFrame (see :func:`refrig.plant.step_response`).
+    """The open-loop step response as a DataFrame (see :func:`refrig.plant.responses.step_response`).
 
     Raises
     ------
@@ -152,15 +149,16 @@ def step_response_record(input_name: str, step: float, duration_s: float):
         in [STEP_TIME_S + TS_S, MAX_DURATION_S] or not a whole number of samples, or if the
         plant leaves its valid region (the message gives the time).
     """
-    from refrig.plant.model import default_plant, step_response
+    from refrig.plant.model import default_plant
+    from refrig.plant.responses import step_response
 
     j = {"av": 0, "n": 1}[input_name]
     unit = ("%", "Hz")[j]
     if not math.isfinite(step):
         raise ValueError(f"--step = {step} must be a finite number ({unit})")
-    after = U_NOMINAL[j] + step
+    after = float(U0[j]) + step
     if not U_MIN[j] <= after <= U_MAX[j]:
-        raise ValueError(f"--step = {step:g} takes {('Av', 'N')[j]} from {U_NOMINAL[j]} to "
+        raise ValueError(f"--step = {step:g} takes {('Av', 'N')[j]} from {U0[j]:g} to "
                          f"{after:g} {unit}, outside the allowed range [{U_MIN[j]:g}, "
                          f"{U_MAX[j]:g}] {unit}")
     lo = STEP_TIME_S + TS_S
@@ -197,7 +195,8 @@ def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
-    from refrig.plant.model import CALIBRATED, Plant, calibrate, write_calibration
+    from refrig.plant.calibration import CALIBRATED, calibrate, write_calibration
+    from refrig.plant.model import Plant
 
     if not args.parameters.is_file():
         raise ValueError(f"--parameters {args.parameters}: no such file")

@@ -46,7 +46,8 @@ import numpy as np
 from scipy.optimize import lsq_linear
 
 from refrig.control.mpc import StepRecord, diag_weight, run_summary
-from refrig.plant.model import N_STATES, X_SCALE, Plant, default_plant
+from refrig.plant.equations import N_STATES, X_SCALE
+from refrig.plant.model import Plant, default_plant
 from refrig.plant.properties import cache_dir
 from refrig.plant.signals import U_MAX, U_MIN
 from refrig.published import PAPER_CONTROLLER

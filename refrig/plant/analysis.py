@@ -22,15 +22,23 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from refrig.errors import ValidRegionError
-from refrig.plant.model import (
-    D_NOMINAL,
-    U_MAX,
-    U_MIN,
-    U_NOMINAL,
-    Plant,
-    SteadyState,
-    inputs_for_outputs,
-)
+from refrig.plant.model import Plant, SteadyState
+from refrig.plant.responses import inputs_for_outputs
+from refrig.plant.signals import D0, U0, U_MAX, U_MIN
+
+__all__ = [
+    "Reachability",
+    "Segment",
+    "SteadyStateGrid",
+    "energy_balance_error",
+    "reachability",
+    "relative_gain_array",
+    "scenario_segments",
+    "settling_check",
+    "steady_state_grid",
+    "time_constants_s",
+    "valve_for_superheat",
+]
 
 # --- closed forms ------------------------------------------------------------------------------
 
@@ -124,7 +132,7 @@ class SteadyStateGrid:
         return self.y[:, :, k]
 
 
-def steady_state_grid(plant: Plant, av_pct, n_hz, d=D_NOMINAL) -> SteadyStateGrid:
+def steady_state_grid(plant: Plant, av_pct, n_hz, d=D0) -> SteadyStateGrid:
     """Steady states over the grid ``av_pct`` x ``n_hz`` by continuation.
 
     The grid point nearest the nominal inputs is solved first, from the nominal steady state;
@@ -160,9 +168,9 @@ def steady_state_grid(plant: Plant, av_pct, n_hz, d=D_NOMINAL) -> SteadyStateGri
 
     # relative distance, so that % and Hz weigh alike
     span = U_MAX - U_MIN
-    dist = ((av[:, None] - U_NOMINAL[0]) / span[0]) ** 2 + ((nn[None, :] - U_NOMINAL[1]) / span[1]) ** 2
+    dist = ((av[:, None] - U0[0]) / span[0]) ** 2 + ((nn[None, :] - U0[1]) / span[1]) ** 2
     start = tuple(int(k) for k in np.unravel_index(np.argmin(dist), dist.shape))
-    nominal_x = plant.steady_state(U_NOMINAL, d).x
+    nominal_x = plant.steady_state(U0, d).x
 
     queue = deque([start])
     seen = {start}
@@ -230,7 +238,7 @@ def settling_check(t, y, window_s: float, rel_tol: float = 0.01, abs_tol: float 
     return dev <= rel_tol * abs(y[-1] - y[0]) + abs_tol, dev
 
 
-def valve_for_superheat(plant: Plant, n_hz: float, tsh_K: float, d=D_NOMINAL,
+def valve_for_superheat(plant: Plant, n_hz: float, tsh_K: float, d=D0,
                         n_continuation: int = 10, tol_K: float = 1e-6,
                         max_iter: int = 20) -> SteadyState:
     """The steady state at compressor speed ``n_hz`` whose superheat is ``tsh_K``.
@@ -246,9 +254,9 @@ def valve_for_superheat(plant: Plant, n_hz: float, tsh_K: float, d=D_NOMINAL,
     """
     if not (U_MIN[1] <= n_hz <= U_MAX[1]):
         raise ValueError(f"n_hz = {n_hz} is outside [{U_MIN[1]}, {U_MAX[1]}] Hz")
-    ss = plant.steady_state(U_NOMINAL, d)
-    av = float(U_NOMINAL[0])
-    for n in np.linspace(U_NOMINAL[1], n_hz, n_continuation + 1)[1:]:
+    ss = plant.steady_state(U0, d)
+    av = float(U0[0])
+    for n in np.linspace(U0[1], n_hz, n_continuation + 1)[1:]:
         for _ in range(max_iter):
             ss = plant.steady_state(np.array([av, n]), d, x0=ss.x)
             err = ss.y[1] - tsh_K
@@ -317,7 +325,7 @@ class Reachability:
 def reachability(plant: Plant, segments, tol: float = 0.01) -> list[Reachability]:
     """For each segment, the steady state whose outputs equal the references, if one exists.
 
-    Uses :func:`refrig.plant.inputs_for_outputs` with the segment's disturbances. A segment has
+    Uses :func:`refrig.plant.responses.inputs_for_outputs` with the segment's disturbances. A segment has
     no steady state when that raises; a solution whose outputs miss the references by more than
     ``tol`` is reported as none too.
     """

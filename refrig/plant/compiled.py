@@ -47,6 +47,8 @@ import casadi as ca
 
 from refrig.errors import CacheWarning
 
+__all__ = ["CFLAGS", "FORMAT", "MANIFEST", "OPT", "artefact_key", "build", "cache_root", "load"]
+
 #: Version of the artefact layout; a change makes every old artefact unused.
 FORMAT = 1
 #: Flags of the C compiler for every library (see the module docstring for why these).

@@ -38,6 +38,30 @@ import numpy as np
 from refrig.files import write_bytes_atomic
 from refrig.plant.signals import ZERO_CELSIUS_K
 
+__all__ = [
+    "AIR",
+    "DH_LIQ_HIGH_J_KG",
+    "DH_VAP_HIGH_J_KG",
+    "DH_VAP_LOW_J_KG",
+    "DS_VAP_HIGH_J_KGK",
+    "FLUID",
+    "GLYCOL",
+    "P_AIR_PA",
+    "P_HIGH_PA",
+    "P_LOW_PA",
+    "P_SATURATION_PA",
+    "R404A",
+    "CacheDamaged",
+    "Cheb1D",
+    "Cheb2D",
+    "air_properties",
+    "cache_dir",
+    "coolprop_version",
+    "fit_cache_path",
+    "glycol_properties",
+    "r404a",
+]
+
 FLUID = "R404A"
 
 #: Pressure ranges of the low-pressure (evaporator, suction) and high-pressure (condenser,

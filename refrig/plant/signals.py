@@ -24,21 +24,48 @@ import numpy as np
 
 from refrig import published
 
+__all__ = [
+    "D0",
+    "DISTURBANCES",
+    "DISTURBANCE_DISPLAY_SCALE",
+    "DISTURBANCE_LABELS",
+    "DISTURBANCE_SHORT_NAMES",
+    "DISTURBANCE_UNITS",
+    "EVENT_SIGNALS",
+    "INPUTS",
+    "INPUT_LABELS",
+    "INPUT_SHORT_NAMES",
+    "INPUT_UNITS",
+    "OUTPUTS",
+    "OUTPUT_LABELS",
+    "OUTPUT_SHORT_NAMES",
+    "OUTPUT_UNITS",
+    "RANGES",
+    "REFERENCES",
+    "U0",
+    "U_MAX",
+    "U_MIN",
+    "Y0",
+    "ZERO_CELSIUS_K",
+    "SignalRange",
+]
+
 INPUTS = ("Av_pct", "N_Hz")
 OUTPUTS = ("Tsec_evap_out_C", "TSH_K")
 DISTURBANCES = ("Tsec_evap_in_C", "msec_evap_kg_s", "Tsec_cond_in_C", "msec_cond_kg_s")
 #: Names of the two references, in the order of OUTPUTS (r1 for y1, r2 for y2).
 REFERENCES = ("r1", "r2")
 
-#: Input limits (Av %, N Hz), the paper's (:mod:`refrig.published`); the plant saturates its
-#: inputs to them.
-U_MIN = np.array(published.U_MIN)
-U_MAX = np.array(published.U_MAX)
+#: Input limits (Av %, N Hz), the paper's (:data:`refrig.published.INPUT_LIMITS`); the plant
+#: saturates its inputs to them.
+U_MIN = np.array([published.INPUT_LIMITS[name][0] for name in INPUTS])
+U_MAX = np.array([published.INPUT_LIMITS[name][1] for name in INPUTS])
 
-#: Operating point of the paper (Table 1, :mod:`refrig.published`): inputs and outputs; and the
-#: nominal secondary fluxes, this project's choice for the re-created plant.
-U0 = np.array(published.U0)
-Y0 = np.array(published.Y0)
+#: Operating point: the paper's inputs and outputs (Table 1,
+#: :data:`refrig.published.OPERATING_POINT`), and the nominal secondary fluxes, this project's
+#: choice for the re-created plant. The one name of the operating point in code, tests and book.
+U0 = np.array([published.OPERATING_POINT[name] for name in INPUTS])
+Y0 = np.array([published.OPERATING_POINT[name] for name in OUTPUTS])
 D0 = np.array([-20.0, 0.064503, 30.0, 0.150])
 
 
