@@ -1,4 +1,4 @@
-"""Tests of the step-response identification (refrig.identification.state_space).
+"""Tests of the step-response identification (refrig.identification: experiments, state_space, refinement).
 
 Most tests use a synthetic 4th-order 2x2 plant whose truth is known; one runs the identification
 on the plant re-creation and checks it against the saved model and the exact linearization.
@@ -17,7 +17,9 @@ from scipy.signal import cont2discrete
 from refrig import identification as ide
 from refrig.control.lti import LinearModel, zoh_discretize
 from refrig.errors import ValidRegionError
-from refrig.identification import state_space as _ss  # its private helpers
+from refrig.identification import refinement as _ref  # its private helpers
+from refrig.identification import state_space as _ss
+from refrig.paths import IDENTIFIED_MODEL_FILE
 from refrig.plant.signals import D0, U0, Y0
 
 # --- a synthetic plant --------------------------------------------------------------------------
@@ -171,7 +173,7 @@ def test_closed_form_block_discretization_equals_expm(a0, a1):
     # damped pair, fast poles, and very slow poles (the expm branch)
     A = np.array([[0.0, 1.0], [-a0, -a1]])
     B = np.array([[0.0, 0.3], [1.0, 2.0]])
-    M, Bd = _ss._zoh_block(A, B, 1.0)
+    M, Bd = _ref._zoh_block(A, B, 1.0)
     aug = np.zeros((4, 4))
     aug[:2, :2], aug[:2, 2:] = A, B
     E = expm(aug)
@@ -185,7 +187,7 @@ def test_fast_block_simulation_equals_state_recursion():
               (np.array([[0.0, 1.0], [-0.5, -0.2]]), np.array([[0.0, 1.5], [1.0, 0.3]])),
               (np.array([[-0.3]]), np.array([[1.0, -0.7]]))]
     u = np.repeat(rng.standard_normal((30, 2)), 10, axis=0)
-    X = _ss._block_states(blocks, u, 1.0)
+    X = _ref._block_states(blocks, u, 1.0)
     A = np.zeros((5, 5))
     A[:2, :2], A[2:4, 2:4], A[4:, 4:] = blocks[0][0], blocks[1][0], blocks[2][0]
     B = np.vstack([b[1] for b in blocks])
@@ -195,32 +197,32 @@ def test_fast_block_simulation_equals_state_recursion():
 
 
 def test_every_parameter_vector_is_a_stable_model():
-    st = _ss._Structure(block_sizes=(2, 2, 1), norm_input=(0, 1, 0), m=2)
+    st = _ref._Structure(block_sizes=(2, 2, 1), norm_input=(0, 1, 0), m=2)
     rng = np.random.default_rng(0)
     for _ in range(200):
         theta = rng.normal(0.0, 5.0, size=2 + 2 + 2 + 2 + 1 + 1)
-        for Ak, _ in _ss._theta_to_blocks(theta, st):
+        for Ak, _ in _ref._theta_to_blocks(theta, st):
             assert np.all(np.linalg.eigvals(Ak).real < 0)
 
 
 def test_block_companion_round_trip_keeps_the_transfer_function():
     m = synthetic_model()
-    theta, st, notes = _ss._model_to_theta(m.A, m.B, floor=1e-5, ceiling=1.0)
+    theta, st, notes = _ref._model_to_theta(m.A, m.B, floor=1e-5, ceiling=1.0)
     assert notes == []
-    blocks = _ss._theta_to_blocks(theta, st)
+    blocks = _ref._theta_to_blocks(theta, st)
     u = np.zeros((400, 2))
     u[10:, 0], u[200:, 1] = 1.0, -2.0
-    X = _ss._block_states(blocks, u, 1.0)
+    X = _ref._block_states(blocks, u, 1.0)
     y = ide.simulate_zoh(m, u, 1.0) - 0.0
-    C, _ = _ss._output_map(X, u, y, fit_D=False)
+    C, _ = _ref._output_map(X, u, y, fit_D=False)
     np.testing.assert_allclose(X @ C.T, y, atol=1e-9)
 
 
 def test_unstable_starting_pole_is_mirrored_and_noted():
     A = np.diag([0.01, -0.05, -0.1, -0.3])
     B = np.ones((4, 2)) + np.arange(8).reshape(4, 2) * 0.1
-    theta, st, notes = _ss._model_to_theta(A, B, floor=1e-5, ceiling=1.0)
-    poles = np.concatenate([np.linalg.eigvals(Ak) for Ak, _ in _ss._theta_to_blocks(theta, st)])
+    theta, st, notes = _ref._model_to_theta(A, B, floor=1e-5, ceiling=1.0)
+    poles = np.concatenate([np.linalg.eigvals(Ak) for Ak, _ in _ref._theta_to_blocks(theta, st)])
     np.testing.assert_allclose(np.sort(poles.real), [-0.3, -0.1, -0.05, -0.01], rtol=1e-9)
     assert len(notes) == 1 and "0.01" in notes[0]
 
@@ -335,8 +337,8 @@ def test_saved_model_is_reproduced_by_identify_on_the_plant():
     """
     from refrig.plant.model import PlantSimulator
 
-    saved = ide.load_model(ide.DEFAULT_MODEL_PATH)
-    id_exp, val_exp = ide.load_experiments(ide.DEFAULT_MODEL_PATH)
+    saved = ide.load_model(IDENTIFIED_MODEL_FILE)
+    id_exp, val_exp = ide.load_experiments(IDENTIFIED_MODEL_FILE)
     op = saved.meta["operating_point"]
     plant = PlantSimulator()
     res = ide.identify(plant, id_exp, val_exp, u0=op["u0"], d0=op["d0"], progress=False)

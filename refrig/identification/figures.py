@@ -13,12 +13,8 @@ import numpy as np
 import pandas as pd
 
 from refrig.control.lti import LinearModel
-from refrig.identification.state_space import (
-    SubspaceStart,
-    nrmse_fit,
-    simulate_zoh,
-    to_deviation,
-)
+from refrig.identification.experiments import to_deviation
+from refrig.identification.state_space import SubspaceStart, nrmse_fit, simulate_zoh
 from refrig.plant.signals import INPUT_SHORT_NAMES, INPUT_UNITS, OUTPUT_UNITS
 from refrig.plant.signals import OUTPUT_LABELS as _OUTPUT_AXIS_LABELS
 from refrig.plant.signals import OUTPUT_SHORT_NAMES as OUTPUT_LABELS  # the tables' column labels

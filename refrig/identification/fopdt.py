@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
+__all__ = ["FOPDT", "FOPDTFit", "fit_fopdt"]
+
 
 @dataclass(frozen=True)
 class FOPDT:

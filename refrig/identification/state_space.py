@@ -2,7 +2,8 @@
 
 The paper (section 3) identifies "a fourth order state-space model" of the plant "based on the
 system's step response" with MATLAB's System Identification Toolbox. This module does the same
-with open tools, in four stages:
+with open tools, in four stages (the experiments are :mod:`refrig.identification.experiments`,
+the refinement :mod:`refrig.identification.refinement`; this module does the rest and runs all):
 
 1. **Experiments** (:class:`StepExperiment`, :func:`run_experiments`): from the plant's steady
    state at ``(u0, d0)``, hold the disturbances and step the inputs; record the samples
@@ -42,264 +43,40 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import scipy.linalg as sla
-from scipy.optimize import least_squares
-from scipy.signal import lfilter
 
 from refrig.control.lti import LinearModel, zoh_discretize
+from refrig.identification.experiments import (
+    StepExperiment,
+    default_identification_experiments,
+    default_validation_experiments,
+    experiment_from_dict,
+    experiment_to_dict,
+    run_experiments,
+    to_deviation,
+)
+from refrig.identification.refinement import RefinementReport, refine_output_error, to_modal_form
 from refrig.paths import IDENTIFIED_MODEL_FILE
 from refrig.plant import signals
 
-#: Where ``refrig identify`` keeps the identified model (with its experiments in ``meta``).
-DEFAULT_MODEL_PATH: Path = IDENTIFIED_MODEL_FILE
-
-#: Column names of an experiment's data frame (absolute units: %, Hz, °C, K; time in s).
-DATA_COLUMNS = ("t", "u1", "u2", "y1", "y2")
-
-
-def _signal_definitions() -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
-    """Input names and limits of the benchmark (:mod:`refrig.plant.signals`)."""
-    return tuple(signals.INPUTS), np.asarray(signals.U_MIN, float), np.asarray(signals.U_MAX, float)
-
-
-# --------------------------------------------------------------------------------------------
-# Experiments
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Step:
-    """One step of one input.
-
-    Parameters
-    ----------
-    input : str
-        Name of the stepped input (one of the plant's input names, e.g. ``"Av_pct"``, ``"N_Hz"``).
-    size : float
-        Change of that input at ``time_s``, in the input's units (% or Hz). Steps of one input
-        add up: the level after several steps is ``u0 + sum(sizes)``.
-    time_s : float
-        Time of the step, s; on the sample grid (a multiple of ``Ts``).
-    """
-
-    input: str
-    size: float
-    time_s: float
-
-
-@dataclass(frozen=True)
-class StepExperiment:
-    """An experiment from the steady state: the inputs step as listed, the disturbances are held.
-
-    Parameters
-    ----------
-    name : str
-        A short label (kept in the data and in the saved model's ``meta``).
-    steps : tuple of Step
-        The steps, in any order.
-    duration_s : float
-        Length of the record, s; the record has ``duration_s / Ts_s`` samples, ``t = 0 .. duration - Ts``.
-    Ts_s : float
-        Sample time, s (the plant's, 1 s).
-    """
-
-    name: str
-    steps: tuple[Step, ...]
-    duration_s: float
-    Ts_s: float = 1.0
-
-    @classmethod
-    def single(cls, name: str, input: str, size: float, time_s: float, duration_s: float,
-               Ts_s: float = 1.0) -> StepExperiment:
-        """An experiment with one step of one input."""
-        return cls(name=name, steps=(Step(input, size, time_s),), duration_s=duration_s, Ts_s=Ts_s)
-
-    @property
-    def n_samples(self) -> int:
-        return round(self.duration_s / self.Ts_s)
-
-    def validate(self, u0: np.ndarray, input_names: Sequence[str] | None = None,
-                 u_min: np.ndarray | None = None, u_max: np.ndarray | None = None) -> None:
-        """Check the experiment against the input names and limits; raise ``ValueError`` if bad.
-
-        The inputs must stay strictly inside their limits: the plant saturates them, and a
-        saturated step would not be the step the model is fitted to.
-        """
-        names, lo, hi = _signal_definitions()
-        names = tuple(input_names) if input_names is not None else names
-        lo = np.asarray(u_min, float) if u_min is not None else lo
-        hi = np.asarray(u_max, float) if u_max is not None else hi
-        where = f"StepExperiment {self.name!r}"
-        if not (math.isfinite(self.Ts_s) and self.Ts_s > 0):
-            raise ValueError(f"{where}: Ts_s = {self.Ts_s} must be a positive number of seconds")
-        if not (math.isfinite(self.duration_s) and self.duration_s >= 10 * self.Ts_s):
-            raise ValueError(f"{where}: duration_s = {self.duration_s} must be at least "
-                             f"10 samples ({10 * self.Ts_s} s)")
-        if abs(self.duration_s / self.Ts_s - self.n_samples) > 1e-9:
-            raise ValueError(f"{where}: duration_s = {self.duration_s} is not a multiple of "
-                             f"Ts_s = {self.Ts_s}")
-        if not self.steps:
-            raise ValueError(f"{where}: has no steps")
-        for s in self.steps:
-            if s.input not in names:
-                raise ValueError(f"{where}: unknown input {s.input!r}; allowed inputs are {names}")
-            if not math.isfinite(s.size) or s.size == 0.0:
-                raise ValueError(f"{where}: step of {s.input} has size {s.size}; "
-                                 "it must be a finite non-zero number in the input's units")
-            k = s.time_s / self.Ts_s
-            if not (math.isfinite(s.time_s) and 0 < s.time_s < self.duration_s
-                    and abs(k - round(k)) < 1e-9):
-                raise ValueError(f"{where}: step of {s.input} at time_s = {s.time_s} must be on "
-                                 f"the sample grid (multiple of {self.Ts_s} s) and inside "
-                                 f"(0, {self.duration_s}) s, so that the record starts at steady state")
-        u = input_profile(self, u0, names)
-        for j, name in enumerate(names):
-            if u[:, j].min() <= lo[j] or u[:, j].max() >= hi[j]:
-                raise ValueError(
-                    f"{where}: input {name} reaches [{u[:, j].min():.4g}, {u[:, j].max():.4g}], "
-                    f"outside the open range ({lo[j]:g}, {hi[j]:g}) where the plant does not saturate"
-                )
-
-
-def input_profile(experiment: StepExperiment, u0: np.ndarray,
-                  input_names: Sequence[str] | None = None) -> np.ndarray:
-    """Absolute inputs of an experiment, one row per sample (``u(t_k)``, held over ``[t_k, t_k+1)``).
-
-    Parameters
-    ----------
-    experiment : StepExperiment
-    u0 : ndarray (m,)
-        Inputs of the initial steady state, in the inputs' units.
-    input_names : sequence of str, optional
-        Input names in the plant's order (default: the benchmark's).
-
-    Returns
-    -------
-    ndarray (n_samples, m)
-    """
-    names = tuple(input_names) if input_names is not None else _signal_definitions()[0]
-    u0 = np.asarray(u0, float).ravel()
-    t = np.arange(experiment.n_samples) * experiment.Ts_s
-    u = np.tile(u0, (len(t), 1))
-    for s in experiment.steps:
-        if s.input not in names:
-            raise ValueError(f"StepExperiment {experiment.name!r}: unknown input {s.input!r}; "
-                             f"allowed inputs are {names}")
-        # A small tolerance so that a step at exactly t_k acts from the sample at t_k on.
-        u[t >= s.time_s - 1e-9 * experiment.Ts_s, names.index(s.input)] += s.size
-    return u
-
-
-def default_identification_experiments(av_step_pct: float = 5.0, n_step_Hz: float = 2.0,
-                                       duration_s: float = 600.0, step_time_s: float = 20.0
-                                       ) -> list[StepExperiment]:
-    """Identification design: a positive and a negative step on each input, each from steady state.
-
-    Steps of both signs make the linear model an average of the plant's slightly different up and
-    down responses around the operating point, instead of the up response only.
-    """
-    return [
-        StepExperiment.single("Av_up", "Av_pct", +av_step_pct, step_time_s, duration_s),
-        StepExperiment.single("Av_down", "Av_pct", -av_step_pct, step_time_s, duration_s),
-        StepExperiment.single("N_up", "N_Hz", +n_step_Hz, step_time_s, duration_s),
-        StepExperiment.single("N_down", "N_Hz", -n_step_Hz, step_time_s, duration_s),
-    ]
-
-
-def default_validation_experiments(av_step_pct: float = 3.0, n_step_Hz: float = 1.5,
-                                   dwell_s: float = 300.0) -> list[StepExperiment]:
-    """Validation design: other amplitudes, both inputs moving, in a staircase and a mixed pair.
-
-    None of these signals is in the identification data: the amplitudes differ, and the inputs
-    move together, so that the coupling is tested with both inputs active at once.
-    """
-    d = dwell_s
-    staircase = StepExperiment(
-        "staircase",
-        steps=(Step("Av_pct", +av_step_pct, 20.0), Step("N_Hz", +n_step_Hz, 20.0 + d),
-               Step("Av_pct", -2 * av_step_pct, 20.0 + 2 * d),
-               Step("N_Hz", -2 * n_step_Hz, 20.0 + 3 * d)),
-        duration_s=20.0 + 4 * d,
-    )
-    opposite = StepExperiment(
-        "opposite",
-        steps=(Step("Av_pct", -av_step_pct, 20.0), Step("N_Hz", +n_step_Hz, 20.0)),
-        duration_s=20.0 + 2 * d,
-    )
-    return [staircase, opposite]
-
-
-def run_experiments(plant, experiments: Sequence[StepExperiment], u0: np.ndarray, d0: np.ndarray,
-                    progress: bool = True) -> list[pd.DataFrame]:
-    """Run step experiments on a plant, each from the steady state at ``(u0, d0)``.
-
-    Parameters
-    ----------
-    plant : PlantSimulator-like
-        Has ``Ts_s``, ``reset(u0, d0) -> y0`` and ``step(u, d) -> y`` (``u`` held over one ``Ts``).
-    experiments : sequence of StepExperiment
-    u0 : ndarray (2,)
-        Inputs of the steady state (Av %, N Hz).
-    d0 : ndarray (4,)
-        Disturbances, held constant.
-    progress : bool
-        Show a tqdm bar over the samples.
-
-    Returns
-    -------
-    list of DataFrame
-        One per experiment, columns ``t, u1, u2, y1, y2`` (absolute units); row ``k`` holds
-        ``y(t_k)`` and the input ``u(t_k)`` applied over ``[t_k, t_k+1)``. ``df.attrs`` holds
-        the experiment's name.
-
-    Raises
-    ------
-    ValueError
-        A bad experiment (before anything runs), or a sample time different from the plant's.
-    refrig.errors.ValidRegionError
-        If the plant leaves its valid region; a note names the experiment and the time.
-    """
-    from tqdm.auto import tqdm
-
-    u0 = np.asarray(u0, float).ravel()
-    d0 = np.asarray(d0, float).ravel()
-    for e in experiments:
-        e.validate(u0)
-        if abs(e.Ts_s - plant.Ts_s) > 1e-12:
-            raise ValueError(f"StepExperiment {e.name!r}: Ts_s = {e.Ts_s} differs from the "
-                             f"plant's sample time {plant.Ts_s}")
-    total = sum(e.n_samples - 1 for e in experiments)
-    out = []
-    with tqdm(total=total, desc="step experiments", disable=not progress) as bar:
-        for e in experiments:
-            u = input_profile(e, u0)
-            y = np.empty((e.n_samples, 2))
-            y[0] = plant.reset(u0, d0)
-            k = 0
-            try:
-                for k in range(e.n_samples - 1):
-                    y[k + 1] = plant.step(u[k], d0)
-                    bar.update(1)
-            except ValueError as exc:
-                exc.add_note(f"during step experiment {e.name!r} at t = {k * e.Ts_s:g} s "
-                             f"(u = {u[k].tolist()}); use smaller steps")
-                raise
-            df = pd.DataFrame({"t": np.arange(e.n_samples) * e.Ts_s, "u1": u[:, 0], "u2": u[:, 1],
-                               "y1": y[:, 0], "y2": y[:, 1]})
-            df.attrs["experiment"] = e.name
-            out.append(df)
-    return out
-
-
-def to_deviation(df: pd.DataFrame, u_op: np.ndarray, y_op: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """Inputs and outputs of an experiment in deviation variables, ``(u - u_op, y - y_op)``."""
-    missing = [c for c in DATA_COLUMNS if c not in df.columns]
-    if missing:
-        raise ValueError(f"experiment data lacks the columns {missing}; expected {DATA_COLUMNS}")
-    u = df[["u1", "u2"]].to_numpy(float) - np.asarray(u_op, float)
-    y = df[["y1", "y2"]].to_numpy(float) - np.asarray(y_op, float)
-    return u, y
-
+__all__ = [
+    "IdentificationResult",
+    "StartCandidate",
+    "SubspaceStart",
+    "compare_with_linearization",
+    "d2c_tustin",
+    "d2c_zoh",
+    "era_start",
+    "identify",
+    "identify_from_data",
+    "load_experiments",
+    "load_model",
+    "nfoursid_start",
+    "nrmse_fit",
+    "plant_linearization",
+    "save_result",
+    "simulate_zoh",
+    "step_response_estimate",
+]
 
 # --------------------------------------------------------------------------------------------
 # Continuous <-> discrete (the exact ZOH discretization is refrig.control.lti.zoh_discretize)
@@ -610,370 +387,6 @@ def era_start(datasets: Sequence[tuple[np.ndarray, np.ndarray]] | None, order: i
 
 
 # --------------------------------------------------------------------------------------------
-# Stable block-companion parametrization
-# --------------------------------------------------------------------------------------------
-#
-# A is block diagonal with 2x2 blocks in companion form [[0, 1], [-a0, -a1]]. A second-order block
-# is stable if and only if a0 > 0 and a1 > 0 (Routh-Hurwitz), so a0 = exp(θ0), a1 = exp(θ1) makes
-# every parameter vector a stable model; a block can hold two real poles or a complex pair and can
-# move between the two. (An odd order adds one 1x1 block, pole -exp(θ).) The realization is made
-# unique by fixing, per block, the column of B of one input ("the normalising input") to (0, 1)
-# (or 1 for a 1x1 block): the similarity transforms that keep a companion block are the
-# polynomials αI + βM in it, two per block, and this removes exactly them. The other columns of B
-# are free. C (and D if asked for) enter the outputs linearly: for given (A, B) they are solved by
-# linear least squares (variable projection, Golub and Pereyra 1973), so the search runs over
-# (A, B) only, 8 numbers for a fourth-order 2x2 model.
-
-#: Bounds on the log-parameters, so that a wild trial step cannot overflow ``exp``; they allow
-#: poles from about 1e-9 to 1e8 1/s, far outside anything the data can support.
-_LOG_BOUNDS = (-40.0, 40.0)
-
-
-@dataclass(frozen=True)
-class _Structure:
-    block_sizes: tuple[int, ...]
-    norm_input: tuple[int, ...]   # per block, the input whose B column is fixed
-    m: int
-
-
-def _real_modes(A: np.ndarray) -> list[tuple[complex, list[np.ndarray]]]:
-    """Eigenvalues of ``A`` with real invariant-subspace bases, slowest first.
-
-    A real eigenvalue gives one column (its eigenvector); a pair ``σ ± jω`` gives the two columns
-    ``[Re v, Im v]`` of the eigenvector of ``σ + jω``, in which ``A`` acts as ``[[σ, ω], [-ω, σ]]``.
-    """
-    ev, V = np.linalg.eig(A)
-    tol = 1e-9 * max(1.0, float(np.max(np.abs(ev))))
-    pos = [i for i in range(len(ev)) if ev[i].imag > tol]
-    neg = [i for i in range(len(ev)) if ev[i].imag < -tol]
-    if len(pos) != len(neg):
-        raise ValueError("A has complex eigenvalues without conjugates; it is not real")
-    modes = [(complex(ev[i]), [V[:, i].real, V[:, i].imag]) for i in pos]
-    modes += [(complex(ev[i].real), [V[:, i].real]) for i in range(len(ev))
-              if abs(ev[i].imag) <= tol]
-    modes.sort(key=lambda mode: -mode[0].real)
-    T = np.column_stack([c for _, cols in modes for c in cols])
-    if np.linalg.cond(T) > 1e10:
-        raise ValueError("A is (nearly) defective (repeated poles without a full set of "
-                         "eigenvectors); it cannot be brought to modal form")
-    return modes
-
-
-def _admissible(lam: complex, floor: float, ceiling: float) -> complex:
-    """A starting pole moved into the region the refinement can work in.
-
-    Unstable or marginal poles (``Re >= -floor``) are mirrored into the left half plane (at least
-    ``floor`` inside). Poles faster than ``ceiling`` (``|λ| > ceiling``) are replaced by the real
-    pole ``-ceiling``: at the sample time such a mode dies within a sample, so its parameters
-    have almost no effect on the simulated outputs and a gradient search cannot bring it back;
-    on noisy step data they are what a subspace start fits to the noise.
-    """
-    if abs(lam) > ceiling:
-        return complex(-ceiling, 0.0)
-    return lam if lam.real < -floor else complex(-max(abs(lam.real), floor), lam.imag)
-
-
-def _model_to_theta(A: np.ndarray, B: np.ndarray, floor: float, ceiling: float
-                    ) -> tuple[np.ndarray, _Structure, list[str]]:
-    """Parameters of the block-companion form equivalent to ``(A, B)`` (poles made admissible).
-
-    Complex pairs make one block each; the real poles, slowest first, are paired in turn (an odd
-    one left makes a 1x1 block). ``C`` is not needed: it is re-solved from the data.
-    """
-    m = B.shape[1]
-    modes = _real_modes(A)
-    cplx = [md for md in modes if len(md[1]) == 2]
-    reals = [md for md in modes if len(md[1]) == 1]
-    groups = [([lam, lam.conjugate()], cols) for lam, cols in cplx]
-    for i in range(0, len(reals) - 1, 2):
-        groups.append(([reals[i][0], reals[i + 1][0]], reals[i][1] + reals[i + 1][1]))
-    if len(reals) % 2:
-        groups.append(([reals[-1][0]], reals[-1][1]))
-    T = np.column_stack([c for _, cols in groups for c in cols])
-    Ti = np.linalg.inv(T)
-    Ab, Bb = Ti @ A @ T, Ti @ B
-    notes = []
-    theta, sizes, norm_in = [], [], []
-    i0 = 0
-    for poles, _ in groups:
-        s = len(poles)
-        Ak, Bk = Ab[i0:i0 + s, i0:i0 + s], Bb[i0:i0 + s]
-        lam = [_admissible(z, floor, ceiling) for z in poles]
-        for z, zs in zip(poles, lam):
-            if z != zs:
-                notes.append(f"starting pole {z:.4g} 1/s moved to {zs:.4g} 1/s (stable, and "
-                             "no faster than the sampling resolves)")
-        if s == 1:
-            j = int(np.argmax(np.abs(Bk[0])))
-            theta += [math.log(-lam[0].real)]
-            theta += list(np.delete(Bk[0] / Bk[0, j], j))
-        else:
-            # The input whose column makes (Ak, b) best controllable is fixed to (0, 1): the
-            # change of coordinates Tk takes (Ak, b) to the companion form with b = (0, 1).
-            scores = []
-            for j in range(m):
-                sv = np.linalg.svd(np.column_stack([Bk[:, j], Ak @ Bk[:, j]]), compute_uv=False)
-                scores.append(sv[-1] / max(sv[0], 1e-300))
-            j = int(np.argmax(scores))
-            if scores[j] < 1e-10:
-                raise ValueError("a mode pair of the starting model is not excited by any input")
-            Q = np.column_stack([Bk[:, j], Ak @ Bk[:, j]])
-            Qz = np.array([[0.0, 1.0], [1.0, np.trace(Ak)]])  # [b, M b] in companion form
-            Bz = np.linalg.solve(Q @ np.linalg.inv(Qz), Bk)
-            a1 = float(-(lam[0] + lam[1]).real)
-            a0 = float((lam[0] * lam[1]).real)
-            theta += [math.log(a0), math.log(a1)]
-            theta += list(np.delete(Bz, j, axis=1).ravel())
-        sizes.append(s)
-        norm_in.append(j)
-        i0 += s
-    return np.array(theta), _Structure(tuple(sizes), tuple(norm_in), m), notes
-
-
-def _theta_to_blocks(theta: np.ndarray, st: _Structure) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Per block ``(A_k, B_k)`` from the parameter vector."""
-    blocks = []
-    i = 0
-    m = st.m
-    lo, hi = _LOG_BOUNDS
-    for s, j in zip(st.block_sizes, st.norm_input):
-        if s == 1:
-            Ak = np.array([[-math.exp(min(max(theta[i], lo), hi))]])
-            i += 1
-            Bk = np.insert(theta[i:i + m - 1], j, 1.0).reshape(1, m)
-            i += m - 1
-        else:
-            a0 = math.exp(min(max(theta[i], lo), hi))
-            a1 = math.exp(min(max(theta[i + 1], lo), hi))
-            i += 2
-            Ak = np.array([[0.0, 1.0], [-a0, -a1]])
-            free = theta[i:i + 2 * (m - 1)].reshape(2, m - 1)
-            i += 2 * (m - 1)
-            Bk = np.insert(free, j, np.array([0.0, 1.0]), axis=1)
-        blocks.append((Ak, Bk))
-    return blocks
-
-
-def _zoh_block(Ak: np.ndarray, Bk: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
-    """Closed-form ZOH discretization of a 1x1 block or a 2x2 companion block.
-
-    For ``A = [[0, 1], [-a0, -a1]]``, with ``s = -a1/2`` and ``q = s^2 - a0``,
-    ``e^{A t} = e^{s t} (c(t) I + g(t) (A - s I))`` where ``c = cosh(√q t)``, ``g = sinh(√q t)/√q``
-    (``cos``/``sin`` for ``q < 0``, a series near the double pole ``q = 0``), and
-    ``∫_0^T e^{A τ} dτ = A^{-1} (e^{A T} - I)`` (``a0 > 0``). Equal to ``expm`` of the augmented
-    matrix to round-off, and much cheaper for these tiny matrices (the refinement discretises
-    thousands of times).
-    """
-    if Ak.shape[0] == 1:
-        lam = Ak[0, 0]
-        x = lam * Ts
-        gamma = Ts * (np.expm1(x) / x if x != 0.0 else 1.0)
-        return np.array([[math.exp(x)]]), gamma * Bk
-    a0, a1 = -Ak[1, 0], -Ak[1, 1]
-    if a0 * Ts * Ts < 1e-6:
-        # A^{-1} (e^{AT} - I) loses about eps / (a0 T^2) to cancellation; use expm there
-        return zoh_discretize(Ak, Bk, Ts)
-    s = -0.5 * a1
-    q = s * s - a0
-    t = Ts
-    z = q * t * t
-    if abs(z) < 1e-4:
-        es = math.exp(s * t)
-        ec = es * (1.0 + z / 2 + z * z / 24 + z ** 3 / 720)
-        eg = es * t * (1.0 + z / 6 + z * z / 120 + z ** 3 / 5040)
-    elif q > 0:
-        d = math.sqrt(q)
-        e1, e2 = math.exp((s + d) * t), math.exp((s - d) * t)
-        ec, eg = 0.5 * (e1 + e2), (e1 - e2) / (2.0 * d)
-    else:
-        d = math.sqrt(-q)
-        es = math.exp(s * t)
-        ec, eg = es * math.cos(d * t), es * math.sin(d * t) / d
-    M = ec * np.eye(2) + eg * (Ak - s * np.eye(2))
-    Ainv = np.array([[-a1 / a0, -1.0 / a0], [1.0, 0.0]])
-    return M, Ainv @ (M - np.eye(2)) @ Bk
-
-
-def _block_states(blocks, u_dev: np.ndarray, Ts: float) -> np.ndarray:
-    """Exact ZOH state trajectories ``x_k`` (from ``x_0 = 0``) of a block-diagonal ``(A, B)``.
-
-    Each block discretises to ``(M, Bd)`` of order 1 or 2; state ``i`` of a 2x2 block responds to
-    input ``j`` through ``e_i^T (zI - M)^-1 b_j``, with ``(zI - M)^-1 = (zI + M - tr(M) I) /
-    det(zI - M)``. Low-order polynomials stay well conditioned even with poles close to 1, and
-    ``scipy.signal.lfilter`` runs in C, which keeps the many simulations of the search cheap.
-
-    Parameters
-    ----------
-    blocks : list of (A_k, B_k)
-    u_dev : ndarray (K, ..., m)
-        Inputs, time along the first axis; further axes (e.g. experiments) are filtered together.
-    Ts : float
-
-    Returns
-    -------
-    ndarray (K, ..., n)
-    """
-    m = u_dev.shape[-1]
-    cols = []
-    for Ak, Bk in blocks:
-        M, Bd = _zoh_block(Ak, Bk, Ts)
-        if M.shape[0] == 1:
-            den = np.array([1.0, -M[0, 0]])
-            cols.append(sum(lfilter([0.0, Bd[0, j]], den, u_dev[..., j], axis=0)
-                            for j in range(m)))
-        else:
-            tr = M[0, 0] + M[1, 1]
-            den = np.array([1.0, -tr, M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]])
-            NB = (M - tr * np.eye(2)) @ Bd
-            for i in range(2):
-                cols.append(sum(lfilter([0.0, Bd[i, j], NB[i, j]], den, u_dev[..., j], axis=0)
-                                for j in range(m)))
-    return np.stack(cols, axis=-1)
-
-
-def _output_map(X: np.ndarray, U: np.ndarray, Y: np.ndarray, fit_D: bool
-                ) -> tuple[np.ndarray, np.ndarray]:
-    """Least-squares ``C`` (and ``D``) in ``Y ≈ X C^T + U D^T``.
-
-    Each output is its own least-squares problem, so the output weights do not change the solution.
-    """
-    R = np.hstack([X, U]) if fit_D else X
-    theta, *_ = np.linalg.lstsq(R, Y, rcond=None)
-    n = X.shape[1]
-    C = theta[:n].T
-    D = theta[n:].T if fit_D else np.zeros((Y.shape[1], U.shape[1]))
-    return C, D
-
-
-# --------------------------------------------------------------------------------------------
-# Output-error refinement
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass
-class RefinementReport:
-    """What the least-squares search did (costs: half the sum of squared weighted errors)."""
-
-    cost_start: float
-    cost_end: float
-    n_evaluations: int
-    status: int
-    message: str
-    notes: list[str] = field(default_factory=list)
-
-
-def output_weights(datasets: Sequence[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
-    """Per-output weights ``1 / std`` of the output deviations over all given experiments."""
-    y = np.vstack([d[1] for d in datasets])
-    s = y.std(axis=0)
-    if np.any(s <= 0):
-        raise ValueError(f"an output does not move in the identification data (std = {s}); "
-                         "the steps are too small or the outputs are not connected to the inputs")
-    return 1.0 / s
-
-
-def refine_output_error(A: np.ndarray, B: np.ndarray,
-                        datasets: Sequence[tuple[np.ndarray, np.ndarray]], Ts: float = 1.0,
-                        fit_D: bool = False, pole_floor: float = 1e-5,
-                        pole_ceiling: float | None = None, max_nfev: int = 200,
-                        tol: float = 1e-10) -> tuple[tuple[np.ndarray, ...], RefinementReport]:
-    """Minimise the weighted simulation error of a continuous model over all experiments.
-
-    Parameters
-    ----------
-    A, B : ndarray
-        Starting continuous ``(A, B)`` (deviation variables); ``C`` and ``D`` are solved from the
-        data for every trial ``(A, B)``, so they need no start.
-    datasets : sequence of (u_dev, y_dev)
-        Identification experiments; each is simulated from ``x = 0`` (they start at steady state).
-        Each output's error is weighted by :func:`output_weights`.
-    Ts : float
-        Sample time, s.
-    fit_D : bool
-        Estimate a direct feedthrough ``D`` (default: ``D = 0``, see the module's notes).
-    pole_floor : float
-        Starting poles with real part above ``-pole_floor`` (1/s) are mirrored or moved to
-        ``-pole_floor`` so that the search starts from a stable model.
-    pole_ceiling : float, optional
-        Starting poles faster than this (1/s) are replaced by ``-pole_ceiling`` (see
-        :func:`_admissible`); default ``1 / Ts``.
-    max_nfev : int
-        ``max_nfev`` of ``least_squares``. From a start near the best minimum the search converges
-        in a few tens; a start that needs far more is wandering towards a worse local minimum,
-        and another start will do better.
-    tol : float
-        ``ftol``, ``xtol`` and ``gtol`` of :func:`scipy.optimize.least_squares` (Levenberg-Marquardt).
-
-    Returns
-    -------
-    (A, B, C, D) : tuple of ndarray
-        The refined model (block-companion realization).
-    RefinementReport
-    """
-    w = output_weights(datasets)
-    theta0, st, notes = _model_to_theta(np.asarray(A, float), np.asarray(B, float), pole_floor,
-                                        1.0 / Ts if pole_ceiling is None else pole_ceiling)
-    U = np.vstack([u for u, _ in datasets])
-    Y = np.vstack([y for _, y in datasets])
-    # All experiments are filtered in one call per path: padded with zeros at their ends (which
-    # cannot act on earlier samples) into a (K_max, n_experiments, m) array, the padding dropped.
-    lengths = [len(u) for u, _ in datasets]
-    U_pad = np.zeros((max(lengths), len(datasets), U.shape[1]))
-    for e, (u, _) in enumerate(datasets):
-        U_pad[:len(u), e] = u
-    valid = np.arange(max(lengths))[None, :] < np.array(lengths)[:, None]  # (experiment, k)
-
-    def states(theta):
-        blocks = _theta_to_blocks(theta, st)
-        return blocks, _block_states(blocks, U_pad, Ts).transpose(1, 0, 2)[valid]
-
-    def residuals(theta):
-        _, X = states(theta)
-        C, D = _output_map(X, U, Y, fit_D)
-        return ((X @ C.T + U @ D.T - Y) * w).ravel()
-
-    r0 = residuals(theta0)
-    # Levenberg-Marquardt (MINPACK): unconstrained, small, and here many times faster per
-    # iteration than the trust-region reflective method.
-    sol = least_squares(residuals, theta0, method="lm", x_scale="jac", max_nfev=max_nfev,
-                        xtol=tol, ftol=tol, gtol=tol)
-    blocks, X = states(sol.x)
-    C, D = _output_map(X, U, Y, fit_D)
-    A = sla.block_diag(*[b[0] for b in blocks])
-    B = np.vstack([b[1] for b in blocks])
-    report = RefinementReport(cost_start=0.5 * float(r0 @ r0), cost_end=float(sol.cost),
-                              n_evaluations=int(sol.nfev), status=int(sol.status),
-                              message=str(sol.message), notes=notes)
-    return (A, B, C, D), report
-
-
-def to_modal_form(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, ...]:
-    """A real modal realization: diagonal for real poles, ``[[σ, ω], [-ω, σ]]`` for pairs.
-
-    Slowest mode first; each mode's rows of ``B`` scaled to unit RMS norm so that the states have
-    comparable sizes (a scalar per mode keeps its block unchanged). Raises ``ValueError`` if ``A``
-    is (nearly) defective.
-    """
-    modes = _real_modes(A)
-    T = np.column_stack([c for _, cols in modes for c in cols])
-    sizes = [len(cols) for _, cols in modes]
-    Ti = np.linalg.inv(T)
-    Am, Bm, Cm = Ti @ A @ T, Ti @ B, C @ T
-    S = np.ones(A.shape[0])
-    i0 = 0
-    for s in sizes:
-        nb = np.linalg.norm(Bm[i0:i0 + s])
-        if nb > 0:
-            S[i0:i0 + s] = nb / math.sqrt(s)
-        i0 += s
-    Bm = Bm / S[:, None]
-    Cm = Cm * S[None, :]
-    # exact zeros outside the blocks (only round-off is there)
-    mask = sla.block_diag(*[np.ones((s, s)) for s in sizes]).astype(bool)
-    return np.where(mask, Am, 0.0), Bm, Cm
-
-
-# --------------------------------------------------------------------------------------------
 # Identification from data, and from the plant
 # --------------------------------------------------------------------------------------------
 
@@ -1149,14 +562,6 @@ def _complex_list(z: np.ndarray) -> list:
     return [[float(np.real(v)), float(np.imag(v))] for v in z]
 
 
-def experiment_to_dict(e: StepExperiment) -> dict:
-    return asdict(e)
-
-
-def experiment_from_dict(d: dict) -> StepExperiment:
-    return StepExperiment(name=d["name"], steps=tuple(Step(**s) for s in d["steps"]),
-                          duration_s=float(d["duration_s"]), Ts_s=float(d.get("Ts_s", 1.0)))
-
 
 def identify(plant, identification_experiments: Sequence[StepExperiment] | None = None,
              validation_experiments: Sequence[StepExperiment] | None = None,
@@ -1240,7 +645,7 @@ def compare_with_linearization(result: IdentificationResult) -> dict:
     }
 
 
-def save_result(result: IdentificationResult, path: str | Path = DEFAULT_MODEL_PATH) -> Path:
+def save_result(result: IdentificationResult, path: str | Path = IDENTIFIED_MODEL_FILE) -> Path:
     """Save the model (with its experiments and figures in ``meta``) as JSON; returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -1248,12 +653,12 @@ def save_result(result: IdentificationResult, path: str | Path = DEFAULT_MODEL_P
     return path
 
 
-def load_model(path: str | Path = DEFAULT_MODEL_PATH) -> LinearModel:
+def load_model(path: str | Path = IDENTIFIED_MODEL_FILE) -> LinearModel:
     """Load an identified model saved by :func:`save_result`."""
     return LinearModel.load(path)
 
 
-def load_experiments(path: str | Path = DEFAULT_MODEL_PATH
+def load_experiments(path: str | Path = IDENTIFIED_MODEL_FILE
                      ) -> tuple[list[StepExperiment], list[StepExperiment]]:
     """The identification and validation experiments recorded with a saved model."""
     meta = json.loads(Path(path).read_text()).get("meta", {})
