@@ -20,6 +20,20 @@ import warnings
 from collections.abc import Callable
 from typing import Any
 
+__all__ = [
+    "MAX_MESSAGE_CHARS",
+    "CacheWarning",
+    "RefrigWarning",
+    "UserCodeError",
+    "ValidRegionError",
+    "call_factory",
+    "call_user",
+    "describe",
+    "one_line",
+    "qualified",
+    "warn",
+]
+
 #: Longest message kept by :func:`one_line` (a CasADi or solver message can be pages long).
 MAX_MESSAGE_CHARS = 400
 

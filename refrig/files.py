@@ -42,6 +42,15 @@ from pathlib import Path
 
 import numpy as np
 
+__all__ = [
+    "check_writable_dir",
+    "check_writable_file",
+    "dumps_toml",
+    "write_atomic",
+    "write_bytes_atomic",
+    "write_text_atomic",
+]
+
 
 def _umask() -> int:
     """The process umask, read without changing it where the system allows it."""

@@ -8,6 +8,23 @@ from __future__ import annotations
 
 from pathlib import Path
 
+__all__ = [
+    "BASELINES_DIR",
+    "BEYOND_RESULTS_DIR",
+    "DATA_DIR",
+    "IDENTIFIED_MODEL_FILE",
+    "PEERS_FILE",
+    "PLANT_PARAMETERS_FILE",
+    "PUBLISHED_DIR",
+    "REPO_ROOT",
+    "SCENARIOS_DIR",
+    "TRAINING_SCENARIOS_DIR",
+    "TUNING_RESULTS_DIR",
+    "VALIDATION_SCENARIOS_DIR",
+    "data_path",
+    "existing",
+]
+
 #: Root of the repository (the folder holding ``pyproject.toml``).
 REPO_ROOT: Path = Path(__file__).resolve().parent.parent
 

@@ -50,6 +50,26 @@ from refrig.files import dumps_toml, write_text_atomic
 from refrig.identification.fopdt import FOPDT, FOPDTFit, fit_fopdt
 from refrig.plant.signals import D0, INPUTS, OUTPUTS, U0
 
+__all__ = [
+    "C1_RULE",
+    "C2_RULE",
+    "Baseline",
+    "StepTest",
+    "TuningRule",
+    "baselines_dir",
+    "decoupled_step_size",
+    "freeze_baselines",
+    "gain_matrix",
+    "load_baseline",
+    "make_c1",
+    "make_c2",
+    "open_loop_models",
+    "rga",
+    "step_test",
+    "tune_c1",
+    "tune_c2",
+]
+
 
 @dataclass(frozen=True)
 class TuningRule:

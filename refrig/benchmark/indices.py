@@ -28,6 +28,19 @@ import pandas as pd
 
 from refrig.benchmark.scenario import Scenario
 
+__all__ = [
+    "WEIGHTS",
+    "combined_index",
+    "iae",
+    "iavu",
+    "itae",
+    "ratio",
+    "raw_indices",
+    "relative_indices",
+    "relative_table",
+    "weight_of",
+]
+
 #: Weight of each kind of relative entry in J (this project's choice; the book's benchmark chapter).
 WEIGHTS = {"RIAE": 1.0, "RITAE": 0.75, "RIAVU": 0.25}
 

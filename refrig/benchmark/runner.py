@@ -30,6 +30,17 @@ from refrig.errors import UserCodeError, ValidRegionError, call_factory, call_us
 from refrig.files import write_atomic
 from refrig.plant.signals import DISTURBANCES, U_MAX, U_MIN
 
+__all__ = [
+    "COLUMNS",
+    "PartialRunError",
+    "RunResult",
+    "make_plant",
+    "new_simulator",
+    "real_pair",
+    "run_closed_loop",
+    "write_csv_atomic",
+]
+
 #: Columns of a recorded run, in order.
 COLUMNS = (
     "t", "r1", "r2", "y1", "y2", "y1_true", "y2_true", "u1", "u2", "u1_cmd", "u2_cmd",

@@ -25,6 +25,36 @@ import numpy as np
 
 from refrig.plant.signals import DISTURBANCES, EVENT_SIGNALS, INPUTS, RANGES, REFERENCES
 
+__all__ = [
+    "DEFAULT_RITAE_WINDOW_S",
+    "EVENT_KINDS",
+    "INITIAL_SIGNALS",
+    "MAX_SAMPLES",
+    "RANDOM_BANDS",
+    "RANDOM_DURATION_S",
+    "RANDOM_LAST_SEGMENT_S",
+    "RANDOM_MIN_GAP_S",
+    "SATURATION_SHORTFALL_K",
+    "STEP_SIZES",
+    "VALIDATION_SEEDS",
+    "Event",
+    "RitaeWindow",
+    "Scenario",
+    "ScenarioError",
+    "available_scenarios",
+    "load_scenario",
+    "random_command",
+    "random_scenario",
+    "scenario_dir",
+    "training_scenarios",
+    "validation_dir",
+    "validation_header",
+    "validation_path",
+    "validation_scenarios",
+    "write_scenario",
+    "write_validation_set",
+]
+
 #: Signals whose value at t = 0 a scenario must give, in this order.
 INITIAL_SIGNALS = REFERENCES + INPUTS + DISTURBANCES
 

@@ -54,6 +54,22 @@ from tqdm.auto import tqdm
 from refrig.files import write_bytes_atomic
 from refrig.paths import DATA_DIR, REPO_ROOT
 
+__all__ = [
+    "DEFAULT_PLANT",
+    "RUN_DATA_DIRS",
+    "LazyProcessPool",
+    "RunOutcome",
+    "RunSpec",
+    "cache_key",
+    "code_version",
+    "default_cache_dir",
+    "default_executor",
+    "failures",
+    "indices_table",
+    "run_many",
+    "run_spec",
+]
+
 #: The plant a spec uses unless it names another (``module:attribute`` of a factory).
 DEFAULT_PLANT = "refrig.plant.model:PlantSimulator"
 
