@@ -1,8 +1,8 @@
 """refrig.published is the one source of the paper's numbers.
 
 The controllers' defaults must be the paper's values as ``data/published/`` stores them, and no
-file of the package, the tests, the book or the benchmarks may spell a value of the paper's
-Table 2 or of its controller parameters: they read them from :mod:`refrig.published`.
+file of the package, the tests, the book or the speed scripts (``bench/``) may spell a value of
+the paper's Table 2 or of its controller parameters: they read them from :mod:`refrig.published`.
 """
 
 from __future__ import annotations
