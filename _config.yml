@@ -72,10 +72,45 @@ sphinx:
     # MathJax 3 shipped with the package and copied into _build/html/_static/mathjax, so the
     # formulas render from file:// and without network (Sphinx would load MathJax from a CDN).
     - sphinx-mathjax-offline
+    # The API reference (book/api.md) from the docstrings: autodoc, autosummary tables, and
+    # NumPy-style sections through napoleon (book/_ext/api_docstrings.py tunes it).
+    - sphinx.ext.autodoc
+    - sphinx.ext.autosummary
+    - sphinx.ext.napoleon
   local_extensions:
     # book/_ext/page_scripts.py: each inline script once per page (see its docstring).
     page_scripts: book/_ext
+    # book/_ext/api_docstrings.py: napoleon for functions and classes, not for the prose doc
+    # comments of data, attributes and properties (see its docstring).
+    api_docstrings: book/_ext
   config:
+    # API reference. The signatures leave out the annotations: the docstrings give each type
+    # in NumPy style (with shapes and units), and an annotation such as np.ndarray could not be
+    # linked anyway (no intersphinx: the build is offline). Members in the order of the source.
+    autodoc_typehints: none
+    autodoc_member_order: bysource
+    napoleon_google_docstring: false
+    napoleon_numpy_docstring: true
+    # An "Attributes" section becomes :ivar: fields: the dataclass fields that autodoc documents
+    # as attributes would otherwise be described twice.
+    napoleon_use_ivar: true
+    # Under -n every word of a parameter's type is looked up as a class. These are not classes
+    # of this project, and with the build offline (no intersphinx) cannot be linked:
+    nitpick_ignore_regex:
+      # NumPy-docstring type words and shape or dimension names, all lower case ("array_like",
+      # "optional", "sequence of", "callable", "(n_samples, 2)"): the project's classes are
+      # CamelCase
+      - [py:class, '[a-z_][a-z0-9_ ]*']
+      # shapes' numbers and one- or two-letter matrix names: "array (n, 2)", "Ad", "K_x"
+      - [py:class, '\d+|\d+ \w+|[A-Z][a-z]?(_[A-Za-z]+)?']
+      # the members of a value set, "{'zoh', 'foh'}"; "dict of str to X" (Sphinx splits a type
+      # at "of" but not at "to"); "PlantSimulator-like" (duck typing)
+      - [py:class, '[{''"].*|.*[''"}]|str to .*|.*-like']
+      # other packages' types, in full or short: numpy, pandas, pathlib, matplotlib, SciPy,
+      # Optuna, CasADi, concurrent.futures
+      - [py:class, 'ndarray|DataFrame|Series|Path|Figure|Axes|Executor']
+      - ['py:(class|func|meth|obj|data|mod)',
+         '(numpy|pandas|pathlib|concurrent|matplotlib|scipy|optuna|casadi)(\.| ).*']
     # pydata-sphinx-theme reads the colour mode from here; unset, it logs a console error.
     html_context:
       default_mode: auto

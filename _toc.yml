@@ -19,6 +19,7 @@ parts:
     chapters:
       - file: book/z_performance
       - file: book/z_reproducibility
+      - file: book/api
   - caption: Back matter
     chapters:
       - file: book/references

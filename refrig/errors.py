@@ -1,6 +1,6 @@
 """Errors raised by refrig, and the one way faults in code refrig calls are reported.
 
-Three kinds of failure reach a user, and each ends in one line (see :mod:`refrig.cli.main`):
+Three kinds of failure reach a user, and each ends in one line (see ``refrig.cli.main``):
 
 * bad input (a file, an option, a scenario entry): a :class:`ValueError` whose message names the
   field and the allowed range;
@@ -76,6 +76,8 @@ def describe(exc: BaseException) -> str:
 class UserCodeError(ValueError):
     """A fault inside a controller or a plant: an exception it raised or a bad value it returned.
 
+    Deriving from ValueError lets every command report it as one line with exit code 2.
+
     Parameters
     ----------
     role : str
@@ -88,8 +90,6 @@ class UserCodeError(ValueError):
         Simulated time of the call, s (``None`` before the run starts: ``__init__``, import).
     problem : str
         The exception (``"RuntimeError: ..."``) or what was wrong with the value returned.
-
-    Deriving from ValueError lets every command report it as one line with exit code 2.
     """
 
     def __init__(self, role: str, name: str, where: str, t_s: float | None, problem: str):

@@ -1,5 +1,5 @@
 """Writing files safely: check the destination first, never leave a half-written file; and a
-small TOML writer (:func:`dumps_toml`: the standard library reads TOML but does not write it).
+small TOML writer (:func:`~refrig.files.dumps_toml`: the standard library reads TOML but does not write it).
 
 Every write that replaces a file in place (results, caches, models, parameter files) goes through
 :func:`write_atomic`: the content is written to a temporary file in the destination's folder, which

@@ -132,7 +132,7 @@ def raw_indices(
     -------
     dict
         ``IAE1, IAE2``, one ``ITAE..`` entry per window (names of
-        :meth:`Scenario.ritae_keys`), ``IAVU1, IAVU2``, in this order.
+        :meth:`refrig.benchmark.scenario.Scenario.ritae_keys`), ``IAVU1, IAVU2``, in this order.
 
     Raises
     ------

@@ -655,11 +655,11 @@ RANDOM_BANDS = {
 _DECIMALS = {"r1": 2, "r2": 2, "Tsec_cond_in_C": 2, "Tsec_evap_in_C": 2, "msec_evap_kg_s": 5,
              "msec_cond_kg_s": 5}
 
-#: Timing of a random scenario, s: the run length of ``pid2018``, events at least
-#: ``RANDOM_MIN_GAP_S`` apart (and after t = 0), the last segment at least
-#: ``RANDOM_LAST_SEGMENT_S`` long so that every ITAE window lies in the run.
+#: Length of a random scenario, s: the run length of ``pid2018``.
 RANDOM_DURATION_S = 1400.0
+#: Smallest time between two events of a random scenario (and from t = 0 to the first), s.
 RANDOM_MIN_GAP_S = 100.0
+#: Shortest last segment of a random scenario, s, so that every ITAE window lies in the run.
 RANDOM_LAST_SEGMENT_S = 150.0
 
 #: Shortfall of a saturation episode, K: Tsec_evap_out at N = 50 Hz with the valve holding the
@@ -776,7 +776,7 @@ def random_scenario(seed: int, *, saturation_episode: bool = False, plant=None) 
     least :data:`RANDOM_MIN_GAP_S` apart (the last segment at least
     :data:`RANDOM_LAST_SEGMENT_S` long), each a step of random size (:data:`STEP_SIZES`, random
     sign) from the value before it, inside :data:`RANDOM_BANDS`. Each step is drawn again until its segment is held with
-    margin (:func:`refrig.benchmark.margin.check_segment`); after :data:`_MAX_DRAWS` failures
+    margin (:func:`refrig.benchmark.margin.check_segment`); after ``_MAX_DRAWS`` failures
     the scenario starts again with new times and order. The ITAE windows start at the reference
     changes (output 1 at the r1 step, output 2 at the three r2 steps), as in ``pid2018``.
 
@@ -803,7 +803,7 @@ def random_scenario(seed: int, *, saturation_episode: bool = False, plant=None) 
     ValueError
         If ``seed`` is not an integer >= 0.
     RuntimeError
-        If no scenario obeying the rule was found in :data:`_MAX_RESTARTS` attempts.
+        If no scenario obeying the rule was found in ``_MAX_RESTARTS`` attempts.
     """
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be an integer >= 0, got {seed!r}")

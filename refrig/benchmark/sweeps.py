@@ -8,7 +8,7 @@ progress bar and returns one :class:`RunOutcome` per spec, in the order of the s
 Each worker process builds its plant once (the plant compiles its right-hand side with CasADi,
 which takes seconds) and reuses it for every spec it receives; a pool reuses its workers, so
 the build is paid once per worker, not once per run. Reusing a plant does not change a run:
-:meth:`PlantSimulator.reset` goes to the same steady state every time.
+:meth:`refrig.plant.model.PlantSimulator.reset` goes to the same steady state every time.
 
 Caching. Every outcome is stored in ``cache_dir`` under a key that hashes the spec (with the
 contents of its scenario file) and :func:`code_version`: the source files of ``refrig/``, the
@@ -469,6 +469,7 @@ class LazyProcessPool(Executor):
         self._pool: ProcessPoolExecutor | None = None
 
     def submit(self, fn, /, *args, **kwargs):
+        """``fn(*args, **kwargs)`` on the pool (started on first use); returns its future."""
         if self._pool is None:
             self._pool = default_executor(self.max_workers)
         return self._pool.submit(fn, *args, **kwargs)

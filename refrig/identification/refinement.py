@@ -309,7 +309,7 @@ def refine_output_error(A: np.ndarray, B: np.ndarray,
         ``-pole_floor`` so that the search starts from a stable model.
     pole_ceiling : float, optional
         Starting poles faster than this (1/s) are replaced by ``-pole_ceiling`` (see
-        :func:`_admissible`); default ``1 / Ts``.
+        ``_admissible``); default ``1 / Ts``.
     max_nfev : int
         ``max_nfev`` of ``least_squares``. From a start near the best minimum the search converges
         in a few tens; a start that needs far more is wandering towards a worse local minimum,

@@ -5,7 +5,8 @@ system's step response" with MATLAB's System Identification Toolbox. This module
 with open tools, in four stages (the experiments are :mod:`refrig.identification.experiments`,
 the refinement :mod:`refrig.identification.refinement`; this module does the rest and runs all):
 
-1. **Experiments** (:class:`StepExperiment`, :func:`run_experiments`): from the plant's steady
+1. **Experiments** (:class:`~refrig.identification.experiments.StepExperiment`,
+   :func:`~refrig.identification.experiments.run_experiments`): from the plant's steady
    state at ``(u0, d0)``, hold the disturbances and step the inputs; record the samples
    ``t_k = k Ts`` with ``y(t_k)`` and the input ``u(t_k)`` held over ``[t_k, t_k+1)``.
 2. **Subspace starts** (:func:`era_start`, :func:`nfoursid_start`): the eigensystem realization
@@ -13,7 +14,7 @@ the refinement :mod:`refrig.identification.refinement`; this module does the res
    time and decimated, and N4SID/PO-MOESP (package ``nfoursid``) on the concatenated data; each
    gives a discrete model at ``Ts`` that :func:`d2c_zoh` turns into continuous time through the
    matrix logarithm of the zero-order-hold discretization (Tustin if no real logarithm exists).
-3. **Output-error refinement** (:func:`refine_output_error`): from each start, the continuous
+3. **Output-error refinement** (:func:`~refrig.identification.refinement.refine_output_error`): from each start, the continuous
    model, in a stable block-companion parametrization, is simulated exactly under ZOH inputs from
    ``x = 0`` for every identification experiment, and the weighted simulation error is minimised
    with :func:`scipy.optimize.least_squares` (``C`` solved linearly, variable projection); the
@@ -463,7 +464,7 @@ def identify_from_data(identification_data: Sequence[pd.DataFrame],
     Parameters
     ----------
     identification_data, validation_data : sequence of DataFrame
-        Experiments as from :func:`run_experiments` (columns ``t, u1, u2, y1, y2``), each from
+        Experiments as from :func:`~refrig.identification.experiments.run_experiments` (columns ``t, u1, u2, y1, y2``), each from
         the steady state ``(u_op, y_op)``.
     u_op, y_op : ndarray (2,)
         The operating point (the steady state the experiments start from).
@@ -572,9 +573,10 @@ def identify(plant, identification_experiments: Sequence[StepExperiment] | None 
     Parameters
     ----------
     plant : PlantSimulator-like
-        See :func:`run_experiments`.
+        See :func:`~refrig.identification.experiments.run_experiments`.
     identification_experiments, validation_experiments : sequence of StepExperiment, optional
-        Default: :func:`default_identification_experiments`, :func:`default_validation_experiments`.
+        Default: :func:`~refrig.identification.experiments.default_identification_experiments`,
+        :func:`~refrig.identification.experiments.default_validation_experiments`.
     u0, d0 : ndarray, optional
         The operating point's inputs and disturbances (default: the benchmark's ``U0``, ``D0``).
     order, fit_D, **options
@@ -610,7 +612,7 @@ def identify(plant, identification_experiments: Sequence[StepExperiment] | None 
 def plant_linearization(plant, u0: np.ndarray, d0: np.ndarray) -> LinearModel | None:
     """The plant's exact linearization at ``(u0, d0)`` as a LinearModel, if the plant offers one.
 
-    Works with :class:`refrig.plant.PlantSimulator` (its ``plant`` has ``steady_state`` and
+    Works with :class:`refrig.plant.model.PlantSimulator` (its ``plant`` has ``steady_state`` and
     ``linearize``); the charge-preserving restriction is used (the full state has a zero
     eigenvalue from the conserved refrigerant charge). Returns ``None`` for other plants.
     """

@@ -98,7 +98,7 @@ def energy_balance_error(cycle: dict) -> float:
     Parameters
     ----------
     cycle : dict
-        Cycle variables (:meth:`refrig.plant.Plant.cycle_variables`) with ``Q_evap_W``,
+        Cycle variables (:meth:`refrig.plant.model.Plant.cycle_variables`) with ``Q_evap_W``,
         ``W_comp_W`` and ``Q_cond_W``.
     """
     return (cycle["Q_evap_W"] + cycle["W_comp_W"] - cycle["Q_cond_W"]) / cycle["Q_cond_W"]

@@ -107,11 +107,11 @@ class Plant:
     params : PlantParameters or path, optional
         Default: ``data/plant/parameters.toml``.
     Ts_s : float
-        Sample time of :meth:`step` (s); inputs and disturbances are held over it.
+        Sample time of :meth:`step_state` (s); inputs and disturbances are held over it.
     substeps : int
         Fixed RK4 substeps per sample. The fastest pole of the linearization at the nominal
         point is about -19 1/s (refrigerant pressure and wall modes), so 12 substeps
-        (h = 1/12 s, |lambda h| about 1.6, inside RK4's stability interval of 2.78) are stable;
+        (h = 1/12 s, ``|lambda h|`` about 1.6, inside RK4's stability interval of 2.78) are stable;
         doubling them changes a step response by less than 1e-4 K (tests/test_plant.py).
         Error against a tight reference (RK4 with 96 substeps, itself within 1e-6 K of 192),
         over 600 s with the inputs jumping every second (``python bench/bench_plant.py``):
@@ -253,7 +253,7 @@ class Plant:
     @property
     def symbolic(self) -> dict:
         """The model's symbolic CasADi functions (built on first use, about a second): for
-        what needs expressions (calibration, :func:`inputs_for_outputs`) rather than numbers."""
+        what needs expressions (calibration, :func:`~refrig.plant.responses.inputs_for_outputs`) rather than numbers."""
         if self._symbolic is None:
             self._symbolic = self._symbolic_functions()
         return self._symbolic

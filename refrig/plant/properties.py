@@ -10,13 +10,14 @@ fits, and no CoolProp call happens inside the ODE.
 Single-phase fits use the coordinates ``s = ln(p / Pa)`` and a normalised distance from the
 saturation line (``xi = (h - h_g(p)) / dh`` for vapour, ``(h_f(p) - h) / dh`` for liquid), so that
 the fitted domain is a rectangle that hugs the dome. Outside a fit's rectangle the model is not
-valid: :func:`R404A.check` names the offending quantity.
+valid: :meth:`R404A.coordinate_ranges` gives the rectangles, and
+:meth:`refrig.plant.model.Plant.check_state` names the quantity that leaves one.
 
 The fits are cached as ``.npz`` under ``$REFRIG_CACHE`` (default ``~/.cache/refrig``), keyed by
 the CoolProp version and the fit settings; they rebuild in a few seconds when missing. The file
 carries its format, the settings, the refrig version and a SHA-256 hash of its content, and is
 verified on every load: a file that is unreadable, incomplete or altered is rebuilt with one
-warning line (see :func:`_load_arrays`).
+warning line (see ``_load_arrays``).
 
 R404A is a near-azeotropic blend; CoolProp treats it as a pseudo-pure fluid with a small glide
 (dew and bubble temperatures differ by about 0.7 K at evaporator pressures). Saturation

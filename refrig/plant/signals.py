@@ -50,8 +50,11 @@ __all__ = [
     "SignalRange",
 ]
 
+#: Names of the inputs ``u``, in their order: valve opening (%), compressor speed (Hz).
 INPUTS = ("Av_pct", "N_Hz")
+#: Names of the outputs ``y``, in their order (°C, K).
 OUTPUTS = ("Tsec_evap_out_C", "TSH_K")
+#: Names of the disturbances ``d``, in their order (°C, kg/s, °C, kg/s).
 DISTURBANCES = ("Tsec_evap_in_C", "msec_evap_kg_s", "Tsec_cond_in_C", "msec_cond_kg_s")
 #: Names of the two references, in the order of OUTPUTS (r1 for y1, r2 for y2).
 REFERENCES = ("r1", "r2")
@@ -59,13 +62,16 @@ REFERENCES = ("r1", "r2")
 #: Input limits (Av %, N Hz), the paper's (:data:`refrig.published.INPUT_LIMITS`); the plant
 #: saturates its inputs to them.
 U_MIN = np.array([published.INPUT_LIMITS[name][0] for name in INPUTS])
+#: Upper input limits (Av %, N Hz); :data:`U_MIN` holds the lower ones.
 U_MAX = np.array([published.INPUT_LIMITS[name][1] for name in INPUTS])
 
 #: Operating point: the paper's inputs and outputs (Table 1,
 #: :data:`refrig.published.OPERATING_POINT`), and the nominal secondary fluxes, this project's
 #: choice for the re-created plant. The one name of the operating point in code, tests and book.
 U0 = np.array([published.OPERATING_POINT[name] for name in INPUTS])
+#: Outputs at the operating point (°C, K), the paper's; see :data:`U0`.
 Y0 = np.array([published.OPERATING_POINT[name] for name in OUTPUTS])
+#: Nominal disturbances (°C, kg/s, °C, kg/s), this project's choice; see :data:`U0`.
 D0 = np.array([-20.0, 0.064503, 30.0, 0.150])
 
 
@@ -137,17 +143,24 @@ ZERO_CELSIUS_K = 273.15
 
 #: Short names of the signals in tables and figures, in the order of INPUTS, OUTPUTS, DISTURBANCES.
 INPUT_SHORT_NAMES = ("Av", "N")
+#: Short names of the outputs; see :data:`INPUT_SHORT_NAMES`.
 OUTPUT_SHORT_NAMES = ("Tsec_evap_out", "TSH")
+#: Short names of the disturbances; see :data:`INPUT_SHORT_NAMES`.
 DISTURBANCE_SHORT_NAMES = ("Tsec_evap_in", "msec_evap", "Tsec_cond_in", "msec_cond")
 #: Units in which tables and figures show them; mass flows are shown in g/s, so a disturbance
 #: vector is multiplied by DISTURBANCE_DISPLAY_SCALE before it is drawn.
 INPUT_UNITS = ("%", "Hz")
+#: Display units of the outputs; see :data:`INPUT_UNITS`.
 OUTPUT_UNITS = ("°C", "K")
+#: Display units of the disturbances; see :data:`INPUT_UNITS`.
 DISTURBANCE_UNITS = ("°C", "g/s", "°C", "g/s")
+#: Factor from a disturbance in SI to its display unit (kg/s to g/s); see :data:`INPUT_UNITS`.
 DISTURBANCE_DISPLAY_SCALE = (1.0, 1e3, 1.0, 1e3)
 #: Axis labels, e.g. ``"TSH (K)"``: name and display unit.
 INPUT_LABELS = tuple(f"{n} ({u})" for n, u in zip(INPUT_SHORT_NAMES, INPUT_UNITS))
+#: Axis labels of the outputs; see :data:`INPUT_LABELS`.
 OUTPUT_LABELS = tuple(f"{n} ({u})" for n, u in zip(OUTPUT_SHORT_NAMES, OUTPUT_UNITS))
+#: Axis labels of the disturbances; see :data:`INPUT_LABELS`.
 DISTURBANCE_LABELS = tuple(f"{n} ({u})" for n, u in zip(DISTURBANCE_SHORT_NAMES, DISTURBANCE_UNITS))
 
 #: Signals a scenario event may change: the references and the disturbances.
