@@ -19,6 +19,8 @@ from refrig.plant.signals import INPUT_SHORT_NAMES, INPUT_UNITS, OUTPUT_UNITS
 from refrig.plant.signals import OUTPUT_LABELS as _OUTPUT_AXIS_LABELS
 from refrig.plant.signals import OUTPUT_SHORT_NAMES as OUTPUT_LABELS  # the tables' column labels
 
+__all__ = ["fit_table", "plot_fits", "plot_model_responses", "pole_table", "predict"]
+
 
 def _response(model, u_dev: np.ndarray, Ts: float) -> np.ndarray:
     """Output deviations of a LinearModel (exact ZOH) or a SubspaceStart (its own discrete model)."""
