@@ -19,6 +19,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                     "nrmse_fit", "plant_linearization", "save_result", "simulate_zoh",
                     "step_response_estimate"),
     "refinement": ("RefinementReport", "output_weights", "refine_output_error", "to_modal_form"),
-    "figures": ("fit_table", "plot_fits", "plot_model_responses", "pole_table", "predict"),
+    "figures": ("OUTPUT_LABELS", "fit_table", "plot_fits", "plot_model_responses", "pole_table",
+                "predict"),
     "fopdt": ("FOPDT", "FOPDTFit", "fit_fopdt"),
 })

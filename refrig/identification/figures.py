@@ -19,7 +19,8 @@ from refrig.plant.signals import INPUT_SHORT_NAMES, INPUT_UNITS, OUTPUT_UNITS
 from refrig.plant.signals import OUTPUT_LABELS as _OUTPUT_AXIS_LABELS
 from refrig.plant.signals import OUTPUT_SHORT_NAMES as OUTPUT_LABELS  # the tables' column labels
 
-__all__ = ["fit_table", "plot_fits", "plot_model_responses", "pole_table", "predict"]
+__all__ = ["OUTPUT_LABELS", "fit_table", "plot_fits", "plot_model_responses", "pole_table",
+           "predict"]
 
 
 def _response(model, u_dev: np.ndarray, Ts: float) -> np.ndarray:
@@ -40,7 +41,7 @@ def predict(model, df: pd.DataFrame, u_op: np.ndarray, y_op: np.ndarray,
     model : LinearModel or SubspaceStart
         Simulated from rest (``x = 0``), as the experiments start from steady state.
     df : DataFrame
-        An experiment as from :func:`run_experiments`.
+        An experiment as from :func:`~refrig.identification.experiments.run_experiments`.
     u_op, y_op : ndarray (2,)
         The operating point the experiment starts from (the model's deviations are about it).
     Ts : float
@@ -52,7 +53,8 @@ def predict(model, df: pd.DataFrame, u_op: np.ndarray, y_op: np.ndarray,
 
 def fit_table(models: dict, data: dict, u_op: np.ndarray, y_op: np.ndarray,
               Ts: float = 1.0) -> pd.DataFrame:
-    """Fit in percent (:func:`nrmse_fit`) of several models on several sets of experiments.
+    """Fit in percent (:func:`~refrig.identification.state_space.nrmse_fit`) of several models on
+    several sets of experiments.
 
     Parameters
     ----------
@@ -123,7 +125,7 @@ def plot_fits(frames: Sequence[pd.DataFrame], models: dict, u_op: np.ndarray, y_
     Parameters
     ----------
     frames : sequence of DataFrame
-        Experiments as from :func:`run_experiments`.
+        Experiments as from :func:`~refrig.identification.experiments.run_experiments`.
     models : dict
         Label -> LinearModel or SubspaceStart (see :func:`predict`).
     u_op, y_op, Ts
