@@ -49,10 +49,12 @@ from refrig.plant.signals import D0, U_MAX, U_MIN, ZERO_CELSIUS_K
 
 __all__ = ["N_STATES", "STATE_NAMES", "X_SCALE", "Equations", "PlantParameters"]
 
+#: Names of the 14 states, in their order (zone fractions, pressures, enthalpies, temperatures).
 STATE_NAMES = (
     "zeta_e1", "p_e_Pa", "h_e_out_J_kg", "zeta_c1", "zeta_c2", "p_c_Pa", "h_c_out_J_kg",
     "Tw_e1_K", "Tw_e2_K", "Ts_e1_K", "Ts_e2_K", "Tw_c1_K", "Tw_c2_K", "Tw_c3_K",
 )
+#: Number of states.
 N_STATES = len(STATE_NAMES)
 #: Typical magnitudes of the states (SI): scales for Newton's method and for reporting derivatives.
 X_SCALE = np.array([1, 1e5, 1e4, 1, 1, 1e5, 1e4, 1, 1, 1, 1, 1, 1, 1], dtype=float)
