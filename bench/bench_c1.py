@@ -12,9 +12,10 @@ import argparse
 import sys
 import time
 
+from refrig.benchmark.registry import make_controller
 from refrig.benchmark.runner import run_closed_loop
 from refrig.benchmark.scenario import load_scenario
-from refrig.control.protocol import import_object, make_controller
+from refrig.control.protocol import import_object
 
 
 def main(argv=None) -> int:

@@ -7,7 +7,7 @@ Usage: ``python bench/bench_mpc.py [--controller rmpc] [--qp-solver daqp] [--sol
 
 1. Step time: the RMPC runs the scenario's reference schedule in closed loop on its own
    identified prediction model (sampled exactly), so that only the controller costs time. One
-   step is everything :meth:`refrig.control.mpc.RMPC.step` does: observer update, conditional
+   step is everything :meth:`refrig.control.rmpc.RMPC.step` does: observer update, conditional
    integral, QP (or NLP) solve, bookkeeping. Prints the median, 90th percentile and maximum
    step times and the median time inside the solver alone, each the median over ``--repeat``
    runs; target: median step at most ``--max-median-ms`` (0.1 ms).
@@ -62,9 +62,10 @@ def main(argv=None) -> int:
         opts["solver"] = args.solver
     params = {}
     if args.params:
+        from refrig.benchmark.registry import controller_options
         from refrig.control.parameters import read_params
 
-        params = read_params(args.params, args.controller)
+        params = read_params(args.params, args.controller, controller_options(args.controller))
         print(f"parameters: {args.params}")
     opts.update(params)
     res = mpc_step_times(scenario=args.scenario, repeat=args.repeat,

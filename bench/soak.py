@@ -83,8 +83,8 @@ def _init_worker() -> None:
 
 def run_one(controller: str, seed: int, noise: float) -> Outcome:
     """Run one controller on one scenario; never raises (the ending is the outcome)."""
+    from refrig.benchmark.registry import make_controller
     from refrig.benchmark.runner import PartialRunError, run_closed_loop
-    from refrig.control.protocol import make_controller
     from refrig.errors import ValidRegionError, describe
 
     start = time.perf_counter()
@@ -136,7 +136,7 @@ def main(argv=None) -> int:
     from tqdm.auto import tqdm
 
     from refrig.benchmark import scenario as sc
-    from refrig.control.protocol import controller_names
+    from refrig.benchmark.registry import controller_names
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenarios", type=int, default=N_SCENARIOS)

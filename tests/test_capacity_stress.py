@@ -10,9 +10,9 @@ the RMPC.
 import numpy as np
 import pytest
 
+from refrig.benchmark.registry import controller_names, make_controller
 from refrig.benchmark.runner import run_closed_loop
 from refrig.benchmark.scenario import load_scenario
-from refrig.control.protocol import controller_names, make_controller
 from refrig.plant.model import PlantSimulator, default_plant
 
 

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 from fakes import synthetic_model
 
+from refrig.control import load_default_model
 from refrig.control.lti import LinearModel
-from refrig.control.mpc import RMPC, load_default_model, nominal_closed_loop, unconstrained_feedback
 from refrig.control.observer import zoh_discretize
+from refrig.control.rmpc import RMPC, nominal_closed_loop, unconstrained_feedback
 from refrig.plant.signals import U0, U_MAX, U_MIN, Y0
 from refrig.published import PAPER_CONTROLLER as PAPER
 

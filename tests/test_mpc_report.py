@@ -10,9 +10,9 @@ from refrig.benchmark.indices import relative_table
 from refrig.benchmark.runner import run_closed_loop
 from refrig.benchmark.scenario import Scenario
 from refrig.control.lti import LinearModel
-from refrig.control.mpc import RMPC
 from refrig.control.observer import zoh_discretize
-from refrig.control.protocol import OpenLoop
+from refrig.control.open_loop import OpenLoop
+from refrig.control.rmpc import RMPC
 from refrig.plant.analysis import scenario_segments
 from refrig.plant.signals import D0, U0, Y0
 from refrig.study.mpc_report import (

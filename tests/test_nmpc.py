@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from refrig.benchmark.registry import make_controller
 from refrig.benchmark.runner import run_closed_loop
 from refrig.benchmark.scenario import load_scenario
 from refrig.control.nmpc import NonlinearMPC, interval_functions
-from refrig.control.protocol import make_controller
 from refrig.plant.model import X_SCALE, default_plant
 
 SHORT = Path(__file__).parent / "data" / "short_two_events.toml"

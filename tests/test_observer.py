@@ -335,7 +335,7 @@ def test_a_new_process_with_the_stored_gain_does_not_import_scipy_signal(tmp_pat
     import sys
     from pathlib import Path
 
-    code = ("import sys\nfrom refrig.control.mpc import RMPC\nRMPC()\n"
+    code = ("import sys\nfrom refrig.control.rmpc import RMPC\nRMPC()\n"
             "print('scipy.signal' in sys.modules)")
     env = {**os.environ, "REFRIG_CACHE": str(tmp_path),
            "PYTHONPATH": str(Path(__file__).resolve().parent.parent)}

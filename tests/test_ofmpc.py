@@ -9,6 +9,7 @@ import pytest
 from fakes import synthetic_model
 from test_mpc import run_loop
 
+from refrig.benchmark.registry import make_controller
 from refrig.control.lti import LinearModel, zoh_discretize
 from refrig.control.ofmpc import (
     OffsetFreeMPC,
@@ -17,7 +18,6 @@ from refrig.control.ofmpc import (
     solve_box_qp,
     steady_state_target,
 )
-from refrig.control.protocol import make_controller
 from refrig.plant.signals import U0, U_MAX, U_MIN, Y0
 
 

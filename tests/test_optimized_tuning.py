@@ -1,4 +1,4 @@
-"""Tests of refrig.study.optimized_tuning and ``refrig tune``: the search space, determinism,
+"""Tests of refrig.tuning (space, storage, evaluation, search, validation) and ``refrig tune``: the search space, determinism,
 resumption after an interruption, failed trials, the Dask executor, the parameter file.
 
 The searches run on the fake FOPDT plant of tests/fakes.py and the 300-s test scenario (each run
@@ -16,11 +16,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
+import refrig.tuning as ot
+from refrig.benchmark.registry import controller_options
 from refrig.benchmark.sweeps import LazyProcessPool, RunOutcome, run_spec
 from refrig.cli.main import main
+from refrig.control.options import NO_MOVE_WEIGHT
 from refrig.control.parameters import read_params, read_provenance
-from refrig.study import optimized_tuning as ot
-from refrig.study.tuning import PAPER_PARAMS
+from refrig.report.tuning_figures import plot_search_history
+from refrig.tuning.guideline import PAPER_PARAMS
 
 SCENARIO = str(Path(__file__).parent / "data" / "short_two_events.toml")
 FAKE_PLANT = "fakes:FakeFOPDTPlant"
@@ -64,9 +67,9 @@ def test_rmpc_sci_space_round_trip_and_its_defaults_are_the_warm_start():
     assert point["settle_window"] == 15 and point["settle_tol_ratio"] == pytest.approx(0.4)
     for d in ot.RMPC_SCI_SPACE:  # rmpc-sci's defaults are a point of its space
         assert d.low <= point[d.name] <= d.high, d.name
-    assert point["W_du_1"] == point["W_du_2"] == ot.NO_MOVE_WEIGHT
+    assert point["W_du_1"] == point["W_du_2"] == NO_MOVE_WEIGHT
     back = ot.to_params(point)
-    assert back["W_du"] == (ot.NO_MOVE_WEIGHT, ot.NO_MOVE_WEIGHT)
+    assert back["W_du"] == (NO_MOVE_WEIGHT, NO_MOVE_WEIGHT)
     default = make_rmpc_sci()  # the registered controller with no parameters given
     assert back["settle_window"] == default.settle_window
     assert back["settle_tol"] == pytest.approx(default.settle_tol, rel=1e-12)
@@ -97,7 +100,7 @@ def test_aggregates():
     assert moves.attrs()["space_name"] == "rmpc-moves"
     assert moves.study_name.startswith("rmpc-moves-")
     assert [d[0] for d in moves.attrs()["space"]][-2:] == ["W_du_1", "W_du_2"]
-    assert ot.warm_start_params("rmpc-moves")["W_du"] == (ot.NO_MOVE_WEIGHT,) * 2
+    assert ot.warm_start_params("rmpc-moves")["W_du"] == (NO_MOVE_WEIGHT,) * 2
     assert settings(aggregate="worst").attrs()["aggregate"] == "worst"
 
 
@@ -299,7 +302,7 @@ def test_cli_tune_resumes_to_the_trial_count_and_benchmark_reads_the_result(tmp_
     trials = pd.read_csv(tmp_path / "trials.csv")
     pd.testing.assert_frame_equal(trials, pd.read_csv(one_go / "trials.csv"))
     assert (tmp_path / "best.toml").read_text() != ""
-    params = read_params(tmp_path / "best.toml", "rmpc")
+    params = read_params(tmp_path / "best.toml", "rmpc", controller_options("rmpc"))
     prov = read_provenance(tmp_path / "best.toml")
     assert prov["trials"] == 4 and prov["objective"] == "J_c2"
     best = trials.loc[trials["value"].idxmin()]
@@ -330,7 +333,7 @@ def test_cli_tune_rmpc_sci_balanced_writes_what_benchmark_reads(tmp_path):
             SCENARIO, "--scenario", str(second), "--plant", FAKE_PLANT, "--no-cache",
             "--no-progress", "--out", str(out), "--trials-csv", str(tmp_path / "t.csv")]
     assert main(args) == 0
-    params = read_params(out, "rmpc-sci")
+    params = read_params(out, "rmpc-sci", controller_options("rmpc-sci"))
     prov = read_provenance(out)
     assert prov["aggregate"] == "balanced" and prov["search_space"].endswith("RMPC_SCI_SPACE")
     per = prov["per_scenario_J_c2"]
@@ -385,8 +388,9 @@ def test_params_file_round_trip(tmp_path):
 
     f = tmp_path / "p.toml"
     params = {**PAPER_PARAMS, "e_th": (0.1, math.inf), "reference_preview": True}
-    f.write_text(params_toml("rmpc", params, {"note": 'a "quoted" text', "J": 0.1 + 0.2}))
-    back = read_params(f, "rmpc")
+    f.write_text(params_toml("rmpc", params, controller_options("rmpc"),
+                             {"note": 'a "quoted" text', "J": 0.1 + 0.2}))
+    back = read_params(f, "rmpc", controller_options("rmpc"))
     assert back == {k: (tuple(v) if isinstance(v, list | tuple) else v)
                     for k, v in params.items()}
     assert read_provenance(f)["J"] == 0.1 + 0.2  # floats read back exactly
@@ -411,9 +415,10 @@ def test_cli_tune_validate_runs_the_three_sets_on_every_scenario(tmp_path, capsy
         (scen / f"seed-{seed}.toml").write_text(text.replace('"short_two_events"',
                                                              f'"seed-{seed}"'))
     tuned = tmp_path / "tuned.toml"
-    tuned.write_text(params_toml("rmpc", {**PAPER_PARAMS, "N_u": 3}))
+    tuned.write_text(params_toml("rmpc", {**PAPER_PARAMS, "N_u": 3}, controller_options("rmpc")))
     guideline = tmp_path / "guideline.toml"  # given: the procedure itself needs the real plant
-    guideline.write_text(params_toml("rmpc", {**PAPER_PARAMS, "K_I": (0.5, 0.5)}))
+    guideline.write_text(params_toml("rmpc", {**PAPER_PARAMS, "K_I": (0.5, 0.5)},
+                                     controller_options("rmpc")))
     out = tmp_path / "validation.csv"
     args = ["tune-validate", "--tuned", str(tuned), "--guideline", str(guideline),
             "--scenario-dir", str(scen), "--workers", "2", "--plant", FAKE_PLANT, "--out",
@@ -447,7 +452,7 @@ def test_cli_tune_front_runs_the_good_trials_elsewhere(tmp_path, capsys):
     assert sorted(front.number) == sorted(done.number[done.J_c2 <= cut])
     assert (front.J_c2 <= cut).all() and list(front.J_c2) == sorted(front.J_c2)
     # the median elsewhere is that set's J on the second scenario (one scenario: its J)
-    best = read_params(tmp_path / "best.toml", "rmpc")
+    best = read_params(tmp_path / "best.toml", "rmpc", controller_options("rmpc"))
     again = ot.evaluate_on({"b": best}, [str(second)], plant=FAKE_PLANT, cache=False)
     row = front[front.number == read_provenance(tmp_path / "best.toml")["trial"]]
     assert row["median"].item() == pytest.approx(again.J_c2.item(), rel=1e-12)
@@ -469,7 +474,7 @@ def test_plot_search_history_draws_the_trials_the_running_best_and_the_failures(
                            "value": [3.0, math.nan, 5.0, 1.5, math.nan]})
     trials["best_so_far"] = trials["value"].where(trials["state"] == "COMPLETE").cummin()
     fig, ax = plt.subplots()
-    ot.plot_search_history(trials, ax)
+    plot_search_history(trials, ax)
     lines = {line.get_label(): line for line in ax.get_lines()}
     assert list(lines["trial"].get_xdata()) == [0, 2, 3]
     assert list(lines["trial"].get_ydata()) == [3.0, 5.0, 1.5]
@@ -479,6 +484,6 @@ def test_plot_search_history_draws_the_trials_the_running_best_and_the_failures(
     assert list(lines["failed trial"].get_xdata()) == [1, 4]
     assert list(lines["failed trial"].get_ydata()) == [5.0 * 1.3] * 2  # above every dot
     assert ax.get_yscale() == "log" and ax.get_xlabel() == "trial"
-    ot.plot_search_history(trials, ax, failed_at=42.0)
+    plot_search_history(trials, ax, failed_at=42.0)
     assert list(ax.get_lines()[-1].get_ydata()) == [42.0, 42.0]
     plt.close(fig)

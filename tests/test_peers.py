@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from refrig.control.mpc import RMPC
+from refrig.control.rmpc import RMPC
 from refrig.study.peers import (
     casadi_opti_solver,
     exact_discrete_problem,

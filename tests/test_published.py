@@ -15,11 +15,11 @@ import pytest
 
 from refrig import published
 from refrig.control.conditional_integral import ConditionalIntegral
-from refrig.control.mpc import RMPC
 from refrig.control.observer import LuenbergerObserver
+from refrig.control.rmpc import RMPC
 from refrig.paths import REPO_ROOT
 from refrig.study.results import TABLE2_KEYS, published_table2
-from refrig.study.tuning import PAPER_PARAMS
+from refrig.tuning.guideline import PAPER_PARAMS
 
 PAPER = published.PAPER_CONTROLLER
 

@@ -23,7 +23,7 @@ from refrig.benchmark.indices import relative_table
 from refrig.benchmark.margin import check_margin
 from refrig.benchmark.runner import run_closed_loop
 from refrig.benchmark.scenario import load_scenario
-from refrig.control.mpc import make_rmpc
+from refrig.control.rmpc import make_rmpc
 from refrig.plant.analysis import scenario_segments
 from refrig.plant.model import PlantSimulator, default_plant
 from refrig.plant.signals import U_MAX, U_MIN

@@ -7,9 +7,9 @@ import numpy as np
 from fakes import synthetic_model
 from test_mpc import run_loop
 
+from refrig.benchmark.registry import make_controller
 from refrig.control.lti import LinearModel
-from refrig.control.mpc import RMPC
-from refrig.control.protocol import make_controller
+from refrig.control.rmpc import RMPC
 from refrig.control.rmpc_variants import RMPCGeneralizedCI
 from refrig.plant.signals import U0, Y0
 

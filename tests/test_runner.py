@@ -8,9 +8,11 @@ import pytest
 from fakes import FakeC1, FakeFOPDTPlant
 
 from refrig.benchmark.indices import raw_indices
+from refrig.benchmark.registry import make_controller, register_controller
 from refrig.benchmark.runner import COLUMNS, PartialRunError, run_closed_loop, write_csv_atomic
 from refrig.benchmark.scenario import load_scenario
-from refrig.control.protocol import ControllerError, OpenLoop, make_controller, register_controller
+from refrig.control.open_loop import OpenLoop
+from refrig.control.protocol import ControllerError
 from refrig.errors import ValidRegionError
 from refrig.plant.signals import DISTURBANCES, U_MAX, U_MIN
 
@@ -176,9 +178,10 @@ def test_csv_write_is_atomic(tmp_path):
 
 
 def test_registry_and_module_class(monkeypatch):
-    import refrig.control.protocol
+    from refrig.benchmark import registry
 
-    monkeypatch.setattr(refrig.control.protocol, "_REGISTRY", dict(refrig.control.protocol._REGISTRY))
+    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))
+    monkeypatch.setattr(registry, "_ADDED", dict(registry._ADDED))
     ctl = make_controller("fakes:FakeC1")
     assert ctl.name == "fake-c1"
     register_controller("fake-tight", "fakes:FakeC1Tight")

@@ -1,4 +1,4 @@
-"""Tests of refrig.study.tuning: e_th from trajectories, the N_u rule, grid reading, the procedure.
+"""Tests of refrig.tuning.guideline: e_th from trajectories, the N_u rule, grid reading, the procedure.
 
 The pure functions are checked on hand-made tables with known answers; the sweeps run reduced
 (2x2 grids, two N_u values) on the fake FOPDT plant and the 300-s test scenario, in a thread
@@ -16,18 +16,18 @@ import pandas as pd
 import pytest
 
 from refrig.benchmark.scenario import load_scenario
-from refrig.study import tuning
-from refrig.study.tuning import (
+from refrig.tuning import guideline as tuning
+from refrig.tuning.guideline import (
     Study,
     best_cell,
     directions,
     e_th_from_trajectories,
     grid,
+    guideline_tune,
     heat_table,
     lowest_nu_holding,
     replay_solve_times,
     settled_errors,
-    tune,
 )
 
 SCENARIO = str(Path(__file__).parent / "data" / "short_two_events.toml")
@@ -191,7 +191,7 @@ def test_replay_reproduces_the_run(study):
 
 
 def test_tune_reduced(study):
-    res = tune(study, W_y_values=[1.0, 2.0], K_I_values=[0.5, 1.0], N_u_values=[3, 2],
+    res = guideline_tune(study, W_y_values=[1.0, 2.0], K_I_values=[0.5, 1.0], N_u_values=[3, 2],
                N_p_values=[5.0], pole_factors=[2.0], walk_steps=1)
     p = res.params
     assert set(p) == set(tuning.START_PARAMS)
@@ -207,4 +207,4 @@ def test_tune_reduced(study):
     assert (res.tables["N_u sweep"]["replay_max_input_difference"] == 0).all()
     assert set(res.directions) == {"W_y", "K_I"}
     with pytest.raises(ValueError, match="must contain 1"):
-        tune(study, [2.0], [1.0], [2])
+        guideline_tune(study, [2.0], [1.0], [2])

@@ -4,7 +4,8 @@ Modules: :mod:`~refrig.benchmark.scenario` (scenario files, random scenarios),
 :mod:`~refrig.benchmark.margin` (the margin rule), :mod:`~refrig.benchmark.runner`
 (one closed-loop run), :mod:`~refrig.benchmark.indices` (IAE, ITAE, IAVU, relative indices, J),
 :mod:`~refrig.benchmark.baselines` (C1 and C2: tuning rule, frozen parameters),
-:mod:`~refrig.benchmark.sweeps` (many runs in parallel, cached).
+:mod:`~refrig.benchmark.sweeps` (many runs in parallel, cached), :mod:`~refrig.benchmark.registry`
+(the named controllers behind ``--controller``: factories and options).
 """
 
 from refrig._exports import lazy_exports
@@ -18,4 +19,6 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "indices": ("WEIGHTS", "raw_indices", "relative_indices", "combined_index", "relative_table"),
     "baselines": ("Baseline", "make_c1", "make_c2", "load_baseline", "freeze_baselines"),
     "sweeps": ("RunSpec", "RunOutcome", "run_many", "indices_table", "failures"),
+    "registry": ("register_controller", "controller_names", "controller_options",
+                 "make_controller"),
 })

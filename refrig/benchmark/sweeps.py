@@ -100,7 +100,7 @@ class RunSpec:
     Parameters
     ----------
     controller : str
-        A registered controller name (:func:`refrig.control.protocol.controller_names`:
+        A registered controller name (:func:`refrig.benchmark.registry.controller_names`:
         ``c1``, ``c2``, ``rmpc``, ``ofmpc``, ...).
     params : tuple of (str, value)
         Keyword arguments of the controller's factory, sorted by name, values canonical
@@ -123,7 +123,7 @@ class RunSpec:
     seed: int | None = None
 
     def __post_init__(self):
-        from refrig.control.protocol import controller_names
+        from refrig.benchmark.registry import controller_names
 
         kinds = tuple(controller_names())
         if self.controller not in kinds:
@@ -234,9 +234,9 @@ def run_spec(spec: RunSpec) -> RunOutcome:
     Never raises for a failing run: the failure is returned in the outcome.
     """
     from refrig.benchmark.indices import raw_indices
+    from refrig.benchmark.registry import make_controller
     from refrig.benchmark.runner import PartialRunError, run_closed_loop
     from refrig.benchmark.scenario import load_scenario
-    from refrig.control.protocol import make_controller
     from refrig.errors import ValidRegionError
 
     try:
@@ -408,20 +408,27 @@ def default_executor(n_tasks: int) -> ProcessPoolExecutor:
     """A process pool with one worker per core (at most one per task), started by 'spawn'.
 
     'spawn' rather than 'fork': the parent may hold CasADi, OpenMP or BLAS threads, which a
-    forked child would inherit in an undefined state.
+    forked child would inherit in an undefined state. The controllers registered at run time
+    are registered again in each worker.
     """
+    from refrig.benchmark.registry import added_entries
+
     workers = max(1, min(os.cpu_count() or 1, n_tasks))
     return ProcessPoolExecutor(max_workers=workers,
                                mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_ignore_sigint)
+                               initializer=_init_worker, initargs=(added_entries(),))
 
 
-def _ignore_sigint() -> None:
+def _init_worker(added: dict) -> None:
     """Workers ignore Ctrl-C: the parent handles it (one line) and ends them (:func:`_abort`),
-    instead of every worker printing its own KeyboardInterrupt traceback."""
+    instead of every worker printing its own KeyboardInterrupt traceback. They register the
+    controllers the parent registered at run time (a spawned process starts without them)."""
     import signal
 
+    from refrig.benchmark.registry import restore_entries
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    restore_entries(added)
 
 
 def _abort(pool: Executor) -> None:

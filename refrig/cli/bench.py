@@ -105,7 +105,7 @@ def _plant_factory(spec: str):
 def _make_controllers(specs, params: dict | None = None) -> dict:
     # All controllers are made before any run, so that a bad name fails at once. ``params``
     # (keyword arguments) go to the first spec only: the controller under test.
-    from refrig.control.protocol import make_controller
+    from refrig.benchmark.registry import make_controller
 
     specs = list(dict.fromkeys(specs))
     return {spec: make_controller(spec, **(params or {}) if i == 0 else {})
@@ -113,9 +113,15 @@ def _make_controllers(specs, params: dict | None = None) -> dict:
 
 
 def _read_params(args: argparse.Namespace) -> dict | None:
+    from refrig.benchmark.registry import controller_names, controller_options
+    from refrig.control.options import Options
     from refrig.control.parameters import read_params
 
-    return None if args.params is None else read_params(args.params, args.controller)
+    if args.params is None:
+        return None
+    name = args.controller
+    options = controller_options(name) if name in controller_names() else Options()
+    return read_params(args.params, name, options)
 
 
 def _run(controller, scenario, plant_factory, noise, seed, progress):

@@ -2,7 +2,7 @@
 
 ``refrig tune --controller rmpc --trials N [--workers W] [--dask [ADDRESS]] [--storage FILE]
 [--seed S] --out best.toml`` runs (or resumes) the search of
-:mod:`refrig.study.optimized_tuning` and writes the best parameters in the format that
+:mod:`refrig.tuning.search` and writes the best parameters in the format that
 ``refrig benchmark|simulate --params best.toml`` reads.
 
 Where the trials run: a local process pool of W workers by default; with ``--dask ADDRESS`` on
@@ -31,13 +31,8 @@ from pathlib import Path
 
 from refrig.benchmark.sweeps import DEFAULT_PLANT
 from refrig.files import check_writable_file, write_text_atomic
-from refrig.study.optimized_tuning import (
-    AGGREGATES,
-    DEFAULT_BATCH_SIZE,
-    OBJECTIVES,
-    SAMPLERS,
-    SPACE_CONTROLLER,
-)
+from refrig.tuning.evaluation import AGGREGATES
+from refrig.tuning.storage import DEFAULT_BATCH_SIZE, OBJECTIVES, SAMPLERS
 
 #: ``--dask`` without an address.
 _LOCAL = "local"
@@ -56,8 +51,8 @@ def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``refrig tune``."""
     parser.add_argument("--controller", default="rmpc", metavar="NAME",
-                        help="the controller whose parameters are searched: rmpc or "
-                             "rmpc-sci (default: rmpc)")
+                        help="the controller whose parameters are searched: rmpc, rmpc-sci "
+                             "or another whose options have search ranges (default: rmpc)")
     parser.add_argument("--trials", type=int, required=True, metavar="N",
                         help="number of trials the study ends with (a resumed study counts "
                              "the ones it has)")
@@ -135,14 +130,11 @@ def _executor(args):
 
 def run(args: argparse.Namespace) -> int:
     """Run ``refrig tune``; raises ValueError on bad input (exit code 2)."""
+    from refrig.benchmark.registry import controller_options
     from refrig.control.parameters import params_toml
-    from refrig.study.optimized_tuning import (
-        SearchSettings,
-        best_trial,
-        run_search,
-        to_params,
-        trials_table,
-    )
+    from refrig.tuning.search import best_trial, run_search, trials_table
+    from refrig.tuning.space import space_reference, to_params
+    from refrig.tuning.storage import SearchSettings
 
     out = check_writable_file(Path(args.out), "--out")
     storage = Path(args.storage) if args.storage else out.with_suffix(".journal")
@@ -176,8 +168,7 @@ def run(args: argparse.Namespace) -> int:
         "objective": settings.objective, "aggregate": settings.aggregate,
         "scenarios": list(settings.scenarios),
         "plant": settings.plant, "J_c2": best.user_attrs["J_c2"],
-        "J_c1": best.user_attrs["J_c1"], "search_space": "refrig.study.optimized_tuning."
-        + settings.space.upper().replace("-", "_") + "_SPACE",
+        "J_c1": best.user_attrs["J_c1"], "search_space": space_reference(settings.space),
     }
     per = best.user_attrs.get("per_scenario", [])
     if len(per) > 1:
@@ -185,9 +176,11 @@ def run(args: argparse.Namespace) -> int:
         provenance["per_scenario_J_c2"] = [r["J_c2"] for r in per]
     if command:
         provenance["command"] = command
-    text = params_toml(args.controller, to_params(best.params), provenance,
-                       comment=f"Best parameters of {args.controller} found by `refrig tune` "
-                               f"(study {settings.study_name}).\nRead by `refrig benchmark "
+    text = params_toml(args.controller, to_params(best.params, settings.space),
+                       controller_options(args.controller), provenance,
+                       comment=f"Best parameters of {args.controller} found by `refrig tune`: "
+                               f"trial {best.number} of the study in {storage.name} "
+                               f"({settings.study_name}).\nRead by `refrig benchmark "
                                f"--controller {args.controller} --params FILE`.")
     write_text_atomic(text, out)
     if csv is not None:
@@ -234,6 +227,7 @@ def tuned_controller(path: str | Path) -> str:
     import tomllib
 
     from refrig.control.parameters import ParamsFileError
+    from refrig.tuning.space import spaces
 
     try:
         name = tomllib.loads(Path(path).read_text(encoding="utf-8")).get("controller", "rmpc")
@@ -241,23 +235,24 @@ def tuned_controller(path: str | Path) -> str:
         raise ParamsFileError(f"--tuned {path}: no such file") from None
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ParamsFileError(f"--tuned {path}: cannot read it: {exc}") from None
-    if name not in SPACE_CONTROLLER.values():
+    if name not in {c for c, _ in spaces().values()}:
         raise ParamsFileError(f"--tuned {path}: controller = {name!r}; tune-validate takes the "
-                              "parameters of rmpc or rmpc-sci")
+                              "parameters of a controller with a search space (rmpc, rmpc-sci)")
     return name
 
 
 def write_guideline(path: Path, executor=None, cache_dir=None) -> None:
     """Run the paper's guideline procedure on pid2018 and write its parameters to ``path``."""
+    from refrig.benchmark.registry import controller_options
     from refrig.control.parameters import params_toml
-    from refrig.study.optimized_tuning import guideline_tuning
+    from refrig.tuning.validation import guideline_tuning
 
     t0 = time.perf_counter()
     res = guideline_tuning(executor=executor, cache_dir=cache_dir, progress=True)
-    provenance = {"procedure": "refrig.study.optimized_tuning.guideline_tuning",
-                  "settings": "refrig.study.tuning.GUIDELINE_SETTINGS",
+    provenance = {"procedure": "refrig.tuning.validation.guideline_tuning",
+                  "settings": "refrig.tuning.guideline.GUIDELINE_SETTINGS",
                   "scenario": "pid2018", "J_c2": res.J["J_c2"], "J_c1": res.J["J_c1"]}
-    text = params_toml("rmpc", res.params, provenance,
+    text = params_toml("rmpc", res.params, controller_options("rmpc"), provenance,
                        comment="Parameters of the paper's guideline procedure on pid2018 "
                                "(written by `refrig tune-validate`).")
     write_text_atomic(text, path)
@@ -267,16 +262,17 @@ def write_guideline(path: Path, executor=None, cache_dir=None) -> None:
 
 def run_validate(args: argparse.Namespace) -> int:
     """Run ``refrig tune-validate``; raises ValueError on bad input (exit code 2)."""
+    from refrig.benchmark.registry import controller_options
     from refrig.benchmark.scenario import validation_scenarios
     from refrig.control.parameters import read_params
-    from refrig.study.optimized_tuning import distribution, evaluate_on
-    from refrig.study.tuning import PAPER_PARAMS
+    from refrig.tuning.guideline import PAPER_PARAMS
+    from refrig.tuning.validation import distribution, evaluate_on
 
     out = check_writable_file(Path(args.out), "--out")
     guideline_file = Path(args.guideline)
     check_writable_file(guideline_file, "--guideline")
     controller = tuned_controller(args.tuned)
-    tuned = read_params(args.tuned, controller)
+    tuned = read_params(args.tuned, controller, controller_options(controller))
     try:
         scenarios = validation_scenarios(args.scenario_dir)
     except FileNotFoundError as exc:
@@ -288,7 +284,7 @@ def run_validate(args: argparse.Namespace) -> int:
                 raise ValueError(f"--guideline {guideline_file}: no such file, and the "
                                  "guideline procedure runs on the default plant only")
             write_guideline(guideline_file, executor, args.cache_dir)
-        guideline = read_params(guideline_file, "rmpc")
+        guideline = read_params(guideline_file, "rmpc", controller_options("rmpc"))
         sets = {"paper": dict(PAPER_PARAMS), "guideline": guideline}
         controllers = {"tuned": controller}
         if controller != "rmpc":
@@ -333,7 +329,7 @@ def run_front(args: argparse.Namespace) -> int:
 
     import pandas as pd
 
-    from refrig.study.optimized_tuning import benchmark_front
+    from refrig.tuning.validation import benchmark_front
 
     out = check_writable_file(Path(args.out), "--out")
     if not (math.isfinite(args.max_J) and args.max_J > 0):

@@ -1,24 +1,34 @@
-"""Control: the controller protocol and registry, PID, observer, conditional integral, MPC.
+"""Control: the controller protocol, PID, observer, conditional integral, the MPCs, options.
 
-Modules: :mod:`~refrig.control.protocol` (what a controller is; the registry behind
-``--controller``), :mod:`~refrig.control.lti` (linear models, discretization),
-:mod:`~refrig.control.pid`, :mod:`~refrig.control.observer`,
-:mod:`~refrig.control.conditional_integral`, :mod:`~refrig.control.ocp` (optimal-control problems
-and their solvers), :mod:`~refrig.control.mpc` (the paper's RMPC),
-:mod:`~refrig.control.parameters` (controller parameter files, ``--params``).
+Modules: :mod:`~refrig.control.protocol` (what a controller is), :mod:`~refrig.control.open_loop`,
+:mod:`~refrig.control.lti` (linear models, discretization), :mod:`~refrig.control.pid`,
+:mod:`~refrig.control.observer`, :mod:`~refrig.control.conditional_integral`,
+:mod:`~refrig.control.integrals` (generalized conditional integrals), :mod:`~refrig.control.ocp`
+(optimal-control problems and their solvers), :mod:`~refrig.control.rmpc` (the paper's RMPC),
+:mod:`~refrig.control.rmpc_variants` (``rmpc-sci``, ``rmpc-fci``), :mod:`~refrig.control.ofmpc`
+(offset-free MPC), :mod:`~refrig.control.nmpc` (nonlinear MPC), :mod:`~refrig.control._common`
+(what the MPCs share), :mod:`~refrig.control.options` (each controller option declared once),
+:mod:`~refrig.control.parameters` (controller parameter files, ``--params``). The named
+controllers behind ``--controller`` are in :mod:`refrig.benchmark.registry`.
 """
 
 from refrig._exports import lazy_exports
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, {
-    "protocol": ("Controller", "ControllerError", "OpenLoop", "register_controller",
-                 "controller_names", "make_controller", "import_object"),
+    "protocol": ("Controller", "ControllerError", "import_object"),
+    "open_loop": ("OpenLoop",),
     "lti": ("LinearModel", "zoh_discretize"),
     "pid": ("PIDGains", "PIDLoop", "DecentralizedPID", "MultivariablePID", "simc_pi", "simc_pid"),
     "observer": ("LuenbergerObserver", "observer_gain"),
     "conditional_integral": ("ConditionalIntegral",),
     "ocp": ("LinearQuadraticOCP", "MultipleShootingSolver", "CondensedQP", "condense",
             "solve_nlp"),
-    "mpc": ("RMPC", "make_rmpc", "load_default_model"),
-    "parameters": ("ParamsFileError", "PARAMETER_SCHEMAS", "read_params", "params_toml"),
+    "_common": ("StepRecord", "load_default_model"),
+    "rmpc": ("RMPC", "make_rmpc"),
+    "rmpc_variants": ("RMPCGeneralizedCI", "make_rmpc_sci", "make_rmpc_fci"),
+    "ofmpc": ("OffsetFreeMPC", "make_ofmpc"),
+    "nmpc": ("NonlinearMPC", "make_nmpc"),
+    "options": ("Option", "Options", "Search", "RMPC_OPTIONS", "RMPC_SCI_OPTIONS",
+                "RMPC_FCI_OPTIONS", "OFMPC_OPTIONS", "NMPC_OPTIONS"),
+    "parameters": ("ParamsFileError", "read_params", "params_toml"),
 })

@@ -45,11 +45,14 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import lsq_linear
 
-from refrig.control.mpc import StepRecord, diag_weight, run_summary
+from refrig.control._common import StepRecord, diag_weight, run_summary
+from refrig.control.options import NMPC_OPTIONS
 from refrig.plant.model import N_STATES, X_SCALE, Plant, default_plant
 from refrig.plant.properties import cache_dir
 from refrig.plant.signals import U_MAX, U_MIN
-from refrig.published import PAPER_CONTROLLER
+
+#: The defaults of the options a parameter file may set (:data:`refrig.control.options.NMPC_OPTIONS`).
+_D = NMPC_OPTIONS.defaults()
 
 #: Compiled interval maps per plant object (one build, ~1 min of C compilation, per process).
 _FUNCTIONS: dict[int, tuple[Plant, dict]] = {}
@@ -159,11 +162,11 @@ class NonlinearMPC:
     name : str
     """
 
-    W_y: tuple = PAPER_CONTROLLER.W_y
-    N_p_s: float = PAPER_CONTROLLER.N_p_s
-    lm: float = 1e-4
-    ekf_q: float = 1e-4
-    ekf_r: tuple = (0.01, 0.01)
+    W_y: tuple = _D["W_y"]
+    N_p_s: float = _D["N_p_s"]
+    lm: float = _D["lm"]
+    ekf_q: float = _D["ekf_q"]
+    ekf_r: tuple = _D["ekf_r"]
     u_min: np.ndarray | None = None
     u_max: np.ndarray | None = None
     plant: Plant | None = None
@@ -345,7 +348,7 @@ class NonlinearMPC:
         return u
 
     def summary(self) -> dict:
-        """Counts and timings of the run so far (as :meth:`refrig.control.mpc.RMPC.summary`)."""
+        """Counts and timings of the run so far (as :meth:`refrig.control.rmpc.RMPC.summary`)."""
         return run_summary(self.history, self.failures, "rti/bvls")
 
 

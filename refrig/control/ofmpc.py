@@ -65,13 +65,27 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
+from refrig.control._common import StepRecord, diag_weight, load_default_model, run_summary
 from refrig.control.lti import LinearModel, zoh_discretize
-from refrig.control.mpc import StepRecord, diag_weight, load_default_model, run_summary
 from refrig.control.ocp import CondensedQP, LinearQuadraticOCP
+from refrig.control.options import OFMPC_OPTIONS
 from refrig.plant.signals import U_MAX, U_MIN
-from refrig.published import PAPER_CONTROLLER
+
+__all__ = [
+    "DISTURBANCE_KINDS",
+    "AugmentedModel",
+    "OffsetFreeMPC",
+    "augment",
+    "kalman_gain",
+    "make_ofmpc",
+    "solve_box_qp",
+    "steady_state_target",
+]
 
 DISTURBANCE_KINDS = ("input", "output")
+
+#: The defaults of the options a parameter file may set (:data:`refrig.control.options.OFMPC_OPTIONS`).
+_D = OFMPC_OPTIONS.defaults()
 
 
 @dataclass(frozen=True)
@@ -309,8 +323,11 @@ class OffsetFreeMPC:
         The prediction model; default the identified 4th-order one (as the paper's RMPC).
     disturbance : {'input', 'output'}
         The disturbance model (see the module docstring).
-    W_y, N_p_s, N_u, control, u_min, u_max, qp_solver, Ts_s
-        The paper's problem, as in :class:`refrig.control.mpc.RMPC`.
+    W_y, N_p_s, N_u, control, u_min, u_max, Ts_s
+        The paper's problem, as in :class:`refrig.control.rmpc.RMPC`.
+    qp_solver : str
+        QP solver (see :data:`refrig.control.ocp.QP_SOLVERS`). Default ``'osqp'`` (polished to
+        the exact optimum), not RMPC's default ``'daqp'``.
     sigma_y : tuple
         Measurement noise of the Kalman design (°C, K).
     sigma_x : float
@@ -325,19 +342,19 @@ class OffsetFreeMPC:
     """
 
     model: LinearModel | None = None
-    disturbance: str = "input"
-    W_y: tuple = PAPER_CONTROLLER.W_y
-    N_p_s: float = PAPER_CONTROLLER.N_p_s
-    N_u: int = 10
-    control: str = "constant"
+    disturbance: str = _D["disturbance"]
+    W_y: tuple = _D["W_y"]
+    N_p_s: float = _D["N_p_s"]
+    N_u: int = _D["N_u"]
+    control: str = _D["control"]
     u_min: np.ndarray = field(default_factory=lambda: U_MIN.copy())
     u_max: np.ndarray = field(default_factory=lambda: U_MAX.copy())
     qp_solver: str = "osqp"
     Ts_s: float = 1.0
-    sigma_y: tuple = (0.01, 0.01)
-    sigma_x: float = 1e-4
-    sigma_d: tuple = (0.05, 0.05)
-    W_target: tuple = (1.0, 1e4)
+    sigma_y: tuple = _D["sigma_y"]
+    sigma_x: float = _D["sigma_x"]
+    sigma_d: tuple = _D["sigma_d"]
+    W_target: tuple = _D["W_target"]
     keep_predictions: bool = False
     name: str = "ofmpc"
 
@@ -448,7 +465,7 @@ class OffsetFreeMPC:
         return u
 
     def summary(self) -> dict:
-        """Counts and timings of the run so far (as :meth:`refrig.control.mpc.RMPC.summary`)."""
+        """Counts and timings of the run so far (as :meth:`refrig.control.rmpc.RMPC.summary`)."""
         return run_summary(self.history, self.failures, f"qp/{self.qp_solver}")
 
 

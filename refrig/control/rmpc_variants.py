@@ -1,6 +1,6 @@
 """The paper's RMPC with the conditional integrals of :mod:`refrig.control.integrals`.
 
-Everything but the conditional integral is the paper's controller (:class:`refrig.control.mpc.RMPC`:
+Everything but the conditional integral is the paper's controller (:class:`refrig.control.rmpc.RMPC`:
 the identified model, the Luenberger observer, the QP, the bounds, Ts). Two registered variants:
 
 ``rmpc-sci`` (settled conditional integral)
@@ -29,15 +29,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from refrig.control.integrals import GeneralizedConditionalIntegral
-from refrig.control.mpc import RMPC
+from refrig.control.options import RMPC_FCI_OPTIONS, RMPC_SCI_OPTIONS, SCI_TOL_RATIO
+from refrig.control.rmpc import RMPC
 
-#: ``rmpc-sci``'s default tolerance of a settled error, as a fraction of ``e_th``.
-SCI_TOL_RATIO = 0.4
+__all__ = ["RMPCGeneralizedCI", "make_rmpc_fci", "make_rmpc_sci"]
 
 
 @dataclass
 class RMPCGeneralizedCI(RMPC):
-    """:class:`~refrig.control.mpc.RMPC` with a :class:`GeneralizedConditionalIntegral`.
+    """:class:`~refrig.control.rmpc.RMPC` with a :class:`GeneralizedConditionalIntegral`.
 
     Parameters
     ----------
@@ -50,10 +50,10 @@ class RMPCGeneralizedCI(RMPC):
     memory : int or None
         Samples in the Grünwald-Letnikov sum; None: the whole run.
     **RMPC parameters
-        As :class:`~refrig.control.mpc.RMPC` (``K_I``, ``e_th``, weights, horizon, ...).
+        As :class:`~refrig.control.rmpc.RMPC` (``K_I``, ``e_th``, weights, horizon, ...).
     """
 
-    settle_window: int = 15
+    settle_window: int = RMPC_SCI_OPTIONS["settle_window"].default
     settle_tol: tuple = (0.0, 0.0)
     alpha: float = 1.0
     memory: int | None = None
@@ -74,7 +74,8 @@ class RMPCGeneralizedCI(RMPC):
 
 
 def make_rmpc_sci(**kwargs) -> RMPCGeneralizedCI:
-    """``rmpc-sci``: settled condition on (window 15 samples, tolerance 2 e_th / 5), alpha 1."""
+    """``rmpc-sci``: settled condition on (window 15 samples, tolerance
+    :data:`~refrig.control.options.SCI_TOL_RATIO` e_th = 2 e_th / 5), alpha 1."""
     e_th = np.asarray(kwargs.get("e_th", RMPC.e_th), dtype=float)
     kwargs.setdefault("settle_tol", tuple(SCI_TOL_RATIO * e_th))
     kwargs.setdefault("name", "rmpc-sci")
@@ -83,6 +84,6 @@ def make_rmpc_sci(**kwargs) -> RMPCGeneralizedCI:
 
 def make_rmpc_fci(**kwargs) -> RMPCGeneralizedCI:
     """``rmpc-fci``: the paper's condition, Grünwald-Letnikov sum of order 0.5, full memory."""
-    kwargs.setdefault("alpha", 0.5)
+    kwargs.setdefault("alpha", RMPC_FCI_OPTIONS["alpha"].default)
     kwargs.setdefault("name", "rmpc-fci")
     return RMPCGeneralizedCI(**kwargs)

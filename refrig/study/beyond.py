@@ -267,12 +267,12 @@ def compare_sci_candidates(scenarios: Sequence[str | Path], candidates=SCI_CANDI
     Returns
     -------
     pandas.DataFrame
-        Tidy, as :func:`refrig.study.optimized_tuning.evaluate_on`: ``params`` (the candidate's
+        Tidy, as :func:`refrig.tuning.validation.evaluate_on`: ``params`` (the candidate's
         label), ``scenario``, ``J_c1``, ``J_c2``, ``fail_reason``.
     """
     from refrig.benchmark.sweeps import DEFAULT_PLANT
-    from refrig.control.mpc import RMPC
-    from refrig.study.optimized_tuning import evaluate_on
+    from refrig.control.rmpc import RMPC
+    from refrig.tuning.validation import evaluate_on
 
     e_th = np.asarray(RMPC.e_th, dtype=float)
     sets = {sci_candidate_name(w, r): {"settle_window": int(w),

@@ -1,7 +1,7 @@
 """Diagnostics of RMPC runs for the "Observer and MPC" and "conditional integral" chapters.
 
 Thin functions over a recorded run (the runner's table, :class:`refrig.benchmark.runner.RunResult.data`)
-and the per-step :attr:`refrig.control.mpc.RMPC.history`, so that a user can draw the same figures and
+and the per-step :attr:`refrig.control.rmpc.RMPC.history`, so that a user can draw the same figures and
 tables for their own runs:
 
 * :func:`output_estimates`: the observer's output ``ŷ`` against the measured ``y``;
@@ -65,7 +65,7 @@ def output_estimates(rmpc, run: pd.DataFrame) -> pd.DataFrame:
 
     Parameters
     ----------
-    rmpc : refrig.control.mpc.RMPC
+    rmpc : refrig.control.rmpc.RMPC
         The controller of the run (its ``history`` has one record per row of ``run``).
     run : pandas.DataFrame
         The recorded run (columns ``t, y1, y2, u1, u2``).
@@ -97,7 +97,7 @@ def plan_vs_realised(rmpc, run: pd.DataFrame, t_s: float) -> pd.DataFrame:
 
     Parameters
     ----------
-    rmpc : refrig.control.mpc.RMPC
+    rmpc : refrig.control.rmpc.RMPC
         The controller of the run, run with ``keep_predictions=True``.
     run : pandas.DataFrame
         The recorded run.

@@ -38,7 +38,7 @@ def recorded_problems(stride: int, scenario: str = "pid2018"):
     problems (x_hat, r_mpc - y_op) of every ``stride``-th step of that run."""
     from refrig.benchmark.runner import run_closed_loop
     from refrig.benchmark.scenario import load_scenario
-    from refrig.control.mpc import RMPC
+    from refrig.control.rmpc import RMPC
 
     ctrl = RMPC(keep_predictions=False)
     run_closed_loop(ctrl, load_scenario(scenario))

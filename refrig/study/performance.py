@@ -58,16 +58,16 @@ def mpc_step_times(model=None, scenario: str = "pid2018", repeat: int = 3,
     """Time of a linear MPC's step in closed loop on its own prediction model (sampled exactly).
 
     The loop follows the scenario's reference schedule; a step is everything the controller's
-    ``step`` does (for :meth:`refrig.control.mpc.RMPC.step`: observer, conditional integral,
+    ``step`` does (for :meth:`refrig.control.rmpc.RMPC.step`: observer, conditional integral,
     QP). ``controller`` is a registered linear MPC made with ``model=model`` and the options
     (``rmpc``, ``ofmpc``, ``rmpc-sci``, ``rmpc-fci``). Returns, in ms, the median, 90th
     percentile and maximum of the step times and the median solver time, each the median over
     ``repeat`` runs, and the failures of the last run.
     """
+    from refrig.benchmark.registry import make_controller
     from refrig.benchmark.scenario import load_scenario
+    from refrig.control import load_default_model
     from refrig.control.lti import zoh_discretize
-    from refrig.control.mpc import load_default_model
-    from refrig.control.protocol import make_controller
     from refrig.plant.signals import U0
 
     model = load_default_model() if model is None else model
@@ -161,9 +161,9 @@ def scenario_speed(controller: str = "rmpc", scenario: str = "pid2018", repeat: 
     to the scenario's initial steady state. Returns the wall times (s) and speed factors
     (simulated time over wall time) as median, best and all, and the controller's share.
     """
+    from refrig.benchmark.registry import make_controller
     from refrig.benchmark.runner import run_closed_loop
     from refrig.benchmark.scenario import load_scenario
-    from refrig.control.protocol import make_controller
     from refrig.plant.model import PlantSimulator
 
     sc = load_scenario(scenario)

@@ -37,88 +37,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from refrig.control._common import StepRecord, diag_weight, load_default_model, run_summary
 from refrig.control.conditional_integral import ConditionalIntegral
 from refrig.control.lti import LinearModel
 from refrig.control.observer import LuenbergerObserver, zoh_discretize
 from refrig.control.ocp import CondensedQP, LinearQuadraticOCP, MultipleShootingSolver, condense
+from refrig.control.options import RMPC_OPTIONS
 from refrig.plant.signals import U_MAX, U_MIN
-from refrig.published import PAPER_CONTROLLER
+
+__all__ = ["RMPC", "SOLVERS", "make_rmpc", "nominal_closed_loop", "unconstrained_feedback"]
 
 SOLVERS = ("qp", "ipopt")
 
-
-def load_default_model() -> LinearModel:
-    """The identified 4th-order model from ``data/models/identified_4th_order.json``.
-
-    Raises
-    ------
-    FileNotFoundError
-        If identification has not written it yet.
-    """
-    from refrig.paths import IDENTIFIED_MODEL_FILE, existing
-
-    return LinearModel.load(existing(IDENTIFIED_MODEL_FILE))
-
-
-def diag_weight(W, p: int, name: str) -> np.ndarray:
-    W = np.asarray(W, dtype=float)
-    if W.ndim == 1:
-        W = np.diag(W)
-    if W.shape != (p, p):
-        raise ValueError(f"{name} must be {p} diagonal entries or a {p}x{p} matrix, got {W.shape}")
-    if not np.allclose(W, W.T) or np.linalg.eigvalsh(W).min() < 0:
-        raise ValueError(f"{name} must be symmetric positive semi-definite, got {W.tolist()}")
-    return W
-
-
-def run_summary(history, failures, solver: str) -> dict:
-    """Counts and timings of a run of an MPC-like controller, from its per-step records.
-
-    Parameters
-    ----------
-    history : sequence of StepRecord
-        One record per step (``step_time_s``, ``solve_time_s``).
-    failures : sequence of (float, str)
-        ``(t_s, status)`` of every step whose solve failed (the last input was held).
-    solver : str
-        Name of the solver, for the table.
-
-    Returns
-    -------
-    dict
-        ``steps``, ``failures``, ``failure_times_s``, ``median_step_time_s``,
-        ``max_step_time_s``, ``median_solve_time_s`` (s) and ``solver``.
-    """
-    steps = np.array([h.step_time_s for h in history])
-    solves = np.array([h.solve_time_s for h in history])
-    return {
-        "steps": len(history),
-        "failures": len(failures),
-        "failure_times_s": [t for t, _ in failures],
-        "median_step_time_s": float(np.median(steps)) if steps.size else float("nan"),
-        "max_step_time_s": float(np.max(steps)) if steps.size else float("nan"),
-        "median_solve_time_s": (float(np.nanmedian(solves)) if np.isfinite(solves).any()
-                                else float("nan")),
-        "solver": solver,
-    }
-
-
-@dataclass
-class StepRecord:
-    """Diagnostics of one MPC step (kept per step in :attr:`RMPC.history`)."""
-
-    t_s: float
-    x_hat: np.ndarray
-    r_mpc: np.ndarray
-    u: np.ndarray
-    success: bool
-    status: str
-    solve_time_s: float
-    step_time_s: float
-    t_pred_s: np.ndarray | None = None
-    y_pred: np.ndarray | None = None
-    u_plan: np.ndarray | None = None
-    ci_included: np.ndarray | None = None
+#: The defaults of the options a parameter file may set (:data:`refrig.control.options.RMPC_OPTIONS`).
+_D = RMPC_OPTIONS.defaults()
 
 
 @dataclass
@@ -178,7 +110,7 @@ class RMPC:
     >>> import numpy as np
     >>> from refrig import published
     >>> from refrig.benchmark.scenario import load_scenario
-    >>> from refrig.control.mpc import RMPC
+    >>> from refrig.control.rmpc import RMPC
     >>> from refrig.plant.signals import U_MAX, U_MIN
     >>> rmpc = RMPC()  # the identified model of data/models, the paper's parameters
     >>> rmpc.W_y == published.PAPER_CONTROLLER.W_y
@@ -193,23 +125,23 @@ class RMPC:
     """
 
     model: LinearModel | None = None
-    W_y: tuple = PAPER_CONTROLLER.W_y
-    W_end: tuple | None = None
-    N_p_s: float = PAPER_CONTROLLER.N_p_s
-    N_u: int = 10
-    control: str = "constant"
-    K_I: tuple = PAPER_CONTROLLER.K_I
-    e_th: tuple = PAPER_CONTROLLER.e_th
-    observer_poles: tuple = PAPER_CONTROLLER.observer_poles
-    W_du: tuple | None = None
-    observer_discretization: str = "foh"
+    W_y: tuple = _D["W_y"]
+    W_end: tuple | None = _D["W_end"]
+    N_p_s: float = _D["N_p_s"]
+    N_u: int = _D["N_u"]
+    control: str = _D["control"]
+    K_I: tuple = _D["K_I"]
+    e_th: tuple = _D["e_th"]
+    observer_poles: tuple = _D["observer_poles"]
+    W_du: tuple | None = _D["W_du"]
+    observer_discretization: str = _D["observer_discretization"]
     u_min: np.ndarray = field(default_factory=lambda: U_MIN.copy())
     u_max: np.ndarray = field(default_factory=lambda: U_MAX.copy())
-    solver: str = "qp"
+    solver: str = _D["solver"]
     qp_solver: str = "daqp"
     rk4_steps: int = 4
     Ts_s: float = 1.0
-    reference_preview: bool = False
+    reference_preview: bool = _D["reference_preview"]
     keep_predictions: bool = True
     name: str = "rmpc"
 

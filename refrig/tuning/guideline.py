@@ -9,7 +9,8 @@ The paper (section "Guidelines for Tuning") tunes its controller by hand:
    of the system upon each disturbance or change in reference".
 
 This module does each step from closed-loop runs (:mod:`refrig.benchmark.sweeps`, in parallel and
-cached) and combines them in :func:`tune`:
+cached) and combines them in :func:`guideline_tune` (not to be confused with the Optuna search of
+``refrig tune``, :mod:`refrig.tuning.search`):
 
 * :func:`grid` evaluates J against C1 and C2 over a grid of the two diagonal entries of
   ``W_y`` or of ``K_I``; :func:`directions` gives, from the grid, the direction that lowers
@@ -43,13 +44,37 @@ from refrig.benchmark.indices import relative_indices
 from refrig.benchmark.sweeps import DEFAULT_PLANT, RunOutcome, RunSpec, run_many
 from refrig.published import PAPER_CONTROLLER
 
+__all__ = [
+    "GUIDELINE_SETTINGS",
+    "OBJECTIVES",
+    "PAPER_PARAMS",
+    "SETTLE_S",
+    "START_PARAMS",
+    "Study",
+    "TuningResult",
+    "best_cell",
+    "controllable_outputs",
+    "directions",
+    "e_th_from_trajectories",
+    "grid",
+    "guideline_tune",
+    "heat_table",
+    "j_values",
+    "lowest_nu_holding",
+    "nu_sweep",
+    "replay_solve_times",
+    "sensitivity",
+    "settled_errors",
+    "walk",
+]
+
 #: The paper's parameters (:data:`refrig.published.PAPER_CONTROLLER`), with this project's N_u.
 PAPER_PARAMS = {
     "W_y": PAPER_CONTROLLER.W_y, "K_I": PAPER_CONTROLLER.K_I, "e_th": PAPER_CONTROLLER.e_th,
     "N_p_s": PAPER_CONTROLLER.N_p_s, "N_u": 10, "observer_poles": PAPER_CONTROLLER.observer_poles,
 }
 
-#: The settings :func:`tune` runs with in the tuning chapter (and for the optimized tuning's
+#: The settings :func:`guideline_tune` runs with in the tuning chapter (and for the optimized tuning's
 #: comparison): grids of factors of 2 around the identity the paper starts from, N_u from 10
 #: down, "early settling" 60 s after each event, N_u lowered while J stays within 2 %.
 GUIDELINE_SETTINGS = {
@@ -99,7 +124,7 @@ class Study:
     progress : bool
         Progress bars.
     objective : {'J_c1', 'J_c2'}
-        What :func:`tune` minimises.
+        What :func:`guideline_tune` minimises.
     fixed : mapping
         RMPC keyword arguments added to every run (e.g. ``keep_predictions=False``).
     """
@@ -382,7 +407,7 @@ def replay_solve_times(params: Mapping, run: pd.DataFrame, scenario) -> dict:
         largest difference between the replayed and the recorded inputs (0 when the replay
         is faithful).
     """
-    from refrig.control.mpc import RMPC
+    from refrig.control.rmpc import RMPC
 
     ctl = RMPC(**dict(params))
     ctl.reset(run[["y1_true", "y2_true"]].iloc[0].to_numpy(dtype=float), scenario.u0.copy(),
@@ -589,7 +614,7 @@ def sensitivity(study: Study, base: Mapping, N_p_values: Sequence[float] = (),
 
 @dataclass
 class TuningResult:
-    """What :func:`tune` found, with every table it was found from.
+    """What :func:`guideline_tune` found, with every table it was found from.
 
     Attributes
     ----------
@@ -631,7 +656,7 @@ def _e_th_step(study: Study, params: Mapping, settle_s, include):
     return e_th, out.data, settled_errors(out.data, scenario, settle_s, include)
 
 
-def tune(study: Study, W_y_values: Sequence[float], K_I_values: Sequence[float],
+def guideline_tune(study: Study, W_y_values: Sequence[float], K_I_values: Sequence[float],
          N_u_values: Sequence[int], N_p_values: Sequence[float] = (),
          pole_factors: Sequence[float] = (), settle_s: float = SETTLE_S, include=None,
          nu_tol: float = 0.02, walk_factor: float = 2.0, walk_steps: int = 3,

@@ -1,0 +1,454 @@
+"""Controller options, each declared once: default, allowed range, unit, doc and search range.
+
+One :class:`Option` per keyword argument a controller takes from a parameter file. From its
+declaration come
+
+* the default of the controller's dataclass field (``RMPC.W_y = RMPC_OPTIONS["W_y"].default``);
+* its entry of the ``--params`` schema (:meth:`Option.check`, :meth:`Option.describe`, used by
+  :mod:`refrig.control.parameters`);
+* when it has a :class:`Search`, its dimensions of the tuning search space
+  (:mod:`refrig.tuning.space`): their Optuna names, ranges and log flags, and how a point of the
+  space maps to the option's value (:meth:`Option.point_to_value`) and back
+  (:meth:`Option.value_to_point`).
+
+The options of the project's controllers are the :class:`Options` below (``RMPC_OPTIONS``,
+``RMPC_SCI_OPTIONS``, ``RMPC_FCI_OPTIONS``, ``OFMPC_OPTIONS``, ``NMPC_OPTIONS``); the registry
+(:mod:`refrig.benchmark.registry`) gives each controller name its set. A controller of one's own
+declares its options with the same classes, next to its code.
+
+The allowed ranges are what the controller can be built with, not what is sensible: a search
+range (:class:`Search`) is narrower.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import dataclass, replace
+from typing import Any
+
+from refrig.published import PAPER_CONTROLLER
+
+__all__ = [
+    "FORMS",
+    "KINDS",
+    "NMPC_OPTIONS",
+    "NO_MOVE_WEIGHT",
+    "OFMPC_OPTIONS",
+    "RMPC_FCI_OPTIONS",
+    "RMPC_OPTIONS",
+    "RMPC_SCI_OPTIONS",
+    "SCI_TOL_RATIO",
+    "Option",
+    "OptionError",
+    "Options",
+    "Search",
+]
+
+#: Kinds of option values: ``vector`` is ``size`` floats.
+KINDS = ("float", "int", "vector", "choice", "bool")
+
+#: How the dimensions of a :class:`Search` set an option (see :class:`Search`).
+FORMS = ("value", "entries", "ratio", "scale", "relative")
+
+#: ``rmpc-sci``'s default tolerance of a settled error, as a fraction of ``e_th``.
+SCI_TOL_RATIO = 0.4
+
+#: The move weight that stands for "none" in a search point (the lower end of its range).
+NO_MOVE_WEIGHT = 1e-6
+
+
+class OptionError(ValueError):
+    """A value outside an option's allowed range (the message names where it came from)."""
+
+
+@dataclass(frozen=True)
+class Search:
+    """How an option is searched by ``refrig tune``: its dimensions and their ranges.
+
+    Parameters
+    ----------
+    low, high : float or tuple
+        Range searched (both ends included); a tuple gives one range per entry (``entries``).
+    log : bool
+        Searched on a log scale.
+    form : {'value', 'entries', 'ratio', 'scale', 'relative'}
+        How the dimensions set the option: ``value``, one dimension named as the option;
+        ``entries``, one per entry of a vector, named ``<name>_1``, ``<name>_2``, ...;
+        ``ratio``, one dimension ``<name>_ratio`` with the vector ``(ratio, 1)``; ``scale``,
+        ``<dimension>`` times ``base``; ``relative``, ``<dimension>`` times the value of the
+        option ``of`` (entry by entry).
+    dimension : str
+        Name of the one dimension of ``scale`` and ``relative`` (default ``<name>_ratio``).
+    base : tuple
+        What the scale of ``scale`` multiplies.
+    of : str
+        The option a ``relative`` value is a multiple of (searched before this one).
+    start : optional
+        The option's value in a search's warm-start trial (default: the option's default);
+        for ``relative``, the multiple.
+    units, meanings : tuple of str
+        Per dimension, for the documentation.
+    """
+
+    low: float | tuple
+    high: float | tuple
+    log: bool = False
+    form: str = "value"
+    dimension: str = ""
+    base: tuple = ()
+    of: str = ""
+    start: Any = None
+    units: tuple = ()
+    meanings: tuple = ()
+
+    def __post_init__(self):
+        if self.form not in FORMS:
+            raise ValueError(f"search form must be one of {FORMS}, got {self.form!r}")
+
+
+@dataclass(frozen=True)
+class Option:
+    """One keyword argument of a controller: kind, default, allowed range, unit, doc, search.
+
+    Parameters
+    ----------
+    name : str
+        Keyword argument of the controller's factory.
+    kind : {'float', 'int', 'vector', 'choice', 'bool'}
+    default : optional
+        The controller's default (None: computed by the controller, see ``doc``).
+    low, high : float
+        Allowed range (both ends included unless ``low_open``), per entry for a vector.
+    size : int
+        Number of entries of a vector.
+    low_open : bool
+        The lower end is excluded (``low < value``).
+    choices : tuple of str
+        Allowed values of a ``choice``.
+    unit : str
+        Unit, for the messages.
+    doc : str
+        What the option sets, in one line.
+    search : Search, optional
+        Its search range, if ``refrig tune`` may search it.
+    """
+
+    name: str
+    kind: str
+    default: Any = None
+    low: float = -math.inf
+    high: float = math.inf
+    size: int = 1
+    low_open: bool = False
+    choices: tuple = ()
+    unit: str = ""
+    doc: str = ""
+    search: Search | None = None
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"option {self.name}: kind must be one of {KINDS}, got "
+                             f"{self.kind!r}")
+
+    # --- the --params schema ----------------------------------------------------------------
+
+    def describe(self) -> str:
+        """The allowed values, in words (used in error messages).
+
+        Examples
+        --------
+        >>> Option("N_u", "int", 10, 1, 200).describe()
+        'an integer in [1, 200]'
+        """
+        if self.kind == "choice":
+            return "one of " + ", ".join(repr(c) for c in self.choices)
+        if self.kind == "bool":
+            return "true or false"
+        lo = "(" if self.low_open else "["
+        rng = f"{lo}{self.low:g}, {self.high:g}]"
+        unit = f" {self.unit}" if self.unit else ""
+        if self.kind == "int":
+            return f"an integer in {rng}{unit}"
+        if self.kind == "vector":
+            return f"{self.size} numbers, each in {rng}{unit}"
+        return f"a number in {rng}{unit}"
+
+    def check(self, value: Any, where: str) -> Any:
+        """The value in the form the factory takes (tuples for vectors), or raise
+        :class:`OptionError` naming ``where``."""
+        def bad(problem: str = "") -> OptionError:
+            extra = f" ({problem})" if problem else ""
+            return OptionError(f"{where} = {value!r}{extra}: expected {self.describe()}")
+
+        if self.kind == "bool":
+            if not isinstance(value, bool):
+                raise bad()
+            return value
+        if self.kind == "choice":
+            if value not in self.choices:
+                raise bad()
+            return value
+        if self.kind == "int":
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise bad("not an integer")
+            if not self._in_range(value):
+                raise bad("out of range")
+            return int(value)
+        entries = value if self.kind == "vector" else [value]
+        if self.kind == "vector" and (not isinstance(value, list) or len(value) != self.size):
+            raise bad()
+        out = []
+        for x in entries:
+            if isinstance(x, bool) or not isinstance(x, int | float):
+                raise bad("not a number")
+            if math.isnan(x) or not self._in_range(float(x)):
+                raise bad("out of range")
+            out.append(float(x))
+        return tuple(out) if self.kind == "vector" else out[0]
+
+    def _in_range(self, x: float) -> bool:
+        above = x > self.low if self.low_open else x >= self.low
+        return above and x <= self.high
+
+    # --- the search space -------------------------------------------------------------------
+
+    def dimensions(self) -> list[tuple[str, float, float, bool, bool]]:
+        """``(name, low, high, log, integer)`` of each searched dimension, in order.
+
+        Examples
+        --------
+        >>> RMPC_OPTIONS["e_th"].dimensions()
+        [('e_th_1', 0.005, 1.0, True, False), ('e_th_2', 0.01, 3.0, True, False)]
+        """
+        s = self.search
+        if s is None:
+            return []
+        integer = self.kind == "int"
+        if s.form == "entries":
+            lows = s.low if isinstance(s.low, tuple) else (s.low,) * self.size
+            highs = s.high if isinstance(s.high, tuple) else (s.high,) * self.size
+            return [(f"{self.name}_{i + 1}", lows[i], highs[i], s.log, integer)
+                    for i in range(self.size)]
+        return [(self.dimension_names()[0], s.low, s.high, s.log, integer)]
+
+    def dimension_names(self) -> list[str]:
+        """The names of the searched dimensions (empty if the option is not searched)."""
+        s = self.search
+        if s is None:
+            return []
+        if s.form == "entries":
+            return [f"{self.name}_{i + 1}" for i in range(self.size)]
+        if s.form == "value":
+            return [self.name]
+        return [s.dimension or f"{self.name}_ratio"]
+
+    def point_to_value(self, point: Mapping[str, float], params: Mapping[str, Any]) -> Any:
+        """The option's value at a search point (``params``: the options set before it, for
+        ``relative``)."""
+        s = self.search
+        names = self.dimension_names()
+        if s.form == "value":
+            return int(point[names[0]]) if self.kind == "int" else float(point[names[0]])
+        if s.form == "entries":
+            return tuple(float(point[n]) for n in names)
+        x = float(point[names[0]])
+        if s.form == "ratio":
+            return (x, 1.0)
+        if s.form == "scale":
+            return tuple(x * b for b in s.base)
+        return tuple(x * e for e in params[s.of])
+
+    def value_to_point(self, value: Any, params: Mapping[str, Any]) -> dict:
+        """The search point's coordinates of a value (the inverse of :meth:`point_to_value`).
+
+        Raises
+        ------
+        ValueError
+            If a ``scale`` value is not a common multiple of ``base``, or a ``relative`` one of
+            the option it is relative to.
+        """
+        import numpy as np
+
+        s = self.search
+        names = self.dimension_names()
+        if s.form == "value":
+            return {names[0]: int(value) if self.kind == "int" else float(value)}
+        if s.form == "entries":
+            return dict(zip(names, (float(v) for v in value), strict=True))
+        if s.form == "ratio":
+            return {names[0]: float(value[0]) / float(value[1])}
+        v = np.asarray(value, dtype=float)
+        base = np.asarray(s.base if s.form == "scale" else params[s.of], dtype=float)
+        scale = float(v[0] / base[0])
+        if not np.allclose(v, scale * base, rtol=1e-12, atol=0):
+            what = tuple(s.base) if s.form == "scale" else f"{s.of} {base.tolist()}"
+            raise ValueError(f"{self.name} {v.tolist()} is not a multiple of {what}")
+        return {names[0]: scale}
+
+    def start_value(self, params: Mapping[str, Any]) -> Any:
+        """The option's value in a search's warm-start trial."""
+        s = self.search
+        if s is not None and s.form == "relative":
+            return tuple(s.start * float(e) for e in params[s.of])
+        return self.default if s is None or s.start is None else s.start
+
+
+class Options(Mapping):
+    """A controller's options, by name, in declaration order (the ``--params`` schema).
+
+    Parameters
+    ----------
+    *options : Option or Options
+        Options, or sets of them, in order; a later option of the same name replaces an
+        earlier one in its place.
+    """
+
+    def __init__(self, *options: Option | Options):
+        self._by_name: dict[str, Option] = {}
+        for o in options:
+            for opt in (o.values() if isinstance(o, Options) else (o,)):
+                self._by_name[opt.name] = opt
+
+    def __getitem__(self, name: str) -> Option:
+        return self._by_name[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._by_name)
+
+    def __len__(self) -> int:
+        return len(self._by_name)
+
+    def __repr__(self) -> str:
+        return f"Options({', '.join(self._by_name)})"
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Options) and list(self.values()) == list(other.values())
+
+    def __hash__(self) -> int:
+        return hash(tuple(self.values()))
+
+    def defaults(self) -> dict:
+        """``{name: default}`` of every option."""
+        return {k: o.default for k, o in self.items()}
+
+    def select(self, names: Iterable[str]) -> tuple[Option, ...]:
+        """The options named, in the order named (a search space's options).
+
+        Raises
+        ------
+        KeyError
+            Naming an option the set does not have.
+        """
+        out = []
+        for n in names:
+            if n not in self._by_name:
+                raise KeyError(f"no option {n!r} (options: {', '.join(self._by_name)})")
+            out.append(self._by_name[n])
+        return tuple(out)
+
+    def searched(self) -> tuple[Option, ...]:
+        """The options with a search range, in declaration order."""
+        return tuple(o for o in self.values() if o.search is not None)
+
+
+# --- the project's controllers --------------------------------------------------------------
+
+_POLES = tuple(float(p) for p in PAPER_CONTROLLER.observer_poles)
+
+#: Options of ``rmpc`` (:class:`refrig.control.rmpc.RMPC`) that a parameter file may set.
+RMPC_OPTIONS = Options(
+    Option("W_y", "vector", PAPER_CONTROLLER.W_y, 0.0, 1e6, size=2,
+           doc="output weight of the integral term (Tsec_evap_out, TSH); the paper's",
+           search=Search(0.05, 20.0, log=True, form="ratio", meanings=("W_y = (ratio, 1)",))),
+    Option("W_end", "vector", None, 0.0, 1e6, size=2,
+           doc="output weight of the end-point term; None: W_y (the paper's choice)"),
+    Option("N_p_s", "float", PAPER_CONTROLLER.N_p_s, 0.0, 3600.0, low_open=True, unit="s",
+           doc="prediction horizon N_p; the paper's",
+           search=Search(4.0, 30.0, units=("s",), meanings=("prediction horizon N_p",))),
+    Option("N_u", "int", 10, 1, 200,
+           doc="control intervals on the horizon (1-s intervals, the sampling period)",
+           search=Search(1, 15, meanings=("control intervals on the horizon",))),
+    Option("control", "choice", "constant", choices=("constant", "linear"),
+           doc="control parametrization on the intervals"),
+    Option("K_I", "vector", PAPER_CONTROLLER.K_I, 0.0, 1e3, size=2,
+           doc="conditional-integral gains; the paper's",
+           search=Search(0.01, 3.0, log=True, form="entries",
+                         meanings=("K_I entry 1 (Tsec_evap_out)", "K_I entry 2 (TSH)"))),
+    Option("e_th", "vector", PAPER_CONTROLLER.e_th, 0.0, math.inf, size=2, unit="(°C, K)",
+           doc="conditional-integral thresholds; the paper's",
+           search=Search((0.005, 0.01), (1.0, 3.0), log=True, form="entries",
+                         units=("°C", "K"), meanings=("e_th entry 1", "e_th entry 2"))),
+    Option("observer_poles", "vector", PAPER_CONTROLLER.observer_poles, -1e3, 0.0, size=4,
+           unit="1/s", doc="eigenvalues of the observer's A - G C; the paper's",
+           search=Search(0.25, 4.0, log=True, form="scale", dimension="pole_scale",
+                         base=_POLES,
+                         meanings=("observer poles = scale x the paper's poles, 1/s",))),
+    Option("W_du", "vector", None, 0.0, 1e6, size=2, unit="(1/%², 1/Hz²)",
+           doc="weight of the input moves (QP path only); None: no such term, the paper's cost",
+           search=Search(NO_MOVE_WEIGHT, 1e-2, log=True, form="entries",
+                         start=(NO_MOVE_WEIGHT, NO_MOVE_WEIGHT), units=("1/%²", "1/Hz²"),
+                         meanings=("weight of the valve moves",
+                                   "weight of the compressor-speed moves"))),
+    Option("observer_discretization", "choice", "foh", choices=("foh", "zoh", "predictor"),
+           doc="how the continuous observer runs at the sampling"),
+    Option("solver", "choice", "qp", choices=("qp", "ipopt"),
+           doc="'qp': the condensed QP; 'ipopt': multiple shooting with IPOPT"),
+    Option("reference_preview", "bool", False,
+           doc="use the scenario's reference at t_k+1 as r_d(k+1)"),
+)
+
+#: Options of ``rmpc-sci``: ``rmpc``'s and those of its settled condition.
+RMPC_SCI_OPTIONS = Options(
+    RMPC_OPTIONS,
+    Option("settle_window", "int", 15, 2, 100000, unit="samples",
+           doc="samples over which a settled error must stay within settle_tol",
+           search=Search(5, 60, units=("samples",),
+                         meanings=("samples over which a settled error stays within settle_tol",))),
+    Option("settle_tol", "vector", None, 0.0, math.inf, size=2, unit="(°C, K)",
+           doc=f"largest range of a settled error; None: {SCI_TOL_RATIO:g} e_th",
+           search=Search(0.05, 2.0, log=True, form="relative", of="e_th",
+                         start=SCI_TOL_RATIO, meanings=("settle_tol = ratio x e_th",))),
+)
+
+#: Options of ``rmpc-fci``: ``rmpc``'s (not searched: no search space has them) and the order of
+#: its Grünwald-Letnikov sum.
+RMPC_FCI_OPTIONS = Options(
+    *(replace(o, search=None) for o in RMPC_OPTIONS.values()),
+    Option("alpha", "float", 0.5, 0.0, 1.0, low_open=True,
+           doc="order of the Grünwald-Letnikov sum of the conditional integral"),
+)
+
+#: Options of ``ofmpc`` (:class:`refrig.control.ofmpc.OffsetFreeMPC`).
+OFMPC_OPTIONS = Options(
+    Option("disturbance", "choice", "input", choices=("input", "output"),
+           doc="the disturbance model"),
+    replace(RMPC_OPTIONS["W_y"], search=None,
+            doc="output weight (also the end-point weight); the paper's"),
+    Option("N_p_s", "float", PAPER_CONTROLLER.N_p_s, 0.0, 3600.0, low_open=True, unit="s",
+           doc="prediction horizon N_p; the paper's"),
+    Option("N_u", "int", 10, 1, 200, doc="control intervals on the horizon"),
+    Option("control", "choice", "constant", choices=("constant", "linear"),
+           doc="control parametrization on the intervals"),
+    Option("sigma_y", "vector", (0.01, 0.01), 0.0, math.inf, size=2, low_open=True,
+           unit="(°C, K)", doc="measurement noise of the Kalman design"),
+    Option("sigma_x", "float", 1e-4, 0.0, math.inf, low_open=True,
+           doc="process noise of the model's states per sample"),
+    Option("sigma_d", "vector", (0.05, 0.05), 0.0, math.inf, size=2, low_open=True,
+           doc="random-walk noise of the disturbances per sample (their units)"),
+    Option("W_target", "vector", (1.0, 1e4), 0.0, 1e12, size=2, low_open=True,
+           doc="output weight of the steady-state target problem"),
+)
+
+#: Options of ``nmpc`` (:class:`refrig.control.nmpc.NonlinearMPC`).
+NMPC_OPTIONS = Options(
+    OFMPC_OPTIONS["W_y"],
+    Option("N_p_s", "float", PAPER_CONTROLLER.N_p_s, 0.0, 3600.0, low_open=True, unit="s",
+           doc="horizon, a multiple of the plant's Ts (one shooting interval per sample)"),
+    Option("lm", "float", 1e-4, 0.0, 1e6,
+           doc="Levenberg-Marquardt weight on the control moves of an iteration"),
+    Option("ekf_q", "float", 1e-4, 0.0, math.inf, low_open=True,
+           doc="EKF process noise per sample, a fraction of each state's scale"),
+    Option("ekf_r", "vector", (0.01, 0.01), 0.0, math.inf, size=2, low_open=True,
+           unit="(°C, K)", doc="EKF measurement noise"),
+)

@@ -1,0 +1,28 @@
+"""Tuning the controllers: the paper's guideline procedure and the Optuna search of ``refrig tune``.
+
+Modules: :mod:`~refrig.tuning.guideline` (the paper's tuning guidelines as a procedure,
+:func:`~refrig.tuning.guideline.guideline_tune`), :mod:`~refrig.tuning.space` (the search
+spaces, made from the controllers' option declarations), :mod:`~refrig.tuning.storage` (the
+search's settings, its Optuna storage and study, the deterministic samplers),
+:mod:`~refrig.tuning.evaluation` (parameter sets run on scenarios, J combined),
+:mod:`~refrig.tuning.search` (the batched search and its tables), :mod:`~refrig.tuning.validation`
+(sets on scenarios the search never saw, the re-check of the stored studies).
+"""
+
+from refrig._exports import lazy_exports
+
+__all__, __getattr__, __dir__ = lazy_exports(__name__, {
+    "guideline": ("PAPER_PARAMS", "GUIDELINE_SETTINGS", "START_PARAMS", "Study", "TuningResult",
+                  "guideline_tune", "j_values"),
+    "space": ("SearchError", "Dimension", "NAMED_SPACES", "spaces", "space_controller",
+              "space_dimensions", "space_of", "space_reference", "distributions", "to_params",
+              "from_params", "warm_start_params", "RMPC_SPACE", "RMPC_SCI_SPACE",
+              "RMPC_MOVES_SPACE"),
+    "storage": ("SAMPLERS", "OBJECTIVES", "DEFAULT_BATCH_SIZE", "SearchSettings", "open_storage",
+                "open_study", "trial_seed", "batch_sampler"),
+    "evaluation": ("AGGREGATES", "GUARD_RATIO", "FIXED_PARAMS", "aggregate", "Evaluation",
+                   "Evaluator", "run_failure"),
+    "search": ("run_search", "best_trial", "trials_table", "importances", "study_from_table"),
+    "validation": ("check_training_scenarios", "evaluate_on", "distribution", "relative_tables",
+                   "benchmark_front", "recheck_stored", "guideline_tuning"),
+})

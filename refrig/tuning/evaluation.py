@@ -1,0 +1,232 @@
+"""How a parameter set is judged: closed-loop runs on scenarios, J against C1 and C2, combined.
+
+An :class:`Evaluator` runs a controller's parameter sets on the training (or other) scenarios
+through :func:`refrig.benchmark.sweeps.run_many`, on any :class:`concurrent.futures.Executor`
+(a local process pool, a Dask ``distributed`` client's executor, ...), cached on disk like every
+other sweep; the J of the scenarios combine by one of :data:`AGGREGATES`.
+
+Failures. A run that fails (the plant leaves its valid region, the controller cannot be built
+with the parameters, J is not finite) or in which the QP solver failed at any step makes the
+parameter set *failed* (:attr:`Evaluation.fail_reason`), never a good value. An executor that
+breaks (a worker killed) raises instead: the search stops, and the trials are evaluated again
+when it resumes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import Executor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from refrig.benchmark.sweeps import DEFAULT_PLANT, RunOutcome, RunSpec, run_many, run_spec
+from refrig.tuning.guideline import j_values
+from refrig.tuning.space import SearchError
+
+__all__ = [
+    "AGGREGATES",
+    "FIXED_PARAMS",
+    "GUARD_RATIO",
+    "Evaluation",
+    "Evaluator",
+    "aggregate",
+    "run_failure",
+]
+
+#: Controller keyword arguments of every run of a search (no predicted trajectories kept:
+#: faster, the same control). The same as :class:`refrig.tuning.guideline.Study`'s, so the runs
+#: share the cache.
+FIXED_PARAMS = {"keep_predictions": False}
+
+#: Error types of an executor that broke (not a property of the trial): the search stops and the
+#: trial is evaluated again on resumption.
+_EXECUTOR_ERRORS = ("BrokenProcessPool", "BrokenExecutor", "KilledWorker", "CancelledError",
+                    "CommClosedError", "FutureCancelledError")
+
+#: How the J of the training scenarios combine into the minimized value:
+#: ``mean`` (their mean), ``worst`` (their largest), ``balanced`` (the larger of J on the first
+#: scenario, the benchmark, and the mean J on the others: a set must be good on the benchmark
+#: and on average elsewhere, and neither can buy the other), ``guarded`` (the larger of J on
+#: the first scenario and the median J on the others over :data:`GUARD_RATIO`: the benchmark's
+#: J, as low as it can be while the others' median stays within that ratio of it).
+AGGREGATES = ("mean", "worst", "balanced", "guarded")
+#: The ratio of the ``guarded`` aggregate: the optimized-tuning chapter's bound against
+#: overfitting (a median elsewhere at most 1.25 times the benchmark's J).
+GUARD_RATIO = 1.25
+
+
+def aggregate(values: Sequence[float], how: str = "mean") -> float:
+    """Combine per-scenario J into one value (:data:`AGGREGATES`).
+
+    Examples
+    --------
+    >>> aggregate([0.7, 1.0, 0.8], "mean"), aggregate([0.7, 1.0, 0.8], "worst")
+    (0.8333333333333334, 1.0)
+    >>> aggregate([0.7, 1.0, 0.8], "balanced")  # max(0.7, mean(1.0, 0.8))
+    0.9
+    >>> aggregate([0.95], "balanced")
+    0.95
+    >>> aggregate([0.7, 1.0, 0.8, 2.0], "guarded")  # max(0.7, median(1.0, 0.8, 2.0) / 1.25)
+    0.8
+    """
+    v = np.asarray(values, dtype=float)
+    if v.size == 0:
+        raise ValueError("no values to aggregate")
+    if how == "mean":
+        return float(np.mean(v))
+    if how == "worst":
+        return float(np.max(v))
+    if how == "balanced":
+        return float(max(v[0], np.mean(v[1:]))) if v.size > 1 else float(v[0])
+    if how == "guarded":
+        if v.size == 1:
+            return float(v[0])
+        if not np.all(np.isfinite(v)):
+            return math.nan  # a failed run is not hidden by the median
+        return float(max(v[0], np.median(v[1:]) / GUARD_RATIO))
+    raise SearchError(f"aggregate must be one of {AGGREGATES}, got {how!r}")
+
+
+@dataclass
+class Evaluation:
+    """The result of one parameter set on the training (or validation) scenarios.
+
+    Attributes
+    ----------
+    J : dict
+        ``{"J_c1": value, "J_c2": value}``: the scenarios' J combined by the evaluator's
+        aggregate (NaN if any run failed).
+    per_scenario : list of dict
+        ``scenario``, ``J_c1``, ``J_c2``, ``solver_failures``, ``median_solve_time_s``.
+    fail_reason : str or None
+        Why the parameter set counts as failed (first failing scenario), or None.
+    """
+
+    J: dict
+    per_scenario: list
+    fail_reason: str | None = None
+
+
+def run_failure(outcome: RunOutcome) -> str | None:
+    """Why a run counts as failed (its error, or the solver's failures), or None."""
+    if not outcome.ok:
+        return (outcome.error or "failed").splitlines()[0]
+    n = outcome.stats.get("failures", 0)
+    if n:
+        return f"the QP solver failed at {n} steps"
+    return None
+
+
+def _executor_broke(outcome: RunOutcome) -> bool:
+    head = (outcome.error or "").split(":", 1)[0]
+    return not outcome.ok and not outcome.cacheable and head in _EXECUTOR_ERRORS
+
+
+@dataclass
+class Evaluator:
+    """Runs a controller's parameter sets on scenarios through :func:`run_many`, with J
+    against C1 and C2.
+
+    The C1 and C2 runs of every scenario are made once (on first use) and kept.
+
+    Parameters
+    ----------
+    scenarios : sequence of str
+    plant : str
+    executor : concurrent.futures.Executor, optional
+        Passed to :func:`run_many` (default there: a process pool per call).
+    cache_dir, cache, progress
+        As for :func:`run_many`.
+    fixed : mapping
+        Controller keyword arguments added to every run.
+    worker : callable
+        ``worker(spec) -> RunOutcome`` (:func:`run_many`'s; tests replace it).
+    controller : str
+        The registered controller the parameter sets are for.
+    aggregate : str
+        How the scenarios' J combine (:func:`aggregate`).
+    """
+
+    scenarios: Sequence[str] = ("pid2018",)
+    plant: str = DEFAULT_PLANT
+    executor: Executor | None = None
+    cache_dir: str | Path | None = None
+    cache: bool = True
+    progress: bool = False
+    fixed: Mapping = field(default_factory=lambda: dict(FIXED_PARAMS))
+    worker: Callable[[RunSpec], RunOutcome] = run_spec
+    controller: str = "rmpc"
+    aggregate: str = "mean"
+    _refs: dict | None = field(default=None, init=False, repr=False)
+
+    def _run(self, specs, desc):
+        return run_many(specs, executor=self.executor, cache_dir=self.cache_dir,
+                        cache=self.cache, progress=self.progress, desc=desc,
+                        worker=self.worker)
+
+    def references(self) -> dict:
+        """``{scenario: {"c1": raw indices, "c2": raw indices}}``.
+
+        Raises
+        ------
+        RuntimeError
+            If a reference run fails.
+        """
+        if self._refs is None:
+            specs = [RunSpec.make(k, scenario=s, plant=self.plant)
+                     for s in self.scenarios for k in ("c1", "c2")]
+            out = self._run(specs, "C1, C2")
+            refs: dict = {}
+            for o in out:
+                if not o.ok:
+                    raise RuntimeError(f"reference run {o.spec.controller} on {o.spec.scenario} "
+                                       f"failed: {o.error}")
+                refs.setdefault(o.spec.scenario, {})[o.spec.controller] = o.indices
+            self._refs = refs
+        return self._refs
+
+    def spec(self, params: Mapping, scenario: str, controller: str | None = None) -> RunSpec:
+        """The run spec of a parameter set on a scenario (of the evaluator's controller unless
+        another is named)."""
+        return RunSpec.make(controller or self.controller, scenario=scenario, plant=self.plant,
+                            **{**self.fixed, **params})
+
+    def evaluate(self, param_sets: Sequence[Mapping], desc: str = "trials"
+                 ) -> list[Evaluation]:
+        """Evaluate parameter sets (all runs in one :func:`run_many` call).
+
+        Raises
+        ------
+        RuntimeError
+            If the executor broke (a run did not complete for a reason that is not the run's).
+        """
+        refs = self.references()
+        specs = [self.spec(p, s) for p in param_sets for s in self.scenarios]
+        out = self._run(specs, desc)
+        broke = [o for o in out if _executor_broke(o)]
+        if broke:
+            raise RuntimeError(f"the executor failed ({broke[0].error.splitlines()[0]}); the "
+                               "trials are kept as running and evaluated again on resumption")
+        results = []
+        n = len(self.scenarios)
+        for i in range(len(param_sets)):
+            rows, reason = [], None
+            for s, o in zip(self.scenarios, out[i * n:(i + 1) * n], strict=True):
+                why = run_failure(o)
+                reason = reason or (None if why is None else f"{s}: {why}")
+                j = j_values(o, refs[s])
+                rows.append({"scenario": s, **j,
+                             "solver_failures": o.stats.get("failures", math.nan),
+                             "median_solve_time_s": o.stats.get("median_solve_time_s",
+                                                                math.nan)})
+            means = {k: aggregate([r[k] for r in rows], self.aggregate)
+                     for k in ("J_c1", "J_c2")}
+            if reason is None and not all(math.isfinite(v) for v in means.values()):
+                reason = "J is not finite"
+            if reason is not None:
+                means = {k: math.nan for k in means}
+            results.append(Evaluation(J=means, per_scenario=rows, fail_reason=reason))
+        return results

@@ -1,0 +1,260 @@
+"""Parameter sets on scenarios a search never saw, and the re-check of the stored studies.
+
+:func:`evaluate_on` runs named parameter sets on scenarios (the validation scenarios, say),
+:func:`distribution` summarizes them, :func:`relative_tables` gives their Table 2 on one
+scenario; :func:`benchmark_front` asks whether what is good on the benchmark holds elsewhere;
+:func:`recheck_stored` runs a stored ``*_best.toml`` again and checks its J;
+:func:`guideline_tuning` is the paper's procedure with the tuning chapter's settings, for the
+comparison; :func:`check_training_scenarios` keeps the validation scenarios out of a search.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from concurrent.futures import Executor
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from refrig.benchmark.scenario import VALIDATION_SEEDS
+from refrig.benchmark.sweeps import DEFAULT_PLANT
+from refrig.tuning.evaluation import Evaluation, Evaluator, run_failure
+from refrig.tuning.guideline import j_values
+from refrig.tuning.space import RMPC_SPACE, SearchError, to_params
+
+__all__ = [
+    "benchmark_front",
+    "check_training_scenarios",
+    "distribution",
+    "evaluate_on",
+    "guideline_tuning",
+    "recheck_stored",
+    "relative_tables",
+]
+
+
+def check_training_scenarios(scenarios: Sequence[str]) -> None:
+    """Refuse a validation scenario as a training scenario.
+
+    A scenario is a validation scenario if its file is in ``data/scenarios/validation/`` or its
+    name is ``seed-XXXX`` with XXXX in :data:`VALIDATION_SEEDS`.
+
+    Raises
+    ------
+    SearchError
+    """
+    import re
+
+    from refrig.paths import VALIDATION_SCENARIOS_DIR
+
+    folder = VALIDATION_SCENARIOS_DIR.resolve()
+    for s in scenarios:
+        p = Path(s)
+        m = re.fullmatch(r"seed-0*(\d+)", p.stem)
+        in_folder = p.suffix == ".toml" and p.resolve().parent == folder
+        if in_folder or (m and int(m.group(1)) in VALIDATION_SEEDS):
+            raise SearchError(f"--scenario {s}: a validation scenario (seeds "
+                              f"{VALIDATION_SEEDS[0]}-{VALIDATION_SEEDS[-1]}) cannot "
+                              "be used by a search")
+
+
+def evaluate_on(param_sets: Mapping[str, Mapping], scenarios: Sequence[str | Path],
+                plant: str = DEFAULT_PLANT, executor: Executor | None = None,
+                cache_dir=None, cache: bool = True, progress: bool = False,
+                controllers: Mapping[str, str] | None = None) -> pd.DataFrame:
+    """J of named parameter sets on every scenario (one :func:`run_many` call for all runs).
+
+    ``controllers`` names the controller of a parameter set (``{name: controller}``); the sets
+    it does not name are ``rmpc``'s.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Tidy: ``params`` (the name), ``scenario`` (file stem), ``J_c1``, ``J_c2`` (NaN for a
+        failed run), ``fail_reason``.
+    """
+    scen = [str(s) for s in scenarios]
+    ev = Evaluator(scenarios=scen, plant=plant, executor=executor, cache_dir=cache_dir,
+                   cache=cache, progress=progress)
+    names = list(param_sets)
+    refs = ev.references()
+    controllers = controllers or {}
+    specs = [ev.spec(param_sets[n], s, controllers.get(n)) for n in names for s in scen]
+    out = ev._run(specs, "validation")
+    rows = []
+    for k, o in enumerate(out):
+        name, s = names[k // len(scen)], scen[k % len(scen)]
+        why = run_failure(o)
+        j = j_values(o, refs[s]) if why is None else {"J_c1": math.nan, "J_c2": math.nan}
+        rows.append({"params": name, "scenario": Path(s).stem, **j,
+                     "fail_reason": why or ""})
+    return pd.DataFrame(rows)
+
+
+def distribution(table: pd.DataFrame, value: str = "J_c2") -> pd.DataFrame:
+    """Median, 90th percentile and worst of ``value`` per parameter set, with the number of
+    failed runs.
+
+    A failed run counts as infinite J (the worst). The percentile interpolates linearly
+    between order statistics (numpy's default), or takes the next higher one when a run failed
+    (interpolating towards an infinite J has no meaning).
+    """
+    rows = []
+    for name, g in table.groupby("params", sort=False):
+        v = g[value].to_numpy(dtype=float)
+        v = np.where(np.isfinite(v), v, np.inf)
+        failed = int(np.isinf(v).sum())
+        rows.append({"params": name, "scenarios": len(v), "failed": failed,
+                     "median": float(np.median(v)),
+                     "p90": float(np.percentile(v, 90, method="higher" if failed else "linear")),
+                     "worst": float(v.max())})
+    return pd.DataFrame(rows).set_index("params")
+
+
+def relative_tables(param_sets: Mapping[str, Mapping], scenario: str = "pid2018",
+                    plant: str = DEFAULT_PLANT, executor: Executor | None = None,
+                    cache_dir=None, cache: bool = True,
+                    controllers: Mapping[str, str] | None = None) -> dict[str, pd.DataFrame]:
+    """The relative entries and J (rows ``RIAE1`` .. ``J``, columns ``c1``, ``c2``) of named
+    parameter sets on one scenario, as in the paper's Table 2 (``controllers`` as for
+    :func:`evaluate_on`).
+
+    Raises
+    ------
+    RuntimeError
+        If a run fails.
+    """
+    from refrig.benchmark.indices import relative_indices
+
+    ev = Evaluator(scenarios=[scenario], plant=plant, executor=executor, cache_dir=cache_dir,
+                   cache=cache)
+    refs = ev.references()[scenario]
+    names = list(param_sets)
+    controllers = controllers or {}
+    out = ev._run([ev.spec(param_sets[n], scenario, controllers.get(n)) for n in names],
+                  "Table 2")
+    tables = {}
+    for name, o in zip(names, out, strict=True):
+        why = run_failure(o)
+        if why is not None:
+            raise RuntimeError(f"the run of {name} on {scenario} failed: {why}")
+        tables[name] = pd.DataFrame({k: relative_indices(o.indices, refs[k]) for k in refs})
+    return tables
+
+
+def guideline_tuning(scenario: str = "pid2018", executor: Executor | None = None,
+                     cache_dir=None, cache: bool = True, progress: bool = False):
+    """The paper's guideline procedure (:func:`refrig.tuning.guideline.guideline_tune`) with the
+    settings of the tuning chapter (:data:`refrig.tuning.guideline.GUIDELINE_SETTINGS`), on the
+    project's plant, without the sensitivity sweeps and solve-time replays (they change no
+    parameter).
+
+    Returns
+    -------
+    refrig.tuning.guideline.TuningResult
+    """
+    from refrig.benchmark.scenario import load_scenario
+    from refrig.plant.model import default_plant
+    from refrig.tuning.guideline import (
+        GUIDELINE_SETTINGS,
+        Study,
+        controllable_outputs,
+        guideline_tune,
+    )
+
+    study = Study(scenario=scenario, executor=executor, cache_dir=cache_dir, cache=cache,
+                  progress=progress)
+    include = controllable_outputs(default_plant(), load_scenario(scenario))
+    s = GUIDELINE_SETTINGS
+    return guideline_tune(study, s["W_y_values"], s["K_I_values"], s["N_u_values"],
+                settle_s=s["settle_s"], include=include, nu_tol=s["nu_tol"], replay=False)
+def recheck_stored(params_file: str | Path, executor: Executor | None = None,
+                   cache_dir=None, cache: bool = True, tol: float = 1e-6) -> Evaluation:
+    """Run the best parameters stored by ``refrig tune`` again on the study's own training
+    scenarios, and check that they give the stored objective.
+
+    The file names the controller; its provenance the scenarios (paths relative to the
+    repository or absolute), the plant and the aggregate (nothing is imported from it: its
+    ``search_space`` is a note for the reader); J against C1 and C2 must both agree with the
+    stored ones to ``tol``. The runs are deterministic, so a difference means that the plant,
+    the controller or its solver changed since the study was made.
+
+    Returns
+    -------
+    Evaluation
+
+    Raises
+    ------
+    SearchError
+        If a run fails or a J differs from the stored one by more than ``tol``.
+    """
+    import tomllib
+
+    from refrig.benchmark.registry import controller_options
+    from refrig.control.parameters import read_params
+    from refrig.paths import REPO_ROOT
+
+    path = Path(params_file)
+    data = tomllib.loads(path.read_text(encoding="utf-8"))
+    controller = data.get("controller", "rmpc")
+    prov = data.get("provenance", {})
+    params = read_params(path, controller, controller_options(controller))
+    # a name (pid2018) as it is; a file relative to the repository, where the study ran
+    scenarios = [str(REPO_ROOT / s) if s.endswith(".toml") else s for s in prov["scenarios"]]
+    ev = Evaluator(scenarios=scenarios, plant=prov.get("plant", DEFAULT_PLANT),
+                   executor=executor, cache_dir=cache_dir, cache=cache, controller=controller,
+                   aggregate=prov.get("aggregate", "mean"))
+    res = ev.evaluate([params], desc=f"re-check {path.name}")[0]
+    if res.fail_reason is not None:
+        raise SearchError(f"{path}: the stored parameters now fail: {res.fail_reason}")
+    for k in ("J_c1", "J_c2"):
+        if not abs(res.J[k] - float(prov[k])) <= tol:
+            raise SearchError(f"{path}: {k} is now {res.J[k]:.9g}, stored {prov[k]:.9g} "
+                              f"(more than {tol:g} apart): regenerate the study")
+    return res
+
+
+def benchmark_front(trials: pd.DataFrame, max_J: float, scenarios: Sequence[str | Path],
+                    plant: str = DEFAULT_PLANT, executor: Executor | None = None,
+                    cache_dir=None, cache: bool = True, progress: bool = False
+                    ) -> pd.DataFrame:
+    """Every completed trial of a single-scenario study with J against C2 at most ``max_J``
+    there, run on other scenarios: does what is good on the benchmark hold elsewhere?
+
+    Parameters
+    ----------
+    trials : pandas.DataFrame
+        A :func:`trials_table` (e.g. read back from ``rmpc_pid2018_trials.csv``) of an
+        ``rmpc`` study.
+    max_J : float
+        Largest J against C2 on the study's scenario kept.
+    scenarios : sequence
+        Where the kept sets run (not the validation scenarios).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per kept trial, best first: ``number``, ``J_c2`` (the study's), ``median``
+        and ``worst`` J against C2 over ``scenarios``, ``median_over_J``.
+    """
+    check_training_scenarios([str(s) for s in scenarios])
+    kept = trials[(trials["state"] == "COMPLETE") & (trials["J_c2"] <= max_J)]
+    kept = kept.sort_values(["J_c2", "number"])
+    names = [d.name for d in RMPC_SPACE]
+    sets = {str(int(r["number"])): to_params({k: r[k] for k in names}, "rmpc")
+            for _, r in kept.iterrows()}
+    if not sets:
+        raise SearchError(f"no completed trial has J_c2 <= {max_J:g}")
+    table = evaluate_on(sets, scenarios, plant=plant, executor=executor, cache_dir=cache_dir,
+                        cache=cache, progress=progress)
+    v = table["J_c2"].to_numpy(dtype=float)
+    table = table.assign(J_c2=np.where(np.isfinite(v), v, np.inf))  # a failed run: the worst
+    g = table.groupby("params", sort=False)["J_c2"]
+    out = pd.DataFrame({"number": [int(k) for k in sets],
+                        "J_c2": kept["J_c2"].to_numpy(dtype=float),
+                        "median": g.median().reindex(list(sets)).to_numpy(),
+                        "worst": g.max().reindex(list(sets)).to_numpy()})
+    out["median_over_J"] = out["median"] / out["J_c2"]
+    return out
