@@ -132,6 +132,25 @@ def controller_options(name: str) -> Options:
                               f"{', '.join(_REGISTRY)})") from None
 
 
+def controller_factory(name_or_spec: str) -> Callable[..., Controller]:
+    """The factory of a registered name or of ``module:Class`` (imported if named by a string).
+
+    Raises
+    ------
+    ControllerError
+        If the name is unknown or the import fails.
+    """
+    if name_or_spec in _REGISTRY:
+        factory = _REGISTRY[name_or_spec].factory
+        return import_object(factory) if isinstance(factory, str) else factory
+    if ":" in name_or_spec:
+        return import_object(name_or_spec)
+    raise ControllerError(
+        f"unknown controller {name_or_spec!r} (registered: {', '.join(_REGISTRY)}; "
+        "or give module:Class)"
+    )
+
+
 def make_controller(name_or_spec: str, **kwargs) -> Controller:
     """Make a controller from a registered name or from ``module:Class``.
 
@@ -155,17 +174,7 @@ def make_controller(name_or_spec: str, **kwargs) -> Controller:
     UserCodeError
         If the factory (the class's ``__init__``) or the module's import raises.
     """
-    if name_or_spec in _REGISTRY:
-        factory = _REGISTRY[name_or_spec].factory
-        if isinstance(factory, str):
-            factory = import_object(factory)
-    elif ":" in name_or_spec:
-        factory = import_object(name_or_spec)
-    else:
-        raise ControllerError(
-            f"unknown controller {name_or_spec!r} (registered: {', '.join(_REGISTRY)}; "
-            "or give module:Class)"
-        )
+    factory = controller_factory(name_or_spec)
     controller = call_factory("controller", name_or_spec, factory,
                               passthrough=(ControllerError,), **kwargs)
     missing = [m for m in ("reset", "step") if not callable(getattr(controller, m, None))]

@@ -36,10 +36,26 @@ __all__ = [
     "run_failure",
 ]
 
-#: Controller keyword arguments of every run of a search (no predicted trajectories kept:
-#: faster, the same control). The same as :class:`refrig.tuning.guideline.Study`'s, so the runs
-#: share the cache.
+#: Controller keyword arguments of every run of a search, for the controllers whose factory
+#: takes them (no predicted trajectories kept: faster, the same control). The same as
+#: :class:`refrig.tuning.guideline.Study`'s, so the runs share the cache.
 FIXED_PARAMS = {"keep_predictions": False}
+
+
+def fixed_params(controller: str, fixed: Mapping) -> dict:
+    """The entries of ``fixed`` that the factory of ``controller`` takes (all of them for a
+    factory with ``**kwargs``, as the project's MPCs have)."""
+    import inspect
+
+    from refrig.benchmark.registry import controller_factory
+
+    try:
+        sig = inspect.signature(controller_factory(controller))
+    except (TypeError, ValueError):
+        return dict(fixed)
+    if any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values()):
+        return dict(fixed)
+    return {k: v for k, v in fixed.items() if k in sig.parameters}
 
 #: Error types of an executor that broke (not a property of the trial): the search stops and the
 #: trial is evaluated again on resumption.
@@ -141,7 +157,8 @@ class Evaluator:
     cache_dir, cache, progress
         As for :func:`run_many`.
     fixed : mapping
-        Controller keyword arguments added to every run.
+        Controller keyword arguments added to every run whose controller's factory takes them
+        (:func:`fixed_params`).
     worker : callable
         ``worker(spec) -> RunOutcome`` (:func:`run_many`'s; tests replace it).
     controller : str
@@ -191,8 +208,9 @@ class Evaluator:
     def spec(self, params: Mapping, scenario: str, controller: str | None = None) -> RunSpec:
         """The run spec of a parameter set on a scenario (of the evaluator's controller unless
         another is named)."""
-        return RunSpec.make(controller or self.controller, scenario=scenario, plant=self.plant,
-                            **{**self.fixed, **params})
+        controller = controller or self.controller
+        return RunSpec.make(controller, scenario=scenario, plant=self.plant,
+                            **{**fixed_params(controller, self.fixed), **params})
 
     def evaluate(self, param_sets: Sequence[Mapping], desc: str = "trials"
                  ) -> list[Evaluation]:
