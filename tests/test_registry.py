@@ -16,7 +16,7 @@ import pandas as pd
 import pytest
 from fakes import fake_simc_gains
 
-import refrig.benchmark.registry as registry
+from refrig.benchmark import registry
 from refrig.cli.main import main
 from refrig.control.options import Option, Options, Search
 from refrig.control.parameters import read_params
@@ -98,3 +98,44 @@ def test_the_registered_controller_is_tuned_and_benchmarked_with_the_result(toy,
     rel = json.loads(report.read_text())["relative"]
     assert rel["c2"]["J"] == pytest.approx(prov["J_c2"], abs=1e-9)
     assert rel["c1"]["J"] == pytest.approx(prov["J_c1"], abs=1e-9)
+
+
+def test_every_registered_controller_has_options_and_its_defaults_are_the_declared_ones():
+    import dataclasses
+
+    from refrig.control.nmpc import NonlinearMPC
+    from refrig.control.parameters import check_params
+
+    for name in ("c1", "c2", "open-loop"):
+        assert len(registry.controller_options(name)) == 0
+    for name in ("rmpc", "rmpc-sci", "rmpc-fci", "ofmpc", "nmpc"):
+        options = registry.controller_options(name)
+        assert len(options) > 0, name
+        if name == "nmpc":  # not built here (its first build compiles C code)
+            fields = {f.name: f.default for f in dataclasses.fields(NonlinearMPC)}
+            made = {k: fields[k] for k in options}
+        else:
+            controller = registry.make_controller(name)
+            made = {k: getattr(controller, k) for k in options}
+        for k, o in options.items():
+            if o.default is not None:
+                assert made[k] == o.default, (name, k)
+                # a default is inside its allowed range
+                value = list(o.default) if isinstance(o.default, tuple) else o.default
+                assert check_params(name, {k: value}, options)[k] == o.default, (name, k)
+    # rmpc-sci's settle_tol (declared None) is its factory's 0.4 e_th
+    from refrig.control.options import SCI_TOL_RATIO
+
+    sci = registry.make_controller("rmpc-sci")
+    assert sci.settle_tol == pytest.approx(tuple(SCI_TOL_RATIO * e for e in sci.e_th))
+
+
+def test_ofmpc_and_nmpc_take_a_params_file(tmp_path):
+    for name, text in (("ofmpc", "sigma_d = [0.1, 0.1]\nqp = 1\n"),
+                       ("nmpc", "lm = 0.001\nqp = 1\n")):
+        f = tmp_path / f"{name}.toml"
+        f.write_text(f'controller = "{name}"\n[params]\n{text.splitlines()[0]}\n')
+        assert read_params(f, name, registry.controller_options(name))
+        f.write_text(f'controller = "{name}"\n[params]\n{text}')
+        with pytest.raises(ValueError, match="unknown field params.qp"):
+            read_params(f, name, registry.controller_options(name))

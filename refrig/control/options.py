@@ -398,6 +398,11 @@ RMPC_OPTIONS = Options(
            doc="use the scenario's reference at t_k+1 as r_d(k+1)"),
 )
 
+def _unsearched(name: str, **changes) -> Option:
+    """``rmpc``'s option ``name`` without its search range (and with ``changes``)."""
+    return replace(RMPC_OPTIONS[name], search=None, **changes)
+
+
 #: Options of ``rmpc-sci``: ``rmpc``'s and those of its settled condition.
 RMPC_SCI_OPTIONS = Options(
     RMPC_OPTIONS,
@@ -414,22 +419,22 @@ RMPC_SCI_OPTIONS = Options(
 #: Options of ``rmpc-fci``: ``rmpc``'s (not searched: no search space has them) and the order of
 #: its Grünwald-Letnikov sum.
 RMPC_FCI_OPTIONS = Options(
-    *(replace(o, search=None) for o in RMPC_OPTIONS.values()),
+    *(_unsearched(name) for name in RMPC_OPTIONS),
     Option("alpha", "float", 0.5, 0.0, 1.0, low_open=True,
            doc="order of the Grünwald-Letnikov sum of the conditional integral"),
 )
 
-#: Options of ``ofmpc`` (:class:`refrig.control.ofmpc.OffsetFreeMPC`).
+
+
+#: Options of ``ofmpc`` (:class:`refrig.control.ofmpc.OffsetFreeMPC`): the paper's problem as
+#: ``rmpc``'s, not searched, and its estimator's and target's design values.
 OFMPC_OPTIONS = Options(
     Option("disturbance", "choice", "input", choices=("input", "output"),
            doc="the disturbance model"),
-    replace(RMPC_OPTIONS["W_y"], search=None,
-            doc="output weight (also the end-point weight); the paper's"),
-    Option("N_p_s", "float", PAPER_CONTROLLER.N_p_s, 0.0, 3600.0, low_open=True, unit="s",
-           doc="prediction horizon N_p; the paper's"),
-    Option("N_u", "int", 10, 1, 200, doc="control intervals on the horizon"),
-    Option("control", "choice", "constant", choices=("constant", "linear"),
-           doc="control parametrization on the intervals"),
+    _unsearched("W_y", doc="output weight (also the end-point weight); the paper's"),
+    _unsearched("N_p_s"),
+    _unsearched("N_u"),
+    _unsearched("control"),
     Option("sigma_y", "vector", (0.01, 0.01), 0.0, math.inf, size=2, low_open=True,
            unit="(°C, K)", doc="measurement noise of the Kalman design"),
     Option("sigma_x", "float", 1e-4, 0.0, math.inf, low_open=True,
@@ -443,8 +448,7 @@ OFMPC_OPTIONS = Options(
 #: Options of ``nmpc`` (:class:`refrig.control.nmpc.NonlinearMPC`).
 NMPC_OPTIONS = Options(
     OFMPC_OPTIONS["W_y"],
-    Option("N_p_s", "float", PAPER_CONTROLLER.N_p_s, 0.0, 3600.0, low_open=True, unit="s",
-           doc="horizon, a multiple of the plant's Ts (one shooting interval per sample)"),
+    _unsearched("N_p_s", doc="horizon, a multiple of the plant's Ts (one interval per sample)"),
     Option("lm", "float", 1e-4, 0.0, 1e6,
            doc="Levenberg-Marquardt weight on the control moves of an iteration"),
     Option("ekf_q", "float", 1e-4, 0.0, math.inf, low_open=True,
