@@ -70,7 +70,8 @@ def test_stored_study_is_complete():
 
 
 def test_sci_defaults_are_the_stored_comparisons_choice():
-    from refrig.control.rmpc_variants import SCI_TOL_RATIO, make_rmpc_sci
+    from refrig.control.options import SCI_TOL_RATIO
+    from refrig.control.rmpc_variants import make_rmpc_sci
 
     table = pd.read_csv(beyond.SCI_CANDIDATES_FILE)
     names = [beyond.sci_candidate_name(w, r) for w, r in beyond.SCI_CANDIDATES]
