@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
-
-if TYPE_CHECKING:
-    from refrig.benchmark.scenario import Scenario
 
 __all__ = ["OpenLoop"]
 
@@ -23,7 +20,7 @@ class OpenLoop:
     def __init__(self):
         self._u0 = None
 
-    def reset(self, y0: np.ndarray, u0: np.ndarray, scenario: Scenario) -> None:
+    def reset(self, y0: np.ndarray, u0: np.ndarray, scenario: Any) -> None:
         self._u0 = np.array(u0, dtype=float)
 
     def step(self, t_s: float, y: np.ndarray, r: np.ndarray) -> np.ndarray:

@@ -351,6 +351,22 @@ class Options(Mapping):
         """The options with a search range, in declaration order."""
         return tuple(o for o in self.values() if o.search is not None)
 
+    def table(self) -> list[dict]:
+        """One row per option for the documentation: ``name``, ``default``, ``allowed`` (in
+        words), ``doc`` and ``searched`` (its dimensions and ranges, empty if not searched).
+
+        Examples
+        --------
+        >>> RMPC_OPTIONS.table()[3]["allowed"], RMPC_OPTIONS.table()[3]["searched"]
+        ('an integer in [1, 200]', 'N_u in [1, 15]')
+        """
+        def searched(o: Option) -> str:
+            return ", ".join(f"{n} in [{lo:g}, {hi:g}]" + (" (log)" if log else "")
+                             for n, lo, hi, log, _ in o.dimensions())
+
+        return [{"name": o.name, "default": o.default, "allowed": o.describe(), "doc": o.doc,
+                 "searched": searched(o)} for o in self.values()]
+
 
 # --- the project's controllers --------------------------------------------------------------
 

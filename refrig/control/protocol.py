@@ -15,14 +15,11 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from refrig.errors import UserCodeError, describe
-
-if TYPE_CHECKING:
-    from refrig.benchmark.scenario import Scenario
 
 __all__ = ["Controller", "ControllerError", "import_object"]
 
@@ -49,7 +46,7 @@ class Controller(Protocol):
 
     name: str
 
-    def reset(self, y0: np.ndarray, u0: np.ndarray, scenario: Scenario) -> None: ...
+    def reset(self, y0: np.ndarray, u0: np.ndarray, scenario: Any) -> None: ...
 
     def step(self, t_s: float, y: np.ndarray, r: np.ndarray) -> np.ndarray: ...
 
