@@ -1,5 +1,6 @@
 """The ``refrig`` command line: :mod:`~refrig.cli.main` (the program and its registry of
-commands) and one module per command group (:mod:`~refrig.cli.bench`, :mod:`~refrig.cli.plant`,
+commands) and one module per command group (:mod:`~refrig.cli.run`: simulate and benchmark,
+:mod:`~refrig.cli.plant`, :mod:`~refrig.cli.tune`,
 :mod:`~refrig.cli.scenario`,
 :mod:`~refrig.cli.identify`)."""
 

@@ -40,9 +40,9 @@ import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-import refrig.cli.bench as cli_bench
 import refrig.cli.identify as cli_identify
 import refrig.cli.plant as cli_plant
+import refrig.cli.run as cli_run
 import refrig.cli.scenario as cli_scenario
 import refrig.cli.tune as cli_tune
 from refrig import __version__
@@ -81,9 +81,9 @@ class Command:
 #: The registered subcommands, in the order ``refrig --help`` lists them.
 COMMANDS: list[Command] = [
     Command("simulate", "Run a controller over a scenario and write the record as CSV",
-            cli_bench.add_simulate_arguments, cli_bench.run_simulate),
+            cli_run.add_simulate_arguments, cli_run.run_simulate),
     Command("benchmark", "Compare a controller with reference controllers: indices and J",
-            cli_bench.add_benchmark_arguments, cli_bench.run_benchmark),
+            cli_run.add_benchmark_arguments, cli_run.run_benchmark),
     Command("steady-state", "Steady state of the plant: outputs and cycle variables (table, JSON)",
             cli_plant.add_steady_state_arguments, cli_plant.run_steady_state),
     Command("step-response", "Open-loop step of one input from the nominal point, as CSV",
