@@ -4,7 +4,8 @@ Modules: :mod:`~refrig.benchmark.scenario` (scenario files, random scenarios),
 :mod:`~refrig.benchmark.margin` (the margin rule), :mod:`~refrig.benchmark.runner`
 (one closed-loop run), :mod:`~refrig.benchmark.indices` (IAE, ITAE, IAVU, relative indices, J),
 :mod:`~refrig.benchmark.baselines` (C1 and C2: tuning rule, frozen parameters),
-:mod:`~refrig.benchmark.sweeps` (many runs in parallel, cached).
+:mod:`~refrig.benchmark.sweeps` (many runs in parallel, cached), :mod:`~refrig.benchmark.registry`
+(the named controllers behind ``--controller``: factories and options).
 """
 
 from refrig._exports import lazy_exports
@@ -30,4 +31,6 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "sweeps": ("DEFAULT_PLANT", "RUN_DATA_DIRS", "LazyProcessPool", "RunOutcome", "RunSpec",
                "cache_key", "code_version", "default_cache_dir", "default_executor", "failures",
                "indices_table", "run_many", "run_spec"),
+    "registry": ("ControllerEntry", "added_entries", "controller_names", "controller_options",
+                 "make_controller", "register_controller", "restore_entries"),
 })
