@@ -46,15 +46,15 @@ test: $(STAMP)
 	if [ $$status -ne 0 ]; then echo "make test: FAILED (see above)" >&2; fi; \
 	exit $$status
 
-# The optimized-tuning study in data/tuning/, which the chapter "Optimized tuning" reads and
+# The optimized-tuning study in data/results/tuning/, which the chapter "Optimized tuning" reads and
 # re-checks: the Optuna search from scratch (400 trials, seed 0, 2 workers), then the paper's
 # guideline procedure and the three parameter sets on the 50 validation scenarios, then the same
 # with four training scenarios. About 25 min on two shared cores with the DAQP QP path. Re-run it
 # when the chapter reports that the stored J no longer reproduces (a change of the plant, the
 # controller or its solver).
-# The second study adds the training scenarios data/tuning/training/seed-2001..2004.toml (random
+# The second study adds the training scenarios data/generated/scenarios/training/seed-2001..2004.toml (random
 # scenarios under the margin rule, `refrig scenario random --seed S`) to pid2018 in the objective.
-TUNING := data/tuning
+TUNING := data/results/tuning
 TRAINING_SEEDS := 2001 2002 2003 2004
 tuning-data: $(STAMP)
 	rm -f $(TUNING)/rmpc_pid2018_study.journal $(TUNING)/rmpc_train_study.journal \
@@ -116,7 +116,7 @@ tuning-data-13: $(STAMP)
 		--out $(TUNING)/rmpc-sci_best.toml --trials-csv $(TUNING)/rmpc-sci_trials.csv
 	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc-sci_best.toml \
 		--guideline $(TUNING)/guideline_best.toml --workers 2 --out $(TUNING)/validation_sci.csv
-	$(BIN)/python -m refrig.study.beyond --sci-candidates --workers 2
+	$(BIN)/python -m refrig.report.beyond --sci-candidates --workers 2
 
 clean:
 	rm -rf _build $(NBVAL_DIR) .pytest_cache .ruff_cache

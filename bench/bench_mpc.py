@@ -27,7 +27,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from refrig.study.performance import machine_load, mpc_step_times, scenario_speed
+from refrig.report.performance import machine_load, mpc_step_times, scenario_speed
 
 
 def _print_steps(res: dict) -> None:
@@ -50,13 +50,13 @@ def main(argv=None) -> int:
                         help="also time the OSQP path in the same run")
     parser.add_argument("--params", default=None, metavar="FILE.toml",
                         help="the controller's parameters from a file (e.g. "
-                             "data/tuning/rmpc-sci_best.toml)")
+                             "data/results/tuning/rmpc-sci_best.toml)")
     parser.add_argument("--max-median-ms", type=float, default=0.1)
     parser.add_argument("--min-speed", type=float, default=2000.0)
     args = parser.parse_args(argv)
 
     print(machine_load())
-    print("model: identified (data/models/identified_4th_order.json)")
+    print("model: identified (data/generated/models/identified_4th_order.json)")
     opts = {"qp_solver": args.qp_solver}
     if args.controller != "ofmpc":  # ofmpc has the QP path only
         opts["solver"] = args.solver

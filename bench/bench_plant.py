@@ -29,7 +29,7 @@ import numpy as np
 
 from refrig.plant.model import default_plant
 from refrig.plant.signals import D0, U0
-from refrig.study.performance import integrator_error, machine_load, plant_speed
+from refrig.report.performance import integrator_error, machine_load, plant_speed
 
 
 def main(argv=None) -> int:

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from refrig.study.performance import machine_load, process_speed
+from refrig.report.performance import machine_load, process_speed
 
 _BUILD = ("import time; t0 = time.perf_counter(); from refrig.plant.model import Plant; "
           "t1 = time.perf_counter(); p = Plant(); t2 = time.perf_counter(); "

@@ -3,7 +3,7 @@
 Usage: ``python bench/peers.py [--stride 5] [--write]`` after ``pip install -e .[bench]``.
 
 The problem is the one the ``rmpc`` controller solves at every sample: the identified
-4th-order model (``data/models/identified_4th_order.json``), the paper's cost (the paper's output weight,
+4th-order model (``data/generated/models/identified_4th_order.json``), the paper's cost (the paper's output weight,
 from refrig.published, on the integral over the 10-s horizon and on the end point), ten 1-s intervals of
 piecewise-constant inputs, the input bounds of the benchmark. It is given to every tool in the
 same exact discrete-time form: the model sampled with a zero-order hold, and the integral of
@@ -30,7 +30,7 @@ consecutive problems from the first change of the reference. Its first moves dis
 gradients and stops early on this ill-conditioned problem (the condition number of the
 condensed Hessian is about 4e5: the last intervals barely move the outputs); tightening its ``ftol`` to
 1e-10 made it slower and still left moves 1e-2 off, so it runs with SciPy's defaults, as a
-user gets it. ``--write`` stores the result in ``data/bench/peers.json``, which the book's
+user gets it. ``--write`` stores the result in ``refrig.paths.PEERS_FILE`` (``data/results/bench/peers.json``), which the book's
 "Performance" appendix reads (the peers are not run when the book is built).
 """
 
@@ -40,9 +40,11 @@ import argparse
 import json
 import sys
 
+from peer_adapters import compare
+
 from refrig.files import write_text_atomic
-from refrig.study.peers import compare
-from refrig.study.performance import PEERS_FILE, machine_load
+from refrig.paths import PEERS_FILE
+from refrig.report.performance import machine_load
 
 
 def main(argv=None) -> int:

@@ -11,27 +11,48 @@ from pathlib import Path
 #: Root of the repository (the folder holding ``pyproject.toml``).
 REPO_ROOT: Path = Path(__file__).resolve().parent.parent
 
-#: The repository's ``data/`` folder: scenarios, frozen parameters, published numbers.
+#: The speed scripts and the peer adapters (``bench/``; scripts, not a package).
+BENCH_DIR: Path = REPO_ROOT / "bench"
+
+#: The repository's ``data/`` folder: what the package reads (inputs and generated files) and the
+#: stored studies; ``data/README.md`` lists every file with its kind and the command that makes it.
 DATA_DIR: Path = REPO_ROOT / "data"
+#: Edited by hand: the plant's parameters, the paper's numbers, the named scenarios.
+INPUT_DIR: Path = DATA_DIR / "input"
+#: Made by a ``refrig data`` command from the inputs (``make data``): baselines, the identified
+#: model, the validation and training scenarios.
+GENERATED_DIR: Path = DATA_DIR / "generated"
+#: Stored studies (hours to regenerate; each chapter re-checks a part of its study).
+RESULTS_DIR: Path = DATA_DIR / "results"
 
 #: The named places under ``data/`` that the package reads and writes (the one list of them).
-SCENARIOS_DIR: Path = DATA_DIR / "scenarios"
+#: The named scenarios (``load_scenario("pid2018")``, ``"capacity-stress"``).
+SCENARIOS_DIR: Path = INPUT_DIR / "scenarios"
+PUBLISHED_DIR: Path = INPUT_DIR / "published"
+PLANT_DIR: Path = INPUT_DIR / "plant"
+PLANT_PARAMETERS_FILE: Path = PLANT_DIR / "parameters.toml"
+#: The generated scenario sets (``refrig data scenarios``).
+GENERATED_SCENARIOS_DIR: Path = GENERATED_DIR / "scenarios"
 #: The stored validation scenarios (seeds 1001-1050; refrig.benchmark.scenario writes them).
-VALIDATION_SCENARIOS_DIR: Path = SCENARIOS_DIR / "validation"
-BASELINES_DIR: Path = DATA_DIR / "baselines"
-PUBLISHED_DIR: Path = DATA_DIR / "published"
-PLANT_PARAMETERS_FILE: Path = DATA_DIR / "plant" / "parameters.toml"
-IDENTIFIED_MODEL_FILE: Path = DATA_DIR / "models" / "identified_4th_order.json"
+VALIDATION_SCENARIOS_DIR: Path = GENERATED_SCENARIOS_DIR / "validation"
 #: The training scenarios of the tuning searches (seeds 2001-2012; disjoint from the validation
-#: seeds; ``refrig scenario random --seed S``).
-TRAINING_SCENARIOS_DIR: Path = DATA_DIR / "tuning" / "training"
+#: seeds; ``refrig data scenarios``, one of them ``refrig scenario random --seed S``).
+TRAINING_SCENARIOS_DIR: Path = GENERATED_SCENARIOS_DIR / "training"
+#: The frozen baselines C1 and C2 (``refrig data baselines``).
+BASELINES_DIR: Path = GENERATED_DIR / "baselines"
+#: The identified model (``refrig data model``).
+MODELS_DIR: Path = GENERATED_DIR / "models"
+IDENTIFIED_MODEL_FILE: Path = MODELS_DIR / "identified_4th_order.json"
+#: The folders whose files change what a closed-loop run computes (the run cache's key hashes
+#: them; a run's own scenario file is hashed with its spec).
+RUN_INPUT_DIRS: tuple[Path, ...] = (PLANT_DIR, BASELINES_DIR, MODELS_DIR, SCENARIOS_DIR,
+                                    VALIDATION_SCENARIOS_DIR)
 #: The stored tuning studies (journals, best parameter sets, trial tables, validation runs).
-TUNING_RESULTS_DIR: Path = DATA_DIR / "tuning"
-#: The stored beyond-the-paper study (runs, segment errors, metadata).
-BEYOND_RESULTS_DIR: Path = DATA_DIR / "results"
+TUNING_RESULTS_DIR: Path = RESULTS_DIR / "tuning"
+#: The stored beyond-the-paper study (runs, indices, segment errors, metadata).
+BEYOND_RESULTS_DIR: Path = RESULTS_DIR / "beyond"
 #: The stored side-by-side timing of refrig and the peer MPC tools (``bench/peers.py --write``).
-PEERS_FILE: Path = DATA_DIR / "bench" / "peers.json"
-
+PEERS_FILE: Path = RESULTS_DIR / "bench" / "peers.json"
 
 def data_path(*parts: str) -> Path:
     """Return the path of an existing file or folder under ``data/``.
@@ -39,7 +60,7 @@ def data_path(*parts: str) -> Path:
     Parameters
     ----------
     *parts : str
-        Path components below ``data/``, e.g. ``("published", "known_facts.toml")``.
+        Path components below ``data/``, e.g. ``("input", "published", "known_facts.toml")``.
 
     Returns
     -------

@@ -1,11 +1,11 @@
-"""The paper's numbers, read from ``data/published/``: the one source of them in code and tests.
+"""The paper's numbers, read from ``data/input/published/``: the one source of them in code and tests.
 
 Dehghan et al. (2018) publish the benchmark's operating point and input limits (their Table 1),
 the parameters of their controller (the MPC weights and horizon, the observer's poles, the
 conditional integral's gains and thresholds) and its indices against the two baselines (their
 Table 2); other papers on the same benchmark publish a combined index ``J`` each. These numbers
-are stored once, in ``data/published/known_facts.toml`` (everything but Table 2) and
-``data/published/dehghan2018_table2.csv`` (Table 2), and read here at import. Every module,
+are stored once, in ``data/input/published/known_facts.toml`` (everything but Table 2) and
+``data/input/published/dehghan2018_table2.csv`` (Table 2), and read here at import. Every module,
 test and chapter that needs one of them takes it from this module (``tests/test_published.py``
 greps the repository for copies).
 

@@ -23,7 +23,7 @@ from refrig.benchmark.runner import run_closed_loop
 from refrig.benchmark.scenario import load_scenario
 from refrig.plant.analysis import scenario_segments
 from refrig.plant.signals import U_MAX
-from refrig.study.mpc_report import segment_errors
+from refrig.report.mpc_diagnostics import segment_errors
 
 #: The acceptance threshold on the error each segment ends with (mean of its last 10 samples),
 #: in °C and K: a fifth of the paper's smaller e_th (0.05 °C), well above the steady-state error

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from refrig.benchmark.scenario import load_scenario
-from refrig.study import beyond
+from refrig.report import beyond
 
 SHORT = Path(__file__).parent / "data" / "short_two_events.toml"
 

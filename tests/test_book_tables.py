@@ -1,4 +1,4 @@
-"""Markdown tables for the book (refrig.study.book_tables)."""
+"""Markdown tables for the book (refrig.report.tables)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from refrig.study.book_tables import markdown_table
+from refrig.report.tables import markdown_table
 
 
 def _rows(text: str) -> list[list[str]]:

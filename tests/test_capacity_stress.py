@@ -1,4 +1,4 @@
-"""Every registered controller survives the capacity stress case (data/scenarios/capacity-stress.toml):
+"""Every registered controller survives the capacity stress case (data/input/scenarios/capacity-stress.toml):
 the first schedule, beyond the plant's capacity in most of its segments. Each run ends with the
 plant valid (the runner raises PartialRunError otherwise), and a controller that solves an
 optimisation problem reports no solver failure.

@@ -1,6 +1,6 @@
 """Property-based tests of the one error path: generated scenario files and faulty controllers.
 
-* Scenario files are generated from the grammar of ``data/scenarios/*.toml`` (valid ones), then
+* Scenario files are generated from the grammar of ``data/input/scenarios/*.toml`` (valid ones), then
   mutated (wrong types, huge numbers, NaN and infinities, events reordered or duplicated,
   fields missing or added, the text cut short, random bytes). Each goes through
   ``refrig simulate``: it must either load and run to the end (the CSV written, every sample

@@ -1,4 +1,4 @@
-"""Diagnostics of RMPC runs (refrig.study.mpc_report), on linear stand-in plants (no CoolProp plant)."""
+"""Diagnostics of RMPC runs (refrig.report.mpc_diagnostics), on linear stand-in plants (no CoolProp plant)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from refrig.control.observer import zoh_discretize
 from refrig.control.protocol import OpenLoop
 from refrig.plant.analysis import scenario_segments
 from refrig.plant.signals import D0, U0, Y0
-from refrig.study.mpc_report import (
+from refrig.report.mpc_diagnostics import (
     ci_trace,
     output_estimates,
     plan_vs_realised,

@@ -123,7 +123,7 @@ def test_bad_settings(kw, match):
 
 
 def test_validation_scenarios_are_refused():
-    for s in ("seed-1001", "data/scenarios/validation/seed-1050.toml", "seed-01017"):
+    for s in ("seed-1001", "data/generated/scenarios/validation/seed-1050.toml", "seed-01017"):
         with pytest.raises(ot.SearchError, match="validation scenario"):
             ot.check_training_scenarios([s])
     ot.check_training_scenarios(["pid2018", "seed-2001", "seed-1000"])

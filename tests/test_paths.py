@@ -17,7 +17,7 @@ def test_repo_root_holds_the_project_files():
 
 
 def test_known_facts_load():
-    with data_path("published", "known_facts.toml").open("rb") as f:
+    with data_path("input", "published", "known_facts.toml").open("rb") as f:
         facts = tomllib.load(f)
     assert set(facts) >= {"operating_point", "input_limits", "paper_controller", "other_results"}
     assert "table2" not in facts  # Table 2 is stored once, in dehghan2018_table2.csv
@@ -32,6 +32,32 @@ def test_named_data_paths_exist_under_data():
     from refrig import paths
 
     for name in ("SCENARIOS_DIR", "BASELINES_DIR", "PUBLISHED_DIR", "PLANT_PARAMETERS_FILE",
-                 "IDENTIFIED_MODEL_FILE"):
+                 "IDENTIFIED_MODEL_FILE", "VALIDATION_SCENARIOS_DIR", "TRAINING_SCENARIOS_DIR",
+                 "TUNING_RESULTS_DIR", "BEYOND_RESULTS_DIR", "PEERS_FILE", "MODELS_DIR",
+                 "PLANT_DIR", "GENERATED_SCENARIOS_DIR"):
         path = getattr(paths, name)
         assert path.is_relative_to(DATA_DIR) and paths.existing(path) == path, name
+
+
+def test_each_data_place_is_in_the_folder_of_its_kind():
+    from refrig import paths
+
+    kinds = {paths.INPUT_DIR: ("SCENARIOS_DIR", "PUBLISHED_DIR", "PLANT_DIR"),
+             paths.GENERATED_DIR: ("BASELINES_DIR", "MODELS_DIR", "VALIDATION_SCENARIOS_DIR",
+                                   "TRAINING_SCENARIOS_DIR"),
+             paths.RESULTS_DIR: ("TUNING_RESULTS_DIR", "BEYOND_RESULTS_DIR", "PEERS_FILE")}
+    for folder, names in kinds.items():
+        for name in names:
+            assert getattr(paths, name).is_relative_to(folder), name
+    # the run cache's key covers the inputs a run reads, the validation set among them
+    assert paths.VALIDATION_SCENARIOS_DIR in paths.RUN_INPUT_DIRS
+    assert {paths.PLANT_DIR, paths.BASELINES_DIR, paths.MODELS_DIR, paths.SCENARIOS_DIR} <= set(
+        paths.RUN_INPUT_DIRS)
+
+
+def test_data_readme_names_every_file_and_folder():
+    """data/README.md is the index of data/: every entry two levels down is in it."""
+    text = (DATA_DIR / "README.md").read_text()
+    for kind in sorted(p for p in DATA_DIR.iterdir() if p.is_dir()):
+        for entry in sorted(kind.iterdir()):
+            assert f"{entry.relative_to(DATA_DIR).as_posix()}" in text, entry

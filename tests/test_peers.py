@@ -1,16 +1,17 @@
-"""The peer comparison's problem statement and solvers (refrig.study.peers)."""
+"""The peer comparison's problem statement and solvers (bench/peer_adapters.py)."""
 
 import numpy as np
 import pytest
 
 from refrig.control.mpc import RMPC
-from refrig.study.peers import (
-    casadi_opti_solver,
-    exact_discrete_problem,
-    hard_window,
-    python_control_solver,
-    refrig_solver,
-)
+from refrig.report.performance import bench_module
+
+peers = bench_module("peer_adapters")
+casadi_opti_solver = peers.casadi_opti_solver
+exact_discrete_problem = peers.exact_discrete_problem
+hard_window = peers.hard_window
+python_control_solver = peers.python_control_solver
+refrig_solver = peers.refrig_solver
 
 
 @pytest.fixture(scope="module")

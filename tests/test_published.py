@@ -1,6 +1,6 @@
 """refrig.published is the one source of the paper's numbers.
 
-The controllers' defaults must be the paper's values as ``data/published/`` stores them, and no
+The controllers' defaults must be the paper's values as ``data/input/published/`` stores them, and no
 file of the package, the tests, the book or the benchmarks may spell a value of the paper's
 Table 2 or of its controller parameters: they read them from :mod:`refrig.published`.
 """
@@ -18,7 +18,7 @@ from refrig.control.conditional_integral import ConditionalIntegral
 from refrig.control.mpc import RMPC
 from refrig.control.observer import LuenbergerObserver
 from refrig.paths import REPO_ROOT
-from refrig.study.results import TABLE2_KEYS, published_table2
+from refrig.report.results import TABLE2_KEYS, published_table2
 from refrig.study.tuning import PAPER_PARAMS
 
 PAPER = published.PAPER_CONTROLLER

@@ -1,5 +1,5 @@
 """Random scenarios under the margin rule (refrig.benchmark.scenario.random_scenario) and the stored
-validation set (data/scenarios/validation, seeds 1001-1050).
+validation set (data/generated/scenarios/validation, seeds 1001-1050).
 
 Costs, on one plant per process: a random scenario takes a few seconds to generate (a steady-state
 solve per drawn step, about 0.3 s each, and redraws), a margin check about 3 s, a C2 run about
@@ -30,7 +30,7 @@ from refrig.benchmark.scenario import (
 )
 from refrig.plant.analysis import scenario_segments
 from refrig.plant.model import PlantSimulator, default_plant
-from refrig.study.mpc_report import segment_errors
+from refrig.report.mpc_diagnostics import segment_errors
 
 #: The acceptance threshold of the benchmark chapter: mean error of the last 10 samples of each
 #: segment, °C and K (see tests/test_baselines_plant.py).

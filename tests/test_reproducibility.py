@@ -1,6 +1,6 @@
-"""Tests of refrig.study.reproducibility."""
+"""Tests of refrig.report.reproducibility."""
 
-from refrig.study.reproducibility import chapter_wall_times, machine, pinned_packages
+from refrig.report.reproducibility import chapter_wall_times, machine, pinned_packages
 
 
 def test_pinned_packages_match_this_environment(tmp_path):

@@ -1,11 +1,11 @@
-"""Unit tests of refrig.study.results on hand-made records."""
+"""Unit tests of refrig.report.results on hand-made records."""
 
 import numpy as np
 import pandas as pd
 import pytest
 
 from refrig import published
-from refrig.study.results import (
+from refrig.report.results import (
     TABLE2_KEYS,
     published_table2,
     saturation_episodes,

@@ -27,7 +27,12 @@ from refrig.control.mpc import make_rmpc
 from refrig.plant.analysis import scenario_segments
 from refrig.plant.model import PlantSimulator, default_plant
 from refrig.plant.signals import U_MAX, U_MIN
-from refrig.study.mpc_report import ci_trace, output_estimates, segment_errors, window_end_errors
+from refrig.report.mpc_diagnostics import (
+    ci_trace,
+    output_estimates,
+    segment_errors,
+    window_end_errors,
+)
 
 # The last 10 samples of a segment are read as its steady state (segment_errors), as in the
 # benchmark chapter's acceptance.

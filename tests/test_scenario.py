@@ -1,4 +1,4 @@
-"""Scenario files: the project's schedule (the book's benchmark chapter, data/scenarios/pid2018.toml),
+"""Scenario files: the project's schedule (the book's benchmark chapter, data/input/scenarios/pid2018.toml),
 the capacity stress case, the loader and its error messages, and written scenarios."""
 
 import copy
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from refrig.benchmark.scenario import Scenario, ScenarioError, load_scenario
-from refrig.paths import data_path
+from refrig.paths import SCENARIOS_DIR
 from refrig.plant.signals import D0, RANGES, U0, Y0
 
 # The benchmark schedule (second version), t (s), signal, value, written out here independently
@@ -43,7 +43,7 @@ def pid2018():
 
 @pytest.fixture
 def mapping():
-    with data_path("scenarios", "pid2018.toml").open("rb") as fh:
+    with SCENARIOS_DIR / "pid2018.toml".open("rb") as fh:
         return tomllib.load(fh)
 
 
@@ -88,7 +88,7 @@ def test_event_takes_effect_from_its_sample_on(pid2018):
 
 
 def test_load_by_path_equals_by_name(pid2018):
-    by_path = load_scenario(data_path("scenarios", "pid2018.toml"))
+    by_path = load_scenario(SCENARIOS_DIR / "pid2018.toml")
     assert by_path == pid2018
 
 
@@ -204,7 +204,7 @@ def test_file_errors_name_the_file(tmp_path):
     with pytest.raises(ScenarioError, match="broken.toml: file: not valid TOML"):
         load_scenario(broken)
     bad = tmp_path / "bad.toml"
-    text = data_path("scenarios", "pid2018.toml").read_text()
+    text = SCENARIOS_DIR / "pid2018.toml".read_text()
     bad.write_text(text.replace('signal = "r1"', 'signal = "r3"'))
     with pytest.raises(ScenarioError) as info:
         load_scenario(bad)

@@ -1,7 +1,7 @@
 """The baseline controllers C1 and C2 (the book's benchmark chapter): tuning, freezing and loading.
 
 Both are tuned once, by a named rule, from step-response models of the plant at the operating
-point, and frozen in ``data/baselines/`` (``c1.toml``, ``c2.toml``, with the step tests that gave
+point, and frozen in ``data/generated/baselines/`` (``c1.toml``, ``c2.toml``, with the step tests that gave
 the models in ``c1_step_tests.csv`` and ``c2_step_tests.csv``). :func:`make_c1` and
 :func:`make_c2` build the controllers from the frozen files; :func:`tune_c1` and
 :func:`tune_c2` repeat the tuning on a plant, so that a test can check that the frozen numbers
@@ -247,7 +247,7 @@ class Baseline:
         return pd.concat(frames, ignore_index=True)
 
     def to_mapping(self, step_tests_file: str) -> dict:
-        """The TOML content (see ``data/baselines/c1.toml``)."""
+        """The TOML content (see ``data/generated/baselines/c1.toml``)."""
         ctl = self.controller()
         K = ctl.pid_matrix()
         return {
@@ -448,14 +448,14 @@ def tune_c2(plant=None, rule: TuningRule | None = None, u0=U0, d0=D0) -> Baselin
 
 
 def baselines_dir() -> Path:
-    """``data/baselines``."""
+    """``data/generated/baselines``."""
     from refrig.paths import BASELINES_DIR
 
     return BASELINES_DIR
 
 
 def freeze_baselines(plant=None, rule: TuningRule | None = None, folder=None) -> dict:
-    """Tune C1 and C2 and write them to ``folder`` (``data/baselines`` by default).
+    """Tune C1 and C2 and write them to ``folder`` (``data/generated/baselines`` by default).
 
     ``rule`` applies to both; by default each gets its frozen rule (:data:`C1_RULE`,
     :data:`C2_RULE`).
@@ -483,7 +483,7 @@ def load_baseline(name: str, folder=None) -> Baseline:
 
 
 def make_c1():
-    """C1, the decentralized PI baseline, from ``data/baselines/c1.toml``.
+    """C1, the decentralized PI baseline, from ``data/generated/baselines/c1.toml``.
 
     Examples
     --------
@@ -504,5 +504,5 @@ def make_c1():
 
 
 def make_c2():
-    """C2, the multivariable PI baseline, from ``data/baselines/c2.toml``."""
+    """C2, the multivariable PI baseline, from ``data/generated/baselines/c2.toml``."""
     return load_baseline("c2").controller()

@@ -1,6 +1,6 @@
 """Test scenarios: the schedule of references and disturbances a closed-loop run follows.
 
-A scenario is a TOML file (``data/scenarios/pid2018.toml`` is the project's own benchmark
+A scenario is a TOML file (``data/input/scenarios/pid2018.toml`` is the project's own benchmark
 schedule, stated in the book's benchmark chapter) with a run length ``duration_s``, a sampling period ``Ts_s``, the initial value of every
 reference, input and disturbance, a list of events (time, signal, value) and the ITAE windows of
 the indices. :func:`load_scenario` reads and checks one; a bad file raises :class:`ScenarioError`
@@ -145,7 +145,7 @@ class Scenario:
         Parameters
         ----------
         data : dict
-            Keys as in the file format (see ``data/scenarios/pid2018.toml``).
+            Keys as in the file format (see ``data/input/scenarios/pid2018.toml``).
         source : str
             Name quoted in error messages.
 
@@ -364,7 +364,7 @@ class Scenario:
 
 
 def scenario_dir() -> Path:
-    """The folder of the project's named scenarios (``data/scenarios``)."""
+    """The folder of the project's named scenarios (``data/input/scenarios``)."""
     from refrig.paths import SCENARIOS_DIR
 
     return SCENARIOS_DIR
@@ -382,7 +382,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     Parameters
     ----------
     name_or_path : str or pathlib.Path
-        The name of a scenario in ``data/scenarios`` (e.g. ``"pid2018"``) or the path of a
+        The name of a scenario in ``data/input/scenarios`` (e.g. ``"pid2018"``) or the path of a
         TOML file in the same format.
 
     Returns
@@ -640,13 +640,13 @@ SATURATION_SHORTFALL_K = (0.03, 0.20)
 _MAX_DRAWS = 20
 _MAX_RESTARTS = 25
 
-#: The validation scenarios: generated with these seeds, stored in ``data/scenarios/validation``
+#: The validation scenarios: generated with these seeds, stored in ``data/generated/scenarios/validation``
 #: (never used by any tuning or search).
 VALIDATION_SEEDS = tuple(range(1001, 1051))
 
 
 def validation_dir() -> Path:
-    """The folder of the stored validation scenarios (``data/scenarios/validation``)."""
+    """The folder of the stored validation scenarios (``data/generated/scenarios/validation``)."""
     from refrig.paths import VALIDATION_SCENARIOS_DIR
 
     return VALIDATION_SCENARIOS_DIR
@@ -728,7 +728,7 @@ def validation_header(seed: int) -> str:
             "Written by `refrig scenario validation` (all of them); the same scenario, with a\n"
             f"shorter header, by `{random_command(seed, 'FILE.toml')}`.\n"
             "Every segment is held with margin (`refrig scenario check` on this file).\n"
-            "Format: see data/scenarios/pid2018.toml; "
+            "Format: see data/input/scenarios/pid2018.toml; "
             "refrig.benchmark.scenario.load_scenario reads it.")
 
 
@@ -914,7 +914,7 @@ def write_scenario(scenario: Scenario, path: str | Path, header: str | None = No
     path = check_writable_file(path, "path")
     if header is None:
         header = (f"Scenario {scenario.name}: {scenario.description}\n"
-                  "Format: see data/scenarios/pid2018.toml; "
+                  "Format: see data/input/scenarios/pid2018.toml; "
                   "refrig.benchmark.scenario.load_scenario reads it.")
     comment = "".join(f"# {line}".rstrip() + "\n" for line in header.splitlines())
     text = comment + "\n" + dumps_toml(scenario.to_mapping())

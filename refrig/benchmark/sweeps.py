@@ -52,13 +52,10 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from refrig.files import write_bytes_atomic
-from refrig.paths import DATA_DIR, REPO_ROOT
+from refrig.paths import DATA_DIR, REPO_ROOT, RUN_INPUT_DIRS
 
 #: The plant a spec uses unless it names another (``module:attribute`` of a factory).
 DEFAULT_PLANT = "refrig.plant.model:PlantSimulator"
-
-#: Sub-folders of ``data/`` whose files change what a run computes.
-RUN_DATA_DIRS = ("plant", "baselines", "models", "scenarios")
 
 #: Libraries whose version is part of :func:`code_version` (they compute the runs, and the
 #: cache pickles pandas objects).
@@ -106,7 +103,7 @@ class RunSpec:
         Keyword arguments of the controller's factory, sorted by name, values canonical
         (numbers, strings, tuples).
     scenario : str
-        A scenario name in ``data/scenarios`` or the path of a scenario file.
+        A scenario name in ``data/input/scenarios`` or the path of a scenario file.
     plant : str
         ``module:attribute`` of the plant factory (called without arguments).
     noise_std : tuple of 2 floats, optional
@@ -275,8 +272,9 @@ def _hash_files(h, root: Path, paths: Iterable[Path]) -> None:
 def code_version() -> str:
     """Hash of everything besides the spec that decides what a run computes.
 
-    The source files ``refrig/**/*.py``, the files under ``data/{plant, baselines, models,
-    scenarios}``, the Python version, the versions of the numerical libraries and the cache
+    The source files ``refrig/**/*.py``, the files under
+    :data:`refrig.paths.RUN_INPUT_DIRS` (plant, baselines, models, named and validation
+    scenarios), the Python version, the versions of the numerical libraries and the cache
     format. Computed once per process.
     """
     from importlib.metadata import PackageNotFoundError, version
@@ -284,8 +282,7 @@ def code_version() -> str:
     h = hashlib.sha256(f"format {_CACHE_FORMAT}\n".encode())
     package = Path(__file__).resolve().parent.parent  # refrig/, all its subpackages
     _hash_files(h, package.parent, package.rglob("*.py"))
-    for sub in RUN_DATA_DIRS:
-        folder = DATA_DIR / sub
+    for folder in RUN_INPUT_DIRS:
         if folder.is_dir():
             _hash_files(h, DATA_DIR, (p for p in folder.rglob("*") if p.is_file()))
     h.update(platform.python_version().encode())

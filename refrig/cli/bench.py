@@ -40,7 +40,7 @@ from refrig.files import check_writable_dir, check_writable_file, write_text_ato
 def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--scenario", default="pid2018", metavar="pid2018|FILE",
-        help="a scenario of data/scenarios by name, or a TOML file in the same format "
+        help="a scenario of data/input/scenarios by name, or a TOML file in the same format "
              "(default: pid2018)",
     )
     parser.add_argument(

@@ -5,7 +5,7 @@ runs the step experiments of :mod:`refrig.identification.state_space` on the pla
 nominal steady state, fits the model, prints the fits per output (identification and validation
 experiments), the poles and the DC gains beside the plant's exact linearization, and writes the
 model with its experiments and figures to ``FILE`` (default
-``data/models/identified_4th_order.json``). The file is written only after everything succeeded.
+``data/generated/models/identified_4th_order.json``). The file is written only after everything succeeded.
 
 Bad options and a plant leaving its valid region are reported as one line with exit code 2.
 """

@@ -190,7 +190,7 @@ def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
     from refrig.paths import PLANT_PARAMETERS_FILE
 
     parser.add_argument("--parameters", type=Path, default=PLANT_PARAMETERS_FILE, metavar="FILE",
-                        help="the plant's parameter file (default: data/plant/parameters.toml)")
+                        help="the plant's parameter file (default: data/input/plant/parameters.toml)")
     parser.add_argument("--out", type=Path, default=None, metavar="FILE",
                         help="where to write the calibrated file (default: --parameters, "
                              "in place)")

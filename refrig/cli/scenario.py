@@ -12,7 +12,7 @@ inputs and their margins, or why there is none) and exits with 1 when the rule f
 failing segments.
 
 ``refrig scenario validation [--out-dir DIR]`` writes the validation scenarios, seeds
-1001 to 1050, into ``data/scenarios/validation`` (or ``DIR``).
+1001 to 1050, into ``data/generated/scenarios/validation`` (or ``DIR``).
 
 Bad input (a negative seed, an unwritable file, a scenario file that does not load) is reported
 as one line naming the option or field, with exit code 2, and nothing is written.
@@ -41,11 +41,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                          description="Check a scenario against the margin rule; exit 1 if it "
                                      "fails.")
     chk.add_argument("scenario", metavar="NAME_OR_FILE",
-                     help="a scenario name in data/scenarios or a scenario file")
+                     help="a scenario name in data/input/scenarios or a scenario file")
     val = sub.add_parser("validation", help="write the validation scenarios (seeds 1001-1050)",
                          description="Write the validation scenarios, seeds 1001 to 1050.")
     val.add_argument("--out-dir", default=None, metavar="DIR",
-                     help="folder (default data/scenarios/validation)")
+                     help="folder (default data/generated/scenarios/validation)")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -211,7 +211,7 @@ def add_validate_arguments(parser: argparse.ArgumentParser) -> None:
                              "and written there")
     parser.add_argument("--scenario-dir", default=None, metavar="DIR",
                         help="folder of the validation scenarios seed-XXXX.toml (default "
-                             "data/scenarios/validation)")
+                             "data/generated/scenarios/validation)")
     _add_executor_arguments(parser)
     parser.add_argument("--plant", default=DEFAULT_PLANT, metavar="MODULE:CLASS",
                         help=f"plant simulator class of the validation runs (default: "

@@ -48,7 +48,7 @@ SOLVERS = ("qp", "ipopt")
 
 
 def load_default_model() -> LinearModel:
-    """The identified 4th-order model from ``data/models/identified_4th_order.json``.
+    """The identified 4th-order model from ``data/generated/models/identified_4th_order.json``.
 
     Raises
     ------
@@ -180,7 +180,7 @@ class RMPC:
     >>> from refrig.benchmark.scenario import load_scenario
     >>> from refrig.control.mpc import RMPC
     >>> from refrig.plant.signals import U_MAX, U_MIN
-    >>> rmpc = RMPC()  # the identified model of data/models, the paper's parameters
+    >>> rmpc = RMPC()  # the identified model of data/generated/models, the paper's parameters
     >>> rmpc.W_y == published.PAPER_CONTROLLER.W_y
     True
     >>> scenario = load_scenario("pid2018")

@@ -10,10 +10,10 @@ the identified model, the Luenberger observer, the QP, the bounds, Ts). Two regi
     :mod:`refrig.control.integrals`). Defaults: a window of 15 samples (15 s, one and a half
     prediction horizons) and a tolerance of two fifths of the paper's threshold (0.02 °C,
     0.12 K), the one of four candidates (windows of 15, 30 and 60 s with the tolerance
-    e_th / 5, and 15 s with 2 e_th / 5; :data:`refrig.study.beyond.SCI_CANDIDATES`) with the
+    e_th / 5, and 15 s with 2 e_th / 5; :data:`refrig.report.beyond.SCI_CANDIDATES`) with the
     lowest median J against C2 on pid2018 and the twelve training scenarios of
-    ``data/tuning/training/`` (:func:`refrig.study.beyond.choose_sci_candidate`; stored in
-    ``data/results/beyond_sci_candidates.csv`` by ``python -m refrig.study.beyond
+    ``data/generated/scenarios/training/`` (:func:`refrig.report.beyond.choose_sci_candidate`; stored in
+    ``data/results/beyond/beyond_sci_candidates.csv`` by ``python -m refrig.report.beyond
     --sci-candidates``). The validation scenarios were not looked at. ``settle_tol = 0`` is
     the paper's law.
 ``rmpc-fci`` (fractional conditional integral)

@@ -1,8 +1,9 @@
 """Identification: the 4th-order model from step experiments, and FOPDT fits for PID tuning.
 
 Modules: :mod:`~refrig.identification.state_space` (experiments, ERA and N4SID starts,
-output-error refinement, the saved model), :mod:`~refrig.identification.figures` (its tables and
-figures), :mod:`~refrig.identification.fopdt` (first-order-plus-dead-time fits).
+output-error refinement, the saved model), :mod:`~refrig.identification.fopdt`
+(first-order-plus-dead-time fits). The tables and figures of an identification are in
+:mod:`refrig.report.identification_figures`.
 """
 
 from refrig._exports import lazy_exports
@@ -17,7 +18,5 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                     "StartCandidate", "identify_from_data", "experiment_to_dict",
                     "experiment_from_dict", "identify", "plant_linearization",
                     "compare_with_linearization", "save_result", "load_model", "load_experiments"),
-    "figures": ("OUTPUT_LABELS", "predict", "fit_table", "pole_table", "plot_fits",
-                "plot_model_responses"),
     "fopdt": ("FOPDT", "FOPDTFit", "fit_fopdt"),
 })

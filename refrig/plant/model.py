@@ -123,7 +123,7 @@ class PlantParameters:
 
     @classmethod
     def load(cls, path: str | Path = DEFAULT_PARAMETERS) -> PlantParameters:
-        """Read a parameter file (see ``data/plant/parameters.toml``)."""
+        """Read a parameter file (see ``data/input/plant/parameters.toml``)."""
         path = Path(path)
         data = tomllib.loads(path.read_text())
         values, reasons = {}, {}
@@ -448,7 +448,7 @@ class Plant:
     Parameters
     ----------
     params : PlantParameters or path, optional
-        Default: ``data/plant/parameters.toml``.
+        Default: ``data/input/plant/parameters.toml``.
     Ts_s : float
         Sample time of :meth:`step` (s); inputs and disturbances are held over it.
     substeps : int

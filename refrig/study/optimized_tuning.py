@@ -684,7 +684,7 @@ class Evaluator:
 def check_training_scenarios(scenarios: Sequence[str]) -> None:
     """Refuse a validation scenario as a training scenario.
 
-    A scenario is a validation scenario if its file is in ``data/scenarios/validation/`` or its
+    A scenario is a validation scenario if its file is in ``data/generated/scenarios/validation/`` or its
     name is ``seed-XXXX`` with XXXX in :data:`VALIDATION_SEEDS`.
 
     Raises

@@ -1,0 +1,88 @@
+"""Figures and tables of the benchmark chapter: the scenario, closed-loop runs, C2 against C1.
+
+Thin helpers over :mod:`refrig.benchmark.scenario`, :mod:`refrig.benchmark.runner` and :mod:`refrig.benchmark.indices`, so that
+the book's chapter stays narrative and a user can draw the same figures for their own runs.
+"""
+
+from __future__ import annotations
+
+__all__ = ["comparison_table", "plot_runs", "plot_scenario"]
+
+import numpy as np
+import pandas as pd
+
+from refrig.benchmark.indices import raw_indices, relative_indices, weight_of
+from refrig.plant.signals import (
+    DISTURBANCE_DISPLAY_SCALE,
+    DISTURBANCE_LABELS,
+    DISTURBANCES,
+    INPUT_LABELS,
+    OUTPUT_LABELS,
+    U_MAX,
+    U_MIN,
+)
+
+
+def plot_scenario(scenario, fig=None):
+    """References (top two axes) and the four disturbances of a scenario, against time."""
+    import matplotlib.pyplot as plt
+
+    fig = fig or plt.figure(figsize=(9, 7))
+    axes = fig.subplots(3, 2, sharex=True).ravel()
+    t, R, D = scenario.t, scenario.references(), scenario.disturbances()
+    for i in range(2):
+        axes[i].step(t, R[:, i], where="post", color="k")
+        axes[i].set_ylabel(f"r{i + 1}: {OUTPUT_LABELS[i]}")
+    for j, name in enumerate(DISTURBANCES):
+        axes[2 + j].step(t, D[:, j] * DISTURBANCE_DISPLAY_SCALE[j], where="post", color="C3")
+        axes[2 + j].set_ylabel(DISTURBANCE_LABELS[j])
+        axes[2 + j].set_title(name, fontsize=8)
+    for ax in axes[-2:]:
+        ax.set_xlabel("t (s)")
+    for w in scenario.ritae:
+        axes[w.output - 1].axvspan(w.t_c_s, w.t_c_s + scenario.ritae_window_s, color="C0",
+                                   alpha=0.1)
+    fig.tight_layout()
+    return fig
+
+
+def plot_runs(runs: dict, fig=None):
+    """Outputs with their references (top) and inputs with their limits (bottom) of runs.
+
+    Parameters
+    ----------
+    runs : dict
+        Label -> recorded run (a :class:`pandas.DataFrame` with the runner's columns).
+    """
+    import matplotlib.pyplot as plt
+
+    fig = fig or plt.figure(figsize=(9, 7))
+    axes = fig.subplots(2, 2, sharex=True)
+    first = next(iter(runs.values()))
+    for i in range(2):
+        ax = axes[0, i]
+        ax.step(first["t"], first[f"r{i + 1}"], where="post", color="k", lw=1, label="reference")
+        for k, (label, data) in enumerate(runs.items()):
+            ax.plot(data["t"], data[f"y{i + 1}"], color=f"C{k}", lw=1, label=label)
+        ax.set_ylabel(OUTPUT_LABELS[i])
+        ax = axes[1, i]
+        for k, (label, data) in enumerate(runs.items()):
+            ax.step(data["t"], data[f"u{i + 1}"], where="post", color=f"C{k}", lw=1, label=label)
+        for limit in (U_MIN[i], U_MAX[i]):
+            ax.axhline(limit, color="grey", ls="--", lw=0.8)
+        ax.set_ylabel(INPUT_LABELS[i])
+        ax.set_xlabel("t (s)")
+    axes[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def comparison_table(test: pd.DataFrame, reference: pd.DataFrame, scenario) -> pd.DataFrame:
+    """Raw indices of both runs, their ratios and weights, and J in the last row."""
+    raw_t, raw_r = raw_indices(test, scenario), raw_indices(reference, scenario)
+    rel = relative_indices(raw_t, raw_r)
+    rows = [{"index": f"R{k}", "test": raw_t[k], "reference": raw_r[k], "ratio": rel[f"R{k}"],
+             "weight": weight_of(f"R{k}")} for k in raw_t]
+    rows.append({"index": "J", "test": np.nan, "reference": np.nan, "ratio": rel["J"],
+                 "weight": np.nan})
+    return pd.DataFrame(rows).set_index("index")
