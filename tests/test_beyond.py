@@ -1,5 +1,5 @@
-"""The study helpers of 'Beyond the paper': segment end errors, the distribution table, the CLI's
-argument checks and the stored result's shape."""
+"""The study helpers of 'Beyond the paper': segment end errors, the distribution table, the long
+index table, the argument checks of ``refrig data beyond`` and the stored result's shape."""
 
 from __future__ import annotations
 
@@ -44,16 +44,105 @@ def test_distribution_counts():
 
 @pytest.mark.parametrize("argv, match", [
     (["--seeds", "0"], "--seeds"), (["--seeds", "5", "--nmpc-seeds", "6"], "--nmpc-seeds"),
-    (["--workers", "0"], "--workers"),
+    (["--workers", "0"], "--workers"), (["--validation-controllers", "pid"], "pid"),
 ])
 def test_cli_refuses_bad_arguments(argv, match, capsys):
-    with pytest.raises(SystemExit):
-        beyond.main(argv)
+    from refrig.cli.main import main
+
+    assert main(["data", "beyond", *argv]) == 2
     assert match in capsys.readouterr().err
 
 
+def test_stored_command_is_given_without_the_cache_folder():
+    from refrig.cli.data import _beyond_command
+
+    argv = ["data", "beyond", "--workers", "2", "--cache-dir", "/tmp/x", "--seeds", "3"]
+    assert _beyond_command(argv) == "refrig data beyond --workers 2 --seeds 3"
+
+
+def _wide_and_long():
+    runs = pd.DataFrame({"scenario": ["a", "a", "b"], "controller": ["x", "y", "x"],
+                         "ok": [True, False, True], "J_vs_C2": [0.5, np.nan, 2.0]})
+    indices = pd.DataFrame({"scenario": ["a", "a", "b", "b"], "controller": ["x", "x", "x", "x"],
+                            "index": ["RIAE1", "RITAE2_540", "RIAE1", "RITAE2_100"],
+                            "vs_C2": [0.25, 3.0, 1.5, 0.125]})
+    return runs, indices
+
+
+def test_wide_indices_one_column_per_index_nan_where_a_run_has_none():
+    runs, indices = _wide_and_long()
+    wide = beyond.wide_indices(runs, indices)
+    assert wide.columns.tolist() == ["scenario", "controller", "ok", "J_vs_C2", "RIAE1_vs_C2",
+                                     "RITAE2_540_vs_C2", "RITAE2_100_vs_C2"]
+    np.testing.assert_array_equal(wide["RIAE1_vs_C2"], [0.25, np.nan, 1.5])
+    np.testing.assert_array_equal(wide["RITAE2_100_vs_C2"], [np.nan, np.nan, 0.125])
+    with pytest.raises(ValueError, match="twice"):
+        beyond.wide_indices(runs, pd.concat([indices, indices.iloc[:1]]))
+
+
+def test_long_indices_inverts_wide_indices_in_the_scenarios_order():
+    runs, _ = _wide_and_long()
+    scenario = load_scenario(SHORT)
+    keys = ["RIAE1", "RIAE2", *(f"R{k}" for k in scenario.ritae_keys()), "RIAVU1", "RIAVU2"]
+    indices = pd.DataFrame({"scenario": "a", "controller": "x", "index": keys[::-1],
+                            "vs_C2": np.arange(len(keys), dtype=float)})
+    wide = beyond.wide_indices(runs[runs["scenario"] == "a"], indices)
+    back = beyond.long_indices(wide, {"a": SHORT})
+    assert back["index"].tolist() == keys  # the order run_study writes
+    pd.testing.assert_frame_equal(back.set_index("index").loc[keys[::-1]].reset_index()[
+        list(beyond.INDEX_COLUMNS)], indices)
+    wide.loc[0, "RIAE2_vs_C2"] = np.nan  # a run with a part of its scenario's indices
+    with pytest.raises(ValueError, match="not those of its scenario"):
+        beyond.long_indices(wide, {"a": SHORT})
+
+
+def test_convert_wide_runs_round_trip(tmp_path):
+    runs, _ = _wide_and_long()
+    scenario = load_scenario(SHORT)
+    keys = ["RIAE1", "RIAE2", *(f"R{k}" for k in scenario.ritae_keys()), "RIAVU1", "RIAVU2"]
+    runs = runs.assign(scenario="short_two_events", controller=["x", "y", "z"])
+    wide = runs.copy()
+    for i, k in enumerate(keys):
+        wide[f"{k}_vs_C2"] = [0.1 * (i + 1) / 3, np.nan, 7.0 + i]
+    text = wide.to_csv(index=False, float_format="%.10g")
+    (tmp_path / "beyond_runs.csv").write_text(text)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(beyond, "_scenario_paths", lambda labels: dict.fromkeys(labels, SHORT))
+        new_runs, indices = beyond.convert_wide_runs(tmp_path)
+        assert len(indices) == 2 * len(keys)
+        stored = pd.read_csv(tmp_path / "beyond_runs.csv", keep_default_na=False, na_values=[""])
+        assert stored.columns.tolist() == runs.columns.tolist()
+        back = beyond.wide_indices(stored, pd.read_csv(tmp_path / "beyond_indices.csv"))
+        assert back.to_csv(index=False, float_format="%.10g") == text
+        with pytest.raises(ValueError, match="already in the long format"):
+            beyond.convert_wide_runs(tmp_path)
+
+
+def test_index_medians_by_outcome_groups_the_windows():
+    runs, indices = _wide_and_long()
+    table = beyond.index_medians_by_outcome(runs, indices, ["x"], ["a", "b"])
+    assert table.index.tolist() == [("x", "J >= 1 (1)"), ("x", "J < 1 (1)")]
+    assert table.loc[("x", "J < 1 (1)"), "RITAE2 (all windows)"] == 3.0
+    assert table.loc[("x", "J >= 1 (1)"), "RIAE1"] == 1.5
+
+
+def test_store_study_writes_every_file_and_names_the_study(tmp_path):
+    runs, indices = _wide_and_long()
+    segments = pd.DataFrame({"scenario": ["a"], "controller": ["x"], "segment": [0]})
+    run = pd.DataFrame({c: [0.0] for c in beyond.RUN_COLUMNS})
+    written = beyond.store_study(runs, indices, segments, {"command": "c"}, run, tmp_path)
+    assert {p.name for p in written} == {f.name for f in (
+        beyond.RUNS_FILE, beyond.INDICES_FILE, beyond.SEGMENTS_FILE, beyond.META_FILE,
+        beyond.NMPC_RUN_FILE)}
+    r, i, s, meta = beyond.load_stored(tmp_path)
+    assert meta == {"study": beyond.STUDY, "command": "c"}
+    pd.testing.assert_frame_equal(i, indices)
+    assert len(r) == len(runs) and len(s) == 1
+
+
 def test_stored_study_is_complete():
-    runs, segments, meta = beyond.load_stored()
+    runs, indices, segments, meta = beyond.load_stored()
+    assert meta["study"] == beyond.STUDY and meta["command"].startswith("refrig data beyond")
     assert meta["validation_seeds"] == list(beyond.VALIDATION_SEEDS)
     expected = {"pid2018", "capacity-stress", *(f"seed-{s}" for s in beyond.VALIDATION_SEEDS)}
     assert set(runs["scenario"]) == expected
@@ -63,6 +152,12 @@ def test_stored_study_is_complete():
     assert nmpc == {"pid2018", "capacity-stress",
                     *(f"seed-{s}" for s in meta["nmpc_validation_seeds"])}
     assert set(segments["controller"]) == set(beyond.CONTROLLERS)
+    # one row per run and index: every completed run has its scenario's indices
+    ok = runs[runs["ok"].astype(bool)]
+    per_run = indices.groupby(["scenario", "controller"]).size()
+    assert len(per_run) == len(ok) and not indices.duplicated(
+        ["scenario", "controller", "index"]).any()
+    assert (per_run.loc[list(zip(ok["scenario"], ok["controller"]))] >= 8).all()
     assert beyond.NMPC_RUN_FILE.exists()
     # every controller ran every scenario of the stored study to the end
     crashed = runs.loc[~runs["ok"].astype(bool), ["scenario", "controller"]]

@@ -12,7 +12,7 @@ from refrig._exports import lazy_exports
 __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "scenario": ("Scenario", "Event", "RitaeWindow", "ScenarioError", "load_scenario",
                  "available_scenarios", "random_scenario", "write_scenario", "VALIDATION_SEEDS",
-                 "validation_path"),
+                 "validation_path", "TRAINING_SEEDS", "write_training_set"),
     "margin": ("MarginReport", "MarginRule", "check_margin"),
     "runner": ("RunResult", "PartialRunError", "run_closed_loop", "new_simulator"),
     "indices": ("WEIGHTS", "raw_indices", "relative_indices", "combined_index", "relative_table"),

@@ -643,6 +643,9 @@ _MAX_RESTARTS = 25
 #: The validation scenarios: generated with these seeds, stored in ``data/generated/scenarios/validation``
 #: (never used by any tuning or search).
 VALIDATION_SEEDS = tuple(range(1001, 1051))
+#: The training scenarios of the tuning searches: these seeds (disjoint from the validation
+#: seeds), stored in ``refrig.paths.TRAINING_SCENARIOS_DIR``.
+TRAINING_SEEDS = tuple(range(2001, 2013))
 
 
 def validation_dir() -> Path:
@@ -706,18 +709,44 @@ def write_validation_set(folder: str | Path | None = None, seeds=VALIDATION_SEED
     progress : bool
         Show a progress bar.
     """
+    return _write_seed_set(validation_dir() if folder is None else Path(folder), seeds,
+                           "validation", validation_header, progress)
+
+
+def write_training_set(folder: str | Path | None = None, seeds=TRAINING_SEEDS,
+                       progress: bool = False) -> list[Path]:
+    """Generate the training scenarios of the tuning searches as ``seed-<seed>.toml`` files.
+
+    Each file is what ``refrig scenario random --seed S --out seed-S.toml`` writes (the command
+    ``refrig data scenarios`` calls this). Every path is checked before anything is generated.
+
+    Parameters
+    ----------
+    folder : str or pathlib.Path, optional
+        Default: ``refrig.paths.TRAINING_SCENARIOS_DIR``.
+    seeds : iterable of int
+        Default: :data:`TRAINING_SEEDS`.
+    progress : bool
+        Show a progress bar.
+    """
+    from refrig.paths import TRAINING_SCENARIOS_DIR
+
+    return _write_seed_set(TRAINING_SCENARIOS_DIR if folder is None else Path(folder), seeds,
+                           "training", lambda seed: None, progress)
+
+
+def _write_seed_set(folder: Path, seeds, kind: str, header_of, progress: bool) -> list[Path]:
     from tqdm.auto import tqdm
 
     from refrig.files import check_writable_file
 
-    folder = validation_dir() if folder is None else Path(folder)
     if not folder.is_dir():
         raise ValueError(f"folder {folder} does not exist")
     seeds = [int(s) for s in seeds]
     paths = [check_writable_file(validation_path(s, folder), "folder") for s in seeds]
-    for seed, path in zip(tqdm(seeds, desc="validation scenarios", disable=not progress), paths,
+    for seed, path in zip(tqdm(seeds, desc=f"{kind} scenarios", disable=not progress), paths,
                           strict=True):
-        write_scenario(random_scenario(seed), path, header=validation_header(seed))
+        write_scenario(random_scenario(seed), path, header=header_of(seed))
     return paths
 
 

@@ -41,6 +41,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import refrig.cli.bench as cli_bench
+import refrig.cli.data as cli_data
 import refrig.cli.identify as cli_identify
 import refrig.cli.plant as cli_plant
 import refrig.cli.scenario as cli_scenario
@@ -94,6 +95,8 @@ COMMANDS: list[Command] = [
             cli_identify.add_arguments, cli_identify.run),
     Command("scenario", "Random scenarios (random), the margin rule (check), the validation set",
             cli_scenario.add_arguments, cli_scenario.run),
+    Command("data", "Regenerate data/: baselines, model, scenarios, the beyond study",
+            cli_data.add_arguments, cli_data.run),
     Command("tune", "Search a controller's parameters with Optuna (resumable, local or on Dask)",
             cli_tune.add_arguments, cli_tune.run),
     Command("tune-validate", "Paper, guideline and tuned rmpc parameters on the validation "

@@ -1,0 +1,139 @@
+"""The ``refrig data`` command group: regenerate the files of ``data/`` that a command makes.
+
+``data/README.md`` lists every file of ``data/`` with its kind (input, generated, result), the
+command that makes it and what it depends on. The generated files, in their dependency order
+(``make data`` runs the first three):
+
+``refrig data baselines``
+    C1 and C2 tuned on the plant and frozen (:func:`refrig.benchmark.baselines.freeze_baselines`)
+    into ``refrig.paths.BASELINES_DIR``; depends on the plant's parameters.
+``refrig data model [--no-progress]``
+    The identified 4th-order model (what ``refrig identify`` does with its defaults) into
+    ``refrig.paths.IDENTIFIED_MODEL_FILE``; depends on the plant's parameters.
+``refrig data scenarios``
+    The validation scenarios (seeds 1001-1050, as ``refrig scenario validation``) and the
+    training scenarios of the tuning searches (seeds 2001-2012, each as ``refrig scenario random
+    --seed S``); depends on ``pid2018`` and the plant (the margin rule).
+
+And the stored study of the chapter "Beyond the paper" (hours; run it in the background):
+
+``refrig data beyond [--workers N] [--seeds N] [--nmpc-seeds N] [--validation-controllers ...]``
+    :func:`refrig.report.beyond.run_and_store`; ``--sci-candidates`` instead compares
+    ``rmpc-sci``'s candidate settled-condition settings on the training scenarios
+    (:func:`refrig.report.beyond.store_sci_candidates`).
+
+The tuning studies are made by ``refrig tune`` and ``refrig tune-validate`` (``make
+tuning-data``), the peer comparison by ``python bench/peers.py --write``. Every file is written
+atomically, after its own work succeeded.
+"""
+
+from __future__ import annotations
+
+__all__ = ["add_arguments", "run"]
+
+import argparse
+import sys
+
+#: The actions, in dependency order, with their one-line help.
+ACTIONS = {
+    "baselines": "tune C1 and C2 on the plant and freeze them (data/generated/baselines)",
+    "model": "identify the 4th-order model (as `refrig identify`; data/generated/models)",
+    "scenarios": "write the validation (1001-1050) and training (2001-2012) scenarios",
+    "beyond": "run and store the study of 'Beyond the paper' (hours; data/results/beyond)",
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``refrig data``."""
+    sub = parser.add_subparsers(title="data commands", metavar="ACTION", dest="action")
+    for name, help_ in ACTIONS.items():
+        p = sub.add_parser(name, help=help_, description=help_[0].upper() + help_[1:] + ".")
+        if name == "model":
+            from refrig.cli.identify import add_arguments as add_identify_arguments
+
+            add_identify_arguments(p)
+        if name == "beyond":
+            _add_beyond_arguments(p)
+
+
+def _add_beyond_arguments(p: argparse.ArgumentParser) -> None:
+    from refrig.benchmark.scenario import VALIDATION_SEEDS
+
+    p.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
+    p.add_argument("--seeds", type=int, default=len(VALIDATION_SEEDS),
+                   help="number of validation seeds from 1001 (default: all 50)")
+    p.add_argument("--nmpc-seeds", type=int, default=len(VALIDATION_SEEDS),
+                   help="validation seeds on which nmpc runs (default: all)")
+    p.add_argument("--validation-controllers", nargs="+", default=None, metavar="NAME",
+                   help="controllers of the study run on the validation seeds (default: all; "
+                        "C2 always)")
+    p.add_argument("--cache-dir", default=None, help="run cache (default: refrig's)")
+    p.add_argument("--sci-candidates", action="store_true",
+                   help="instead: compare rmpc-sci's candidate settled-condition settings on "
+                        "the training scenarios and store the table")
+
+
+def run(args: argparse.Namespace) -> int:
+    action = getattr(args, "action", None)
+    if action is None:
+        raise ValueError(f"an action is required: {', '.join(ACTIONS)}")
+    return {"baselines": run_baselines, "model": run_model, "scenarios": run_scenarios,
+            "beyond": run_beyond}[action](args)
+
+
+def run_baselines(args: argparse.Namespace) -> int:
+    from refrig.benchmark.baselines import baselines_dir, freeze_baselines
+
+    frozen = freeze_baselines()
+    print(f"froze {', '.join(frozen)} into {baselines_dir()}")
+    return 0
+
+
+def run_model(args: argparse.Namespace) -> int:
+    from refrig.cli.identify import run as run_identify
+
+    return run_identify(args)
+
+
+def run_scenarios(args: argparse.Namespace) -> int:
+    from refrig.benchmark.scenario import write_training_set, write_validation_set
+    from refrig.paths import TRAINING_SCENARIOS_DIR, VALIDATION_SCENARIOS_DIR
+
+    for folder in (VALIDATION_SCENARIOS_DIR, TRAINING_SCENARIOS_DIR):
+        folder.mkdir(parents=True, exist_ok=True)
+    val = write_validation_set(VALIDATION_SCENARIOS_DIR, progress=True)
+    train = write_training_set(TRAINING_SCENARIOS_DIR, progress=True)
+    print(f"wrote {len(val)} validation scenarios to {VALIDATION_SCENARIOS_DIR} and "
+          f"{len(train)} training scenarios to {TRAINING_SCENARIOS_DIR}")
+    return 0
+
+
+def run_beyond(args: argparse.Namespace) -> int:
+    from refrig.report import beyond
+
+    if args.workers < 1:
+        raise ValueError(f"--workers = {args.workers}: must be >= 1")
+    if args.sci_candidates:
+        table = beyond.store_sci_candidates(args.workers, args.cache_dir)
+        print(beyond.sci_candidate_summary(table).round(4).to_string())
+        print(f"chosen by the rule: {beyond.choose_sci_candidate(table)} -> "
+              f"{beyond.SCI_CANDIDATES_FILE}")
+        return 0
+    chosen = (beyond.CONTROLLERS if args.validation_controllers is None
+              else args.validation_controllers)
+    dist = beyond.run_and_store(args.seeds, args.nmpc_seeds, chosen, args.workers, args.cache_dir, command=_beyond_command())
+    print(dist.round(3).to_string())
+    print(f"wrote {beyond.RUNS_FILE}, {beyond.INDICES_FILE}, {beyond.SEGMENTS_FILE}, "
+          f"{beyond.META_FILE}")
+    return 0
+
+
+def _beyond_command(argv=None) -> str:
+    """The command line that regenerates the study (the cache folder does not change it)."""
+    given = list(sys.argv[1:] if argv is None else argv)
+    if "beyond" in given:
+        given = given[given.index("beyond") + 1:]
+    if "--cache-dir" in given:
+        i = given.index("--cache-dir")
+        del given[i:i + 2]
+    return " ".join(["refrig data beyond", *given])
