@@ -109,7 +109,7 @@ def test_convert_wide_runs_round_trip(tmp_path):
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(beyond, "_scenario_paths", lambda labels: dict.fromkeys(labels, SHORT))
         new_runs, indices = beyond.convert_wide_runs(tmp_path)
-        assert len(indices) == 2 * len(keys)
+        assert len(indices) == 2 * len(keys) and "RIAE1_vs_C2" not in new_runs
         stored = pd.read_csv(tmp_path / "beyond_runs.csv", keep_default_na=False, na_values=[""])
         assert stored.columns.tolist() == runs.columns.tolist()
         back = beyond.wide_indices(stored, pd.read_csv(tmp_path / "beyond_indices.csv"))

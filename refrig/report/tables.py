@@ -8,7 +8,7 @@ only number as a figure.
 
 from __future__ import annotations
 
-__all__ = ["markdown_table"]
+__all__ = ["format_param", "markdown_table"]
 
 import math
 import numbers
@@ -99,3 +99,17 @@ def markdown_table(table: pd.DataFrame, floatfmt: str = ".4g", index: bool = Tru
              "| " + " | ".join(align) + " |"]
     lines += ["| " + " | ".join(cells) + " |" for cells in body]
     return "\n".join(lines)
+
+
+def format_param(value, scalar: str = ".4g") -> str:
+    """A controller parameter as the book's tables show it: a tuple as ``(a, b)`` with four
+    significant digits per entry, a number with the format ``scalar``.
+
+    Examples
+    --------
+    >>> format_param((1.23456, 2.0)), format_param(12.3456), format_param(12.3456, "g")
+    ('(1.235, 2)', '12.35', '12.3456')
+    """
+    if isinstance(value, tuple):
+        return "(" + ", ".join(f"{x:.4g}" for x in value) + ")"
+    return format(value, scalar)
