@@ -10,7 +10,8 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.refrig-installed
 NBVAL_DIR := .nbval
 
-.PHONY: book test lint venv clean tuning-data tuning-data-13
+.PHONY: book test lint venv clean data data-baselines data-model data-scenarios tuning-data \
+	tuning-data-13 data-beyond data-peers
 
 venv: $(STAMP)
 
@@ -46,17 +47,45 @@ test: $(STAMP)
 	if [ $$status -ne 0 ]; then echo "make test: FAILED (see above)" >&2; fi; \
 	exit $$status
 
-# The optimized-tuning study in data/results/tuning/, which the chapter "Optimized tuning" reads and
-# re-checks: the Optuna search from scratch (400 trials, seed 0, 2 workers), then the paper's
+# The files of data/ that commands make, in dependency order (data/README.md lists every file of
+# data/ with its kind, its command and what it depends on):
+#   data-baselines -> data-model -> data-scenarios -> tuning-data (tuning-data-13) -> data-beyond
+#   -> data-peers
+# `make data` runs the generated ones (baselines, model, scenarios; each study target runs it
+# first), which take about two minutes and must give the committed files back byte for byte
+# (check with `git status`). The stored studies are their own targets, hours of runs:
+# tuning-data (about 80 min), data-beyond (hours) and data-peers (minutes; it needs the peer
+# tools of `pip install -e .[bench]`).
+data: data-baselines data-model data-scenarios
+
+data-baselines: $(STAMP)
+	$(BIN)/refrig data baselines
+
+data-model: $(STAMP)
+	$(BIN)/refrig data model --no-progress
+
+data-scenarios: $(STAMP)
+	$(BIN)/refrig data scenarios
+
+data-beyond: data
+	$(BIN)/refrig data beyond --workers 2
+
+data-peers: data
+	$(BIN)/python bench/peers.py --write
+
+# The optimized-tuning study in data/results/tuning/, which the chapter "Optimized tuning" reads
+# and re-checks: the Optuna search from scratch (400 trials, seed 0, 2 workers), then the paper's
 # guideline procedure and the three parameter sets on the 50 validation scenarios, then the same
 # with four training scenarios. About 25 min on two shared cores with the DAQP QP path. Re-run it
 # when the chapter reports that the stored J no longer reproduces (a change of the plant, the
 # controller or its solver).
-# The second study adds the training scenarios data/generated/scenarios/training/seed-2001..2004.toml (random
-# scenarios under the margin rule, `refrig scenario random --seed S`) to pid2018 in the objective.
+# The second study adds the training scenarios seed-2001..2004.toml of
+# data/generated/scenarios/training (random scenarios under the margin rule, `make
+# data-scenarios`) to pid2018 in the objective.
 TUNING := data/results/tuning
+TRAINING := data/generated/scenarios/training
 TRAINING_SEEDS := 2001 2002 2003 2004
-tuning-data: $(STAMP)
+tuning-data: data
 	rm -f $(TUNING)/rmpc_pid2018_study.journal $(TUNING)/rmpc_train_study.journal \
 		$(TUNING)/guideline_best.toml
 	$(BIN)/refrig tune --controller rmpc --trials 400 --workers 2 --seed 0 \
@@ -66,7 +95,7 @@ tuning-data: $(STAMP)
 		--guideline $(TUNING)/guideline_best.toml --workers 2 \
 		--out $(TUNING)/validation_pid2018.csv
 	$(BIN)/refrig tune --controller rmpc --trials 120 --workers 2 --seed 0 --scenario pid2018 \
-		$(foreach s,$(TRAINING_SEEDS),--scenario $(TUNING)/training/seed-$(s).toml) \
+		$(foreach s,$(TRAINING_SEEDS),--scenario $(TRAINING)/seed-$(s).toml) \
 		--storage $(TUNING)/rmpc_train_study.journal --out $(TUNING)/rmpc_train_best.toml \
 		--trials-csv $(TUNING)/rmpc_train_trials.csv
 	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc_train_best.toml \
@@ -81,7 +110,7 @@ tuning-data: $(STAMP)
 # the thirteen; the pid2018-only trials with J <= 0.758 run on the twelve (tune-front); the
 # comparison of rmpc-sci's candidate default settings. About 55 min on two quiet cores.
 TRAINING_SEEDS_13 := $(shell seq 2001 2012)
-TRAINING_13 := --scenario pid2018 $(foreach s,$(TRAINING_SEEDS_13),--scenario $(TUNING)/training/seed-$(s).toml)
+TRAINING_13 := --scenario pid2018 $(foreach s,$(TRAINING_SEEDS_13),--scenario $(TRAINING)/seed-$(s).toml)
 tuning-data-13: $(STAMP)
 	rm -f $(TUNING)/rmpc_balanced_study.journal $(TUNING)/rmpc_guarded_study.journal \
 		$(TUNING)/rmpc-moves_study.journal $(TUNING)/rmpc_study.journal \
@@ -109,14 +138,14 @@ tuning-data-13: $(STAMP)
 	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc_best.toml \
 		--guideline $(TUNING)/guideline_best.toml --workers 2 --out $(TUNING)/validation.csv
 	$(BIN)/refrig tune-front --trials-csv $(TUNING)/rmpc_pid2018_trials.csv --max-J 0.758 \
-		$(foreach s,$(TRAINING_SEEDS_13),--scenario $(TUNING)/training/seed-$(s).toml) \
+		$(foreach s,$(TRAINING_SEEDS_13),--scenario $(TRAINING)/seed-$(s).toml) \
 		--workers 2 --out $(TUNING)/pid2018_front.csv
 	$(BIN)/refrig tune --controller rmpc-sci --aggregate worst --trials 200 --workers 2 --seed 0 \
 		$(TRAINING_13) --storage $(TUNING)/rmpc-sci_study.journal \
 		--out $(TUNING)/rmpc-sci_best.toml --trials-csv $(TUNING)/rmpc-sci_trials.csv
 	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc-sci_best.toml \
 		--guideline $(TUNING)/guideline_best.toml --workers 2 --out $(TUNING)/validation_sci.csv
-	$(BIN)/python -m refrig.report.beyond --sci-candidates --workers 2
+	$(BIN)/refrig data beyond --sci-candidates --workers 2
 
 clean:
 	rm -rf _build $(NBVAL_DIR) .pytest_cache .ruff_cache

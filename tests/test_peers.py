@@ -59,3 +59,8 @@ def test_hard_window_starts_at_the_first_reference_change():
     assert hard_window(problems, 10) == slice(5, 15)
     assert hard_window(problems[:8], 10) == slice(0, 10)
     assert hard_window(problems[:5], 3) == slice(0, 3)
+
+
+def test_bench_module_names_a_missing_script(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no-such-script.py"):
+        bench_module("no-such-script", tmp_path)

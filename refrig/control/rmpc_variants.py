@@ -12,8 +12,8 @@ the identified model, the Luenberger observer, the QP, the bounds, Ts). Two regi
     0.12 K), the one of four candidates (windows of 15, 30 and 60 s with the tolerance
     e_th / 5, and 15 s with 2 e_th / 5; :data:`refrig.report.beyond.SCI_CANDIDATES`) with the
     lowest median J against C2 on pid2018 and the twelve training scenarios of
-    ``data/generated/scenarios/training/`` (:func:`refrig.report.beyond.choose_sci_candidate`; stored in
-    ``data/results/beyond/beyond_sci_candidates.csv`` by ``python -m refrig.report.beyond
+    ``data/generated/scenarios/training/`` (:func:`refrig.report.beyond.choose_sci_candidate`;
+    stored in ``data/results/beyond/beyond_sci_candidates.csv`` by ``refrig data beyond
     --sci-candidates``). The validation scenarios were not looked at. ``settle_tol = 0`` is
     the paper's law.
 ``rmpc-fci`` (fractional conditional integral)

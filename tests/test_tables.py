@@ -85,3 +85,12 @@ def test_cells_holding_lists_are_text():
     rows = _rows(markdown_table(df))
     assert rows[1] == ["---", "---"]
     assert rows[2] == ["Av", "[10, 100]"] and rows[3] == ["N", ""]
+
+
+def test_format_param_tuples_and_numbers():
+    from refrig.report.tables import format_param
+
+    assert format_param((0.123456, 10.0)) == "(0.1235, 10)"
+    assert format_param(-0.000123456) == "-0.0001235"
+    assert format_param(12.3456, "g") == "12.3456" and format_param(3, "g") == "3"
+    assert format_param((1.0,), "g") == "(1)"  # the entries of a tuple always take .4g

@@ -1,0 +1,40 @@
+"""The plant chapter's failure kinds and the tuning chapter's grid heat map (refrig.report)."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from refrig.report.guideline_figures import plot_grid_heat  # noqa: E402
+from refrig.report.plant_figures import failure_kind, failure_kinds  # noqa: E402
+
+
+def test_failure_kinds_counts_each_kind_once():
+    msgs = ["h leaves the property fits", "zone 2 vanishes", "the zone vanishes", "diverged"]
+    assert [failure_kind(m) for m in msgs] == [
+        "a state leaves the property fits", "a zone vanishes", "a zone vanishes",
+        "no convergence / the dynamics leave the valid region"]
+    kinds = failure_kinds(msgs)
+    assert kinds.iloc[0] == 2 and kinds.index[0] == "a zone vanishes" and kinds.sum() == 4
+    assert failure_kinds([]).empty
+
+
+def test_grid_heat_outlines_identity_and_best_cell():
+    values = [0.5, 1.0, 2.0]
+    rows = [{"W_y_1": a, "W_y_2": b, "ok": True, "J_c2": 1.0 + a - 0.1 * b}
+            for a in values for b in values]
+    table = pd.DataFrame(rows)
+    fig, ax = plt.subplots()
+    im = plot_grid_heat(ax, table, "W_y", "J_c2")
+    np.testing.assert_allclose(im.get_array(), table.pivot(index="W_y_1", columns="W_y_2",
+                                                            values="J_c2").to_numpy())
+    edges = {p.get_edgecolor()[:3]: p.get_xy() for p in ax.patches}
+    assert edges[(0.0, 0.0, 0.0)] == (0.5, 0.5)  # identity (1, 1): row 1, column 1
+    assert edges[(1.0, 1.0, 1.0)] == (1.5, -0.5)  # best: W_y = (0.5, 2), row 0, column 2
+    assert ax.get_title() == "J vs C2 over the W_y grid" and len(ax.texts) == 9
+    plt.close(fig)
