@@ -6,12 +6,12 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
 
-from refrig.report.guideline_figures import plot_grid_heat  # noqa: E402
-from refrig.report.plant_figures import failure_kind, failure_kinds  # noqa: E402
+from refrig.report.guideline_figures import plot_grid_heat
+from refrig.report.plant_figures import failure_kind, failure_kinds
 
 
 def test_failure_kinds_counts_each_kind_once():
