@@ -477,7 +477,7 @@ def load_baseline(name: str, folder=None) -> Baseline:
     if not path.is_file():
         raise ControllerError(
             f"baseline {name} is not frozen yet: {path} does not exist "
-            "(refrig.benchmark.baselines.freeze_baselines writes it)"
+            "(`refrig data baselines` writes it)"
         )
     return Baseline.load(path)
 
