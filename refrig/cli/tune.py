@@ -187,7 +187,7 @@ def run(args: argparse.Namespace) -> int:
         provenance["command"] = command
     text = params_toml(args.controller, to_params(best.params), provenance,
                        comment=f"Best parameters of {args.controller} found by `refrig tune` "
-                               f"(study {settings.study_name}).\nRead by `refrig benchmark "
+                               f"(study {settings.study_name} in {storage.name}).\nRead by `refrig benchmark "
                                f"--controller {args.controller} --params FILE`.")
     write_text_atomic(text, out)
     if csv is not None:
