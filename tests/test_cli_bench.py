@@ -126,7 +126,7 @@ def test_self_comparison_is_one(capsys):
 def _bad_scenario(tmp_path):
     """pid2018 with its last condenser-flow event set to 0.5 kg/s, outside the signal's range;
     returns the file and the 1-based number of that events entry."""
-    text = SCENARIOS_DIR / "pid2018.toml".read_text()
+    text = (SCENARIOS_DIR / "pid2018.toml").read_text()
     entry = max(i for i, e in enumerate(SCENARIO.events, 1) if e.signal == "msec_cond_kg_s")
     blocks = re.split(r"(?m)^\[\[events\]\]$", text)  # blocks[i] is events entry i
     assert 'signal = "msec_cond_kg_s"' in blocks[entry]

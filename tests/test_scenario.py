@@ -43,7 +43,7 @@ def pid2018():
 
 @pytest.fixture
 def mapping():
-    with SCENARIOS_DIR / "pid2018.toml".open("rb") as fh:
+    with (SCENARIOS_DIR / "pid2018.toml").open("rb") as fh:
         return tomllib.load(fh)
 
 
@@ -204,7 +204,7 @@ def test_file_errors_name_the_file(tmp_path):
     with pytest.raises(ScenarioError, match="broken.toml: file: not valid TOML"):
         load_scenario(broken)
     bad = tmp_path / "bad.toml"
-    text = SCENARIOS_DIR / "pid2018.toml".read_text()
+    text = (SCENARIOS_DIR / "pid2018.toml").read_text()
     bad.write_text(text.replace('signal = "r1"', 'signal = "r3"'))
     with pytest.raises(ScenarioError) as info:
         load_scenario(bad)
