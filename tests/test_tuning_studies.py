@@ -76,6 +76,8 @@ def test_targets_met_each_target(change, met):
 def test_study_values_names_every_quantity():
     table, _, _ = ts.thirteen_schedule_table({"J vs C2": 0.5, "J vs C1": 1.0},
                                              recheck=_stored_recheck)
-    values = ts.study_values(table)
-    assert len(values) == 7 * 5 and values["ot_mg_pid_c2"] == 0.25
-    assert all(isinstance(v, int) for k, v in values.items() if k.endswith("below1"))
+    values = ts.study_values(table.loc["rmpc + moves, guarded"])
+    assert set(values) == {"pid_c2", "pid_c1", "ratio_c2", "ratio_c1", "med", "med_over_pid",
+                           "below1"}
+    assert values["pid_c2"] == 0.25 and values["ratio_c1"] == 0.5
+    assert isinstance(values["below1"], int)

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from refrig.paths import TUNING_RESULTS_DIR
+from refrig.paths import REPO_ROOT, TUNING_RESULTS_DIR
 
 #: The search's target: J on pid2018 at most this fraction of the paper parameters' J, against
 #: C1 and against C2.
@@ -110,8 +110,10 @@ def thirteen_schedule_table(paper_J: Mapping[str, float], executor=None, cache_d
     Raises
     ------
     ValueError
-        If a study's files disagree with its provenance: a trial count, the thirteen training
-        scenarios (a validation scenario among them), the validation seeds.
+        If a study's files disagree with its provenance (a trial count, the thirteen training
+        scenarios), a validation scenario is among its training scenarios
+        (:func:`refrig.study.optimized_tuning.check_training_scenarios`), or its validation runs
+        are not on the validation seeds.
     """
     from refrig.control.parameters import read_provenance
     from refrig.study import optimized_tuning as ot
@@ -125,8 +127,9 @@ def thirteen_schedule_table(paper_J: Mapping[str, float], executor=None, cache_d
         if n_trials != prov["trials"] or len(prov["scenarios"]) != 13:
             raise ValueError(f"{study.label}: {n_trials} trials stored, {prov['trials']} in its "
                              f"provenance, {len(prov['scenarios'])} scenarios (13 expected)")
-        if any("validation" in s for s in prov["scenarios"]):
-            raise ValueError(f"{study.label}: a validation scenario among its training ones")
+        # the one definition of a validation scenario; the files are relative to the repository
+        ot.check_training_scenarios([str(REPO_ROOT / s) if s.endswith(".toml") else s
+                                     for s in prov["scenarios"]])
         res = recheck(study.best_file(folder), executor=executor, cache_dir=cache_dir)
         pid = next(r for r in res.per_scenario if r["scenario"] == "pid2018")
         val = pd.read_csv(study.validation_file(folder))
@@ -177,25 +180,22 @@ def targets_met(row: Mapping[str, float], paper_median: float,
                 and row["median / own pid2018"] <= overfit_max)
 
 
-def study_values(table: pd.DataFrame, studies: Sequence[StoredStudy] = THIRTEEN_SCHEDULE_STUDIES
-                 ) -> dict[str, float]:
-    """The numbers the chapter quotes of each study, named ``ot_<key>_<quantity>``.
+def study_values(row: Mapping[str, float]) -> dict[str, float]:
+    """The numbers the chapter quotes of a study (a row of :func:`thirteen_schedule_table`), by
+    short name: ``pid_c2``, ``pid_c1`` (J on pid2018), ``ratio_c2``, ``ratio_c1`` (as fractions
+    of the paper parameters'), ``med`` (validation median), ``med_over_pid``, ``below1`` (the
+    validation scenarios with J < 1 against C2).
 
     Examples
     --------
-    >>> t = pd.DataFrame({"J vs C2 on pid2018": [0.5], "J vs C1 on pid2018": [0.25],
-    ...                   "pid2018 / paper, vs C2": [0.7], "pid2018 / paper, vs C1": [0.6],
-    ...                   "validation median": [0.8], "median / own pid2018": [1.6],
-    ...                   "J < 1": [40]}, index=["rmpc, balanced"])
-    >>> study_values(t, THIRTEEN_SCHEDULE_STUDIES[:1])["ot_bal_below1"]
-    40
+    >>> row = {"J vs C2 on pid2018": 0.5, "J vs C1 on pid2018": 0.25,
+    ...        "pid2018 / paper, vs C2": 0.7, "pid2018 / paper, vs C1": 0.6,
+    ...        "validation median": 0.8, "median / own pid2018": 1.6, "J < 1": 40}
+    >>> study_values(row)["below1"], study_values(row)["ratio_c1"]
+    (40, 0.6)
     """
     quantities = {"pid_c2": "J vs C2 on pid2018", "pid_c1": "J vs C1 on pid2018",
                   "ratio_c2": "pid2018 / paper, vs C2", "ratio_c1": "pid2018 / paper, vs C1",
                   "med": "validation median", "med_over_pid": "median / own pid2018"}
-    out = {}
-    for study in studies:
-        row = table.loc[study.label]
-        out.update({f"ot_{study.key}_{q}": float(row[col]) for q, col in quantities.items()})
-        out[f"ot_{study.key}_below1"] = int(row["J < 1"])
-    return out
+    return {**{q: float(row[col]) for q, col in quantities.items()},
+            "below1": int(row["J < 1"])}
