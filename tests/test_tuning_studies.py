@@ -81,3 +81,23 @@ def test_study_values_names_every_quantity():
                            "below1"}
     assert values["pid_c2"] == 0.25 and values["ratio_c1"] == 0.5
     assert isinstance(values["below1"], int)
+
+
+def test_report_export_map_is_every_modules_public_names():
+    import importlib
+
+    from refrig import report
+
+    modules = ("results", "benchmark_figures", "mpc_diagnostics", "tables",
+               "identification_figures", "plant_figures", "guideline_figures", "tuning_studies",
+               "performance", "reproducibility", "beyond")
+    public = set()
+    for m in modules:
+        public |= set(importlib.import_module(f"refrig.report.{m}").__all__)
+    beyond = importlib.import_module("refrig.report.beyond")
+    # the beyond study's file names and constants are reached as beyond.RUNS_FILE, ...
+    kept_in_module = {n for n in beyond.__all__ if n.isupper()} - {
+        "CONTROLLERS", "LINEAR_CONTROLLERS", "SCI_CANDIDATES"}
+    assert set(report.__all__) - {"plot_search_history"} == public - kept_in_module
+    for name in set(report.__all__) - {"plot_search_history"}:
+        assert getattr(report, name) is not None, name

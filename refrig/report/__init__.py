@@ -4,8 +4,9 @@ Modules: :mod:`~refrig.report.results` (the paper's Table 2 beside ours, saturat
 :mod:`~refrig.report.benchmark_figures` (scenario and run figures, comparison tables),
 :mod:`~refrig.report.mpc_diagnostics` (RMPC diagnostics), :mod:`~refrig.report.tables` (tables as
 Markdown, so the book numbers them as tables), :mod:`~refrig.report.identification_figures` (the
-tables and figures of an identification), :mod:`~refrig.report.tuning_figures` (the search
-history), :mod:`~refrig.report.tuning_studies` (the stored tuning studies, read and compared),
+tables and figures of an identification), :mod:`~refrig.report.plant_figures` (why steady states
+were not found), :mod:`~refrig.report.guideline_figures` (J over the guideline procedure's
+grids), :mod:`~refrig.report.tuning_figures` (the search history), :mod:`~refrig.report.tuning_studies` (the stored tuning studies, read and compared),
 :mod:`~refrig.report.performance` (speed figures, the stored peer comparison),
 :mod:`~refrig.report.reproducibility` (versions, machine, timings), :mod:`~refrig.report.beyond`
 (the study of "Beyond the paper": its runs, its stored tables and their re-check).
@@ -15,24 +16,29 @@ No module here has a command line: every regeneration is a ``refrig`` command (`
 from refrig._exports import lazy_exports
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, {
-    "results": ("TABLE2_KEYS", "published_table2", "table2_side_by_side", "table2_beside",
-                "Episode", "saturation_episodes", "saturation_summary"),
-    "benchmark_figures": ("plot_scenario", "plot_runs", "comparison_table"),
-    "mpc_diagnostics": ("output_estimates", "plan_vs_realised", "SolverAgreement",
-                        "solver_agreement", "segment_of", "window_end_errors", "segment_errors",
-                        "ci_trace", "saturated_steady_state", "VariantRuns", "run_variants"),
-    "tables": ("markdown_table",),
-    "identification_figures": ("OUTPUT_LABELS", "predict", "fit_table", "pole_table",
-                               "plot_fits", "plot_model_responses"),
+    "results": ("TABLE2_KEYS", "Episode", "published_table2", "saturation_episodes",
+                "saturation_summary", "table2_beside", "table2_side_by_side"),
+    "benchmark_figures": ("comparison_table", "plot_runs", "plot_scenario"),
+    "mpc_diagnostics": ("SolverAgreement", "VariantRuns", "ci_trace", "output_estimates",
+                        "plan_vs_realised", "run_variants", "saturated_steady_state",
+                        "segment_errors", "segment_of", "solver_agreement", "window_end_errors"),
+    "tables": ("format_param", "markdown_table"),
+    "identification_figures": ("OUTPUT_LABELS", "fit_table", "plot_fits", "plot_model_responses",
+                               "pole_table", "predict"),
     "tuning_figures": ("plot_search_history",),
-    "tuning_studies": ("StoredStudy", "THIRTEEN_SCHEDULE_STUDIES", "thirteen_schedule_table",
-                       "targets_met"),
-    "performance": ("machine_load", "staircase", "mpc_step_times", "plant_speed",
-                    "integrator_error", "scenario_speed", "process_speed", "load_peers",
-                    "peers_table", "bench_module", "peer_check"),
-    "reproducibility": ("pinned_packages", "machine", "chapter_wall_times"),
-    "beyond": ("CONTROLLERS", "LINEAR_CONTROLLERS", "run_study", "distribution", "load_stored",
-               "recheck", "store_study", "wide_indices", "long_indices", "convert_wide_runs",
-               "compare_sci_candidates", "sci_candidate_summary", "choose_sci_candidate",
-               "store_sci_candidates", "index_medians_by_outcome"),
+    "plant_figures": ("failure_kind", "failure_kinds"),
+    "guideline_figures": ("plot_grid_heat",),
+    "tuning_studies": ("OVERFIT_MAX", "RATIO_TARGET", "THIRTEEN_SCHEDULE_STUDIES", "StoredStudy",
+                       "study_values", "targets_met", "thirteen_schedule_table"),
+    "performance": ("bench_module", "integrator_error", "load_peers", "machine_load",
+                    "mpc_step_times", "peer_check", "peers_table", "plant_speed", "process_speed",
+                    "scenario_speed", "staircase"),
+    "reproducibility": ("chapter_wall_times", "machine", "pinned_packages"),
+    # the study's file names and constants stay beyond.RUNS_FILE, ...: not package-level names
+    "beyond": ("CONTROLLERS", "LINEAR_CONTROLLERS", "SCI_CANDIDATES", "choose_sci_candidate",
+               "compare_sci_candidates", "convert_wide_runs", "distribution",
+               "index_medians_by_outcome", "load_stored", "long_indices", "reachable_segments",
+               "recheck", "run_and_store", "run_study", "scenario_label", "sci_candidate_name",
+               "sci_candidate_summary", "segment_end_errors", "store_sci_candidates",
+               "store_study", "validation_scenario", "wide_indices"),
 })
