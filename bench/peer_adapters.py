@@ -20,6 +20,10 @@ do-mpc is an optional extra (``pip install -e .[bench]``); the others are in the
 
 from __future__ import annotations
 
+__all__ = ["IPOPT_TOL", "TOOLS", "casadi_opti_solver", "compare", "do_mpc_solver",
+           "exact_discrete_problem", "hard_window", "python_control_solver", "recorded_problems",
+           "refrig_solver", "timed"]
+
 import time
 import warnings
 from importlib.metadata import version
