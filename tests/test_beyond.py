@@ -188,3 +188,13 @@ def test_compare_sci_candidates_runs_rmpc_sci_with_each_setting():
                                           cache=False)
     assert list(table["params"]) == ["15 s, 0.4 e_th", "5 s, 0 e_th"]
     assert table["J_c2"].notna().all() and (table["fail_reason"] == "").all()
+
+
+def test_compare_runs_tolerance_nan_and_missing_pairs():
+    stored = pd.DataFrame({"scenario": ["s", "s"], "controller": ["a", "b"],
+                           "J_vs_C1": [np.nan, 1.0], "J_vs_C2": [0.5, 2.0]})
+    fresh = stored.assign(J_vs_C2=[0.5 * (1 + 1e-7), 2.0 * (1 + 1e-5)])
+    table = beyond.compare_runs([("s", "a"), ("s", "b")], stored, fresh, ["J_vs_C1", "J_vs_C2"])
+    assert table["agrees"].tolist() == [True, True, True, False]  # NaN = NaN; 1e-5 > 1e-6
+    with pytest.raises(ValueError, match="exactly once"):
+        beyond.compare_runs([("s", "c")], stored, fresh)

@@ -36,7 +36,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "reproducibility": ("chapter_wall_times", "machine", "pinned_packages"),
     # the study's file names and constants stay beyond.RUNS_FILE, ...: not package-level names
     "beyond": ("CONTROLLERS", "LINEAR_CONTROLLERS", "SCI_CANDIDATES", "choose_sci_candidate",
-               "compare_sci_candidates", "convert_wide_runs", "distribution",
+               "compare_runs", "compare_sci_candidates", "convert_wide_runs", "distribution",
                "index_medians_by_outcome", "load_stored", "long_indices", "reachable_segments",
                "recheck", "run_and_store", "run_study", "scenario_label", "sci_candidate_name",
                "sci_candidate_summary", "segment_end_errors", "store_sci_candidates",

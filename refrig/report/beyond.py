@@ -27,6 +27,7 @@ from __future__ import annotations
 __all__ = [
     "CONTROLLERS",
     "END_SAMPLES",
+    "INDEX_COLUMNS",
     "INDICES_FILE",
     "LINEAR_CONTROLLERS",
     "META_FILE",
@@ -41,6 +42,7 @@ __all__ = [
     "SEGMENTS_FILE",
     "STUDY",
     "choose_sci_candidate",
+    "compare_runs",
     "compare_sci_candidates",
     "convert_wide_runs",
     "distribution",
@@ -513,13 +515,38 @@ def recheck(pairs: Sequence[tuple[str, str]], runs: pd.DataFrame, scenario_paths
                          skip={(str(scenario_paths[s]), c) for s in labels
                                for c in ("c1", *ctrls) if (s, c) not in pairs},
                          executor=executor, cache_dir=cache_dir, progress=False)
+    return compare_runs(pairs, runs, fresh, RECHECK_COLUMNS, rtol)
+
+
+def compare_runs(pairs: Sequence[tuple[str, str]], stored: pd.DataFrame, fresh: pd.DataFrame,
+                 columns: Sequence[str] = RECHECK_COLUMNS, rtol: float = RECHECK_RTOL
+                 ) -> pd.DataFrame:
+    """Compare the rows of (scenario label, controller) pairs of two runs tables.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per pair and column: ``scenario``, ``controller``, ``quantity``, ``stored``,
+        ``recomputed``, ``agrees`` (both NaN, or equal to ``rtol`` with an absolute floor 1e-9).
+
+    Raises
+    ------
+    ValueError
+        If a pair is not exactly once in each table.
+
+    Examples
+    --------
+    >>> a = pd.DataFrame({"scenario": ["s"], "controller": ["c"], "J_vs_C2": [0.5]})
+    >>> compare_runs([("s", "c")], a, a.assign(J_vs_C2=0.5 + 1e-8), ["J_vs_C2"])["agrees"].all()
+    np.True_
+    """
     rows = []
     for s, c in pairs:
-        old = runs[(runs["scenario"] == s) & (runs["controller"] == c)]
+        old = stored[(stored["scenario"] == s) & (stored["controller"] == c)]
         new = fresh[(fresh["scenario"] == s) & (fresh["controller"] == c)]
         if len(old) != 1 or len(new) != 1:
             raise ValueError(f"({s}, {c}) is not exactly once in the stored or the new table")
-        for col in RECHECK_COLUMNS:
+        for col in columns:
             a, b = float(old[col].iloc[0]), float(new[col].iloc[0])
             agrees = (math.isnan(a) and math.isnan(b)) or math.isclose(a, b, rel_tol=rtol,
                                                                          abs_tol=1e-9)
