@@ -36,3 +36,15 @@ def test_training_set_refuses_a_missing_folder(tmp_path):
 def test_data_model_takes_the_options_of_identify(capsys):
     assert main(["data", "model", "--av-step", "50"]) == 2
     assert "--av-step" in capsys.readouterr().err
+
+
+def test_baselines_regenerate_byte_identical(tmp_path):
+    """What `refrig data baselines` writes (the plant's step tests, SIMC): the committed files."""
+    from refrig.benchmark.baselines import freeze_baselines
+    from refrig.paths import BASELINES_DIR
+
+    freeze_baselines(folder=tmp_path)
+    written = sorted(p.name for p in tmp_path.iterdir())
+    assert written == sorted(p.name for p in BASELINES_DIR.iterdir())
+    for name in written:
+        assert (tmp_path / name).read_bytes() == (BASELINES_DIR / name).read_bytes(), name
