@@ -9,6 +9,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+import pytest
 
 from refrig.report.guideline_figures import plot_grid_heat
 from refrig.report.plant_figures import failure_kind, failure_kinds
@@ -38,3 +39,22 @@ def test_grid_heat_outlines_identity_and_best_cell():
     assert edges[(1.0, 1.0, 1.0)] == (1.5, -0.5)  # best: W_y = (0.5, 2), row 0, column 2
     assert ax.get_title() == "J vs C2 over the W_y grid" and len(ax.texts) == 9
     plt.close(fig)
+
+
+def test_step_table_ends_at_the_new_steady_states():
+    from refrig.plant.model import D_NOMINAL, U_NOMINAL, default_plant
+    from refrig.report.plant_figures import step_table
+
+    plant = default_plant()
+    ss = plant.steady_state(U_NOMINAL, D_NOMINAL)
+    responses, table = step_table(plant, ss, {"av": [2.0], "n": [-1.0]})
+    assert list(responses) == [("av", 2.0), ("n", -1.0)]
+    assert table[["input", "step"]].values.tolist() == [["av", 2.0], ["n", -1.0]]
+    for (name, s), df in responses.items():
+        row = table[(table["input"] == name) & (table["step"] == s)].iloc[0]
+        assert row["ΔTSH (K)"] == df["TSH_K"].iloc[-1] - ss.y[1]
+    # opening the valve lowers the superheat; slowing the compressor warms the glycol outlet
+    assert table["ΔTSH (K)"].iloc[0] < 0 and table["ΔTsec_evap_out (K)"].iloc[1] > 0
+    # a response too short to settle is refused
+    with pytest.raises(ValueError, match="has not settled"):
+        step_table(plant, ss, {"av": [5.0]}, duration_s=80.0)
