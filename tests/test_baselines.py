@@ -127,3 +127,15 @@ def test_c2_can_tune_a_loop_on_its_paired_model():
     # Loop 2 has the SIMC gains of the fake plant's TSH <- Av element (as in C1).
     assert b.gains[1].Kc == pytest.approx(fake_simc_gains(3.0)[1].Kc, rel=1e-9)
     assert b.gains[1].Ti_s == pytest.approx(fake_simc_gains(3.0)[1].Ti_s, rel=1e-9)
+
+
+def test_baseline_loops_table_one_row_per_loop():
+    from refrig.benchmark.baselines import load_baseline
+    from refrig.report.benchmark_figures import baseline_loops_table
+
+    c1, c2 = load_baseline("c1"), load_baseline("c2")
+    table = baseline_loops_table((c1, c2))
+    assert table.index.tolist() == [("C1", "1"), ("C1", "2"), ("C2", "1"), ("C2", "2")]
+    assert table.loc[("C2", "2"), "Kc"] == c2.gains[1].Kc
+    assert table.loc[("C1", "1"), "tau_c (s)"] == c1.loop_design[0]["tau_c_s"]
+    assert table.loc[("C2", "1"), "tuned on"] == c2.loop_models[0]

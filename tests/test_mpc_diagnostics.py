@@ -198,3 +198,26 @@ def test_run_variants_tables_are_the_relative_tables():
     assert np.isclose(table.loc["J", ("CI", "open")], out.tables["CI"].loc["J", "open"])
     with pytest.raises(ValueError, match="variant"):
         run_variants({}, sc, plant=plant)
+
+
+def test_ci_segment_table_shares_shifts_and_errors():
+    from refrig.report.mpc_diagnostics import ci_segment_table
+
+    class Seg:
+        def __init__(self, a, b):
+            self.t_start_s, self.t_end_s = a, b
+
+    t = np.arange(6.0)
+    trace = pd.DataFrame({"t": t, "r1": 0.0, "r2": 1.0, "r1_mpc": [0, 0.5, 1.0, 1.0, 2.0, 3.0],
+                          "r2_mpc": 1.0, "summed1": [False, True, True, False, True, True],
+                          "summed2": False})
+    errs = {"no": pd.DataFrame({"e1": [1.0, 2.0], "e2": [3.0, 4.0], "IAE1": [5.0, 6.0]}),
+            "yes": pd.DataFrame({"e1": [0.1, 0.2], "e2": [0.3, 0.4], "IAE1": [0.5, 0.6]})}
+    table = ci_segment_table(trace, [Seg(0, 3), Seg(3, 6)], [False, True], errs, "no", "yes")
+    assert table["rule"].tolist() == ["margin", "saturation"]
+    np.testing.assert_allclose(table["summed 1 (%)"], [200 / 3, 200 / 3])
+    np.testing.assert_allclose(table["shift 1 at end"], [1.0, 3.0])
+    np.testing.assert_allclose(table["shift 1 change"], [1.0, 2.0])
+    assert table["e2 no CI"].tolist() == [3.0, 4.0] and table["IAE1 CI"].tolist() == [0.5, 0.6]
+    with pytest.raises(ValueError, match="saturation flags"):
+        ci_segment_table(trace, [Seg(0, 3)], [False, True], errs, "no", "yes")

@@ -79,3 +79,17 @@ def test_saturation_summary_counts():
     assert s.loc[("x", "N"), "longest episode (s)"] == 2.0
     assert s.loc[("x", "N"), "first at a limit (s)"] == 0.0
     assert s.loc[("x", "Av"), "episodes"] == 0
+
+
+def test_saturation_lines_and_segment():
+    from refrig.report.results import saturated_in_segment, saturation_lines
+
+    # N at 50 Hz from t = 2 to 4 s and at 30 Hz at t = 7 s; never for the second run
+    u2 = [40, 40, 50, 50, 50, 40, 40, 30, 40, 40]
+    runs = {"c2": _run([50] * 10, u2), "rmpc": _run([50] * 10, [40] * 10)}
+    assert saturation_lines(runs, 1.0, 10.0) == [
+        "- C2: N at a limit for 4 s of 10 s, first at t = 2 s (upper limit, 50 Hz).",
+        "- RMPC: N at a limit for 0 s of 10 s."]
+    assert saturated_in_segment(runs, 4.0, 6.0) == {"c2": True, "rmpc": False}
+    assert saturated_in_segment(runs, 5.0, 7.0) == {"c2": False, "rmpc": False}  # end excluded
+    assert saturated_in_segment(runs, 5.0, 7.5) == {"c2": True, "rmpc": False}

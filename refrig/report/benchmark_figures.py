@@ -6,7 +6,7 @@ the book's chapter stays narrative and a user can draw the same figures for thei
 
 from __future__ import annotations
 
-__all__ = ["comparison_table", "plot_runs", "plot_scenario"]
+__all__ = ["baseline_loops_table", "comparison_table", "plot_runs", "plot_scenario"]
 
 import numpy as np
 import pandas as pd
@@ -86,3 +86,16 @@ def comparison_table(test: pd.DataFrame, reference: pd.DataFrame, scenario) -> p
     rows.append({"index": "J", "test": np.nan, "reference": np.nan, "ratio": rel["J"],
                  "weight": np.nan})
     return pd.DataFrame(rows).set_index("index")
+
+
+def baseline_loops_table(baselines) -> pd.DataFrame:
+    """The PI loops of frozen baselines (:class:`refrig.benchmark.baselines.Baseline`), one row
+    per baseline and loop: the model the loop is tuned on, ``theta_eff (s)``, ``tau_c (s)``,
+    ``Kc`` and ``Ti (s)``; indexed by ``(baseline, loop)``."""
+    rows = []
+    for b in baselines:
+        for i, (g, d) in enumerate(zip(b.gains, b.loop_design, strict=True)):
+            rows.append({"baseline": b.name.upper(), "loop": f"{i + 1}",
+                         "tuned on": b.loop_models[i], "theta_eff (s)": d["theta_eff_s"],
+                         "tau_c (s)": d["tau_c_s"], "Kc": g.Kc, "Ti (s)": g.Ti_s})
+    return pd.DataFrame(rows).set_index(["baseline", "loop"])

@@ -20,6 +20,7 @@ from __future__ import annotations
 __all__ = [
     "SolverAgreement",
     "VariantRuns",
+    "ci_segment_table",
     "ci_trace",
     "output_estimates",
     "plan_vs_realised",
@@ -31,7 +32,7 @@ __all__ = [
     "window_end_errors",
 ]
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -307,6 +308,55 @@ def ci_trace(rmpc, run: pd.DataFrame) -> pd.DataFrame:
         "r1_mpc": R_mpc[:, 0], "r2_mpc": R_mpc[:, 1],
         "summed1": summed[:, 0], "summed2": summed[:, 1],
     })
+
+
+def ci_segment_table(trace: pd.DataFrame, segments, saturation: Sequence[bool],
+                     errors: Mapping[str, pd.DataFrame], without: str, with_ci: str
+                     ) -> pd.DataFrame:
+    """The conditional integral segment by segment, beside the end errors without and with it.
+
+    Parameters
+    ----------
+    trace : pandas.DataFrame
+        :func:`ci_trace` of the run with the integral.
+    segments : sequence of Segment
+        The scenario's constant segments.
+    saturation : sequence of bool
+        Per segment: whether it is a saturation segment (the margin rule's; else held with
+        margin).
+    errors : mapping
+        Run label -> :func:`segment_errors` of that run on ``segments``.
+    without, with_ci : str
+        The labels in ``errors`` of the run without and with the integral.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per segment: ``from (s)``, ``to (s)``, ``rule``, ``summed 1 (%)``,
+        ``summed 2 (%)`` (share of its samples the integral summed), ``shift 1 at end``,
+        ``shift 1 change`` (over the segment), ``shift 2 at end`` (``r_MPC - r_d``), and ``e1``,
+        ``e2``, ``IAE1`` without and with the integral (``e1 no CI``, ``e1 CI``, ...).
+    """
+    if len(saturation) != len(segments):
+        raise ValueError(f"{len(saturation)} saturation flags for {len(segments)} segments")
+    shift = trace[["r1_mpc", "r2_mpc"]].to_numpy() - trace[["r1", "r2"]].to_numpy()
+    rows, shift_before = [], np.zeros(2)
+    no, yes = errors[without], errors[with_ci]
+    for i, (seg, sat) in enumerate(zip(segments, saturation, strict=True)):
+        inside = ((trace.t >= seg.t_start_s) & (trace.t < seg.t_end_s)).to_numpy()
+        shift_end = shift[inside][-1]
+        rows.append({"from (s)": seg.t_start_s, "to (s)": seg.t_end_s,
+                     "rule": "saturation" if sat else "margin",
+                     "summed 1 (%)": 100 * trace.summed1[inside].mean(),
+                     "summed 2 (%)": 100 * trace.summed2[inside].mean(),
+                     "shift 1 at end": shift_end[0],
+                     "shift 1 change": shift_end[0] - shift_before[0],
+                     "shift 2 at end": shift_end[1],
+                     "e1 no CI": no["e1"][i], "e1 CI": yes["e1"][i],
+                     "e2 no CI": no["e2"][i], "e2 CI": yes["e2"][i],
+                     "IAE1 no CI": no["IAE1"][i], "IAE1 CI": yes["IAE1"][i]})
+        shift_before = shift_end
+    return pd.DataFrame(rows)
 
 
 def saturated_steady_state(plant, segment: Segment, n_hz: float = float(U_MAX[1])):

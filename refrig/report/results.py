@@ -11,7 +11,9 @@ __all__ = [
     "TABLE2_KEYS",
     "Episode",
     "published_table2",
+    "saturated_in_segment",
     "saturation_episodes",
+    "saturation_lines",
     "saturation_summary",
     "table2_beside",
     "table2_side_by_side",
@@ -160,3 +162,43 @@ def saturation_summary(runs: dict[str, pd.DataFrame], Ts_s: float) -> pd.DataFra
                 "limit of the longest": longest.limit if longest else "",
             })
     return pd.DataFrame(rows).set_index(["controller", "input"])
+
+
+def saturation_lines(runs: Mapping[str, pd.DataFrame], Ts_s: float, duration_s: float
+                     ) -> list[str]:
+    """One Markdown bullet per run: how long the compressor speed (``u2``) sat at a limit, and
+    its first episode.
+
+    Examples
+    --------
+    >>> run = pd.DataFrame({"t": [0.0, 1.0, 2.0, 3.0], "u1": 50.0, "u2": [40.0, 50.0, 50.0, 45.0]})
+    >>> saturation_lines({"c2": run}, 1.0, 4.0)
+    ['- C2: N at a limit for 2 s of 4 s, first at t = 1 s (upper limit, 50 Hz).']
+    """
+    lines = []
+    for name, run in runs.items():
+        n_eps = [e for e in saturation_episodes(run) if e.input == "u2"]
+        total = sum(e.length_s(Ts_s) for e in n_eps)
+        first = n_eps[0] if n_eps else None
+        lines.append(
+            f"- {name.upper()}: N at a limit for {total:.0f} s of {duration_s:.0f} s"
+            + (f", first at t = {first.start_s:.0f} s ({first.limit} limit, "
+               f"{U_MAX[1] if first.limit == 'upper' else U_MIN[1]:.0f} Hz)" if first else "")
+            + ".")
+    return lines
+
+
+def saturated_in_segment(runs: Mapping[str, pd.DataFrame], t_start_s: float, t_end_s: float
+                         ) -> dict[str, bool]:
+    """Per run: whether the compressor speed sits at a limit at some time in
+    ``[t_start_s, t_end_s)``.
+
+    Examples
+    --------
+    >>> run = pd.DataFrame({"t": [0.0, 1.0, 2.0, 3.0], "u1": 50.0, "u2": [40.0, 50.0, 50.0, 45.0]})
+    >>> saturated_in_segment({"c2": run}, 2.0, 3.0), saturated_in_segment({"c2": run}, 3.0, 4.0)
+    ({'c2': True}, {'c2': False})
+    """
+    return {name: any(e.input == "u2" and e.start_s < t_end_s and e.end_s >= t_start_s
+                      for e in saturation_episodes(run))
+            for name, run in runs.items()}
