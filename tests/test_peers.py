@@ -1,16 +1,17 @@
-"""The peer comparison's problem statement and solvers (refrig.study.peers)."""
+"""The peer comparison's problem statement and solvers (bench/peer_adapters.py)."""
 
 import numpy as np
 import pytest
 
 from refrig.control.rmpc import RMPC
-from refrig.study.peers import (
-    casadi_opti_solver,
-    exact_discrete_problem,
-    hard_window,
-    python_control_solver,
-    refrig_solver,
-)
+from refrig.report.performance import bench_module
+
+peers = bench_module("peer_adapters")
+casadi_opti_solver = peers.casadi_opti_solver
+exact_discrete_problem = peers.exact_discrete_problem
+hard_window = peers.hard_window
+python_control_solver = peers.python_control_solver
+refrig_solver = peers.refrig_solver
 
 
 @pytest.fixture(scope="module")
@@ -58,3 +59,8 @@ def test_hard_window_starts_at_the_first_reference_change():
     assert hard_window(problems, 10) == slice(5, 15)
     assert hard_window(problems[:8], 10) == slice(0, 10)
     assert hard_window(problems[:5], 3) == slice(0, 3)
+
+
+def test_bench_module_names_a_missing_script(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no-such-script.py"):
+        bench_module("no-such-script", tmp_path)

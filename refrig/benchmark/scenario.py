@@ -1,6 +1,6 @@
 """Test scenarios: the schedule of references and disturbances a closed-loop run follows.
 
-A scenario is a TOML file (``data/scenarios/pid2018.toml`` is the project's own benchmark
+A scenario is a TOML file (``data/input/scenarios/pid2018.toml`` is the project's own benchmark
 schedule, stated in the book's benchmark chapter) with a run length ``duration_s``, a sampling period ``Ts_s``, the initial value of every
 reference, input and disturbance, a list of events (time, signal, value) and the ITAE windows of
 the indices. :func:`load_scenario` reads and checks one; a bad file raises :class:`ScenarioError`
@@ -175,7 +175,7 @@ class Scenario:
         Parameters
         ----------
         data : dict
-            Keys as in the file format (see ``data/scenarios/pid2018.toml``).
+            Keys as in the file format (see ``data/input/scenarios/pid2018.toml``).
         source : str
             Name quoted in error messages.
 
@@ -394,7 +394,7 @@ class Scenario:
 
 
 def scenario_dir() -> Path:
-    """The folder of the project's named scenarios (``data/scenarios``)."""
+    """The folder of the project's named scenarios (``data/input/scenarios``)."""
     from refrig.paths import SCENARIOS_DIR
 
     return SCENARIOS_DIR
@@ -412,7 +412,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     Parameters
     ----------
     name_or_path : str or pathlib.Path
-        The name of a scenario in ``data/scenarios`` (e.g. ``"pid2018"``) or the path of a
+        The name of a scenario in ``data/input/scenarios`` (e.g. ``"pid2018"``) or the path of a
         TOML file in the same format.
 
     Returns
@@ -670,13 +670,16 @@ SATURATION_SHORTFALL_K = (0.03, 0.20)
 _MAX_DRAWS = 20
 _MAX_RESTARTS = 25
 
-#: The validation scenarios: generated with these seeds, stored in ``data/scenarios/validation``
+#: The validation scenarios: generated with these seeds, stored in ``data/generated/scenarios/validation``
 #: (never used by any tuning or search).
 VALIDATION_SEEDS = tuple(range(1001, 1051))
+#: The training scenarios of the tuning searches: these seeds (disjoint from the validation
+#: seeds), stored in ``refrig.paths.TRAINING_SCENARIOS_DIR``.
+TRAINING_SEEDS = tuple(range(2001, 2013))
 
 
 def validation_dir() -> Path:
-    """The folder of the stored validation scenarios (``data/scenarios/validation``)."""
+    """The folder of the stored validation scenarios (``data/generated/scenarios/validation``)."""
     from refrig.paths import VALIDATION_SCENARIOS_DIR
 
     return VALIDATION_SCENARIOS_DIR
@@ -736,18 +739,44 @@ def write_validation_set(folder: str | Path | None = None, seeds=VALIDATION_SEED
     progress : bool
         Show a progress bar.
     """
+    return _write_seed_set(validation_dir() if folder is None else Path(folder), seeds,
+                           "validation", validation_header, progress)
+
+
+def write_training_set(folder: str | Path | None = None, seeds=TRAINING_SEEDS,
+                       progress: bool = False) -> list[Path]:
+    """Generate the training scenarios of the tuning searches as ``seed-<seed>.toml`` files.
+
+    Each file is what ``refrig scenario random --seed S --out seed-S.toml`` writes (the command
+    ``refrig data scenarios`` calls this). Every path is checked before anything is generated.
+
+    Parameters
+    ----------
+    folder : str or pathlib.Path, optional
+        Default: ``refrig.paths.TRAINING_SCENARIOS_DIR``.
+    seeds : iterable of int
+        Default: :data:`TRAINING_SEEDS`.
+    progress : bool
+        Show a progress bar.
+    """
+    from refrig.paths import TRAINING_SCENARIOS_DIR
+
+    return _write_seed_set(TRAINING_SCENARIOS_DIR if folder is None else Path(folder), seeds,
+                           "training", lambda seed: None, progress)
+
+
+def _write_seed_set(folder: Path, seeds, kind: str, header_of, progress: bool) -> list[Path]:
     from tqdm.auto import tqdm
 
     from refrig.files import check_writable_file
 
-    folder = validation_dir() if folder is None else Path(folder)
     if not folder.is_dir():
         raise ValueError(f"folder {folder} does not exist")
     seeds = [int(s) for s in seeds]
     paths = [check_writable_file(validation_path(s, folder), "folder") for s in seeds]
-    for seed, path in zip(tqdm(seeds, desc="validation scenarios", disable=not progress), paths,
+    for seed, path in zip(tqdm(seeds, desc=f"{kind} scenarios", disable=not progress), paths,
                           strict=True):
-        write_scenario(random_scenario(seed), path, header=validation_header(seed))
+        write_scenario(random_scenario(seed), path, header=header_of(seed))
     return paths
 
 
@@ -758,7 +787,7 @@ def validation_header(seed: int) -> str:
             "Written by `refrig scenario validation` (all of them); the same scenario, with a\n"
             f"shorter header, by `{random_command(seed, 'FILE.toml')}`.\n"
             "Every segment is held with margin (`refrig scenario check` on this file).\n"
-            "Format: see data/scenarios/pid2018.toml; "
+            "Format: see data/input/scenarios/pid2018.toml; "
             "refrig.benchmark.scenario.load_scenario reads it.")
 
 
@@ -944,7 +973,7 @@ def write_scenario(scenario: Scenario, path: str | Path, header: str | None = No
     path = check_writable_file(path, "path")
     if header is None:
         header = (f"Scenario {scenario.name}: {scenario.description}\n"
-                  "Format: see data/scenarios/pid2018.toml; "
+                  "Format: see data/input/scenarios/pid2018.toml; "
                   "refrig.benchmark.scenario.load_scenario reads it.")
     comment = "".join(f"# {line}".rstrip() + "\n" for line in header.splitlines())
     text = comment + "\n" + dumps_toml(scenario.to_mapping())

@@ -16,7 +16,7 @@ __all__ = ["StepRecord", "diag_weight", "load_default_model", "run_summary"]
 
 
 def load_default_model() -> LinearModel:
-    """The identified 4th-order model from ``data/models/identified_4th_order.json``.
+    """The identified 4th-order model from ``data/generated/models/identified_4th_order.json``.
 
     Raises
     ------

@@ -112,7 +112,7 @@ class RMPC:
     >>> from refrig.benchmark.scenario import load_scenario
     >>> from refrig.control.rmpc import RMPC
     >>> from refrig.plant.signals import U_MAX, U_MIN
-    >>> rmpc = RMPC()  # the identified model of data/models, the paper's parameters
+    >>> rmpc = RMPC()  # the identified model of data/generated/models, the paper's parameters
     >>> rmpc.W_y == published.PAPER_CONTROLLER.W_y
     True
     >>> scenario = load_scenario("pid2018")

@@ -3,8 +3,9 @@
 Modules: :mod:`~refrig.identification.experiments` (step experiments on the plant and their
 data), :mod:`~refrig.identification.state_space` (ERA and N4SID starts, the identification
 itself, the saved model), :mod:`~refrig.identification.refinement` (the output-error refinement
-of a start), :mod:`~refrig.identification.figures` (its tables and figures),
-:mod:`~refrig.identification.fopdt` (first-order-plus-dead-time fits).
+of a start),
+:mod:`~refrig.identification.fopdt` (first-order-plus-dead-time fits). The tables and figures of an
+identification are in :mod:`refrig.report.identification_figures`.
 """
 
 from refrig._exports import lazy_exports
@@ -19,7 +20,5 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                     "nrmse_fit", "plant_linearization", "save_result", "simulate_zoh",
                     "step_response_estimate"),
     "refinement": ("RefinementReport", "output_weights", "refine_output_error", "to_modal_form"),
-    "figures": ("OUTPUT_LABELS", "fit_table", "plot_fits", "plot_model_responses", "pole_table",
-                "predict"),
     "fopdt": ("FOPDT", "FOPDTFit", "fit_fopdt"),
 })

@@ -106,7 +106,7 @@ class PlantParameters:
 
     @classmethod
     def load(cls, path: str | Path = PLANT_PARAMETERS_FILE) -> PlantParameters:
-        """Read a parameter file (see ``data/plant/parameters.toml``)."""
+        """Read a parameter file (see ``data/input/plant/parameters.toml``)."""
         path = Path(path)
         data = tomllib.loads(path.read_text())
         values, reasons = {}, {}

@@ -105,7 +105,7 @@ class Plant:
     Parameters
     ----------
     params : PlantParameters or path, optional
-        Default: ``data/plant/parameters.toml``.
+        Default: ``data/input/plant/parameters.toml``.
     Ts_s : float
         Sample time of :meth:`step_state` (s); inputs and disturbances are held over it.
     substeps : int

@@ -1,0 +1,61 @@
+"""The plant chapter's failure kinds and the tuning chapter's grid heat map (refrig.report)."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+import pytest
+
+from refrig.report.guideline_figures import plot_grid_heat
+from refrig.report.plant_figures import failure_kind, failure_kinds
+
+
+def test_failure_kinds_counts_each_kind_once():
+    msgs = ["h leaves the property fits", "zone 2 vanishes", "the zone vanishes", "diverged"]
+    assert [failure_kind(m) for m in msgs] == [
+        "a state leaves the property fits", "a zone vanishes", "a zone vanishes",
+        "no convergence / the dynamics leave the valid region"]
+    kinds = failure_kinds(msgs)
+    assert kinds.iloc[0] == 2 and kinds.index[0] == "a zone vanishes" and kinds.sum() == 4
+    assert failure_kinds([]).empty
+
+
+def test_grid_heat_outlines_identity_and_best_cell():
+    values = [0.5, 1.0, 2.0]
+    rows = [{"W_y_1": a, "W_y_2": b, "ok": True, "J_c2": 1.0 + a - 0.1 * b}
+            for a in values for b in values]
+    table = pd.DataFrame(rows)
+    fig, ax = plt.subplots()
+    im = plot_grid_heat(ax, table, "W_y", "J_c2")
+    np.testing.assert_allclose(im.get_array(), table.pivot(index="W_y_1", columns="W_y_2",
+                                                            values="J_c2").to_numpy())
+    edges = {p.get_edgecolor()[:3]: p.get_xy() for p in ax.patches}
+    assert edges[(0.0, 0.0, 0.0)] == (0.5, 0.5)  # identity (1, 1): row 1, column 1
+    assert edges[(1.0, 1.0, 1.0)] == (1.5, -0.5)  # best: W_y = (0.5, 2), row 0, column 2
+    assert ax.get_title() == "J vs C2 over the W_y grid" and len(ax.texts) == 9
+    plt.close(fig)
+
+
+def test_step_table_ends_at_the_new_steady_states():
+    from refrig.plant.model import default_plant
+    from refrig.plant.signals import D0, U0
+    from refrig.report.plant_figures import step_table
+
+    plant = default_plant()
+    ss = plant.steady_state(U0, D0)
+    responses, table = step_table(plant, ss, {"av": [2.0], "n": [-1.0]})
+    assert list(responses) == [("av", 2.0), ("n", -1.0)]
+    assert table[["input", "step"]].values.tolist() == [["av", 2.0], ["n", -1.0]]
+    for (name, s), df in responses.items():
+        row = table[(table["input"] == name) & (table["step"] == s)].iloc[0]
+        assert row["ΔTSH (K)"] == df["TSH_K"].iloc[-1] - ss.y[1]
+    # opening the valve lowers the superheat; slowing the compressor warms the glycol outlet
+    assert table["ΔTSH (K)"].iloc[0] < 0 and table["ΔTsec_evap_out (K)"].iloc[1] > 0
+    # a response too short to settle is refused
+    with pytest.raises(ValueError, match="has not settled"):
+        step_table(plant, ss, {"av": [5.0]}, duration_s=80.0)
