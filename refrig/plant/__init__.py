@@ -31,6 +31,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "calibration": ("CALIBRATED", "calibrate", "write_calibration"),
     "responses": ("inputs_for_outputs", "simulate_open_loop", "step_response"),
     "analysis": ("Reachability", "Segment", "SteadyStateGrid", "energy_balance_error",
-                 "reachability", "relative_gain_array", "scenario_segments", "settling_check",
+                 "reachability", "relative_gain_array", "saturated_steady_state",
+                 "scenario_segments", "settling_check",
                  "steady_state_grid", "time_constants_s", "valve_for_superheat"),
 })

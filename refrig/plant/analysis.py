@@ -33,6 +33,7 @@ __all__ = [
     "energy_balance_error",
     "reachability",
     "relative_gain_array",
+    "saturated_steady_state",
     "scenario_segments",
     "settling_check",
     "steady_state_grid",
@@ -342,3 +343,22 @@ def reachability(plant: Plant, segments, tol: float = 0.01) -> list[Reachability
         else:
             out.append(Reachability(seg, ss))
     return out
+
+
+def saturated_steady_state(plant, segment: Segment, n_hz: float = float(U_MAX[1])):
+    """The steady state of a segment with N at ``n_hz`` and the valve holding ``r2``.
+
+    On a segment whose references have no steady state (``r1`` colder than the plant can
+    reach), a controller that keeps the superheat and runs the compressor flat out ends here:
+    its ``y[0]`` is the closest ``Tsec_evap_out`` to ``r1`` with TSH at ``r2``, since the
+    cooling capacity at a given superheat grows with N (the plant chapter).
+
+    Returns
+    -------
+    refrig.plant.model.SteadyState or None
+        None if no valve opening in the box holds ``r2`` at that speed.
+    """
+    try:
+        return valve_for_superheat(plant, n_hz, float(segment.r[1]), segment.d)
+    except ValidRegionError:
+        return None

@@ -22,7 +22,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "benchmark_figures": ("baseline_loops_table", "comparison_table", "plot_runs",
                           "plot_scenario"),
     "mpc_diagnostics": ("SolverAgreement", "VariantRuns", "ci_segment_table", "ci_trace",
-                        "output_estimates", "plan_vs_realised", "run_variants", "saturated_steady_state",
+                        "output_estimates", "plan_vs_realised", "run_variants",
                         "segment_errors", "segment_of", "solver_agreement", "window_end_errors"),
     "tables": ("format_param", "markdown_table"),
     "identification_figures": ("OUTPUT_LABELS", "fit_table", "plot_fits", "plot_model_responses",

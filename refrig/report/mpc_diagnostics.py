@@ -9,7 +9,7 @@ tables for their own runs:
 * :func:`solver_agreement`: the QP path against IPOPT on the MPC problem of one recorded step;
 * :func:`window_end_errors` and :func:`segment_errors`: errors at the ends of the RITAE windows
   and over the last seconds of each constant segment of the scenario;
-* :func:`saturated_steady_state`: the best a controller can do on a segment with no steady
+* :func:`refrig.plant.analysis.saturated_steady_state`: the best a controller can do on a segment with no steady
   state, N at its upper limit and the valve holding the superheat reference;
 * :func:`run_variants`: runs of several controllers with their relative indices against
   reference runs (the ablation of the conditional integral).
@@ -25,7 +25,6 @@ __all__ = [
     "output_estimates",
     "plan_vs_realised",
     "run_variants",
-    "saturated_steady_state",
     "segment_errors",
     "segment_of",
     "solver_agreement",
@@ -42,9 +41,7 @@ from refrig.benchmark.indices import iae, relative_table
 from refrig.benchmark.runner import run_closed_loop
 from refrig.control.observer import zoh_discretize
 from refrig.control.ocp import MultipleShootingSolver
-from refrig.errors import ValidRegionError
-from refrig.plant.analysis import Segment, scenario_segments, valve_for_superheat
-from refrig.plant.signals import U_MAX
+from refrig.plant.analysis import scenario_segments
 
 # Times in a recorded run are k * Ts in floating point: matched to the samples to this (s).
 _T_ATOL_S = 1e-6
@@ -357,25 +354,6 @@ def ci_segment_table(trace: pd.DataFrame, segments, saturation: Sequence[bool],
                      "IAE1 no CI": no["IAE1"][i], "IAE1 CI": yes["IAE1"][i]})
         shift_before = shift_end
     return pd.DataFrame(rows)
-
-
-def saturated_steady_state(plant, segment: Segment, n_hz: float = float(U_MAX[1])):
-    """The steady state of a segment with N at ``n_hz`` and the valve holding ``r2``.
-
-    On a segment whose references have no steady state (``r1`` colder than the plant can
-    reach), a controller that keeps the superheat and runs the compressor flat out ends here:
-    its ``y[0]`` is the closest ``Tsec_evap_out`` to ``r1`` with TSH at ``r2``, since the
-    cooling capacity at a given superheat grows with N (the plant chapter).
-
-    Returns
-    -------
-    refrig.plant.SteadyState or None
-        None if no valve opening in the box holds ``r2`` at that speed.
-    """
-    try:
-        return valve_for_superheat(plant, n_hz, float(segment.r[1]), segment.d)
-    except ValidRegionError:
-        return None
 
 
 @dataclass

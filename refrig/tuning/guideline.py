@@ -543,7 +543,7 @@ def controllable_outputs(plant, scenario) -> np.ndarray:
     In a segment without one, the error of output 1 after settling is the plant's limit, not
     a steady-state error an integral could remove, so it does not count; output 2 still counts
     if the valve can hold its reference with N at its upper limit
-    (:func:`refrig.report.mpc_diagnostics.saturated_steady_state`).
+    (:func:`refrig.plant.analysis.saturated_steady_state`).
 
     Parameters
     ----------
@@ -555,8 +555,7 @@ def controllable_outputs(plant, scenario) -> np.ndarray:
     -------
     ndarray of bool (n_segments, 2)
     """
-    from refrig.plant.analysis import reachability, scenario_segments
-    from refrig.report.mpc_diagnostics import saturated_steady_state
+    from refrig.plant.analysis import reachability, saturated_steady_state, scenario_segments
 
     plant = getattr(plant, "plant", plant)
 
