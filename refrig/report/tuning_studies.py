@@ -116,10 +116,11 @@ def thirteen_schedule_table(paper_J: Mapping[str, float], executor=None, cache_d
         are not on the validation seeds.
     """
     import refrig.tuning as ot
+    from refrig.benchmark.scenario import VALIDATION_SEEDS
     from refrig.control.parameters import read_provenance
 
     recheck = ot.recheck_stored if recheck is None else recheck
-    seeds = {f"seed-{s}" for s in ot.VALIDATION_SEEDS}
+    seeds = {f"seed-{s}" for s in VALIDATION_SEEDS}
     rows, runs = {}, []
     for study in studies:
         prov = read_provenance(study.best_file(folder))
