@@ -4,7 +4,7 @@
 name controllers registered here. Each entry has the factory that makes the controller and its
 options (:class:`refrig.control.options.Options`: the ``--params`` schema and, for the options
 with a search range, the search space of ``refrig tune``). Adding a controller is its module and
-one line, in :data:`_REGISTRY` below or at run time::
+one line, in ``_REGISTRY`` below or at run time::
 
     register_controller("mine", "mypkg.ctrl:make_mine", options=MY_OPTIONS)
 

@@ -1,7 +1,7 @@
 """Many closed-loop runs, in parallel, cached on disk.
 
 A run is described by a :class:`RunSpec` (controller kind and parameters, scenario, plant,
-measurement noise and seed). :func:`run_many` runs a list of them through any
+measurement noise and seed). :func:`~refrig.benchmark.sweeps.run_many` runs a list of them through any
 :class:`concurrent.futures.Executor` (by default a process pool over all cores), shows a tqdm
 progress bar and returns one :class:`RunOutcome` per spec, in the order of the specs.
 
@@ -241,7 +241,7 @@ def _plant_for(factory_spec: str):
 
 
 def run_spec(spec: RunSpec) -> RunOutcome:
-    """Run one spec (the worker of :func:`run_many`; top-level, so it pickles for processes).
+    """Run one spec (the worker of :func:`~refrig.benchmark.sweeps.run_many`; top-level, so it pickles for processes).
 
     Never raises for a failing run: the failure is returned in the outcome.
     """
@@ -384,7 +384,7 @@ def _decode_entry(data: bytes, key: str) -> RunOutcome:
 
 def _read_cache(cache_dir: Path, key: str, spec: RunSpec) -> RunOutcome | None:
     """The cached outcome of ``spec``, or None (a miss). A damaged entry is a miss that says so
-    with one warning line; it is recomputed and rewritten by :func:`run_many`."""
+    with one warning line; it is recomputed and rewritten by :func:`~refrig.benchmark.sweeps.run_many`."""
     from refrig.errors import CacheWarning, warn
 
     path = _cache_file(cache_dir, key)
@@ -457,7 +457,7 @@ def _abort(pool: Executor) -> None:
 class LazyProcessPool(Executor):
     """A process pool created on the first ``submit`` and kept for later sweeps.
 
-    Hand one to several :func:`run_many` calls: the workers (and the plants they built) are
+    Hand one to several :func:`~refrig.benchmark.sweeps.run_many` calls: the workers (and the plants they built) are
     reused across the calls, and no process starts at all if every run is in the cache.
     Call :meth:`shutdown` (or use it as a context manager) when done.
 

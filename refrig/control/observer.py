@@ -65,7 +65,7 @@ def observer_gain(A: np.ndarray, C: np.ndarray, poles) -> np.ndarray:
     By duality ``G = place(A', C', poles)'``, with SciPy's ``place_poles`` (method ``'YT'``),
     which is what python-control's ``place`` calls (importing python-control would cost every
     process a few seconds for this one call). Importing SciPy's signal package alone costs a
-    process about half a second, so the gains are also kept on disk (:func:`_cached_gain`):
+    process about half a second, so the gains are also kept on disk (``_cached_gain``):
     a later process with the same ``(A, C, poles)`` and SciPy reads the same numbers exactly.
 
     Raises
@@ -165,7 +165,7 @@ def _store_gain(key: str, G: np.ndarray) -> None:
 
 
 class LuenbergerObserver:
-    """State observer of a :class:`LinearModel`, stepped once per sampling period.
+    """State observer of a :class:`~refrig.control.lti.LinearModel`, stepped once per sampling period.
 
     Use, at every sample ``t_k``::
 

@@ -24,6 +24,7 @@ reach: zero offset by construction.
     that build-up. An output disturbance would see the same change as a step already complete
     at the output, so the MPC would under-react while the real effect is still growing: the
     known weakness of output disturbance models for slow plants (Muske and Badgwell 2002).
+
 ``'output'``: ``B_d = 0``, ``C_d = I``, the classic DMC-like offset.
 
 Detectability: the augmented pair is detectable if and only if ``(A, C)`` is and
@@ -90,7 +91,7 @@ _D = OFMPC_OPTIONS.defaults()
 
 @dataclass(frozen=True)
 class AugmentedModel:
-    """A :class:`LinearModel` with ``n_d`` constant disturbances (deviation variables).
+    """A :class:`~refrig.control.lti.LinearModel` with ``n_d`` constant disturbances (deviation variables).
 
     Attributes
     ----------

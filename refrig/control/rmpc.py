@@ -20,7 +20,7 @@ At every sample ``t_k`` (Ts = 1 s), :meth:`RMPC.step`:
 5. tells the observer which input is held until the next sample.
 
 If the solver fails (it reports no success, returns non-finite values or raises), the previous
-input is held, the failure is counted (:attr:`RMPC.n_failures`) and recorded, and the run goes on.
+input is held, the failure is counted (``RMPC.n_failures``) and recorded, and the run goes on.
 
 Timing of the reference: the paper writes ``r_MPC(k+1) = r_d(k+1) + K_I Σ (r_d(i+1) - y(i))``.
 The controller protocol gives the reference in force at ``t_k``; by default that is used as
@@ -60,7 +60,7 @@ class RMPC:
     Parameters
     ----------
     model : LinearModel, optional
-        The prediction model (deviation variables). Default: :func:`load_default_model`.
+        The prediction model (deviation variables). Default: ``refrig.control.load_default_model``.
     W_y : array_like
         Output weight of the integral term (diagonal entries or a matrix); default: the paper's
         (:data:`refrig.published.PAPER_CONTROLLER`, as the other defaults marked "paper").
@@ -88,8 +88,8 @@ class RMPC:
     u_min, u_max : array_like
         Input bounds in the problem (Av %, N Hz); the benchmark's limits by default.
     solver : {'qp', 'ipopt'}
-        ``'qp'``: the problem condensed once and solved by a QP solver (:class:`CondensedQP`);
-        ``'ipopt'``: direct multiple shooting with RK4 and IPOPT (:class:`MultipleShootingSolver`).
+        ``'qp'``: the problem condensed once and solved by a QP solver (:class:`~refrig.control.ocp.CondensedQP`);
+        ``'ipopt'``: direct multiple shooting with RK4 and IPOPT (:class:`~refrig.control.ocp.MultipleShootingSolver`).
     qp_solver : str
         QP solver of the QP path (see :data:`refrig.control.ocp.QP_SOLVERS`): ``'daqp'`` (an
         exact active-set method, warm-started; the default) or a ``casadi.conic`` plugin such

@@ -37,7 +37,7 @@ __all__ = ["RMPCGeneralizedCI", "make_rmpc_fci", "make_rmpc_sci"]
 
 @dataclass
 class RMPCGeneralizedCI(RMPC):
-    """:class:`~refrig.control.rmpc.RMPC` with a :class:`GeneralizedConditionalIntegral`.
+    """:class:`~refrig.control.rmpc.RMPC` with a :class:`~refrig.control.integrals.GeneralizedConditionalIntegral`.
 
     Parameters
     ----------
@@ -49,7 +49,7 @@ class RMPCGeneralizedCI(RMPC):
         Order of the Grünwald-Letnikov sum, in (0, 1].
     memory : int or None
         Samples in the Grünwald-Letnikov sum; None: the whole run.
-    **RMPC parameters
+    **rmpc_parameters
         As :class:`~refrig.control.rmpc.RMPC` (``K_I``, ``e_th``, weights, horizon, ...).
     """
 

@@ -1,7 +1,7 @@
 """Diagnostics of RMPC runs for the "Observer and MPC" and "conditional integral" chapters.
 
 Thin functions over a recorded run (the runner's table, :class:`refrig.benchmark.runner.RunResult.data`)
-and the per-step :attr:`refrig.control.rmpc.RMPC.history`, so that a user can draw the same figures and
+and the per-step ``RMPC.history`` (:class:`~refrig.control.rmpc.RMPC`), so that a user can draw the same figures and
 tables for their own runs:
 
 * :func:`output_estimates`: the observer's output ``ŷ`` against the measured ``y``;

@@ -33,6 +33,7 @@ __all__ = [
     "Evaluation",
     "Evaluator",
     "aggregate",
+    "fixed_params",
     "run_failure",
 ]
 
@@ -143,7 +144,7 @@ def _executor_broke(outcome: RunOutcome) -> bool:
 
 @dataclass
 class Evaluator:
-    """Runs a controller's parameter sets on scenarios through :func:`run_many`, with J
+    """Runs a controller's parameter sets on scenarios through :func:`~refrig.benchmark.sweeps.run_many`, with J
     against C1 and C2.
 
     The C1 and C2 runs of every scenario are made once (on first use) and kept.
@@ -153,14 +154,14 @@ class Evaluator:
     scenarios : sequence of str
     plant : str
     executor : concurrent.futures.Executor, optional
-        Passed to :func:`run_many` (default there: a process pool per call).
+        Passed to :func:`~refrig.benchmark.sweeps.run_many` (default there: a process pool per call).
     cache_dir, cache, progress
-        As for :func:`run_many`.
+        As for :func:`~refrig.benchmark.sweeps.run_many`.
     fixed : mapping
         Controller keyword arguments added to every run whose controller's factory takes them
-        (:func:`fixed_params`).
+        (:func:`~refrig.tuning.evaluation.fixed_params`).
     worker : callable
-        ``worker(spec) -> RunOutcome`` (:func:`run_many`'s; tests replace it).
+        ``worker(spec) -> RunOutcome`` (:func:`~refrig.benchmark.sweeps.run_many`'s; tests replace it).
     controller : str
         The registered controller the parameter sets are for.
     aggregate : str
@@ -214,7 +215,7 @@ class Evaluator:
 
     def evaluate(self, param_sets: Sequence[Mapping], desc: str = "trials"
                  ) -> list[Evaluation]:
-        """Evaluate parameter sets (all runs in one :func:`run_many` call).
+        """Evaluate parameter sets (all runs in one :func:`~refrig.benchmark.sweeps.run_many` call).
 
         Raises
         ------

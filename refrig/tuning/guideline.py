@@ -547,7 +547,7 @@ def controllable_outputs(plant, scenario) -> np.ndarray:
 
     Parameters
     ----------
-    plant : refrig.plant.Plant or PlantSimulator
+    plant : refrig.plant.model.Plant or refrig.plant.model.PlantSimulator
         The plant model (a simulator is unwrapped to its ``plant``).
     scenario : refrig.benchmark.scenario.Scenario
 

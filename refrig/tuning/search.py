@@ -13,7 +13,7 @@ parameters and told, and the search goes on until the study has the number of tr
 for. A failed parameter set is a *failed* trial (``TrialState.FAIL``, with its reason in the
 user attribute ``fail_reason``).
 
-Its results: :func:`best_trial`, :func:`trials_table` (one row per trial, as ``refrig tune
+Its results: :func:`best_trial`, :func:`~refrig.tuning.search.trials_table` (one row per trial, as ``refrig tune
 --trials-csv`` writes it), :func:`importances`, :func:`study_from_table` (a study from such a
 table, for Optuna's analyses).
 """
@@ -60,17 +60,17 @@ def run_search(settings: SearchSettings, n_trials: int, storage=None,
     n_trials : int
         Total number of trials of the study (not additional ones).
     storage : path or optuna storage, optional
-        Where the study lives (:func:`open_storage`); default in memory (no resumption).
+        Where the study lives (:func:`~refrig.tuning.storage.open_storage`); default in memory (no resumption).
     executor : concurrent.futures.Executor, optional
-        Where the runs execute (:func:`run_many`'s default if None).
+        Where the runs execute (:func:`~refrig.benchmark.sweeps.run_many`'s default if None).
     cache_dir, cache
-        The run cache (:func:`run_many`).
+        The run cache (:func:`~refrig.benchmark.sweeps.run_many`).
     progress : bool
         A tqdm bar over the trials with the best J so far.
     on_batch : callable, optional
         Called with the study after every batch is told.
     worker : callable
-        The worker of :func:`run_many` (default :func:`refrig.benchmark.sweeps.run_spec`).
+        The worker of :func:`~refrig.benchmark.sweeps.run_many` (default :func:`refrig.benchmark.sweeps.run_spec`).
 
     Returns
     -------
@@ -208,7 +208,7 @@ def importances(study) -> pd.Series:
 
 
 def study_from_table(table: pd.DataFrame) -> optuna.Study:
-    """An in-memory study of the completed trials of a :func:`trials_table` (e.g. read back
+    """An in-memory study of the completed trials of a :func:`~refrig.tuning.search.trials_table` (e.g. read back
     from its CSV), for Optuna's analyses."""
     import optuna
 

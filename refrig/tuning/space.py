@@ -212,6 +212,9 @@ def warm_start_params(space: str) -> dict:
     return params
 
 
+#: The search space of ``rmpc`` (its options with a search range, in the stored order).
 RMPC_SPACE: tuple[Dimension, ...] = space_dimensions("rmpc")
+#: The search space of ``rmpc-sci``: ``rmpc``'s, the settled condition and the move weights.
 RMPC_SCI_SPACE: tuple[Dimension, ...] = space_dimensions("rmpc-sci")
+#: ``rmpc``'s space with the two move weights (``refrig tune --space rmpc-moves``).
 RMPC_MOVES_SPACE: tuple[Dimension, ...] = space_dimensions("rmpc-moves")

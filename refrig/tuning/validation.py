@@ -39,7 +39,7 @@ def check_training_scenarios(scenarios: Sequence[str]) -> None:
     """Refuse a validation scenario as a training scenario.
 
     A scenario is a validation scenario if its file is in ``data/generated/scenarios/validation/`` or its
-    name is ``seed-XXXX`` with XXXX in :data:`VALIDATION_SEEDS`.
+    name is ``seed-XXXX`` with XXXX in :data:`~refrig.benchmark.scenario.VALIDATION_SEEDS`.
 
     Raises
     ------
@@ -64,7 +64,7 @@ def evaluate_on(param_sets: Mapping[str, Mapping], scenarios: Sequence[str | Pat
                 plant: str = DEFAULT_PLANT, executor: Executor | None = None,
                 cache_dir=None, cache: bool = True, progress: bool = False,
                 controllers: Mapping[str, str] | None = None) -> pd.DataFrame:
-    """J of named parameter sets on every scenario (one :func:`run_many` call for all runs).
+    """J of named parameter sets on every scenario (one :func:`~refrig.benchmark.sweeps.run_many` call for all runs).
 
     ``controllers`` names the controller of a parameter set (``{name: controller}``); the sets
     it does not name are ``rmpc``'s.
@@ -226,7 +226,7 @@ def benchmark_front(trials: pd.DataFrame, max_J: float, scenarios: Sequence[str 
     Parameters
     ----------
     trials : pandas.DataFrame
-        A :func:`trials_table` (e.g. read back from ``rmpc_pid2018_trials.csv``) of an
+        A :func:`~refrig.tuning.search.trials_table` (e.g. read back from ``rmpc_pid2018_trials.csv``) of an
         ``rmpc`` study.
     max_J : float
         Largest J against C2 on the study's scenario kept.
