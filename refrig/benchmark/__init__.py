@@ -5,7 +5,8 @@ Modules: :mod:`~refrig.benchmark.scenario` (scenario files, random scenarios),
 (one closed-loop run), :mod:`~refrig.benchmark.indices` (IAE, ITAE, IAVU, relative indices, J),
 :mod:`~refrig.benchmark.baselines` (C1 and C2: tuning rule, frozen parameters),
 :mod:`~refrig.benchmark.sweeps` (many runs in parallel, cached), :mod:`~refrig.benchmark.registry`
-(the named controllers behind ``--controller``: factories and options).
+(the named controllers behind ``--controller``: factories and options),
+:mod:`~refrig.benchmark.noise` (named measurement-noise levels, runs over noise seeds).
 """
 
 from refrig._exports import lazy_exports
@@ -23,8 +24,9 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                "check_segment"),
     "runner": ("COLUMNS", "PartialRunError", "RunResult", "make_plant", "new_simulator",
                "real_pair", "run_closed_loop", "write_csv_atomic"),
-    "indices": ("WEIGHTS", "combined_index", "iae", "iavu", "itae", "ratio", "raw_indices",
-                "relative_indices", "relative_table", "weight_of"),
+    "indices": ("OUTPUT_COLUMNS", "WEIGHTS", "combined_index", "iae", "iavu", "itae",
+                "output_columns", "ratio", "raw_indices", "relative_indices", "relative_table",
+                "weight_of"),
     "baselines": ("C1_RULE", "C2_RULE", "Baseline", "StepTest", "TuningRule", "baselines_dir",
                   "decoupled_step_size", "freeze_baselines", "gain_matrix", "load_baseline",
                   "make_c1", "make_c2", "open_loop_models", "rga", "step_test", "tune_c1",
@@ -32,6 +34,10 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "sweeps": ("DEFAULT_PLANT", "LazyProcessPool", "RunOutcome", "RunSpec",
                "cache_key", "code_version", "default_cache_dir", "default_executor", "failures",
                "indices_table", "run_many", "run_spec"),
+    "noise": ("DTSAT_DP_K_PA", "NOISE_LEVELS", "NOISE_MAX", "NOISE_SEEDS_MAX", "OUTPUT_KINDS",
+              "PRESSURE_SIGMA_PA", "PT100_SIGMA_C", "SURFACE_SIGMA_K", "NoiseBenchmark",
+              "NoiseLevel", "j_table", "noise_benchmark_from_records", "noise_seeds",
+              "parse_noise", "run_noise_seeds", "summarize_seeds", "superheat_sigma_K"),
     "registry": ("ControllerEntry", "added_entries", "controller_names", "controller_options",
                  "make_controller", "register_controller", "restore_entries"),
 })

@@ -29,11 +29,13 @@ import pandas as pd
 from refrig.benchmark.scenario import Scenario
 
 __all__ = [
+    "OUTPUT_COLUMNS",
     "WEIGHTS",
     "combined_index",
     "iae",
     "iavu",
     "itae",
+    "output_columns",
     "ratio",
     "raw_indices",
     "relative_indices",
@@ -43,6 +45,10 @@ __all__ = [
 
 #: Weight of each kind of relative entry in J (this project's choice; the book's benchmark chapter).
 WEIGHTS = {"RIAE": 1.0, "RITAE": 0.75, "RIAVU": 0.25}
+
+#: The output columns of a record the indices read: ``"measured"`` the outputs the controller saw
+#: (noisy under measurement noise), ``"true"`` the plant's outputs (:mod:`refrig.benchmark.runner`).
+OUTPUT_COLUMNS = {"measured": ("y1", "y2"), "true": ("y1_true", "y2_true")}
 
 # A sample belongs to an ITAE window if t_c <= t_k <= t_c + window up to this absolute
 # tolerance (s): the recorded times are k * Ts in floating point, possibly read back from text.
@@ -112,8 +118,29 @@ def iavu(u: np.ndarray) -> float:
     return float(np.sum(np.abs(np.diff(np.asarray(u, dtype=float)))))
 
 
+def output_columns(outputs: str | tuple[str, str]) -> tuple[str, str]:
+    """The two columns read as y1 and y2: ``"measured"``, ``"true"`` (:data:`OUTPUT_COLUMNS`)
+    or a pair of column names.
+
+    Raises
+    ------
+    ValueError
+        If ``outputs`` is another name, or not a pair of names.
+    """
+    if isinstance(outputs, str):
+        if outputs not in OUTPUT_COLUMNS:
+            raise ValueError(f"outputs = {outputs!r}: expected one of "
+                             f"{', '.join(map(repr, OUTPUT_COLUMNS))} or two column names")
+        return OUTPUT_COLUMNS[outputs]
+    pair = tuple(outputs)
+    if len(pair) != 2 or not all(isinstance(c, str) for c in pair):
+        raise ValueError(f"outputs = {outputs!r}: expected one of "
+                         f"{', '.join(map(repr, OUTPUT_COLUMNS))} or two column names")
+    return pair
+
+
 def raw_indices(
-    run: pd.DataFrame, scenario: Scenario, outputs: tuple[str, str] = ("y1", "y2")
+    run: pd.DataFrame, scenario: Scenario, outputs: str | tuple[str, str] = "measured"
 ) -> dict[str, float]:
     """The raw indices of one run.
 
@@ -124,9 +151,12 @@ def raw_indices(
         columns named in ``outputs``, one row per sample.
     scenario : Scenario
         Gives ``Ts_s``, the ITAE windows and their length.
-    outputs : tuple of str
-        The columns used as y1 and y2: the measured outputs by default (what the controller
-        saw, the definition of the book's benchmark chapter); ``("y1_true", "y2_true")`` for the noise-free ones.
+    outputs : {"measured", "true"} or tuple of str
+        The columns used as y1 and y2 (:func:`output_columns`): ``"measured"`` by default
+        (``y1, y2``, what the controller saw, the definition of the book's benchmark chapter);
+        ``"true"`` for the plant's outputs ``y1_true, y2_true``, the ones the indices under
+        measurement noise are read on (:mod:`refrig.benchmark.noise` says why); or two column
+        names. Without noise both give the same indices.
 
     Returns
     -------
@@ -140,6 +170,7 @@ def raw_indices(
         If a column is missing or holds a non-finite value, or the times are not the
         scenario's samples.
     """
+    outputs = output_columns(outputs)
     needed = ("t", "r1", "r2", *outputs, "u1", "u2")
     missing = [c for c in needed if c not in run.columns]
     if missing:
@@ -239,7 +270,7 @@ def relative_table(
     test_run: pd.DataFrame,
     reference_runs: Mapping[str, pd.DataFrame],
     scenario: Scenario,
-    outputs: tuple[str, str] = ("y1", "y2"),
+    outputs: str | tuple[str, str] = "measured",
 ) -> pd.DataFrame:
     """The table of relative entries and J of a run against one or more reference runs.
 
@@ -251,7 +282,7 @@ def relative_table(
         Runs of the reference controllers, by name (e.g. ``{"c1": ..., "c2": ...}``).
     scenario : Scenario
         The scenario of all runs.
-    outputs : tuple of str
+    outputs : {"measured", "true"} or tuple of str
         Output columns used (see :func:`raw_indices`).
 
     Returns
