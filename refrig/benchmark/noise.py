@@ -199,8 +199,8 @@ def parse_noise(text: str, field: str = "--noise") -> float | list[float]:
     try:
         values = [float(v) for v in text.split(",")]
     except ValueError:
-        raise ValueError(f"{field} {text!r}: expected a level name ({names}) or SIGMA or "
-                         "SIGMA1,SIGMA2 (numbers)") from None
+        raise ValueError(f"{field} {text!r}: expected SIGMA or SIGMA1,SIGMA2 (numbers) or a "
+                         f"level name ({names})") from None
     if len(values) not in (1, 2) or not all(math.isfinite(v) and 0 <= v <= NOISE_MAX
                                             for v in values):
         raise ValueError(f"{field} {text!r}: expected one or two numbers in the allowed range "

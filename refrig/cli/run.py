@@ -9,6 +9,17 @@ controller under test and each reference controller on the same plant, scenario 
 the eight relative entries and J against each reference, and writes them to JSON together with
 the raw IAE, ITAE and IAVU of every run.
 
+``--noise`` takes a named level of :data:`refrig.benchmark.noise.NOISE_LEVELS` (``sensor``,
+``sensor-4x``: the sensor classes they stand for are in :mod:`refrig.benchmark.noise`) or the
+numeric form ``SIGMA`` / ``SIGMA1,SIGMA2`` (°C, K). It needs ``--seed S`` (one run per controller
+with that seed) or, for ``refrig benchmark``, ``--noise-seeds N``: the seeds 1 .. N, every
+controller run once per seed with the same noise sequence (common random numbers). Under noise
+``refrig benchmark`` prints, against each reference, every relative entry and J on the true
+outputs (the headline: :mod:`refrig.benchmark.noise` says why) and on the measured outputs beside,
+as the mean, standard deviation, minimum and maximum over the seeds; the JSON file gets them in
+``noise`` (per seed and summarized), computed by :func:`refrig.benchmark.noise.run_noise_seeds`.
+Without ``--noise`` the output is the plain table.
+
 Both take ``--params FILE.toml``: the parameters of the controller under test, read and checked
 by :func:`refrig.control.parameters.read_params` (the file ``refrig tune --out`` writes).
 
@@ -28,11 +39,9 @@ import math
 import re
 from pathlib import Path
 
+from refrig.benchmark.noise import NOISE_LEVELS
 from refrig.benchmark.sweeps import DEFAULT_PLANT
 from refrig.files import check_writable_dir, check_writable_file, write_text_atomic
-
-#: The plant used unless ``--plant`` says otherwise.
-
 
 # --- shared options ---------------------------------------------------------------------------
 
@@ -44,9 +53,11 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
              "(default: pid2018)",
     )
     parser.add_argument(
-        "--noise", default=None, metavar="SIGMA",
-        help="standard deviation of Gaussian measurement noise on (y1 °C, y2 K): one number "
-             "for both or two separated by a comma; needs --seed",
+        "--noise", default=None, metavar="LEVEL|SIGMA",
+        help="Gaussian measurement noise on (y1 °C, y2 K): a named level "
+             f"({', '.join(f'{k} = {v.sigma[0]:g},{v.sigma[1]:g}' for k, v in NOISE_LEVELS.items())}"
+             "; the sensors they stand for: refrig.benchmark.noise) or its standard deviation, "
+             "one number for both or two separated by a comma; needs --seed",
     )
     parser.add_argument("--seed", type=int, default=None, metavar="S",
                         help="seed of the measurement noise generator")
@@ -62,32 +73,32 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
     )
 
 
-#: Largest noise standard deviation accepted, °C or K: the outputs move by a few kelvin over a
-#: whole scenario, so a larger noise is a typing error, not an experiment.
-NOISE_MAX = 10.0
 #: Seeds accepted by ``--seed`` (NumPy's generator refuses negative seeds).
 SEED_RANGE = (0, 2**32 - 1)
 
 
-def _parse_noise(text: str | None, seed: int | None):
+def _parse_noise(text: str | None, seed: int | None, n_seeds: int | None = None,
+                 seeds_option: bool = False):
+    from refrig.benchmark.noise import parse_noise
+
     if seed is not None and not SEED_RANGE[0] <= seed <= SEED_RANGE[1]:
         raise ValueError(f"--seed = {seed} is outside the allowed range "
                          f"[{SEED_RANGE[0]}, {SEED_RANGE[1]}]")
+    if seed is not None and n_seeds is not None:
+        raise ValueError("--seed and --noise-seeds exclude each other: --seed S runs one noise "
+                         "seed, --noise-seeds N the seeds 1..N")
     if text is None:
         if seed is not None:
             raise ValueError("--seed is given without --noise (the seed only drives the noise)")
+        if n_seeds is not None:
+            raise ValueError("--noise-seeds is given without --noise (the seeds only drive "
+                             "the noise)")
         return None
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise ValueError(f"--noise {text!r}: expected SIGMA or SIGMA1,SIGMA2 (numbers)") from None
-    if len(values) not in (1, 2) or not all(math.isfinite(v) and 0 <= v <= NOISE_MAX
-                                            for v in values):
-        raise ValueError(f"--noise {text!r}: expected one or two numbers in the allowed range "
-                         f"[0, {NOISE_MAX:g}] (°C, K)")
-    if seed is None:
-        raise ValueError("--noise needs --seed S, so that the run can be repeated")
-    return values[0] if len(values) == 1 else values
+    noise = parse_noise(text, "--noise")
+    if seed is None and n_seeds is None:
+        raise ValueError("--noise needs --seed S" + (" or --noise-seeds N" if seeds_option else "")
+                         + ", so that the run can be repeated")
+    return noise
 
 
 def _plant_factory(spec: str):
@@ -129,6 +140,25 @@ def _run(controller, scenario, plant_factory, noise, seed, progress):
 
     return run_closed_loop(controller, scenario, plant=plant_factory(), noise_std=noise,
                            seed=seed, progress=progress)
+
+
+def _benchmark_seeds(args, scenario, plant_factory, noise, seeds, params, level):
+    # ``refrig benchmark --noise-seeds N``: every controller once per seed (the package's
+    # run_noise_seeds); the report has the head of a plain one and the noise section
+    from refrig.benchmark.noise import run_noise_seeds
+    from refrig.benchmark.registry import make_controller
+
+    _check_params(args.controller, args.against, params)
+    _make_controllers([args.controller, *args.against], params)  # a bad name fails at once
+    result = run_noise_seeds(args.controller, args.against, scenario, noise, seeds,
+                             params=params, make=make_controller, plant_factory=plant_factory,
+                             progress=args.progress)
+    keys = [f"R{k}" for k in result.raw["index"].drop_duplicates()]
+    report = {**_report_head(args.controller, args.against, scenario, noise, None, params, keys),
+              "noise": noise_report(result, level),
+              "runs": {name: [result.meta[(name, s)] for s in seeds]
+                       for name in dict.fromkeys([args.controller, *args.against])}}
+    return report, {}
 
 
 # --- simulate ---------------------------------------------------------------------------------
@@ -180,6 +210,12 @@ def add_benchmark_arguments(parser: argparse.ArgumentParser) -> None:
         help="reference controller(s) the relative indices divide by (default: c1 c2)",
     )
     _add_common(parser)
+    parser.add_argument(
+        "--noise-seeds", type=int, default=None, metavar="N",
+        help="with --noise, run every controller once per noise seed 1..N, the same noise for "
+             "all (common random numbers), and print the mean, std, min and max over the seeds "
+             "(instead of --seed)",
+    )
     parser.add_argument("--json", default=None, metavar="FILE",
                         help="write the relative and raw indices to this JSON file")
     parser.add_argument("--csv-dir", default=None, metavar="DIR",
@@ -229,13 +265,10 @@ def benchmark(controller: str, against, scenario, plant_factory, noise=None, see
     runs : dict
         The :class:`~refrig.benchmark.runner.RunResult` of every controller, by the name given.
     """
-    from refrig import __version__
-    from refrig.benchmark.indices import raw_indices, relative_indices, weight_of
+    from refrig.benchmark.indices import raw_indices, relative_indices
 
     # A controller named twice runs once (the runs are deterministic).
-    if params and controller in against:
-        raise ValueError(f"--params: {controller} is also a reference (--against); the "
-                         "parameters would apply to one of the two runs only")
+    _check_params(controller, against, params)
     controllers = _make_controllers([controller, *against], params)
     runs = {
         spec: _run(ctl, scenario, plant_factory, noise, seed, progress)
@@ -245,6 +278,28 @@ def benchmark(controller: str, against, scenario, plant_factory, noise=None, see
     relative = {ref: relative_indices(raw[controller], raw[ref]) for ref in against}
     keys = [k for k in next(iter(relative.values())) if k != "J"] if relative else []
     report = {
+        **_report_head(controller, against, scenario, noise, seed, params, keys),
+        "relative": {
+            ref: {k: _finite_or_none(v) for k, v in rel.items()} for ref, rel in relative.items()
+        },
+        "raw": raw,
+        "runs": {spec: run.meta for spec, run in runs.items()},
+    }
+    return report, runs
+
+
+def _check_params(controller: str, against, params: dict | None) -> None:
+    if params and controller in against:
+        raise ValueError(f"--params: {controller} is also a reference (--against); the "
+                         "parameters would apply to one of the two runs only")
+
+
+def _report_head(controller, against, scenario, noise, seed, params, keys) -> dict:
+    # the keys every benchmark report starts with, in their order
+    from refrig import __version__
+    from refrig.benchmark.indices import weight_of
+
+    return {
         "refrig_version": __version__,
         "controller": controller,
         "against": list(against),
@@ -263,13 +318,42 @@ def benchmark(controller: str, against, scenario, plant_factory, noise=None, see
         "seed": seed,
         "params": None if not params else {k: _json_param(v) for k, v in params.items()},
         "weights": {k: weight_of(k) for k in keys},
-        "relative": {
-            ref: {k: _finite_or_none(v) for k, v in rel.items()} for ref, rel in relative.items()
-        },
-        "raw": raw,
-        "runs": {spec: run.meta for spec, run in runs.items()},
     }
-    return report, runs
+
+
+def _values(frame, by: str) -> dict:
+    # {by value: {outputs: {index: [value per seed]}}} of a tidy table, JSON-ready
+    out: dict = {}
+    for (name, outputs, index), group in frame.groupby([by, "outputs", "index"], sort=False):
+        out.setdefault(name, {}).setdefault(outputs, {})[index] = [
+            _finite_or_none(float(v)) for v in group["value"]]
+    return out
+
+
+def noise_report(result, level: str | None) -> dict:
+    """The ``noise`` section of a benchmark report under noise (JSON-ready).
+
+    ``headline_outputs`` (``"true"``), the level name (or None for the numeric form), σ, the
+    seeds, ``per_seed[ref][outputs][index]`` (one value per seed, in the order of ``seeds``),
+    ``summary[ref][outputs][index]`` (``mean``, ``std``, ``min``, ``max``, ``n``) and
+    ``raw[controller][outputs][index]`` (per seed), for ``outputs`` in ``true`` and
+    ``measured``; a non-finite value (a ratio against a zero index) is null.
+    """
+    summary: dict = {}
+    for (ref, outputs, index), row in result.summary().iterrows():
+        summary.setdefault(ref, {}).setdefault(outputs, {})[index] = {
+            k: (int(row[k]) if k == "n" else _finite_or_none(float(row[k])))
+            for k in ("mean", "std", "min", "max", "n")}
+    return {
+        "headline_outputs": "true",
+        "level": level,
+        "noise_std": list(result.noise_std),
+        "seeds": list(result.seeds),
+        "common_random_numbers": True,
+        "per_seed": _values(result.per_seed, "reference"),
+        "summary": summary,
+        "raw": _values(result.raw, "controller"),
+    }
 
 
 def format_table(report: dict) -> str:
@@ -289,18 +373,63 @@ def format_table(report: dict) -> str:
     return "\n".join(lines)
 
 
+def _cell(v) -> str:
+    return f"{'-' if v is None else f'{v:.4f}':>10}"
+
+
+def format_noise_table(report: dict) -> str:
+    """The ``noise`` section of a report as text: against each reference, every relative entry
+    and J on the true outputs (the headline) and on the measured outputs; with several seeds,
+    their mean, std, min and max (``-`` for a value that is not finite)."""
+    nz = report["noise"]
+    seeds = nz["seeds"]
+    sigma = ", ".join(f"{v:g} {u}" for v, u in zip(nz["noise_std"], ("°C", "K"), strict=True))
+    level = f" ('{nz['level']}')" if nz["level"] else ""
+    seed_text = (f"seed {seeds[0]}" if len(seeds) == 1 else
+                 f"seeds {seeds[0]}..{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1))
+                 else "seeds " + ",".join(map(str, seeds)))
+    lines = [(f"{report['controller']} on {report['scenario']['name']} under measurement noise "
+              f"σ = ({sigma}){level}, {seed_text}, the same noise for every controller"),
+             ("indices on the true outputs (y1_true, y2_true), the headline; on the measured "
+              "outputs (y1, y2) beside")]
+    stats = ("mean",) if len(seeds) == 1 else ("mean", "std", "min", "max")
+    for ref in report["against"]:
+        block = nz["summary"][ref]
+        if len(stats) == 1:
+            head = f"{'vs ' + ref:<12}" + "".join(f"{o:>10}" for o in ("true", "measured"))
+            lines += ["", head, "-" * len(head)]
+        else:
+            groups = f"{'':<12}" + "".join(f"{o + ' outputs':>40}" for o in ("true", "measured"))
+            head = f"{'vs ' + ref:<12}" + "".join(f"{st:>10}" for _ in range(2) for st in stats)
+            lines += ["", groups, head, "-" * len(head)]
+        for key in block["true"]:
+            if key == "J":
+                lines.append("-" * len(head))
+            lines.append(f"{key:<12}" + "".join(_cell(block[o][key][st])
+                                                for o in ("true", "measured") for st in stats))
+    return "\n".join(lines)
+
+
 def run_benchmark(args: argparse.Namespace) -> int:
     """Run ``refrig benchmark``; raises ValueError on bad input (exit code 2).
 
     The JSON file holds ``relative[ref][key]`` for every reference and every key (``RIAE1``,
     ``RIAE2``, ``RITAE1``, ``RITAE2_<t_c>`` ..., ``RIAVU1``, ``RIAVU2``, ``J``), ``raw[name]``
     (``IAE1`` ... ``IAVU2``) for every run, the weights, the scenario's windows and every run's
-    metadata.
+    metadata. Under noise it also holds ``noise`` (:func:`noise_report`); with
+    ``--noise-seeds`` it holds ``noise`` instead of ``relative`` and ``raw``, and ``runs[name]``
+    is the list of the runs' metadata, one per seed.
     """
+    from refrig.benchmark.noise import NOISE_LEVELS, noise_seeds
     from refrig.benchmark.scenario import load_scenario
 
     json_path = Path(args.json) if args.json else None
-    noise = _parse_noise(args.noise, args.seed)
+    noise = _parse_noise(args.noise, args.seed, args.noise_seeds, seeds_option=True)
+    seeds = None if args.noise_seeds is None else noise_seeds(args.noise_seeds)
+    level = args.noise.strip() if args.noise and args.noise.strip() in NOISE_LEVELS else None
+    if seeds is not None and args.csv_dir:
+        raise ValueError("--csv-dir writes one record per controller: use it with --seed S, "
+                         "not with --noise-seeds")
     scenario = load_scenario(args.scenario)
     if json_path is not None:
         check_writable_file(json_path, "--json", inputs=[scenario.source])
@@ -317,9 +446,23 @@ def run_benchmark(args: argparse.Namespace) -> int:
                                 inputs=[scenario.source, json_path])
     plant_factory = _plant_factory(args.plant)
     params = _read_params(args)
-    report, runs = benchmark(args.controller, args.against, scenario, plant_factory, noise,
-                             args.seed, args.progress, params)
-    print(format_table(report))
+    if seeds is not None:
+        report, runs = _benchmark_seeds(args, scenario, plant_factory, noise, seeds, params,
+                                       level)
+    else:
+        report, runs = benchmark(args.controller, args.against, scenario, plant_factory, noise,
+                                 args.seed, args.progress, params)
+    if noise is None:
+        print(format_table(report))
+    else:
+        if seeds is None:  # one seed: the noise section from the runs just made
+            from refrig.benchmark.noise import noise_benchmark_from_records
+
+            result = noise_benchmark_from_records(
+                {(spec, args.seed): run.data for spec, run in runs.items()}, args.controller,
+                args.against, scenario, [args.seed], noise_std=noise)
+            report["noise"] = noise_report(result, level)
+        print(format_noise_table(report))
     if csv_dir is not None:
         for spec, run in runs.items():
             run.to_csv(csv_dir / names[spec])
