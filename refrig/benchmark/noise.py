@@ -1,10 +1,9 @@
 """Measurement noise as part of the benchmark: named sensor levels, runs over noise seeds with
 common random numbers, indices on the true outputs and their spread over the seeds.
 
-Named levels (:data:`NOISE_LEVELS`)
------------------------------------
-The noise is additive, white and Gaussian on each output, with standard deviation σ per sample
-(the runner, :func:`refrig.benchmark.runner.run_closed_loop`). A level stands for the sensors a
+**Named levels** (:data:`NOISE_LEVELS`). The noise is additive, white and Gaussian on each
+output, with standard deviation σ per sample (the runner,
+:func:`refrig.benchmark.runner.run_closed_loop`). A level stands for the sensors a
 bench would read the two outputs with; σ is their *random* error, the part that changes from one
 sample to the next. The accuracy class of a sensor bounds mostly *systematic* errors (an offset
 that stays for the whole run, nonlinearity, hysteresis): those are a mismatch between the plant
@@ -13,7 +12,7 @@ and what the controller believes, not noise, and are left out of σ.
 ``sensor`` = (0.05 °C, 0.1 K):
 
 * **y1 = Tsec_evap_out**, the secondary flux leaving the evaporator: a Pt100 of class A
-  (IEC 60751; tolerance ±(0.15 + 0.002 |t|) °C, ±0.19 °C at -22 °C, a fixed offset of the
+  (IEC 60751; tolerance ±(0.15 + 0.002 abs(t)) °C, ±0.19 °C at -22 °C, a fixed offset of the
   individual sensor) immersed in the flux, read by a 4-20 mA head transmitter specified to
   ±0.1 % of a 100 K span (-50 to 50 °C), i.e. ±0.1 K. Taking that bound as two standard
   deviations (95 %) gives σ1 = :data:`PT100_SIGMA_C` = 0.05 °C.
@@ -36,31 +35,26 @@ a class-B element with a coarse transmitter or a poorly coupled surface sensor, 
 electrical noise on long cables. It is the stress level, on which every controller must still run
 the scenario to the end.
 
-Common random numbers
----------------------
-The runner draws the whole noise sequence from the seed before the run (``numpy.random.
+**Common random numbers.** The runner draws the whole noise sequence from the seed before the run (``numpy.random.
 default_rng(seed)``, one standard normal pair per sample, scaled by σ). It depends on the seed and
 σ only, not on the controller or on when a run stops, so the controller under test and each
 reference controller run with the same seed see the same noise at every sample. A ratio of
 indices then compares controllers, not noise draws: its spread over the seeds is the spread of
 the controllers' response to noise, without the extra variance of independent draws.
 
-Indices on the true outputs
----------------------------
-Under noise the record holds both the measured outputs ``y1, y2`` and the plant's outputs
+**Indices on the true outputs.** Under noise the record holds both the measured outputs ``y1, y2`` and the plant's outputs
 ``y1_true, y2_true``. The headline indices are read on the true outputs: the IAE of a measured
 output is the IAE of the tracking error plus a noise floor that does not depend on the
-controller. Where the tracking error is small against σ, each sample adds about
-E|n| = σ sqrt(2/π), so the floor is about σ sqrt(2/π) T over a run of length T, for every
-controller alike; added to the numerator and the denominator of every RIAE and RITAE, it pulls
+controller. Where the tracking error e is small against σ, each sample adds
+``E abs(n) = σ sqrt(2/π)``, so the floor is σ sqrt(2/π) T over a run of length T spent near the
+references; a sample with a large error adds less (for white n,
+``E abs(e + n) - abs(e) = 2σ φ(e/σ) - 2 abs(e) Φ(-abs(e)/σ)``, which falls to 0 as e/σ grows). Added to the numerator and the denominator of every RIAE and RITAE, it pulls
 every ratio toward 1 and hides the differences the benchmark is there to show. The true outputs
 measure what the plant did; the measured-output indices are kept beside them (the controller
 acts on them, and a bench can only compute those). The IAVU entries read the inputs and are the
 same in both.
 
-Results over several seeds
---------------------------
-:func:`run_noise_seeds` runs a controller and its references over a list of seeds, the same seed
+**Results over several seeds.** :func:`run_noise_seeds` runs a controller and its references over a list of seeds, the same seed
 for all of them, and returns a :class:`NoiseBenchmark`: per seed, every relative entry and J
 against every reference on both kinds of output (:attr:`NoiseBenchmark.per_seed`, a tidy table),
 the raw indices of every run, and :meth:`NoiseBenchmark.summary`, the mean, standard deviation,
@@ -116,8 +110,8 @@ SURFACE_SIGMA_K = 0.07
 NOISE_MAX = 10.0
 #: Most noise seeds one benchmark runs (each seed is one run per controller).
 NOISE_SEEDS_MAX = 1000
-#: The two kinds of output the indices are read on (:data:`refrig.benchmark.indices.
-#: OUTPUT_COLUMNS`), headline first.
+#: The two kinds of output the indices are read on, headline first
+#: (:data:`refrig.benchmark.indices.OUTPUT_COLUMNS`).
 OUTPUT_KINDS = ("true", "measured")
 
 
@@ -319,6 +313,7 @@ def noise_benchmark_from_records(
     Returns
     -------
     NoiseBenchmark
+        Without run metadata unless ``meta`` gives it.
 
     Raises
     ------
@@ -393,6 +388,9 @@ def run_noise_seeds(
     Returns
     -------
     NoiseBenchmark
+        Every entry on the true outputs (the headline: the measured-output IAE carries a noise
+        floor common to every controller, which pulls every ratio toward 1; the module
+        docstring) and on the measured outputs.
 
     Raises
     ------
