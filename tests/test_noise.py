@@ -283,3 +283,28 @@ def test_benchmark_noise_errors_are_one_line(argv, message, tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1
     assert list(tmp_path.iterdir()) == []
+
+
+def test_one_seed_benchmark_keeps_its_plain_keys_and_adds_the_noise_section(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    code = main(["benchmark", "--controller", "fakes:FakeC1Tight", "--against", "fakes:FakeC1",
+                 *FAKE, "--scenario", str(_short_file(tmp_path)), "--noise", "0.05,0.1",
+                 "--seed", "4", "--json", str(out)])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "seed 4, the same noise for every controller" in text and "measured" in text
+    report = json.loads(out.read_text())
+    nz = report["noise"]
+    assert nz["seeds"] == [4] and nz["level"] is None and report["seed"] == 4
+    # the plain entries (measured outputs, as without noise) are the noise section's measured
+    for key, value in report["relative"]["fakes:FakeC1"].items():
+        assert nz["per_seed"]["fakes:FakeC1"]["measured"][key] == [value]
+    # and the true-output entries differ from them (the noise floor)
+    assert (nz["per_seed"]["fakes:FakeC1"]["true"]["RIAE1"]
+            != nz["per_seed"]["fakes:FakeC1"]["measured"]["RIAE1"])
+
+
+def test_run_noise_seeds_needs_a_seed_under_noise():
+    with pytest.raises(ValueError, match="seeds: expected at least one noise seed"):
+        run_noise_seeds("tight", ["c1"], SHORT, (0.05, 0.1), [], make=_make,
+                        plant_factory=_fake_plant)

@@ -412,6 +412,8 @@ def run_noise_seeds(
             return shared
 
     seeds = (None,) if noise_std is None else tuple(seeds)
+    if not seeds:
+        raise ValueError("seeds: expected at least one noise seed (e.g. noise_seeds(5))")
     names = list(dict.fromkeys([controller, *against]))
     records, meta = {}, {}
     for seed in seeds:
