@@ -233,16 +233,19 @@ def test_one_seed_has_no_spread():
 # --- the command line ------------------------------------------------------------------------
 
 
-def test_benchmark_over_noise_seeds_prints_and_writes_both_outputs(tmp_path, capsys):
-    out = tmp_path / "r.json"
+def _fake_benchmark(folder, capsys, *noise_args) -> tuple[str, dict]:
+    """FakeC1Tight against FakeC1 on the short scenario: the printed text and the JSON."""
+    out = folder / "r.json"
     code = main(["benchmark", "--controller", "fakes:FakeC1Tight", "--against", "fakes:FakeC1",
-                 *FAKE, "--scenario", str(_short_file(tmp_path)), "--noise", "sensor",
-                 "--noise-seeds", "3", "--json", str(out)])
+                 *FAKE, "--scenario", str(_short_file(folder)), *noise_args, "--json", str(out)])
     assert code == 0
-    text = capsys.readouterr().out
+    return capsys.readouterr().out, json.loads(out.read_text())
+
+
+def test_benchmark_over_noise_seeds_prints_and_writes_both_outputs(tmp_path, capsys):
+    text, report = _fake_benchmark(tmp_path, capsys, "--noise", "sensor", "--noise-seeds", "3")
     assert "σ = (0.05 °C, 0.1 K) ('sensor'), seeds 1..3" in text
     assert "true outputs" in text and "measured outputs" in text
-    report = json.loads(out.read_text())
     nz = report["noise"]
     assert nz["seeds"] == [1, 2, 3] and nz["headline_outputs"] == "true"
     assert "relative" not in report and len(report["runs"]["fakes:FakeC1"]) == 3
@@ -286,14 +289,8 @@ def test_benchmark_noise_errors_are_one_line(argv, message, tmp_path, capsys):
 
 
 def test_one_seed_benchmark_keeps_its_plain_keys_and_adds_the_noise_section(tmp_path, capsys):
-    out = tmp_path / "r.json"
-    code = main(["benchmark", "--controller", "fakes:FakeC1Tight", "--against", "fakes:FakeC1",
-                 *FAKE, "--scenario", str(_short_file(tmp_path)), "--noise", "0.05,0.1",
-                 "--seed", "4", "--json", str(out)])
-    assert code == 0
-    text = capsys.readouterr().out
+    text, report = _fake_benchmark(tmp_path, capsys, "--noise", "0.05,0.1", "--seed", "4")
     assert "seed 4, the same noise for every controller" in text and "measured" in text
-    report = json.loads(out.read_text())
     nz = report["noise"]
     assert nz["seeds"] == [4] and nz["level"] is None and report["seed"] == 4
     # the plain entries (measured outputs, as without noise) are the noise section's measured
