@@ -108,7 +108,9 @@ SURFACE_SIGMA_K = 0.07
 #: Largest σ accepted in the numeric form, °C or K: the outputs move by a few kelvin over a
 #: whole scenario, so a larger noise is a typing error, not an experiment.
 NOISE_MAX = 10.0
-#: Most noise seeds one benchmark runs (each seed is one run per controller).
+#: Most noise seeds one benchmark runs: each seed is one run per controller (0.2-1 s each on
+#: pid2018), and a spread over the seeds is settled long before 1000 (its relative error falls
+#: as 1/sqrt(2(N-1)), 2 % at 1000), so a larger N is a typing error.
 NOISE_SEEDS_MAX = 1000
 #: The two kinds of output the indices are read on, headline first
 #: (:data:`refrig.benchmark.indices.OUTPUT_COLUMNS`).
