@@ -1,7 +1,8 @@
 """The benchmark: scenarios, the closed-loop runner, the indices, the baselines C1 and C2, sweeps.
 
 Modules: :mod:`~refrig.benchmark.scenario` (scenario files, random scenarios),
-:mod:`~refrig.benchmark.margin` (the margin rule), :mod:`~refrig.benchmark.runner`
+:mod:`~refrig.benchmark.margin` (the margin rule), :mod:`~refrig.benchmark.mismatch` (runs on
+a plant variant: its own steady start), :mod:`~refrig.benchmark.runner`
 (one closed-loop run), :mod:`~refrig.benchmark.indices` (IAE, ITAE, IAVU, relative indices, J),
 :mod:`~refrig.benchmark.baselines` (C1 and C2: tuning rule, frozen parameters),
 :mod:`~refrig.benchmark.sweeps` (many runs in parallel, cached), :mod:`~refrig.benchmark.registry`
@@ -21,6 +22,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                  "write_validation_set"),
     "margin": ("DEFAULT_RULE", "MarginReport", "MarginRule", "SegmentMargin", "check_margin",
                "check_segment"),
+    "mismatch": ("START_TOLERANCE", "PlantFile", "UnreachableStart", "start_on_plant"),
     "runner": ("COLUMNS", "PartialRunError", "RunResult", "make_plant", "new_simulator",
                "real_pair", "run_closed_loop", "write_csv_atomic"),
     "indices": ("WEIGHTS", "combined_index", "iae", "iavu", "itae", "ratio", "raw_indices",

@@ -24,6 +24,8 @@ One error path serves every command (:func:`run_command`), so a new command gets
 * Ctrl-C (``KeyboardInterrupt``) is reported as one line, exit code 130;
 * any other exception is a bug in refrig: one line, exit code 1;
 * usage errors found by argparse also exit with 2;
+* a plant of ``--plant-params`` that cannot hold the scenario's initial references is reported
+  by the command itself as one line, exit code 3 (``refrig.cli.run.EXIT_UNREACHABLE``);
 * warnings are printed as one line each (``refrig: warning: ...``).
 
 Tracebacks are shown only with ``--debug`` (before or after the command's name). Commands write
@@ -91,6 +93,8 @@ COMMANDS: list[Command] = [
             cli_plant.add_step_response_arguments, cli_plant.run_step_response),
     Command("calibrate", "Recompute the calibrated plant parameters; write them to the file",
             cli_plant.add_calibrate_arguments, cli_plant.run_calibrate),
+    Command("plant", "Plant variants: write the variant of a seed as a parameter file (sample)",
+            cli_plant.add_plant_arguments, cli_plant.run_plant),
     Command("identify", "Identify the 4th-order model from step experiments; write it to data/",
             cli_identify.add_arguments, cli_identify.run),
     Command("scenario", "Random scenarios (random), the margin rule (check), the validation set",

@@ -12,6 +12,11 @@ and writes them into it (or into a copy), leaving every other line as it is.
 open-loop step of one input from the nominal steady state (the step at t = 10 s) and writes the
 record: ``t`` and every input, disturbance, output and cycle variable at each sample.
 
+``refrig plant sample --seed S --out FILE.toml`` writes the plant variant of seed ``S``
+(:func:`refrig.plant.variants.write_parameter_file`): a full parameter file, each parameter with
+a ``variation`` range in the nominal file multiplied by a log-uniform factor in that range;
+``--plant-params FILE.toml`` on ``simulate``, ``benchmark`` and ``scenario check`` runs it.
+
 Bad input (an input outside [10, 100] % or [30, 50] Hz, a non-finite number, an unwritable
 file) and a plant leaving its valid region are reported as one line with exit code 2, and
 nothing is written: the file is written only after the computation succeeded, atomically.
@@ -209,4 +214,43 @@ def run_calibrate(args: argparse.Namespace) -> int:
               f"{values[name] / old - 1:+.2e})")
     write_calibration(values, args.parameters, out)
     print(f"wrote {out}")
+    return 0
+
+
+# --- plant sample -------------------------------------------------------------------------------
+
+
+def add_plant_arguments(parser: argparse.ArgumentParser) -> None:
+    from refrig.paths import PLANT_PARAMETERS_FILE
+
+    sub = parser.add_subparsers(title="plant commands", metavar="ACTION", dest="action")
+    smp = sub.add_parser("sample", help="write the plant variant of a seed as a parameter file",
+                         description="Write the plant variant of a seed (every parameter with a "
+                                     "variation range drawn log-uniformly in it) as a parameter "
+                                     "file.")
+    smp.add_argument("--seed", type=int, required=True, metavar="S",
+                     help="seed of the variant, an integer in [0, 2**32 - 1]")
+    smp.add_argument("--out", required=True, type=Path, metavar="FILE.toml",
+                     help="the parameter file to write")
+    smp.add_argument("--parameters", type=Path, default=PLANT_PARAMETERS_FILE, metavar="FILE",
+                     help="the nominal parameter file with the ranges (default: "
+                          "data/input/plant/parameters.toml)")
+
+
+def run_plant(args: argparse.Namespace) -> int:
+    if getattr(args, "action", None) != "sample":
+        raise ValueError("an action is required: sample")
+    from refrig.paths import PLANT_PARAMETERS_FILE
+    from refrig.plant.variants import check_seed, write_parameter_file
+
+    seed = check_seed(args.seed, "--seed")
+    if not args.parameters.is_file():
+        raise ValueError(f"--parameters {args.parameters}: no such file")
+    out = check_writable_file(args.out, "--out", inputs=[args.parameters, PLANT_PARAMETERS_FILE])
+    command = f"refrig plant sample --seed {seed} --out {args.out}"
+    if args.parameters.resolve() != PLANT_PARAMETERS_FILE.resolve():
+        command += f" --parameters {args.parameters}"
+    path, variant = write_parameter_file(seed, out, command=command, base=args.parameters)
+    n = len(variant.as_dict())
+    print(f"wrote {path}: plant variant of seed {seed} ({n} parameters)")
     return 0

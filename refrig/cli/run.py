@@ -12,6 +12,12 @@ the raw IAE, ITAE and IAVU of every run.
 Both take ``--params FILE.toml``: the parameters of the controller under test, read and checked
 by :func:`refrig.control.parameters.read_params` (the file ``refrig tune --out`` writes).
 
+Both take ``--plant-params FILE.toml``: the plant simulated is built from that parameter file
+(e.g. a variant written by ``refrig plant sample``), and every run starts from its steady state
+meeting the scenario's initial references (:mod:`refrig.benchmark.mismatch`); the controllers
+keep the nominal model and gains. A plant that cannot hold those references is reported in one
+line with exit code :data:`EXIT_UNREACHABLE` (3), nothing run and nothing written.
+
 A controller is a registered name (``open-loop``, ``c1``, ``c2``, ...) or ``module:Class`` for a
 user's own (see :mod:`refrig.control.protocol`). Bad input (unknown controller, bad scenario file,
 unwritable output, noise without a seed) and a plant leaving its valid region are reported as one
@@ -31,8 +37,9 @@ from pathlib import Path
 from refrig.benchmark.sweeps import DEFAULT_PLANT
 from refrig.files import check_writable_dir, check_writable_file, write_text_atomic
 
-#: The plant used unless ``--plant`` says otherwise.
-
+#: Exit code when the plant of ``--plant-params`` cannot hold the scenario's initial references
+#: (distinct from bad input, 2, and from a bug, 1: a study leaves such a plant out of J).
+EXIT_UNREACHABLE = 3
 
 # --- shared options ---------------------------------------------------------------------------
 
@@ -54,12 +61,51 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
         "--plant", default=DEFAULT_PLANT, metavar="MODULE:CLASS",
         help=f"plant simulator class, made without arguments (default: {DEFAULT_PLANT})",
     )
+    add_plant_params_argument(parser)
     parser.add_argument("--progress", action="store_true", help="show a progress bar per run")
     parser.add_argument(
         "--params", default=None, metavar="FILE.toml",
         help="parameters of the controller (under test) from a TOML file, e.g. the one "
              "`refrig tune --out` writes (see refrig.control.parameters)",
     )
+
+
+def add_plant_params_argument(parser: argparse.ArgumentParser) -> None:
+    """The ``--plant-params FILE`` option (simulate, benchmark, scenario check)."""
+    parser.add_argument(
+        "--plant-params", default=None, metavar="FILE.toml",
+        help="build the plant from this parameter file (format of "
+             "data/input/plant/parameters.toml, e.g. from `refrig plant sample`); runs start "
+             "from its steady state at the scenario's initial references",
+    )
+
+
+def plant_file(args: argparse.Namespace):
+    """The :class:`~refrig.benchmark.mismatch.PlantFile` of ``--plant-params``, or None."""
+    from refrig.benchmark.mismatch import PlantFile
+
+    if getattr(args, "plant_params", None) is None:
+        return None
+    if getattr(args, "plant", DEFAULT_PLANT) != DEFAULT_PLANT:
+        raise ValueError("--plant-params builds the project's plant from a parameter file; it "
+                         f"cannot be combined with --plant {args.plant}")
+    return PlantFile(args.plant_params)
+
+
+def start_or_report(plant, scenario, command: str):
+    """The scenario started on ``plant`` (a PlantFile or None), or None after printing why the
+    plant cannot hold its initial references (one line on stderr)."""
+    import sys
+
+    from refrig.benchmark.mismatch import UnreachableStart, start_on_plant
+
+    if plant is None:
+        return scenario
+    try:
+        return start_on_plant(plant.plant, scenario)
+    except UnreachableStart as exc:
+        print(f"refrig {command}: unreachable: {plant.path}: {exc}", file=sys.stderr)
+        return None
 
 
 #: Largest noise standard deviation accepted, °C or K: the outputs move by a few kelvin over a
@@ -90,10 +136,14 @@ def _parse_noise(text: str | None, seed: int | None):
     return values[0] if len(values) == 1 else values
 
 
-def _plant_factory(spec: str):
-    """A callable making a new, checked plant from ``--plant``; the import is tried at once."""
+def _plant_factory(spec: str, plant=None):
+    """A callable making a new, checked plant from ``--plant`` (the import is tried at once), or
+    a new simulator of ``plant`` (a PlantFile, from ``--plant-params``)."""
     from refrig.benchmark.runner import make_plant
     from refrig.control.protocol import ControllerError, import_object
+
+    if plant is not None:
+        return plant.simulator
 
     try:
         import_object(spec, role="plant")
@@ -152,10 +202,14 @@ def run_simulate(args: argparse.Namespace) -> int:
     check_writable_file(out, "--out")
     noise = _parse_noise(args.noise, args.seed)
     scenario = load_scenario(args.scenario)
-    check_writable_file(out, "--out", inputs=[scenario.source])
-    plant_factory = _plant_factory(args.plant)
+    check_writable_file(out, "--out", inputs=[scenario.source, args.plant_params])
+    plant = plant_file(args)
+    plant_factory = _plant_factory(args.plant, plant)
     params = _read_params(args)
     controller = _make_controllers([args.controller], params)[args.controller]
+    scenario = start_or_report(plant, scenario, "simulate")
+    if scenario is None:
+        return EXIT_UNREACHABLE
     result = _run(controller, scenario, plant_factory, noise, args.seed, args.progress)
     result.to_csv(out)
     meta = result.meta
@@ -277,7 +331,10 @@ def format_table(report: dict) -> str:
     refs = report["against"]
     keys = list(report["relative"][refs[0]])
     head = f"{'index':<12}" + "".join(f"{'vs ' + r:>14}" for r in refs)
-    lines = [f"{report['controller']} on {report['scenario']['name']}", head, "-" * len(head)]
+    title = f"{report['controller']} on {report['scenario']['name']}"
+    if report.get("plant_params"):
+        title += f" (plant {report['plant_params']['path']})"
+    lines = [title, head, "-" * len(head)]
     for key in keys:
         if key == "J":
             lines.append("-" * len(head))
@@ -303,7 +360,7 @@ def run_benchmark(args: argparse.Namespace) -> int:
     noise = _parse_noise(args.noise, args.seed)
     scenario = load_scenario(args.scenario)
     if json_path is not None:
-        check_writable_file(json_path, "--json", inputs=[scenario.source])
+        check_writable_file(json_path, "--json", inputs=[scenario.source, args.plant_params])
     csv_dir = Path(args.csv_dir) if args.csv_dir else None
     names = {spec: _csv_name(spec) for spec in dict.fromkeys([args.controller, *args.against])}
     if csv_dir is not None:
@@ -314,11 +371,18 @@ def run_benchmark(args: argparse.Namespace) -> int:
             raise ValueError(f"--csv-dir: controller names give the same file names {names}")
         for name in names.values():
             check_writable_file(csv_dir / name, "--csv-dir",
-                                inputs=[scenario.source, json_path])
-    plant_factory = _plant_factory(args.plant)
+                                inputs=[scenario.source, json_path, args.plant_params])
+    plant = plant_file(args)
+    plant_factory = _plant_factory(args.plant, plant)
     params = _read_params(args)
+    scenario = start_or_report(plant, scenario, "benchmark")
+    if scenario is None:
+        return EXIT_UNREACHABLE
     report, runs = benchmark(args.controller, args.against, scenario, plant_factory, noise,
                              args.seed, args.progress, params)
+    if plant is not None:
+        report["plant_params"] = {**plant.describe(),
+                                  "initial_inputs": [float(v) for v in scenario.u0]}
     print(format_table(report))
     if csv_dir is not None:
         for spec, run in runs.items():

@@ -5,11 +5,11 @@ scenario of seed ``S`` (:func:`refrig.benchmark.scenario.random_scenario`): the 
 event of the benchmark schedule at random times and sizes, every segment held with margin (and,
 with ``--saturation-episode``, one r2 step up that no steady state with N <= 50 Hz can follow).
 
-``refrig scenario check NAME_OR_FILE`` applies the margin rule
+``refrig scenario check NAME_OR_FILE [--plant-params FILE]`` applies the margin rule
 (:func:`refrig.benchmark.margin.check_margin`) to a named scenario (``pid2018``,
 ``capacity-stress``) or a scenario file, prints the table of the segments (the steady-state
 inputs and their margins, or why there is none) and exits with 1 when the rule fails, naming the
-failing segments.
+failing segments; with ``--plant-params`` on the plant of that parameter file (a variant).
 
 ``refrig scenario validation [--out-dir DIR]`` writes the validation scenarios, seeds
 1001 to 1050, into ``data/generated/scenarios/validation`` (or ``DIR``).
@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from refrig.cli.run import add_plant_params_argument, plant_file
 from refrig.files import check_writable_file
 
 #: Exit code of ``check`` when the scenario breaks the margin rule.
@@ -42,6 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                      "fails.")
     chk.add_argument("scenario", metavar="NAME_OR_FILE",
                      help="a scenario name in data/input/scenarios or a scenario file")
+    add_plant_params_argument(chk)
     val = sub.add_parser("validation", help="write the validation scenarios (seeds 1001-1050)",
                          description="Write the validation scenarios, seeds 1001 to 1050.")
     val.add_argument("--out-dir", default=None, metavar="DIR",
@@ -80,11 +82,13 @@ def run_check(args: argparse.Namespace) -> int:
     from refrig.benchmark.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
-    report = check_margin(scenario)
+    plant = plant_file(args)
+    report = check_margin(scenario, None if plant is None else plant.plant)
     table = report.table.drop(columns=["note"])
     with pd.option_context("display.width", 200, "display.max_columns", None):
         print(f"scenario {scenario.name} ({scenario.source}); margin rule: "
-              f"{report.rule.describe()} in every segment not declared a saturation segment")
+              f"{report.rule.describe()} in every segment not declared a saturation segment"
+              + ("" if plant is None else f"; plant {plant.path}"))
         times = {c: "{:g}".format for c in ("from (s)", "to (s)")}
         print(table.to_string(index=False, formatters=times, float_format=lambda x: f"{x:.3f}"))
     for s in report.segments:

@@ -7,7 +7,8 @@ states, linearization, the sampled simulator), :mod:`~refrig.plant.compiled` (th
 of its compiled functions), :mod:`~refrig.plant.calibration` (valve coefficient, displacement
 and charge on the operating point), :mod:`~refrig.plant.responses` (open-loop runs, step
 responses, inputs for given outputs), :mod:`~refrig.plant.analysis` (RGA, steady-state maps,
-reachability of references).
+reachability of references), :mod:`~refrig.plant.variants` (plant variants sampled from the
+parameters' stated ranges).
 """
 
 from refrig._exports import lazy_exports
@@ -23,7 +24,8 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                    "P_SATURATION_PA", "R404A", "CacheDamaged", "Cheb1D", "Cheb2D",
                    "air_properties", "cache_dir", "coolprop_version", "fit_cache_path",
                    "glycol_properties", "r404a"),
-    "equations": ("N_STATES", "STATE_NAMES", "X_SCALE", "Equations", "PlantParameters"),
+    "equations": ("N_STATES", "STATE_NAMES", "VARIATION_MAX", "X_SCALE", "Equations",
+                  "PlantParameters"),
     "model": ("ZONE_MIN_FRACTION", "Linearization", "Plant", "PlantSimulator", "SteadyState",
               "default_plant"),
     "compiled": ("CFLAGS", "FORMAT", "MANIFEST", "OPT", "artefact_key", "build", "cache_root",
@@ -34,4 +36,6 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                  "reachability", "relative_gain_array", "saturated_steady_state",
                  "scenario_segments", "settling_check",
                  "steady_state_grid", "time_constants_s", "valve_for_superheat"),
+    "variants": ("SEED_RANGE", "check_seed", "differences", "parameter_file_text",
+                 "sample_variant", "write_parameter_file"),
 })

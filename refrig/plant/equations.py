@@ -47,7 +47,8 @@ from refrig.paths import PLANT_PARAMETERS_FILE
 from refrig.plant.properties import air_properties, glycol_properties, r404a
 from refrig.plant.signals import D0, U_MAX, U_MIN, ZERO_CELSIUS_K
 
-__all__ = ["N_STATES", "STATE_NAMES", "X_SCALE", "Equations", "PlantParameters"]
+__all__ = ["N_STATES", "STATE_NAMES", "VARIATION_MAX", "X_SCALE", "Equations",
+           "PlantParameters"]
 
 #: Names of the 14 states, in their order (zone fractions, pressures, enthalpies, temperatures).
 STATE_NAMES = (
@@ -66,6 +67,13 @@ X_SCALE = np.array([1, 1e5, 1e4, 1, 1, 1e5, 1e4, 1, 1, 1, 1, 1, 1, 1], dtype=flo
 #: Sections of the parameter file and the prefixes of their fields in PlantParameters.
 _SECTIONS = {"evaporator": "evap_", "condenser": "cond_", "compressor": "comp_",
              "valve": "valve_", "cycle": ""}
+#: Fields an entry of the parameter file may have.
+_ENTRY_KEYS = frozenset({"value", "reason", "calibrated", "variation", "variation_reason"})
+#: Largest factor a ``variation`` range may span either way: a parameter known to less than a
+#: factor of 3 is not a tolerance of a built plant but a different design.
+VARIATION_MAX = 3.0
+#: Fields of PlantParameters that are not parameter values.
+_NOT_VALUES = ("reasons", "variations", "variation_reasons")
 
 
 @dataclass
@@ -102,21 +110,39 @@ class PlantParameters:
     nominal_subcooling_K: float
     refrigerant_flow_nominal_kg_s: float
     reasons: dict = field(default_factory=dict, repr=False, compare=False)
-
+    #: name -> (lo, hi): the relative range a real plant's value may take (``variation``)
+    variations: dict = field(default_factory=dict, repr=False, compare=False)
+    #: name -> why that range (``variation_reason``)
+    variation_reasons: dict = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
     def load(cls, path: str | Path = PLANT_PARAMETERS_FILE) -> PlantParameters:
-        """Read a parameter file (see ``data/input/plant/parameters.toml``)."""
+        """Read a parameter file (see ``data/input/plant/parameters.toml``).
+
+        An entry is ``{ value = ..., reason = "..." }``, optionally with ``calibrated = true``
+        and with ``variation = [lo, hi]`` (the factors, relative to the value, that a real plant
+        may differ by: ``0 < lo <= 1 <= hi``, :data:`VARIATION_MAX` at most) together with
+        ``variation_reason = "..."`` (why that spread). Raises ValueError naming the entry when
+        one is malformed.
+        """
         path = Path(path)
         data = tomllib.loads(path.read_text())
-        values, reasons = {}, {}
+        values, reasons, variations, why = {}, {}, {}, {}
         for section, prefix in _SECTIONS.items():
             for key, entry in data.get(section, {}).items():
+                where = f"{path}: [{section}] {key}"
                 if not isinstance(entry, dict) or "value" not in entry:
-                    raise ValueError(f"{path}: [{section}] {key} needs a 'value' (and a 'reason')")
+                    raise ValueError(f"{where} needs a 'value' (and a 'reason')")
+                unknown = sorted(set(entry) - _ENTRY_KEYS)
+                if unknown:
+                    raise ValueError(f"{where}: unknown fields {unknown} (allowed: "
+                                     f"{sorted(_ENTRY_KEYS)})")
                 values[prefix + key] = float(entry["value"])
                 reasons[prefix + key] = entry.get("reason", "")
-        names = {f.name for f in fields(cls) if f.name != "reasons"}
+                if "variation" in entry or "variation_reason" in entry:
+                    variations[prefix + key] = _variation(where, entry)
+                    why[prefix + key] = entry["variation_reason"]
+        names = {f.name for f in fields(cls) if f.name not in _NOT_VALUES}
         missing = sorted(names - set(values))
         unknown = sorted(set(values) - names)
         if missing or unknown:
@@ -124,12 +150,33 @@ class PlantParameters:
         for k, v in values.items():
             if not math.isfinite(v) or v < 0:
                 raise ValueError(f"{path}: parameter {k} = {v} must be finite and non-negative")
-        return cls(**values, reasons=reasons)
+        return cls(**values, reasons=reasons, variations=variations,
+                   variation_reasons=why)
 
     def as_dict(self) -> dict[str, float]:
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "reasons"}
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in _NOT_VALUES}
 
 
+
+
+def _variation(where: str, entry: dict) -> tuple[float, float]:
+    """The checked ``variation = [lo, hi]`` of a parameter entry (with its reason)."""
+    rng = entry.get("variation")
+    reason = entry.get("variation_reason")
+    if not isinstance(reason, str) or not reason.strip():
+        raise ValueError(f"{where}: variation needs a variation_reason (a non-empty string "
+                         "saying why the value spreads that much)")
+    ok = (isinstance(rng, list) and len(rng) == 2
+          and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in rng))
+    if ok:
+        lo, hi = float(rng[0]), float(rng[1])
+        ok = (math.isfinite(lo) and math.isfinite(hi)
+              and 1.0 / VARIATION_MAX <= lo <= 1.0 <= hi <= VARIATION_MAX and lo < hi)
+    if not ok:
+        raise ValueError(f"{where}: variation = {rng!r} must be [lo, hi], two numbers with "
+                         f"{1 / VARIATION_MAX:g} <= lo <= 1 <= hi <= {VARIATION_MAX:g} and "
+                         "lo < hi (factors relative to the value)")
+    return lo, hi
 
 
 # --------------------------------------------------------------------------------------------
