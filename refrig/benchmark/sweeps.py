@@ -125,6 +125,12 @@ class RunSpec:
         Measurement noise standard deviation (y1 °C, y2 K).
     seed : int, optional
         Seed of the noise.
+    plant_params : str, optional
+        A plant parameter file (e.g. a variant from ``refrig plant sample``): the run is on the
+        project's plant built from it, started from its steady state at the scenario's initial
+        references (:mod:`refrig.benchmark.mismatch`); a plant that cannot hold them gives a
+        failed outcome whose error starts with ``UnreachableStart``. The cache key covers the
+        file's content.
     """
 
     controller: str
@@ -133,6 +139,7 @@ class RunSpec:
     plant: str = DEFAULT_PLANT
     noise_std: tuple | None = None
     seed: int | None = None
+    plant_params: str | None = None
 
     def __post_init__(self):
         from refrig.benchmark.registry import controller_names
@@ -147,10 +154,14 @@ class RunSpec:
             raise ValueError(f"params must be sorted by unique name, got {names}")
         if ":" not in self.plant:
             raise ValueError(f"plant must be 'module:attribute', got {self.plant!r}")
+        if self.plant_params is not None and self.plant != DEFAULT_PLANT:
+            raise ValueError("plant_params builds the project's plant; it cannot be combined "
+                             f"with plant = {self.plant!r}")
 
     @classmethod
     def make(cls, controller: str, scenario: str | Path = "pid2018", plant: str = DEFAULT_PLANT,
-             noise_std=None, seed: int | None = None, **params) -> RunSpec:
+             noise_std=None, seed: int | None = None, plant_params: str | Path | None = None,
+             **params) -> RunSpec:
         """A spec with its parameters in canonical form.
 
         Examples
@@ -163,7 +174,8 @@ class RunSpec:
             float(x) for x in (noise_std if hasattr(noise_std, "__len__") else (noise_std,) * 2)
         )
         return cls(controller=controller, params=canon, scenario=str(scenario), plant=plant,
-                   noise_std=noise, seed=seed)
+                   noise_std=noise, seed=seed,
+                   plant_params=None if plant_params is None else str(plant_params))
 
     @property
     def kwargs(self) -> dict:
@@ -174,16 +186,20 @@ class RunSpec:
         """A copy with some controller parameters changed (or added)."""
         merged = {**self.kwargs, **params}
         return RunSpec.make(self.controller, scenario=self.scenario, plant=self.plant,
-                            noise_std=self.noise_std, seed=self.seed, **merged)
+                            noise_std=self.noise_std, seed=self.seed,
+                            plant_params=self.plant_params, **merged)
 
     def to_json(self) -> str:
-        """A canonical JSON text of the spec (sorted keys; the cache key hashes it)."""
-        return json.dumps(
-            {"controller": self.controller, "params": [list(p) for p in self.params],
-             "scenario": self.scenario, "plant": self.plant,
-             "noise_std": self.noise_std, "seed": self.seed},
-            sort_keys=True,
-        )
+        """A canonical JSON text of the spec (sorted keys; the cache key hashes it).
+
+        ``plant_params`` appears only when set, so the specs on the nominal plant keep their
+        text."""
+        data = {"controller": self.controller, "params": [list(p) for p in self.params],
+                "scenario": self.scenario, "plant": self.plant,
+                "noise_std": self.noise_std, "seed": self.seed}
+        if self.plant_params is not None:
+            data["plant_params"] = self.plant_params
+        return json.dumps(data, sort_keys=True)
 
 
 @dataclass
@@ -240,6 +256,19 @@ def _plant_for(factory_spec: str):
     return plants[factory_spec]
 
 
+def _plant_file_for(path: str):
+    """The PlantFile of a parameter file, built once per (thread, path, content)."""
+    from refrig.benchmark.mismatch import PlantFile
+
+    files = getattr(_local, "plant_files", None)
+    if files is None:
+        files = _local.plant_files = {}
+    key = (path, _file_digest(path))
+    if key not in files:
+        files[key] = PlantFile(path)
+    return files[key]
+
+
 def run_spec(spec: RunSpec) -> RunOutcome:
     """Run one spec (the worker of :func:`run_many`; top-level, so it pickles for processes).
 
@@ -253,7 +282,14 @@ def run_spec(spec: RunSpec) -> RunOutcome:
 
     try:
         scenario = load_scenario(spec.scenario)
-        plant = _plant_for(spec.plant)
+        if spec.plant_params is None:
+            plant = _plant_for(spec.plant)
+        else:
+            from refrig.benchmark.mismatch import start_on_plant
+
+            plant_file = _plant_file_for(spec.plant_params)
+            scenario = start_on_plant(plant_file.plant, scenario)
+            plant = plant_file.simulator()
         controller = make_controller(spec.controller, **spec.kwargs)
         result = run_closed_loop(controller, scenario, plant=plant, noise_std=spec.noise_std,
                                  seed=spec.seed)
@@ -320,10 +356,22 @@ def _scenario_digest(scenario: str) -> str:
         return "unreadable"  # the run will fail with the scenario's own message
 
 
+def _file_digest(path: str) -> str:
+    """SHA-256 of a file's bytes (``unreadable`` if it cannot be read: the run reports why)."""
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return "unreadable"
+
+
 def cache_key(spec: RunSpec, version: str | None = None) -> str:
-    """The cache key of a spec: hash of its JSON, its scenario file and the code version."""
+    """The cache key of a spec: hash of its JSON, its scenario file, its plant parameter file
+    (if any) and the code version."""
     version = code_version() if version is None else version
-    text = "\n".join((spec.to_json(), _scenario_digest(spec.scenario), version))
+    parts = [spec.to_json(), _scenario_digest(spec.scenario), version]
+    if spec.plant_params is not None:
+        parts.append(_file_digest(spec.plant_params))
+    text = "\n".join(parts)
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 

@@ -41,8 +41,8 @@ SEED_RANGE = (0, 2**32 - 1)
 def check_seed(seed, option: str = "seed") -> int:
     """``seed`` as an int in :data:`SEED_RANGE`, else a ValueError naming ``option``."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise ValueError(f"{option} = {seed!r} must be an integer in [{SEED_RANGE[0]}, "
-                         f"{SEED_RANGE[1]}]")
+        raise ValueError(  # noqa: TRY004 - bad input is a ValueError (the CLI's one-line exit 2)
+            f"{option} = {seed!r} must be an integer in [{SEED_RANGE[0]}, {SEED_RANGE[1]}]")
     if not SEED_RANGE[0] <= int(seed) <= SEED_RANGE[1]:
         raise ValueError(f"{option} = {seed} is outside the allowed range [{SEED_RANGE[0]}, "
                          f"{SEED_RANGE[1]}]")
