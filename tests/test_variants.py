@@ -215,6 +215,27 @@ def test_a_variant_run_differs_from_the_nominal_one(variant_plant):
     assert diff.min() > 0.1  # N differs by more than 0.1 Hz all along
 
 
+def test_the_controllers_keep_their_nominal_design_on_a_variant(variant_plant):
+    # the MPC keeps the model identified on the nominal plant and C1 its frozen gains: a run on
+    # a variant reads them from data/generated and changes nothing there
+    from refrig.benchmark.baselines import load_baseline
+    from refrig.benchmark.registry import make_controller
+    from refrig.control.lti import LinearModel
+    from refrig.paths import BASELINES_DIR, IDENTIFIED_MODEL_FILE
+
+    stored = {p: p.read_bytes() for p in [IDENTIFIED_MODEL_FILE, *BASELINES_DIR.iterdir()]}
+    short = start_on_plant(variant_plant, load_scenario("pid2018").head(30.0))
+    rmpc, c1 = make_controller("rmpc"), make_controller("c1")
+    for controller in (rmpc, c1):
+        run_closed_loop(controller, short, plant=PlantSimulator(variant_plant))
+    identified = LinearModel.load(IDENTIFIED_MODEL_FILE)
+    for m in ("A", "B", "C", "D", "u_op", "y_op"):
+        assert np.array_equal(getattr(rmpc.model, m), getattr(identified, m)), m
+    frozen = load_baseline("c1")
+    assert c1.gains == tuple(frozen.gains) and np.array_equal(c1.M, frozen.M)
+    assert {p: p.read_bytes() for p in stored} == stored
+
+
 def test_an_unreachable_variant_is_reported(nominal):
     # half the displacement: the compressor cannot pull the glycol down to -22.15 °C
     weak = Plant(replace(nominal, comp_displacement_m3=0.5 * nominal.comp_displacement_m3),

@@ -5,7 +5,7 @@ Modules: :mod:`~refrig.report.results` (the paper's Table 2 beside ours, saturat
 :mod:`~refrig.report.mpc_diagnostics` (RMPC diagnostics), :mod:`~refrig.report.tables` (tables as
 Markdown, so the book numbers them as tables), :mod:`~refrig.report.identification_figures` (the
 tables and figures of an identification), :mod:`~refrig.report.plant_figures` (why steady states
-were not found), :mod:`~refrig.report.guideline_figures` (J over the guideline procedure's
+were not found), :mod:`~refrig.report.plant_variants` (the plant variants' ranges and starts), :mod:`~refrig.report.guideline_figures` (J over the guideline procedure's
 grids), :mod:`~refrig.report.tuning_figures` (the search history), :mod:`~refrig.report.tuning_studies` (the stored tuning studies, read and compared),
 :mod:`~refrig.report.performance` (speed figures, the stored peer comparison),
 :mod:`~refrig.report.reproducibility` (versions, machine, timings), :mod:`~refrig.report.beyond`
@@ -29,6 +29,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                                "pole_table", "predict"),
     "tuning_figures": ("plot_search_history",),
     "plant_figures": ("failure_kind", "failure_kinds", "step_table"),
+    "plant_variants": ("variant_starts_table", "variation_table"),
     "guideline_figures": ("plot_grid_heat",),
     "tuning_studies": ("OVERFIT_MAX", "RATIO_TARGET", "THIRTEEN_SCHEDULE_STUDIES", "StoredStudy",
                        "study_values", "targets_met", "thirteen_schedule_table"),
