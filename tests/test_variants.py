@@ -56,6 +56,16 @@ def variant_file(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
+def weak_file(tmp_path_factory, nominal):
+    """A plant with 70 % of the displacement: it cannot hold pid2018's initial references with
+    N <= 50 Hz (the nominal needs 36.45 Hz; the cooling scales with displacement times speed)."""
+    path = tmp_path_factory.mktemp("weak") / "weak.toml"
+    path.write_text(parameter_file_text(replace(
+        nominal, comp_displacement_m3=0.7 * nominal.comp_displacement_m3)))
+    return path
+
+
+@pytest.fixture(scope="module")
 def variant_plant(variant_file):
     return Plant(variant_file, jit=False)
 
@@ -236,12 +246,23 @@ def test_the_controllers_keep_their_nominal_design_on_a_variant(variant_plant):
     assert {p: p.read_bytes() for p in stored} == stored
 
 
-def test_an_unreachable_variant_is_reported(nominal):
-    # half the displacement: the compressor cannot pull the glycol down to -22.15 °C
-    weak = Plant(replace(nominal, comp_displacement_m3=0.5 * nominal.comp_displacement_m3),
-                 jit=False)
-    with pytest.raises(UnreachableStart, match="cannot hold the initial references"):
-        start_on_plant(weak, load_scenario("pid2018"))
+def test_an_unreachable_variant_is_reported(weak_file):
+    # the compressor cannot pull the glycol down to -22.15 °C: the report says by how much
+    weak = PlantFile(weak_file, jit=False)
+    for _ in range(2):  # the second answer comes from the plant file's memory, the same
+        with pytest.raises(UnreachableStart, match="cannot hold the initial references") as err:
+            weak.start(load_scenario("pid2018"))
+        assert "warmer than r1 = -22.15" in str(err.value)
+
+
+def test_a_plant_file_remembers_its_starts(variant_file):
+    pf = PlantFile(variant_file, jit=False)
+    scenario = load_scenario("pid2018")
+    first = pf.start(scenario)
+    assert pf.start(scenario) == first and len(pf._starts) == 1
+    # another schedule from the same initial point starts there too, with its own events
+    other = pf.start(scenario.head(100.0))
+    assert other.u0.tolist() == first.u0.tolist() and other.events != first.events
 
 
 # --- the command line ---------------------------------------------------------------------------
@@ -312,12 +333,9 @@ def test_simulate_refuses_to_overwrite_the_plant_file(tmp_path, capsys, variant_
     assert "input file" in capsys.readouterr().err and variant_file.read_bytes() == before
 
 
-def test_scenario_check_on_a_variant(tmp_path, capsys):
+def test_scenario_check_on_a_variant(tmp_path, capsys, weak_file):
     # a plant that needs more compressor speed fails the margin rule where the nominal holds it
-    weak = tmp_path / "weak.toml"
-    nominal = PlantParameters.load()
-    weak.write_text(parameter_file_text(replace(
-        nominal, comp_displacement_m3=0.7 * nominal.comp_displacement_m3)))
+    weak = weak_file
     short = write_scenario(load_scenario("pid2018").head(60.0), tmp_path / "short.toml")
     assert main(["scenario", "check", str(short)]) == 0
     capsys.readouterr()
@@ -339,6 +357,13 @@ def test_a_run_spec_on_a_plant_file(tmp_path, variant_file):
     assert key != cache_key(RunSpec.make("c1", plant_params=edited), version="v")
     with pytest.raises(ValueError, match="cannot be combined"):
         RunSpec.make("c1", plant="tests.fakes:FakeFOPDTPlant", plant_params=variant_file)
+
+
+def test_a_run_spec_on_an_unreachable_plant_fails_as_such(weak_file):
+    from refrig.benchmark.sweeps import RunSpec, run_spec
+
+    outcome = run_spec(RunSpec.make("c1", scenario="pid2018", plant_params=weak_file))
+    assert not outcome.ok and outcome.cacheable and outcome.error.startswith("UnreachableStart")
 
 
 def test_plant_file_records_its_hash(variant_file):

@@ -82,7 +82,7 @@ def start_on_plant(plant, scenario, tol: float = START_TOLERANCE):
     try:
         ss = inputs_for_outputs(plant, r0, d0, u_start=u0)
     except ValidRegionError as err:
-        raise UnreachableStart(f"{where}: {err}") from None
+        raise UnreachableStart(f"{where}: {_why_not(plant, scenario, err)}") from None
     err_y = float(np.max(np.abs(ss.y - r0)))
     outside = [f"{name} = {v:.2f} outside [{lo:g}, {hi:g}]"
                for name, v, lo, hi in zip(("Av", "N"), ss.u, U_MIN, U_MAX, strict=True)
@@ -95,6 +95,20 @@ def start_on_plant(plant, scenario, tol: float = START_TOLERANCE):
     data = scenario.to_mapping()
     data["initial"]["Av_pct"], data["initial"]["N_Hz"] = (float(v) for v in ss.u)
     return Scenario.from_mapping(data, source=scenario.source)
+
+
+def _why_not(plant, scenario, err) -> str:
+    """Why the initial point cannot be held: the margin rule's evidence (the glycol outlet
+    reached at full compressor speed with the valve holding the superheat), else ``err``."""
+    from refrig.benchmark.margin import check_segment
+    from refrig.plant.analysis import Segment
+
+    segment = Segment(0.0, scenario.Ts_s, scenario.r0, scenario.d0)
+    try:
+        reason = check_segment(plant, segment).reason
+    except ValidRegionError:
+        reason = ""
+    return reason or str(err)
 
 
 class PlantFile:
@@ -126,6 +140,25 @@ class PlantFile:
         self.sha256 = hashlib.sha256(self.path.read_bytes()).hexdigest()
         params = PlantParameters.load(self.path)
         self.plant = Plant(params, jit=jit)
+        self._starts = {}
+
+    def start(self, scenario):
+        """:func:`start_on_plant` of ``scenario``, remembered per initial point (the solve for
+        the steady inputs takes seconds; a study runs many controllers from the same start)."""
+        key = np.r_[scenario.r0, scenario.u0, scenario.d0].tobytes()
+        if key not in self._starts:
+            try:
+                self._starts[key] = start_on_plant(self.plant, scenario), None
+            except UnreachableStart as exc:
+                self._starts[key] = None, exc
+        started, error = self._starts[key]
+        if error is not None:
+            raise UnreachableStart(str(error))
+        if started.u0.tolist() == scenario.u0.tolist():
+            return scenario
+        data = scenario.to_mapping()
+        data["initial"]["Av_pct"], data["initial"]["N_Hz"] = (float(v) for v in started.u0)
+        return type(scenario).from_mapping(data, source=scenario.source)
 
     def simulator(self):
         """A new PlantSimulator on this plant (for one run)."""

@@ -285,10 +285,8 @@ def run_spec(spec: RunSpec) -> RunOutcome:
         if spec.plant_params is None:
             plant = _plant_for(spec.plant)
         else:
-            from refrig.benchmark.mismatch import start_on_plant
-
             plant_file = _plant_file_for(spec.plant_params)
-            scenario = start_on_plant(plant_file.plant, scenario)
+            scenario = plant_file.start(scenario)
             plant = plant_file.simulator()
         controller = make_controller(spec.controller, **spec.kwargs)
         result = run_closed_loop(controller, scenario, plant=plant, noise_std=spec.noise_std,

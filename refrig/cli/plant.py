@@ -189,11 +189,21 @@ def run_step_response(args: argparse.Namespace) -> int:
 # --- calibrate ----------------------------------------------------------------------------------
 
 
-def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
+def _add_parameters_option(parser: argparse.ArgumentParser, what: str) -> None:
     from refrig.paths import PLANT_PARAMETERS_FILE
 
     parser.add_argument("--parameters", type=Path, default=PLANT_PARAMETERS_FILE, metavar="FILE",
-                        help="the plant's parameter file (default: data/input/plant/parameters.toml)")
+                        help=f"{what} (default: data/input/plant/parameters.toml)")
+
+
+def _existing_parameters(args: argparse.Namespace) -> Path:
+    if not args.parameters.is_file():
+        raise ValueError(f"--parameters {args.parameters}: no such file")
+    return args.parameters
+
+
+def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
+    _add_parameters_option(parser, "the plant's parameter file")
     parser.add_argument("--out", type=Path, default=None, metavar="FILE",
                         help="where to write the calibrated file (default: --parameters, "
                              "in place)")
@@ -203,8 +213,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     from refrig.plant.calibration import CALIBRATED, calibrate, write_calibration
     from refrig.plant.model import Plant
 
-    if not args.parameters.is_file():
-        raise ValueError(f"--parameters {args.parameters}: no such file")
+    _existing_parameters(args)
     out = check_writable_file(args.parameters if args.out is None else args.out, "--out")
     plant = Plant(args.parameters)
     values = calibrate(plant)
@@ -221,8 +230,6 @@ def run_calibrate(args: argparse.Namespace) -> int:
 
 
 def add_plant_arguments(parser: argparse.ArgumentParser) -> None:
-    from refrig.paths import PLANT_PARAMETERS_FILE
-
     sub = parser.add_subparsers(title="plant commands", metavar="ACTION", dest="action")
     smp = sub.add_parser("sample", help="write the plant variant of a seed as a parameter file",
                          description="Write the plant variant of a seed (every parameter with a "
@@ -232,9 +239,7 @@ def add_plant_arguments(parser: argparse.ArgumentParser) -> None:
                      help="seed of the variant, an integer in [0, 2**32 - 1]")
     smp.add_argument("--out", required=True, type=Path, metavar="FILE.toml",
                      help="the parameter file to write")
-    smp.add_argument("--parameters", type=Path, default=PLANT_PARAMETERS_FILE, metavar="FILE",
-                     help="the nominal parameter file with the ranges (default: "
-                          "data/input/plant/parameters.toml)")
+    _add_parameters_option(smp, "the nominal parameter file with the ranges")
 
 
 def run_plant(args: argparse.Namespace) -> int:
@@ -244,8 +249,7 @@ def run_plant(args: argparse.Namespace) -> int:
     from refrig.plant.variants import check_seed, write_parameter_file
 
     seed = check_seed(args.seed, "--seed")
-    if not args.parameters.is_file():
-        raise ValueError(f"--parameters {args.parameters}: no such file")
+    _existing_parameters(args)
     out = check_writable_file(args.out, "--out", inputs=[args.parameters, PLANT_PARAMETERS_FILE])
     command = f"refrig plant sample --seed {seed} --out {args.out}"
     if args.parameters.resolve() != PLANT_PARAMETERS_FILE.resolve():

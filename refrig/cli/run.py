@@ -97,12 +97,12 @@ def start_or_report(plant, scenario, command: str):
     plant cannot hold its initial references (one line on stderr)."""
     import sys
 
-    from refrig.benchmark.mismatch import UnreachableStart, start_on_plant
+    from refrig.benchmark.mismatch import UnreachableStart
 
     if plant is None:
         return scenario
     try:
-        return start_on_plant(plant.plant, scenario)
+        return plant.start(scenario)
     except UnreachableStart as exc:
         print(f"refrig {command}: unreachable: {plant.path}: {exc}", file=sys.stderr)
         return None
