@@ -124,6 +124,12 @@ def test_a_malformed_range_is_refused_naming_the_field(tmp_path, fields, message
     assert message in str(err.value)
 
 
+def test_a_file_that_is_not_toml_is_refused_naming_it(tmp_path):
+    path = _write(tmp_path / "broken.toml", "[evaporator\nlength_m = 6\n")
+    with pytest.raises(ValueError, match="broken.toml: not a valid TOML file"):
+        PlantParameters.load(path)
+
+
 def test_the_calibration_keeps_the_ranges(tmp_path):
     # write_calibration rewrites the calibrated values only: the ranges survive it
     from refrig.plant.calibration import write_calibration

@@ -213,8 +213,10 @@ def run_simulate(args: argparse.Namespace) -> int:
     result = _run(controller, scenario, plant_factory, noise, args.seed, args.progress)
     result.to_csv(out)
     meta = result.meta
+    on = "" if plant is None else (f" (plant {plant.path}, from Av = {scenario.u0[0]:.3f} %, "
+                                   f"N = {scenario.u0[1]:.3f} Hz)")
     print(
-        f"{meta['controller']} on {scenario.name}: {meta['samples']} samples in "
+        f"{meta['controller']} on {scenario.name}{on}: {meta['samples']} samples in "
         f"{meta['wall_s']:.2f} s ({meta['speed_factor']:.0f}x real time) -> {out}"
     )
     return 0

@@ -126,7 +126,10 @@ class PlantParameters:
         one is malformed.
         """
         path = Path(path)
-        data = tomllib.loads(path.read_text())
+        try:
+            data = tomllib.loads(path.read_text())
+        except tomllib.TOMLDecodeError as err:
+            raise ValueError(f"{path}: not a valid TOML file ({err})") from None
         values, reasons, variations, why = {}, {}, {}, {}
         for section, prefix in _SECTIONS.items():
             for key, entry in data.get(section, {}).items():
