@@ -379,3 +379,19 @@ def test_plant_file_records_its_hash(variant_file):
     assert pf.describe()["sha256"] == hashlib.sha256(variant_file.read_bytes()).hexdigest()
     assert isinstance(pf.simulator(), PlantSimulator)
     assert pd.notna(pf.plant.params.charge_kg)
+
+
+# --- the chapter's tables -----------------------------------------------------------------------
+
+
+def test_the_report_tables(nominal):
+    from refrig.report.plant_variants import variant_starts_table, variation_table
+
+    ranges = variation_table()
+    assert list(ranges.index) == list(nominal.variations)
+    assert ranges.loc["charge_kg", "reason"] == nominal.variation_reasons["charge_kg"]
+    short = load_scenario("pid2018").head(100.0)
+    starts = variant_starts_table(short, seeds=(SEED,))
+    assert list(starts.index) == ["nominal", f"variant {SEED}"] and starts["reachable"].all()
+    assert starts.loc["nominal", "Av (%)"] == short.u0[0]  # the nominal keeps the scenario's
+    assert starts.loc["nominal", "segments breaking the margin rule"] == 0

@@ -31,14 +31,18 @@ def variation_table(params=None) -> pd.DataFrame:
     return pd.DataFrame(rows).set_index("parameter")
 
 
-def variant_starts_table(scenario, seeds, jit: bool = False) -> pd.DataFrame:
+def variant_starts_table(scenario, seeds, jit: bool = False, margin: bool = True
+                         ) -> pd.DataFrame:
     """Where the variants of ``seeds`` start on ``scenario``: the steady inputs that hold its
     initial references, the outputs there, the energy balance's relative error; or why not.
 
     The first row is the nominal plant (its scenario's own initial inputs). ``jit=False``
     builds the variants without compiling them (the same numbers, no compile per variant).
+    ``margin`` adds the number of segments in which the plant breaks the margin rule
+    (:func:`refrig.benchmark.margin.check_margin`, a few seconds per plant) and the largest
+    steady compressor speed the held segments need.
     """
-
+    from refrig.benchmark.margin import check_margin
     from refrig.benchmark.mismatch import UnreachableStart, start_on_plant
     from refrig.plant.analysis import energy_balance_error
     from refrig.plant.equations import PlantParameters
@@ -62,4 +66,9 @@ def variant_starts_table(scenario, seeds, jit: bool = False) -> pd.DataFrame:
                      "y2 - r2 (K)": ss.y[1] - scenario.r0[1],
                      "energy balance error": energy_balance_error(ss.cycle),
                      "COP": ss.cycle["COP"], "note": ""})
+        if margin:
+            report = check_margin(scenario, plant)
+            speeds = [s.u[1] for s in report.segments if s.u is not None]
+            rows[-1].update({"segments breaking the margin rule": len(report.failures),
+                             "largest steady N (Hz)": max(speeds) if speeds else float("nan")})
     return pd.DataFrame(rows).set_index("plant")
