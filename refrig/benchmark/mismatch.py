@@ -114,6 +114,15 @@ def _why_not(plant, scenario, err) -> str:
 class PlantFile:
     """The plant of a parameter file, built (compiled) once and shared by every run.
 
+    Compilation: one compiled library per parameter set. Every parameter is a constant of the
+    compiled code, and the artefact's key (:mod:`refrig.plant.compiled`) hashes the parameter
+    values, so a variant gets its own library, built on its first use (about 5 s on two busy
+    cores, 2.2 MB on disk) and loaded in milliseconds afterwards; the nominal plant's library,
+    and so its runs, stay exactly as they are. Making the varied parameters run-time arguments
+    of one library instead would change the nominal plant's generated code (its constants
+    become inputs, which CasADi can no longer fold or simplify), so that its records would be
+    bit-identical only by luck, for a saving of seconds per variant.
+
     Parameters
     ----------
     path : str or Path
