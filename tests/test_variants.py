@@ -369,7 +369,8 @@ def test_a_run_spec_on_an_unreachable_plant_fails_as_such(weak_file):
     from refrig.benchmark.sweeps import RunSpec, run_spec
 
     outcome = run_spec(RunSpec.make("c1", scenario="pid2018", plant_params=weak_file))
-    assert not outcome.ok and outcome.cacheable and outcome.error.startswith("UnreachableStart")
+    assert not outcome.ok and outcome.cacheable and outcome.unreachable
+    assert not run_spec(RunSpec.make("c1", scenario="missing.toml")).unreachable
 
 
 def test_plant_file_records_its_hash(variant_file):

@@ -237,6 +237,12 @@ class RunOutcome:
     cacheable: bool = True
     cached: bool = False
 
+    @property
+    def unreachable(self) -> bool:
+        """The run was not made: the plant of ``spec.plant_params`` cannot hold the scenario's
+        initial references (a study leaves it out of J rather than counting it a failure)."""
+        return not self.ok and (self.error or "").startswith("UnreachableStart:")
+
 
 # --- the worker -----------------------------------------------------------------------------
 
