@@ -85,12 +85,13 @@ def test_study_values_names_every_quantity():
 
 def test_report_export_map_is_every_modules_public_names():
     import importlib
+    import pkgutil
 
     from refrig import report
 
-    modules = ("results", "benchmark_figures", "mpc_diagnostics", "tables",
-               "identification_figures", "plant_figures", "guideline_figures", "tuning_studies",
-               "performance", "reproducibility", "beyond")
+    # every module of the package, found on disk, so that a new module cannot be forgotten
+    modules = [m.name for m in pkgutil.iter_modules(report.__path__) if not m.name.startswith("_")]
+    assert {"results", "beyond", "tuning_studies", "tuning_figures"} <= set(modules)
     public = set()
     for m in modules:
         public |= set(importlib.import_module(f"refrig.report.{m}").__all__)
@@ -98,6 +99,6 @@ def test_report_export_map_is_every_modules_public_names():
     # the beyond study's file names and constants are reached as beyond.RUNS_FILE, ...
     kept_in_module = {n for n in beyond.__all__ if n.isupper()} - {
         "CONTROLLERS", "LINEAR_CONTROLLERS", "SCI_CANDIDATES"}
-    assert set(report.__all__) - {"plot_search_history"} == public - kept_in_module
+    assert set(report.__all__) == public - kept_in_module
     for name in set(report.__all__) - {"plot_search_history"}:
         assert getattr(report, name) is not None, name
