@@ -74,6 +74,14 @@ import pandas as pd
 
 from refrig.benchmark.indices import raw_indices, relative_indices
 from refrig.benchmark.scenario import Scenario
+from refrig.plant.sensors import (  # the sensors' numbers, re-exported here with their reasoning
+    DTSAT_DP_K_PA,
+    PRESSURE_SIGMA_PA,
+    PT100_SIGMA_C,
+    SENSOR_SIGMA,
+    SURFACE_SIGMA_K,
+    superheat_sigma_K,
+)
 
 __all__ = [
     "DTSAT_DP_K_PA",
@@ -95,16 +103,6 @@ __all__ = [
     "superheat_sigma_K",
 ]
 
-#: Random error of the Pt100 class-A sensor and its transmitter on Tsec_evap_out, °C (1 σ: the
-#: transmitter's ±0.1 K bound read as 2 σ).
-PT100_SIGMA_C = 0.05
-#: Random error of the evaporator pressure transducer, Pa (0.05 % of a 0-10 bar span).
-PRESSURE_SIGMA_PA = 500.0
-#: Slope of R404A's dew temperature against pressure at the operating point's evaporating
-#: pressure (1.62 bar, -35.2 °C), K/Pa (CoolProp; ``tests/test_noise.py`` recomputes it).
-DTSAT_DP_K_PA = 14.2e-5
-#: Random error of the clamp-on surface sensor on the suction pipe, K.
-SURFACE_SIGMA_K = 0.07
 #: Largest σ accepted in the numeric form, °C or K: the outputs move by a few kelvin over a
 #: whole scenario, so a larger noise is a typing error, not an experiment.
 NOISE_MAX = 10.0
@@ -115,17 +113,6 @@ NOISE_SEEDS_MAX = 1000
 #: The two kinds of output the indices are read on, headline first
 #: (:data:`refrig.benchmark.indices.OUTPUT_COLUMNS`).
 OUTPUT_KINDS = ("true", "measured")
-
-
-def superheat_sigma_K(pressure_sigma_Pa: float = PRESSURE_SIGMA_PA,
-                      dTsat_dp_K_Pa: float = DTSAT_DP_K_PA,
-                      surface_sigma_K: float = SURFACE_SIGMA_K) -> float:
-    """σ of the superheat computed from a pressure transducer and a surface sensor, K.
-
-    ``TSH = T_surface - T_sat(p)``; the two errors are independent, so their variances add:
-    ``sqrt((dT_sat/dp σp)² + σ_surface²)``.
-    """
-    return math.hypot(dTsat_dp_K_Pa * pressure_sigma_Pa, surface_sigma_K)
 
 
 @dataclass(frozen=True)
@@ -147,7 +134,7 @@ class NoiseLevel:
     sensors: str
 
 
-_SENSOR = (PT100_SIGMA_C, round(superheat_sigma_K(), 2))
+_SENSOR = SENSOR_SIGMA
 
 #: The named levels, by name.
 NOISE_LEVELS = {

@@ -127,6 +127,11 @@ class GeneralizedConditionalIntegral(ConditionalIntegral):
         Order of the Grünwald-Letnikov integral, in (0, 1]; 1 is the plain sum.
     memory : int or None
         Number of past samples in the Grünwald-Letnikov sum (``>= 1``); None keeps all.
+    filter_s, Ts_s : float
+        The low-pass of the condition's error (s; 0, the raw error) and the sampling period, as
+        in :class:`~refrig.control.conditional_integral.ConditionalIntegral`: every part of the
+        condition (the threshold, the settled window, the releases) reads the filtered error,
+        the sum the raw one.
 
     Attributes
     ----------
@@ -143,8 +148,9 @@ class GeneralizedConditionalIntegral(ConditionalIntegral):
     def __init__(self, K_I=PAPER_CONTROLLER.K_I, e_th=PAPER_CONTROLLER.e_th,
                  settle_window: int = 15,
                  settle_tol=0.0, settle_margin: float = 1.5, alpha: float = 1.0,
-                 memory: int | None = None):
-        super().__init__(K_I=K_I, e_th=e_th)  # checks K_I and e_th
+                 memory: int | None = None, filter_s: float = 0.0, Ts_s: float = 1.0):
+        # checks K_I, e_th, filter_s and Ts_s
+        super().__init__(K_I=K_I, e_th=e_th, filter_s=filter_s, Ts_s=Ts_s)
         settle_tol = np.broadcast_to(np.asarray(settle_tol, dtype=float).ravel(),
                                      self.K_I.shape)
         if np.any(~np.isfinite(settle_tol)) or np.any(settle_tol < 0):
@@ -164,13 +170,14 @@ class GeneralizedConditionalIntegral(ConditionalIntegral):
         self.reset()
 
     def reset(self) -> None:
-        """Empty the sum and the histories."""
+        """Empty the sum, the histories and the condition's filter."""
+        super().reset()
         p = self.K_I.size
         self.error_sum = np.zeros(p)
         self.last_included = np.zeros(p, dtype=bool)
         self.last_settled = np.zeros(p, dtype=bool)
         self.threshold = self.e_th.copy()
-        self._errors: list[np.ndarray] = []      # raw errors, last settle_window
+        self._window: list[np.ndarray] = []      # condition's errors, last settle_window
         self._saturated: list[bool] = []          # input at a bound, per sample noted
         self._buffer = np.zeros((256, p))         # ẽ(i), oldest first
         self._n_counted = 0
@@ -185,9 +192,9 @@ class GeneralizedConditionalIntegral(ConditionalIntegral):
 
     def _settled(self) -> np.ndarray:
         W = self.settle_window
-        if len(self._errors) < W or np.all(self.settle_tol == 0):
+        if len(self._window) < W or np.all(self.settle_tol == 0):
             return np.zeros(self.n_outputs, dtype=bool)
-        E = np.array(self._errors[-W:])
+        E = np.array(self._window[-W:])
         # the inputs that acted on these W errors: those applied after the previous W - 1
         # updates (the newest error was measured under the input of the update before it)
         sat = self._saturated[-(W - 1):] if W > 1 else []
@@ -202,10 +209,10 @@ class GeneralizedConditionalIntegral(ConditionalIntegral):
         """Count the current sample (if below the threshold in force) and return ``r_MPC(k+1)``,
         that is ``r_d(k+1) + K_I S_alpha(k)`` (arguments as the paper's ``update``: the desired
         reference ``r_d(k+1)`` and the measured output ``y(k)``)."""
-        r, e = self._error(r_d_next, y)
-        self._errors.append(e)
-        del self._errors[:-self.settle_window]
-        mag = np.abs(e)
+        r, e, e_c = self._errors(r_d_next, y)
+        self._window.append(e_c)
+        del self._window[:-self.settle_window]
+        mag = np.abs(e_c)
         raised = self.threshold > self.e_th
         # fall back to e_th: back in the paper's regime, a new transient, or an input at a bound
         release = raised & ((mag < self.e_th) | (mag >= self.threshold)
@@ -213,7 +220,7 @@ class GeneralizedConditionalIntegral(ConditionalIntegral):
         self.threshold = np.where(release, self.e_th, self.threshold)
         settled = self._settled() & (mag >= self.threshold)
         if settled.any():
-            window_max = np.abs(np.array(self._errors)).max(axis=0)
+            window_max = np.abs(np.array(self._window)).max(axis=0)
             self.threshold = np.where(settled, self.settle_margin * window_max, self.threshold)
         self.last_included = mag < self.threshold
         self.last_settled = self.last_included & (mag >= self.e_th)

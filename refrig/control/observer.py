@@ -56,6 +56,8 @@ from refrig.errors import CacheWarning
 from refrig.files import write_text_atomic
 from refrig.published import PAPER_CONTROLLER
 
+__all__ = ["DISCRETIZATIONS", "LinearEstimator", "LuenbergerObserver", "observer_gain"]
+
 DISCRETIZATIONS = ("zoh", "foh", "predictor")
 
 
@@ -164,7 +166,81 @@ def _store_gain(key: str, G: np.ndarray) -> None:
         pass
 
 
-class LuenbergerObserver:
+class LinearEstimator:
+    """What every sampled linear estimator of a :class:`~refrig.control.lti.LinearModel` shares:
+    the stepping ``x̂(t_k) = Phi x̂(t_k-1) + Gamma_u ũ(t_k-1) + Gamma_y0 ỹ(t_k-1) + Gamma_y1 ỹ(t_k)``.
+
+    A subclass sets ``model``, ``Ts_s``, ``Phi``, ``Gamma_u``, ``Gamma_y0`` and ``Gamma_y1`` and
+    calls :meth:`reset`; :class:`LuenbergerObserver` and
+    :class:`refrig.control.kalman.SteadyStateKalmanFilter` are its two. Use, at every sample
+    ``t_k``::
+
+        x_hat = est.update(y_k)   # the estimate at t_k (integrates the interval just ended)
+        ...                       # compute u_k from x_hat
+        est.hold(u_k)             # the input applied over [t_k, t_k+1)
+    """
+
+    model: LinearModel
+    Phi: np.ndarray
+    Gamma_u: np.ndarray
+    Gamma_y0: np.ndarray
+    Gamma_y1: np.ndarray
+
+    def error_matrix(self) -> np.ndarray:
+        """The sample-to-sample map ``Phi`` of the estimate (its error's, when the model is exact)."""
+        return self.Phi
+
+    def steady_state(self, u) -> np.ndarray:
+        """The model's steady state for the constant input ``u`` (plant units)."""
+        du = np.asarray(u, dtype=float) - self.model.u_op
+        # lstsq rather than solve: a model with an integrator has no unique steady state, and
+        # the least-norm one is a sensible start
+        return np.linalg.lstsq(self.model.A, -self.model.B @ du, rcond=None)[0]
+
+    def reset(self, x_hat0=None, u0=None) -> None:
+        """Start again: the estimate is ``x_hat0`` if given, else the steady state for ``u0``,
+        else 0; the next :meth:`update` returns it (no interval has elapsed yet)."""
+        n = self.model.n_states
+        if x_hat0 is not None:
+            x_hat0 = np.asarray(x_hat0, dtype=float).ravel()
+            if x_hat0.shape != (n,) or not np.all(np.isfinite(x_hat0)):
+                raise ValueError(f"x_hat0 must be {n} finite numbers, got {x_hat0}")
+            self.x_hat = x_hat0.copy()
+        elif u0 is not None:
+            self.x_hat = self.steady_state(u0)
+        else:
+            self.x_hat = np.zeros(n)
+        self._dy_prev = None
+        self._du_held = None
+
+    def update(self, y) -> np.ndarray:
+        """Take the measurement ``y(t_k)`` (plant units) and return the estimate at ``t_k``.
+
+        The first call after :meth:`reset` returns the initial estimate; every later call first
+        integrates the interval ``[t_k-1, t_k)`` with the input given to :meth:`hold`.
+        """
+        dy = np.asarray(y, dtype=float).ravel() - self.model.y_op
+        if self._dy_prev is not None:
+            if self._du_held is None:
+                raise RuntimeError(f"{type(self).__name__}.update: call hold(u) after "
+                                   "each update")
+            self.x_hat = (self.Phi @ self.x_hat + self.Gamma_u @ self._du_held
+                          + self.Gamma_y0 @ self._dy_prev + self.Gamma_y1 @ dy)
+        self._dy_prev = dy
+        self._du_held = None
+        return self.x_hat
+
+    def hold(self, u) -> None:
+        """The input (plant units) applied over ``[t_k, t_k+1)``, after :meth:`update`."""
+        self._du_held = np.asarray(u, dtype=float).ravel() - self.model.u_op
+
+    def output_estimate(self, u) -> np.ndarray:
+        """``y_op + C x̂ + D (u - u_op)``: the output the current estimate predicts."""
+        du = np.asarray(u, dtype=float) - self.model.u_op
+        return self.model.y_op + self.model.C @ self.x_hat + self.model.D @ du
+
+
+class LuenbergerObserver(LinearEstimator):
     """State observer of a :class:`~refrig.control.lti.LinearModel`, stepped once per sampling period.
 
     Use, at every sample ``t_k``::
@@ -242,58 +318,4 @@ class LuenbergerObserver:
                 slope = E[:, n + m + p:] / self.Ts_s
                 self.Gamma_y0 = E[:, n + m:n + m + p] - slope
                 self.Gamma_y1 = slope
-        self.x_hat = np.zeros(n)
-        self._dy_prev = None
-        self._du_held = None
-
-    def error_matrix(self) -> np.ndarray:
-        """The sample-to-sample map ``Phi`` of the estimate; eigenvalues ``exp(poles Ts)``."""
-        return self.Phi
-
-    def steady_state(self, u) -> np.ndarray:
-        """The model's steady state for the constant input ``u`` (plant units)."""
-        du = np.asarray(u, dtype=float) - self.model.u_op
-        # lstsq rather than solve: a model with an integrator has no unique steady state, and
-        # the least-norm one is a sensible start
-        return np.linalg.lstsq(self.model.A, -self.model.B @ du, rcond=None)[0]
-
-    def reset(self, x_hat0=None, u0=None) -> None:
-        """Start again: the estimate is ``x_hat0`` if given, else the steady state for ``u0``,
-        else 0; the next :meth:`update` returns it (no interval has elapsed yet)."""
-        n = self.model.n_states
-        if x_hat0 is not None:
-            x_hat0 = np.asarray(x_hat0, dtype=float).ravel()
-            if x_hat0.shape != (n,) or not np.all(np.isfinite(x_hat0)):
-                raise ValueError(f"x_hat0 must be {n} finite numbers, got {x_hat0}")
-            self.x_hat = x_hat0.copy()
-        elif u0 is not None:
-            self.x_hat = self.steady_state(u0)
-        else:
-            self.x_hat = np.zeros(n)
-        self._dy_prev = None
-        self._du_held = None
-
-    def update(self, y) -> np.ndarray:
-        """Take the measurement ``y(t_k)`` (plant units) and return the estimate at ``t_k``.
-
-        The first call after :meth:`reset` returns the initial estimate; every later call first
-        integrates the interval ``[t_k-1, t_k)`` with the input given to :meth:`hold`.
-        """
-        dy = np.asarray(y, dtype=float).ravel() - self.model.y_op
-        if self._dy_prev is not None:
-            if self._du_held is None:
-                raise RuntimeError("LuenbergerObserver.update: call hold(u) after each update")
-            self.x_hat = (self.Phi @ self.x_hat + self.Gamma_u @ self._du_held
-                          + self.Gamma_y0 @ self._dy_prev + self.Gamma_y1 @ dy)
-        self._dy_prev = dy
-        self._du_held = None
-        return self.x_hat
-
-    def hold(self, u) -> None:
-        """The input (plant units) applied over ``[t_k, t_k+1)``, after :meth:`update`."""
-        self._du_held = np.asarray(u, dtype=float).ravel() - self.model.u_op
-
-    def output_estimate(self, u) -> np.ndarray:
-        """``y_op + C x̂ + D (u - u_op)``: the output the current estimate predicts."""
-        du = np.asarray(u, dtype=float) - self.model.u_op
-        return self.model.y_op + self.model.C @ self.x_hat + self.model.D @ du
+        self.reset()

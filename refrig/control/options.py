@@ -27,9 +27,11 @@ from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
+from refrig.plant.sensors import SENSOR_SIGMA
 from refrig.published import PAPER_CONTROLLER
 
 __all__ = [
+    "ESTIMATORS",
     "FORMS",
     "KINDS",
     "NMPC_OPTIONS",
@@ -56,6 +58,11 @@ SCI_TOL_RATIO = 0.4
 
 #: The move weight that stands for "none" in a search point (the lower end of its range).
 NO_MOVE_WEIGHT = 1e-6
+
+#: The RMPC's state estimators: the paper's Luenberger observer
+#: (:class:`refrig.control.observer.LuenbergerObserver`) or a steady-state Kalman filter
+#: (:class:`refrig.control.kalman.SteadyStateKalmanFilter`).
+ESTIMATORS = ("luenberger", "kalman")
 
 
 class OptionError(ValueError):
@@ -412,6 +419,24 @@ RMPC_OPTIONS = Options(
            doc="'qp': the condensed QP; 'ipopt': multiple shooting with IPOPT"),
     Option("reference_preview", "bool", False,
            doc="use the scenario's reference at t_k+1 as r_d(k+1)"),
+    # estimation and a condition designed for the sensors' noise; the defaults are the paper's
+    # controller, and no named search space of refrig.tuning.space lists them
+    Option("estimator", "choice", "luenberger", choices=ESTIMATORS,
+           doc="state estimator: the paper's Luenberger observer or a steady-state Kalman "
+               "filter (its form follows observer_discretization)"),
+    Option("kalman_q", "float", 1e-4, 0.0, 1e6, low_open=True,
+           doc="Kalman filter's process noise: variance per sample of an input disturbance, "
+               "as a fraction of each input's range, squared (Q = q Bd S S' Bd')",
+           search=Search(1e-7, 1e-1, log=True,
+                         meanings=("Kalman process noise q (fraction of the input ranges)²",))),
+    Option("kalman_sigma", "vector", SENSOR_SIGMA, 0.0, 10.0, size=2, low_open=True,
+           unit="(°C, K)",
+           doc="Kalman filter's measurement noise σ (R = diag σ²); the sensor level's"),
+    Option("ci_filter_s", "float", 0.0, 0.0, 3600.0, unit="s",
+           doc="time constant of the low-pass on the measured output in the error that decides "
+               "the conditional integral's condition; 0: the paper's law (raw error)",
+           search=Search(0.0, 30.0, units=("s",),
+                         meanings=("time constant of the condition's output filter",))),
 )
 
 def _unsearched(name: str, **changes) -> Option:

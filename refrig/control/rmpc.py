@@ -3,7 +3,8 @@
 At every sample ``t_k`` (Ts = 1 s), :meth:`RMPC.step`:
 
 1. gives the measured ``y(t_k)`` to the observer and takes its estimate ``x̂(t_k)`` of the
-   identified model's state (:class:`refrig.control.observer.LuenbergerObserver`);
+   identified model's state (:class:`refrig.control.observer.LuenbergerObserver`, or with
+   ``estimator='kalman'`` a :class:`refrig.control.kalman.SteadyStateKalmanFilter`);
 2. updates the conditional integral with the measured ``y(t_k)`` and the desired reference,
    giving ``r_MPC`` (:class:`refrig.control.conditional_integral.ConditionalIntegral`);
 3. solves the optimal control problem from ``x̂(t_k)``::
@@ -39,10 +40,11 @@ import numpy as np
 
 from refrig.control._common import StepRecord, diag_weight, load_default_model, run_summary
 from refrig.control.conditional_integral import ConditionalIntegral
+from refrig.control.kalman import SteadyStateKalmanFilter, kalman_form
 from refrig.control.lti import LinearModel
-from refrig.control.observer import LuenbergerObserver, zoh_discretize
+from refrig.control.observer import LinearEstimator, LuenbergerObserver, zoh_discretize
 from refrig.control.ocp import CondensedQP, LinearQuadraticOCP, MultipleShootingSolver, condense
-from refrig.control.options import RMPC_OPTIONS
+from refrig.control.options import ESTIMATORS, RMPC_OPTIONS
 from refrig.plant.signals import U_MAX, U_MIN
 
 __all__ = ["RMPC", "SOLVERS", "make_rmpc", "nominal_closed_loop", "unconstrained_feedback"]
@@ -100,6 +102,19 @@ class RMPC:
         Sampling period, s.
     reference_preview : bool
         Use the scenario's reference at ``t_k+1`` as ``r_d(k+1)`` (see the module docstring).
+    estimator : {'luenberger', 'kalman'}
+        The paper's Luenberger observer (``observer_poles``), or a steady-state Kalman filter
+        designed for the sensors' noise (``kalman_q``, ``kalman_sigma``;
+        :class:`refrig.control.kalman.SteadyStateKalmanFilter`), in the current form for
+        ``observer_discretization='foh'`` and the predictor form for ``'predictor'``.
+    kalman_q : float
+        The Kalman filter's process noise (dimensionless, see :mod:`refrig.control.kalman`).
+    kalman_sigma : tuple
+        The Kalman filter's measurement noise σ (°C, K); the sensor level by default.
+    ci_filter_s : float
+        Time constant (s) of the first-order low-pass on the measured output in the error that
+        decides the conditional integral's condition; 0, the paper's law
+        (:class:`~refrig.control.conditional_integral.ConditionalIntegral`).
     keep_predictions : bool
         Keep the predicted output trajectory of every step (for "predicted vs realised" plots).
     name : str
@@ -142,6 +157,10 @@ class RMPC:
     rk4_steps: int = 4
     Ts_s: float = 1.0
     reference_preview: bool = _D["reference_preview"]
+    estimator: str = _D["estimator"]
+    kalman_q: float = _D["kalman_q"]
+    kalman_sigma: tuple = _D["kalman_sigma"]
+    ci_filter_s: float = _D["ci_filter_s"]
     keep_predictions: bool = True
     name: str = "rmpc"
 
@@ -180,16 +199,25 @@ class RMPC:
         else:
             self._nlp = MultipleShootingSolver(self.lq.to_ocp(), M=self.rk4_steps)
             self._solve = self._nlp.solve
-        self.observer = LuenbergerObserver(
-            model, poles=self.observer_poles, Ts_s=self.Ts_s,
-            discretization=self.observer_discretization,
-        )
-        self.ci = ConditionalIntegral(K_I=self.K_I, e_th=self.e_th)
+        self.observer = self._make_estimator()
+        self.ci = ConditionalIntegral(K_I=self.K_I, e_th=self.e_th, filter_s=self.ci_filter_s,
+                                      Ts_s=self.Ts_s)
         self._u_prev = None
         self._references = None
         self.history: list[StepRecord] = []
         self.n_failures = 0
         self.failures: list[tuple[float, str]] = []
+
+    def _make_estimator(self) -> LinearEstimator:
+        if self.estimator not in ESTIMATORS:
+            raise ValueError(f"estimator must be one of {ESTIMATORS}, got {self.estimator!r}")
+        if self.estimator == "kalman":
+            return SteadyStateKalmanFilter(
+                self.model, q=self.kalman_q, sigma_y=self.kalman_sigma, Ts_s=self.Ts_s,
+                form=kalman_form(self.observer_discretization),
+                input_scale=self.u_max - self.u_min)
+        return LuenbergerObserver(self.model, poles=self.observer_poles, Ts_s=self.Ts_s,
+                                  discretization=self.observer_discretization)
 
     # --- protocol ---------------------------------------------------------------------------
 

@@ -64,6 +64,7 @@ class RMPCGeneralizedCI(RMPC):
         self.ci = GeneralizedConditionalIntegral(
             K_I=self.K_I, e_th=self.e_th, settle_window=self.settle_window,
             settle_tol=self.settle_tol, alpha=self.alpha, memory=self.memory,
+            filter_s=self.ci_filter_s, Ts_s=self.Ts_s,
         )
 
     def step(self, t_s: float, y, r) -> np.ndarray:

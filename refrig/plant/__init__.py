@@ -7,7 +7,8 @@ states, linearization, the sampled simulator), :mod:`~refrig.plant.compiled` (th
 of its compiled functions), :mod:`~refrig.plant.calibration` (valve coefficient, displacement
 and charge on the operating point), :mod:`~refrig.plant.responses` (open-loop runs, step
 responses, inputs for given outputs), :mod:`~refrig.plant.analysis` (RGA, steady-state maps,
-reachability of references).
+reachability of references), :mod:`~refrig.plant.sensors` (the random errors of the sensors
+that read the outputs).
 """
 
 from refrig._exports import lazy_exports
@@ -34,4 +35,6 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                  "reachability", "relative_gain_array", "saturated_steady_state",
                  "scenario_segments", "settling_check",
                  "steady_state_grid", "time_constants_s", "valve_for_superheat"),
+    "sensors": ("DTSAT_DP_K_PA", "PRESSURE_SIGMA_PA", "PT100_SIGMA_C", "SENSOR_SIGMA",
+                "SURFACE_SIGMA_K", "superheat_sigma_K"),
 })

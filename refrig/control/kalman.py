@@ -1,0 +1,172 @@
+"""A steady-state Kalman filter for the RMPC, designed for the sensors' noise.
+
+The paper's Luenberger observer (:mod:`refrig.control.observer`) places its poles at -1 .. -4
+1/s, chosen for speed: under the sensors' noise it passes the noise to the state estimate and so
+to the inputs. A Kalman filter chooses its gain from the noise instead: the steady-state gain
+that minimizes the error covariance of the estimate for the model
+
+    x(k+1) = A_d x(k) + B_d ũ(k) + B_d S w(k),    ỹ(k) = C x(k) + D ũ(k) + v(k),
+
+with ``(A_d, B_d)`` the exact ZOH discretization of the identified model at ``Ts`` (the
+discretization of the ``'predictor'`` observer), ``w`` white with covariance ``q I`` and ``v``
+white with covariance ``R``.
+
+**Measurement noise** ``R = diag(σ²)`` with σ the sensors' random error per sample
+(:data:`refrig.plant.sensors.SENSOR_SIGMA`, the benchmark's ``sensor`` level, by default).
+
+**Process noise** ``Q = q B_d S Sᵀ B_dᵀ``, input-disturbance shaped. The identified model differs
+from the plant through what the inputs do to it (its gains and time constants are the
+identified ones, the heat loads enter the plant like an input change), so the mismatch the filter
+must follow is an unknown input added to ``ũ``: it acts along the columns of ``B_d``. A
+``q I`` shape would instead depend on the arbitrary coordinates of the identified realization
+(the states of an ERA model have no physical units), and would spread noise on directions no
+input or load reaches. ``S = diag(u_max - u_min)`` (Av %, N Hz) makes ``q`` dimensionless: ``q``
+is the variance per sample of that input disturbance as a fraction of each input's range,
+squared (``q = 1e-4``: 1 % of the range, 0.9 % valve opening and 0.2 Hz, per sample).
+
+**Forms**, following how the observer is stepped (``update(y_k)`` then ``hold(u_k)``,
+:class:`refrig.control.observer.LinearEstimator`):
+
+``'current'`` (the filtered form; the one for ``'foh'``, the default)
+    ``x̂⁻(k) = A_d x̂(k-1) + B_d ũ(k-1)``, then ``x̂(k) = x̂⁻(k) + M (ỹ(k) - C x̂⁻(k) - D ũ(k-1))``
+    with ``M = P Cᵀ (C P Cᵀ + R)⁻¹``: like the ``'foh'`` observer, the estimate handed to the MPC
+    at ``t_k`` uses the measurement of ``t_k``. (``D ũ`` uses the input held until ``t_k``: the
+    new one is not known yet; the identified model has ``D = 0``.)
+``'predictor'`` (for ``'predictor'``)
+    ``x̂(k+1) = A_d x̂(k) + B_d ũ(k) + L (ỹ(k) - C x̂(k) - D ũ(k))`` with ``L = A_d M``, python-
+    control's ``dlqe`` gain: the estimate at ``t_k`` uses the measurements up to ``t_k-1``.
+
+``P`` is the stabilizing solution of the discrete algebraic Riccati equation
+``P = A_d P A_dᵀ - A_d P Cᵀ (C P Cᵀ + R)⁻¹ C P A_dᵀ + Q`` (:func:`scipy.linalg.solve_discrete_are`),
+the covariance of the predicted estimate; the current estimate's is ``(I - M C) P``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+
+from refrig.control.lti import LinearModel, zoh_discretize
+from refrig.control.observer import LinearEstimator
+from refrig.plant.sensors import SENSOR_SIGMA
+from refrig.plant.signals import U_MAX, U_MIN
+
+__all__ = ["KALMAN_FORMS", "SteadyStateKalmanFilter", "kalman_form", "process_noise"]
+
+#: The forms of the filter (see the module docstring).
+KALMAN_FORMS = ("current", "predictor")
+
+
+def kalman_form(observer_discretization: str) -> str:
+    """The filter's form that steps like the observer ``observer_discretization``.
+
+    Raises
+    ------
+    ValueError
+        For ``'zoh'``: the observer that reads the measurement one sample late is kept for
+        comparison only (see :mod:`refrig.control.observer`); the Kalman filter has no such form.
+    """
+    forms = {"foh": "current", "predictor": "predictor"}
+    if observer_discretization not in forms:
+        raise ValueError(f"observer_discretization = {observer_discretization!r}: the Kalman "
+                         f"estimator needs one of {tuple(forms)} ('current' or 'predictor' form)")
+    return forms[observer_discretization]
+
+
+def process_noise(Bd: np.ndarray, q: float, input_scale) -> np.ndarray:
+    """``Q = q B_d S Sᵀ B_dᵀ`` with ``S = diag(input_scale)``: input-disturbance-shaped."""
+    G = np.asarray(Bd, dtype=float) * np.asarray(input_scale, dtype=float)
+    return q * (G @ G.T)
+
+
+class SteadyStateKalmanFilter(LinearEstimator):
+    """Steady-state Kalman filter of a :class:`~refrig.control.lti.LinearModel`, stepped as the
+    Luenberger observer (``update``, ``hold``, ``reset``; :class:`~refrig.control.observer.LinearEstimator`).
+
+    Parameters
+    ----------
+    model : LinearModel
+        The (identified) model, in deviation variables.
+    q : float
+        Process-noise intensity, ``> 0``, dimensionless: variance per sample of the input
+        disturbance as a fraction of each input's range (``input_scale``), squared.
+    sigma_y : sequence of float
+        Measurement noise σ per output, ``> 0`` (°C, K); the sensor level by default.
+    Ts_s : float
+        Sampling period, s.
+    form : {'current', 'predictor'}
+        See the module docstring (:func:`kalman_form` maps an observer discretization to it).
+    input_scale : sequence of float
+        ``S``, per input (Av %, N Hz); the benchmark's input ranges by default.
+
+    Attributes
+    ----------
+    Ad, Bd : ndarray
+        The model's ZOH discretization.
+    Q, R : ndarray
+        Process and measurement noise covariances of the design.
+    P : ndarray
+        Covariance of the predicted estimate (the Riccati solution).
+    M : ndarray
+        Measurement-update gain ``P Cᵀ (C P Cᵀ + R)⁻¹`` (n, p).
+    L : ndarray
+        Predictor gain ``A_d M`` (python-control's ``dlqe``).
+    G : ndarray
+        The gain the stepping uses: ``M`` (``'current'``) or ``L`` (``'predictor'``).
+    Phi : ndarray
+        Sample-to-sample map of the estimate (of its error when the model is exact).
+    """
+
+    def __init__(self, model: LinearModel, q: float, sigma_y=SENSOR_SIGMA, Ts_s: float = 1.0,
+                 form: str = "current", input_scale=None):
+        if not (np.isfinite(Ts_s) and Ts_s > 0):
+            raise ValueError(f"Ts_s must be a positive number of seconds, got {Ts_s!r}")
+        if form not in KALMAN_FORMS:
+            raise ValueError(f"form must be one of {KALMAN_FORMS}, got {form!r}")
+        if not (np.isfinite(q) and q > 0):
+            raise ValueError(f"q = {q!r}: expected a finite number > 0 (dimensionless)")
+        p, m = model.n_outputs, model.n_inputs
+        sigma_y = np.asarray(sigma_y, dtype=float).ravel()
+        if sigma_y.shape != (p,) or not np.all(np.isfinite(sigma_y) & (sigma_y > 0)):
+            raise ValueError(f"sigma_y = {sigma_y.tolist()}: expected {p} finite numbers > 0 "
+                             "(°C, K)")
+        scale = U_MAX - U_MIN if input_scale is None else input_scale
+        scale = np.asarray(scale, dtype=float).ravel()
+        if scale.shape != (m,) or not np.all(np.isfinite(scale) & (scale > 0)):
+            raise ValueError(f"input_scale = {scale.tolist()}: expected {m} finite numbers > 0")
+        self.model, self.q, self.sigma_y, self.Ts_s, self.form = model, float(q), sigma_y, \
+            float(Ts_s), form
+        C, D = model.C, model.D
+        self.Ad, self.Bd = zoh_discretize(model.A, model.B, self.Ts_s)
+        self.Q = process_noise(self.Bd, self.q, scale)
+        self.R = np.diag(sigma_y ** 2)
+        try:
+            self.P = sla.solve_discrete_are(self.Ad.T, C.T, self.Q, self.R)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            raise ValueError(f"Kalman filter: no stabilizing Riccati solution for q = {q!r}, "
+                             f"sigma_y = {sigma_y.tolist()}: {exc}") from exc
+        S = C @ self.P @ C.T + self.R
+        self.M = np.linalg.solve(S, C @ self.P).T
+        self.L = self.Ad @ self.M
+        n = model.n_states
+        if form == "current":
+            IMC = np.eye(n) - self.M @ C
+            self.G = self.M
+            self.Phi = IMC @ self.Ad
+            self.Gamma_u = IMC @ self.Bd - self.M @ D
+            self.Gamma_y0 = np.zeros((n, p))
+            self.Gamma_y1 = self.M
+        else:
+            self.G = self.L
+            self.Phi = self.Ad - self.L @ C
+            self.Gamma_u = self.Bd - self.L @ D
+            self.Gamma_y0 = self.L
+            self.Gamma_y1 = np.zeros((n, p))
+        self.reset()
+
+    def error_covariance(self) -> np.ndarray:
+        """Steady-state covariance of ``x - x̂`` at the samples, for the estimate :meth:`update`
+        returns: ``(I - M C) P`` (``'current'``) or ``P`` (``'predictor'``), model units²."""
+        if self.form == "current":
+            return (np.eye(self.model.n_states) - self.M @ self.model.C) @ self.P
+        return self.P
