@@ -1,0 +1,209 @@
+"""The steady-state Kalman filter of the RMPC: its gain against independent computations, its
+error covariance against a Monte-Carlo simulation, stability and the limits in q."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from fakes import synthetic_model
+
+from refrig.control.kalman import (
+    KALMAN_FORMS,
+    SteadyStateKalmanFilter,
+    kalman_form,
+    process_noise,
+)
+from refrig.control.observer import LuenbergerObserver
+from refrig.control.rmpc import RMPC, nominal_closed_loop
+from refrig.plant.sensors import SENSOR_SIGMA
+from refrig.plant.signals import U_MAX, U_MIN
+
+SCALE = U_MAX - U_MIN
+QS = (1e-7, 1e-5, 1e-3, 1e-1, 10.0)
+
+
+def _riccati_by_iteration(Ad, C, Q, R, steps=20000):
+    """The predicted covariance of the time-varying Kalman filter started at P = Q, iterated
+    until it stops changing: the Riccati difference equation, no DARE solver involved."""
+    P = Q.copy()
+    for _ in range(steps):
+        S = C @ P @ C.T + R
+        P_new = Ad @ (P - P @ C.T @ np.linalg.solve(S, C @ P)) @ Ad.T + Q
+        if np.max(np.abs(P_new - P)) <= 1e-15 * np.max(np.abs(P_new)):
+            return P_new
+        P = P_new
+    return P
+
+
+@pytest.mark.parametrize("q", QS)
+def test_gain_equals_python_controls_dlqe_and_the_riccati_iteration(q):
+    control = pytest.importorskip("control")
+    m = synthetic_model()
+    kf = SteadyStateKalmanFilter(m, q=q)
+    # w of variance q through G = Bd S, written as G sqrt(q) with unit QN (python-control's
+    # symmetry check of G QN G' is exact and fails on the rounding of q G G' for a large q)
+    G = kf.Bd * SCALE * np.sqrt(q)
+    L, P, _ = control.dlqe(kf.Ad, G, m.C, np.eye(2), kf.R)
+    # the same Riccati equation through two codes (python-control without slycot calls SciPy's
+    # solver too, so this checks the noise model, the shapes and the gain formulas): agreement
+    # to rounding of a well-conditioned 4x4 problem
+    np.testing.assert_allclose(kf.L, L, rtol=1e-8, atol=1e-12 * np.abs(L).max())
+    np.testing.assert_allclose(kf.P, P, rtol=1e-8, atol=1e-12 * np.abs(P).max())
+    np.testing.assert_allclose(kf.Ad @ kf.M, kf.L, rtol=1e-10, atol=1e-14)
+    # independent of any DARE solver: the Riccati difference equation's fixed point; it
+    # converges at the rate of the filter's slowest error mode, to rounding
+    P_it = _riccati_by_iteration(kf.Ad, m.C, process_noise(kf.Bd, q, SCALE), kf.R)
+    np.testing.assert_allclose(kf.P, P_it, rtol=1e-6, atol=1e-9 * np.abs(P_it).max())
+
+
+def test_the_noise_covariances_are_the_sensor_classes_and_input_shaped():
+    m = synthetic_model()
+    kf = SteadyStateKalmanFilter(m, q=1e-4)
+    np.testing.assert_array_equal(kf.R, np.diag(np.square(SENSOR_SIGMA)))
+    np.testing.assert_allclose(kf.Q, 1e-4 * kf.Bd @ np.diag(SCALE ** 2) @ kf.Bd.T, rtol=1e-14)
+    # input-shaped: rank = number of inputs, its range the columns of Bd
+    assert np.linalg.matrix_rank(kf.Q) == m.n_inputs
+
+
+def _monte_carlo_errors(kf, n_chains=400, n_steps=1000, burn_in=300, seed=7):
+    """x - x̂ of the filter on its own model driven by its own noise, every chain from the true
+    state known (error 0), the samples after ``burn_in`` of every chain."""
+    rng = np.random.default_rng(seed)
+    m = kf.model
+    n = m.n_states
+    x = np.zeros((n_chains, n))
+    kf_states = np.zeros((n_chains, n))
+    G = kf.Bd * SCALE
+    sigma = np.asarray(kf.sigma_y)
+    errors = []
+    y_prev = None
+    for k in range(n_steps):
+        y = x @ m.C.T + rng.standard_normal((n_chains, 2)) * sigma
+        # the filter's stepping for every chain at once (u = 0): the update of LinearEstimator
+        if k > 0:
+            kf_states = kf_states @ kf.Phi.T + y_prev @ kf.Gamma_y0.T + y @ kf.Gamma_y1.T
+        if k >= burn_in:
+            errors.append(x - kf_states)
+        y_prev = y
+        w = rng.standard_normal((n_chains, 2)) * np.sqrt(kf.q)
+        x = x @ kf.Ad.T + w @ G.T
+    return np.concatenate(errors)
+
+
+@pytest.mark.parametrize("form", KALMAN_FORMS)
+def test_error_covariance_matches_a_monte_carlo_simulation(form):
+    m = synthetic_model()
+    kf = SteadyStateKalmanFilter(m, q=1e-3, form=form)
+    # the vectorized stepping above is the filter's own: check it on one chain first
+    one = SteadyStateKalmanFilter(m, q=1e-3, form=form)
+    one.reset()
+    y0, y1 = np.array([0.1, -0.2]), np.array([0.3, 0.05])
+    one.update(m.y_op + y0)
+    one.hold(m.u_op)
+    np.testing.assert_allclose(one.update(m.y_op + y1), kf.Gamma_y0 @ y0 + kf.Gamma_y1 @ y1)
+    e = _monte_carlo_errors(kf)
+    cov_mc = np.cov(e.T)
+    predicted = kf.error_covariance()
+    # 400 independent chains x 700 samples; the error decorrelates within ~60 samples (the
+    # filter's slowest mode, |λ| = 0.985), so about 400 x 700 / 60 = 4700 independent samples:
+    # the relative standard error of a variance is sqrt(2 / 4700) = 2 %, and 8 % is 4 of them
+    np.testing.assert_allclose(np.diag(cov_mc), np.diag(predicted), rtol=0.08)
+    corr = lambda c: c / np.sqrt(np.outer(np.diag(c), np.diag(c)))
+    np.testing.assert_allclose(corr(cov_mc), corr(predicted), atol=0.05)
+
+
+def test_the_kalman_gain_is_the_best_of_its_kind_on_the_monte_carlo_runs():
+    """The filter minimizes the error covariance: halving or doubling its gain (the same
+    stepping otherwise) gives a larger error variance on the same noise."""
+    m = synthetic_model()
+    kf = SteadyStateKalmanFilter(m, q=1e-3)
+    best = np.trace(np.cov(_monte_carlo_errors(kf, n_chains=200).T))
+    for factor in (0.5, 2.0):
+        other = SteadyStateKalmanFilter(m, q=1e-3)
+        M = factor * kf.M
+        other.Phi = (np.eye(4) - M @ m.C) @ kf.Ad
+        other.Gamma_y1 = M
+        worse = np.trace(np.cov(_monte_carlo_errors(other, n_chains=200).T))
+        assert worse > 1.05 * best, (factor, worse, best)
+
+
+@pytest.mark.parametrize("form", KALMAN_FORMS)
+@pytest.mark.parametrize("q", QS)
+def test_the_filter_is_stable(form, q):
+    kf = SteadyStateKalmanFilter(synthetic_model(), q=q, form=form)
+    assert np.max(np.abs(np.linalg.eigvals(kf.Phi))) < 1
+
+
+def test_the_gain_grows_with_q_from_zero_to_the_measurement():
+    """q -> 0: no correction (the gain tends to 0, as q); q -> inf: the current estimate
+    reproduces the measurement (C M -> I); in between the covariance P and the eigenvalues of
+    C M grow with q (Riccati monotonicity; C M = X (X + R)^-1, X = C P C')."""
+    m = synthetic_model()
+    qs = np.logspace(-12, 8, 21)
+    filters = [SteadyStateKalmanFilter(m, q=q) for q in qs]
+    norms = [np.linalg.norm(f.M) for f in filters]
+    assert norms[0] < 1e-4 * norms[10]
+    # for a small q the gain is proportional to q (P is, to first order)
+    assert norms[1] / norms[0] == pytest.approx(10.0, rel=1e-3)
+    np.testing.assert_allclose(m.C @ filters[-1].M, np.eye(2), atol=1e-4)
+    eig = np.array([np.sort(np.linalg.eigvals(m.C @ f.M).real) for f in filters])
+    assert np.all(np.diff(eig, axis=0) >= -1e-12) and np.all((eig >= 0) & (eig < 1))
+    for lo, hi in itertools.pairwise(filters):
+        assert np.min(np.linalg.eigvalsh(hi.P - lo.P)) >= -1e-12 * np.abs(hi.P).max()
+
+
+def test_forms_follow_the_observer_discretization():
+    assert kalman_form("foh") == "current" and kalman_form("predictor") == "predictor"
+    with pytest.raises(ValueError, match="observer_discretization = 'zoh'"):
+        kalman_form("zoh")
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"q": 0.0}, "q = 0.0"),
+    ({"q": float("nan")}, "q = nan"),
+    ({"q": 1e-3, "sigma_y": (0.05, 0.0)}, "sigma_y"),
+    ({"q": 1e-3, "sigma_y": (0.05,)}, "sigma_y"),
+    ({"q": 1e-3, "form": "smoother"}, "form must be one of"),
+    ({"q": 1e-3, "input_scale": (90.0, -1.0)}, "input_scale"),
+    ({"q": 1e-3, "Ts_s": 0.0}, "Ts_s"),
+])
+def test_bad_parameters(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        SteadyStateKalmanFilter(synthetic_model(), **kwargs)
+
+
+def test_rmpc_uses_the_filter_in_the_form_of_its_discretization():
+    m = synthetic_model()
+    assert type(RMPC(model=m).observer) is LuenbergerObserver
+    cur = RMPC(model=m, estimator="kalman", kalman_q=1e-3)
+    assert isinstance(cur.observer, SteadyStateKalmanFilter) and cur.observer.form == "current"
+    pred = RMPC(model=m, estimator="kalman", observer_discretization="predictor")
+    assert pred.observer.form == "predictor"
+    # the nominal loop with the filter in place of the observer is stable
+    for ctl in (cur, pred):
+        assert np.max(np.abs(np.linalg.eigvals(nominal_closed_loop(ctl)))) < 1
+    with pytest.raises(ValueError, match="'zoh'"):
+        RMPC(model=m, estimator="kalman", observer_discretization="zoh")
+    with pytest.raises(ValueError, match="estimator must be one of"):
+        RMPC(model=m, estimator="ekf")
+
+
+def test_on_its_model_the_filter_passes_less_noise_to_the_estimate_than_the_observer():
+    """The reason for the filter: on the model at rest under the sensor noise, the estimate's
+    output (what the MPC acts on) moves far less than the paper's observer's."""
+    m = synthetic_model()
+    rng = np.random.default_rng(3)
+    noise = rng.standard_normal((2000, 2)) * np.asarray(SENSOR_SIGMA)
+    spread = {}
+    for name, est in (("luenberger", LuenbergerObserver(m)),
+                      ("kalman", SteadyStateKalmanFilter(m, q=1e-4))):
+        est.reset()
+        out = []
+        for n in noise:
+            est.update(m.y_op + n)
+            est.hold(m.u_op)
+            out.append(m.C @ est.x_hat)
+        spread[name] = np.std(np.array(out[200:]), axis=0)
+    assert np.all(spread["kalman"] < 0.5 * spread["luenberger"]), spread
