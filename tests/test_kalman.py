@@ -207,3 +207,41 @@ def test_on_its_model_the_filter_passes_less_noise_to_the_estimate_than_the_obse
             out.append(m.C @ est.x_hat)
         spread[name] = np.std(np.array(out[200:]), axis=0)
     assert np.all(spread["kalman"] < 0.5 * spread["luenberger"]), spread
+
+
+NEW_OPTIONS = ("estimator", "kalman_q", "kalman_sigma", "ci_filter_s")
+
+
+def test_the_new_options_are_declared_off_by_default_and_outside_the_named_spaces():
+    from refrig.control.options import RMPC_FCI_OPTIONS, RMPC_OPTIONS, RMPC_SCI_OPTIONS
+    from refrig.tuning.space import NAMED_SPACES
+
+    for options in (RMPC_OPTIONS, RMPC_SCI_OPTIONS, RMPC_FCI_OPTIONS):
+        d = options.defaults()
+        assert d["estimator"] == "luenberger" and d["ci_filter_s"] == 0.0
+        assert d["kalman_sigma"] == SENSOR_SIGMA
+    for _controller, names in NAMED_SPACES.values():
+        assert not set(NEW_OPTIONS) & set(names)
+    # the search ranges the noise-aware tuning will use lie inside the allowed ranges
+    for name in ("kalman_q", "ci_filter_s"):
+        o = RMPC_OPTIONS[name]
+        for bound in (o.search.low, o.search.high):
+            assert o.check(bound, name) == bound
+
+
+def test_a_params_file_sets_them_and_a_bad_value_is_named(tmp_path):
+    from refrig.control.options import RMPC_OPTIONS
+    from refrig.control.parameters import read_params
+
+    good = tmp_path / "k.toml"
+    good.write_text('controller = "rmpc"\n[params]\nestimator = "kalman"\nkalman_q = 1e-3\n'
+                    'kalman_sigma = [0.2, 0.4]\nci_filter_s = 10.0\n')
+    params = read_params(good, "rmpc", RMPC_OPTIONS)
+    assert params == {"estimator": "kalman", "kalman_q": 1e-3, "kalman_sigma": (0.2, 0.4),
+                      "ci_filter_s": 10.0}
+    ctl = RMPC(model=synthetic_model(), **params)
+    np.testing.assert_allclose(np.sqrt(np.diag(ctl.observer.R)), [0.2, 0.4])
+    bad = tmp_path / "bad.toml"
+    bad.write_text('controller = "rmpc"\n[params]\nkalman_q = 0.0\n')
+    with pytest.raises(ValueError, match="kalman_q"):
+        read_params(bad, "rmpc", RMPC_OPTIONS)

@@ -2,7 +2,8 @@
 
 Modules: :mod:`~refrig.control.protocol` (what a controller is), :mod:`~refrig.control.open_loop`,
 :mod:`~refrig.control.lti` (linear models, discretization), :mod:`~refrig.control.pid`,
-:mod:`~refrig.control.observer`, :mod:`~refrig.control.conditional_integral`,
+:mod:`~refrig.control.observer`, :mod:`~refrig.control.kalman` (a steady-state Kalman filter in
+the observer's place), :mod:`~refrig.control.conditional_integral`,
 :mod:`~refrig.control.integrals` (generalized conditional integrals), :mod:`~refrig.control.ocp`
 (optimal-control problems and their solvers), :mod:`~refrig.control.rmpc` (the paper's RMPC),
 :mod:`~refrig.control.rmpc_variants` (``rmpc-sci``, ``rmpc-fci``), :mod:`~refrig.control.ofmpc`
@@ -19,7 +20,8 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "open_loop": ("OpenLoop",),
     "lti": ("LinearModel", "zoh_discretize"),
     "pid": ("PIDGains", "PIDLoop", "DecentralizedPID", "MultivariablePID", "simc_pi", "simc_pid"),
-    "observer": ("LuenbergerObserver", "observer_gain"),
+    "observer": ("DISCRETIZATIONS", "LinearEstimator", "LuenbergerObserver", "observer_gain"),
+    "kalman": ("KALMAN_FORMS", "SteadyStateKalmanFilter", "kalman_form", "process_noise"),
     "conditional_integral": ("ConditionalIntegral",),
     "ocp": ("LinearQuadraticOCP", "MultipleShootingSolver", "CondensedQP", "condense",
             "solve_nlp"),
@@ -28,7 +30,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "rmpc_variants": ("RMPCGeneralizedCI", "make_rmpc_sci", "make_rmpc_fci"),
     "ofmpc": ("OffsetFreeMPC", "make_ofmpc"),
     "nmpc": ("NonlinearMPC", "make_nmpc"),
-    "options": ("Option", "Options", "Search", "RMPC_OPTIONS", "RMPC_SCI_OPTIONS",
+    "options": ("ESTIMATORS", "Option", "Options", "Search", "RMPC_OPTIONS", "RMPC_SCI_OPTIONS",
                 "RMPC_FCI_OPTIONS", "OFMPC_OPTIONS", "NMPC_OPTIONS"),
     "parameters": ("ParamsFileError", "read_params", "params_toml"),
 })
