@@ -11,10 +11,11 @@ from fakes import synthetic_model
 
 from refrig.control.kalman import (
     KALMAN_FORMS,
+    NOISE_SHAPES,
     SteadyStateKalmanFilter,
     kalman_form,
-    process_noise,
 )
+from refrig.control.lti import LinearModel
 from refrig.control.observer import LuenbergerObserver
 from refrig.control.rmpc import RMPC, nominal_closed_loop
 from refrig.plant.sensors import SENSOR_SIGMA
@@ -37,15 +38,16 @@ def _riccati_by_iteration(Ad, C, Q, R, steps=20000):
     return P
 
 
+@pytest.mark.parametrize("shape", NOISE_SHAPES)
 @pytest.mark.parametrize("q", QS)
-def test_gain_equals_python_controls_dlqe_and_the_riccati_iteration(q):
+def test_gain_equals_python_controls_dlqe_and_the_riccati_iteration(q, shape):
     control = pytest.importorskip("control")
     m = synthetic_model()
-    kf = SteadyStateKalmanFilter(m, q=q)
-    # w of variance q through G = Bd S, written as G sqrt(q) with unit QN (python-control's
+    kf = SteadyStateKalmanFilter(m, q=q, shape=shape)
+    # w of variance q through G_w, written as G_w sqrt(q) with unit QN (python-control's
     # symmetry check of G QN G' is exact and fails on the rounding of q G G' for a large q)
-    G = kf.Bd * SCALE * np.sqrt(q)
-    L, P, _ = control.dlqe(kf.Ad, G, m.C, np.eye(2), kf.R)
+    G = kf.G_w * np.sqrt(q)
+    L, P, _ = control.dlqe(kf.Ad, G, m.C, np.eye(G.shape[1]), kf.R)
     # the same Riccati equation through two codes (python-control without slycot calls SciPy's
     # solver too, so this checks the noise model, the shapes and the gain formulas): agreement
     # to rounding of a well-conditioned 4x4 problem
@@ -54,17 +56,52 @@ def test_gain_equals_python_controls_dlqe_and_the_riccati_iteration(q):
     np.testing.assert_allclose(kf.Ad @ kf.M, kf.L, rtol=1e-10, atol=1e-14)
     # independent of any DARE solver: the Riccati difference equation's fixed point; it
     # converges at the rate of the filter's slowest error mode, to rounding
-    P_it = _riccati_by_iteration(kf.Ad, m.C, process_noise(kf.Bd, q, SCALE), kf.R)
+    P_it = _riccati_by_iteration(kf.Ad, m.C, G @ G.T, kf.R)
     np.testing.assert_allclose(kf.P, P_it, rtol=1e-6, atol=1e-9 * np.abs(P_it).max())
 
 
-def test_the_noise_covariances_are_the_sensor_classes_and_input_shaped():
+def test_the_noise_covariances_are_the_sensor_classes_and_the_documented_shapes():
     m = synthetic_model()
-    kf = SteadyStateKalmanFilter(m, q=1e-4)
+    kf = SteadyStateKalmanFilter(m, q=1e-4, shape="input")
     np.testing.assert_array_equal(kf.R, np.diag(np.square(SENSOR_SIGMA)))
     np.testing.assert_allclose(kf.Q, 1e-4 * kf.Bd @ np.diag(SCALE ** 2) @ kf.Bd.T, rtol=1e-14)
     # input-shaped: rank = number of inputs, its range the columns of Bd
     assert np.linalg.matrix_rank(kf.Q) == m.n_inputs
+    modal = SteadyStateKalmanFilter(m, q=1e-4)
+    assert modal.shape == "modal"
+    # one column per mode (the synthetic model's are real), each an eigenvector of A moving
+    # the outputs by a unit vector
+    G = modal.G_w
+    np.testing.assert_allclose(np.linalg.norm(m.C @ G, axis=0), 1.0, rtol=1e-12)
+    for g in G.T:
+        Ag = m.A @ g
+        lam = (g @ Ag) / (g @ g)
+        np.testing.assert_allclose(Ag, lam * g, atol=1e-12 * np.abs(Ag).max())
+    # ... and the shape does not depend on the realization: in coordinates z = T x the
+    # covariance is T Q T' and the gain T M, so the filter is the same
+    T = np.array([[2.0, 0.3, 0, 0], [0, 1.0, 0, -0.5], [0.1, 0, 3.0, 0], [0, 0, 0.2, 0.7]])
+    Ti = np.linalg.inv(T)
+    mt = LinearModel(T @ m.A @ Ti, T @ m.B, m.C @ Ti, m.D, m.u_op, m.y_op)
+    kt = SteadyStateKalmanFilter(mt, q=1e-4)
+    np.testing.assert_allclose(kt.Q, T @ modal.Q @ T.T, rtol=1e-9, atol=1e-14)
+    np.testing.assert_allclose(kt.M, T @ modal.M, rtol=1e-8, atol=1e-12)
+
+
+def test_the_declared_shapes_are_the_filters():
+    from refrig.control.options import RMPC_OPTIONS
+
+    assert RMPC_OPTIONS["kalman_shape"].choices == NOISE_SHAPES
+    assert RMPC_OPTIONS["kalman_shape"].default == NOISE_SHAPES[0]
+
+
+def test_a_mode_the_outputs_do_not_see_is_refused():
+    m = synthetic_model()
+    C = m.C.copy()
+    C[:, 3] = 0.0  # the last state (a mode of its own with A's structure) is then unseen
+    A = m.A.copy()
+    A[3, :3] = 0.0
+    with pytest.raises(ValueError, match="does not reach the outputs"):
+        SteadyStateKalmanFilter(LinearModel(A, m.B, C, m.D, m.u_op, m.y_op), q=1e-3)
 
 
 def _monte_carlo_errors(kf, n_chains=400, n_steps=1000, burn_in=300, seed=7):
@@ -75,7 +112,7 @@ def _monte_carlo_errors(kf, n_chains=400, n_steps=1000, burn_in=300, seed=7):
     n = m.n_states
     x = np.zeros((n_chains, n))
     kf_states = np.zeros((n_chains, n))
-    G = kf.Bd * SCALE
+    G = kf.G_w
     sigma = np.asarray(kf.sigma_y)
     errors = []
     y_prev = None
@@ -87,17 +124,19 @@ def _monte_carlo_errors(kf, n_chains=400, n_steps=1000, burn_in=300, seed=7):
         if k >= burn_in:
             errors.append(x - kf_states)
         y_prev = y
-        w = rng.standard_normal((n_chains, 2)) * np.sqrt(kf.q)
+        w = rng.standard_normal((n_chains, G.shape[1])) * np.sqrt(kf.q)
         x = x @ kf.Ad.T + w @ G.T
     return np.concatenate(errors)
 
 
-@pytest.mark.parametrize("form", KALMAN_FORMS)
-def test_error_covariance_matches_a_monte_carlo_simulation(form):
+@pytest.mark.parametrize(("form", "shape", "q"), [("current", "modal", 1e-4),
+                                                  ("predictor", "modal", 1e-4),
+                                                  ("current", "input", 1e-3)])
+def test_error_covariance_matches_a_monte_carlo_simulation(form, shape, q):
     m = synthetic_model()
-    kf = SteadyStateKalmanFilter(m, q=1e-3, form=form)
+    kf = SteadyStateKalmanFilter(m, q=q, form=form, shape=shape)
     # the vectorized stepping above is the filter's own: check it on one chain first
-    one = SteadyStateKalmanFilter(m, q=1e-3, form=form)
+    one = SteadyStateKalmanFilter(m, q=q, form=form, shape=shape)
     one.reset()
     y0, y1 = np.array([0.1, -0.2]), np.array([0.3, 0.05])
     one.update(m.y_op + y0)
@@ -115,34 +154,42 @@ def test_error_covariance_matches_a_monte_carlo_simulation(form):
 
 
 def test_the_kalman_gain_is_the_best_of_its_kind_on_the_monte_carlo_runs():
-    """The filter minimizes the error covariance: halving or doubling its gain (the same
-    stepping otherwise) gives a larger error variance on the same noise."""
+    """The filter minimizes the error covariance: with its gain halved or doubled (the same
+    stepping otherwise) the error covariance, from the Lyapunov equation of
+    ``e(k) = (I - M C) (A_d e(k-1) + w) - M v`` and from the Monte-Carlo runs, is larger."""
+    import scipy.linalg as sla
+
     m = synthetic_model()
     kf = SteadyStateKalmanFilter(m, q=1e-3)
-    best = np.trace(np.cov(_monte_carlo_errors(kf, n_chains=200).T))
+    best = np.trace(kf.error_covariance())
     for factor in (0.5, 2.0):
         other = SteadyStateKalmanFilter(m, q=1e-3)
         M = factor * kf.M
-        other.Phi = (np.eye(4) - M @ m.C) @ kf.Ad
-        other.Gamma_y1 = M
-        worse = np.trace(np.cov(_monte_carlo_errors(other, n_chains=200).T))
-        assert worse > 1.05 * best, (factor, worse, best)
+        IMC = np.eye(4) - M @ m.C
+        other.Phi, other.Gamma_y1 = IMC @ kf.Ad, M
+        P_other = sla.solve_discrete_lyapunov(other.Phi, IMC @ kf.Q @ IMC.T + M @ kf.R @ M.T)
+        assert np.trace(P_other) > 1.02 * best, (factor, np.trace(P_other), best)
+        mc = np.cov(_monte_carlo_errors(other).T)
+        # the tolerance of the Monte-Carlo test above
+        np.testing.assert_allclose(np.diag(mc), np.diag(P_other), rtol=0.08)
 
 
+@pytest.mark.parametrize("shape", NOISE_SHAPES)
 @pytest.mark.parametrize("form", KALMAN_FORMS)
 @pytest.mark.parametrize("q", QS)
-def test_the_filter_is_stable(form, q):
-    kf = SteadyStateKalmanFilter(synthetic_model(), q=q, form=form)
+def test_the_filter_is_stable(form, q, shape):
+    kf = SteadyStateKalmanFilter(synthetic_model(), q=q, form=form, shape=shape)
     assert np.max(np.abs(np.linalg.eigvals(kf.Phi))) < 1
 
 
-def test_the_gain_grows_with_q_from_zero_to_the_measurement():
+@pytest.mark.parametrize("shape", NOISE_SHAPES)
+def test_the_gain_grows_with_q_from_zero_to_the_measurement(shape):
     """q -> 0: no correction (the gain tends to 0, as q); q -> inf: the current estimate
     reproduces the measurement (C M -> I); in between the covariance P and the eigenvalues of
     C M grow with q (Riccati monotonicity; C M = X (X + R)^-1, X = C P C')."""
     m = synthetic_model()
     qs = np.logspace(-12, 8, 21)
-    filters = [SteadyStateKalmanFilter(m, q=q) for q in qs]
+    filters = [SteadyStateKalmanFilter(m, q=q, shape=shape) for q in qs]
     norms = [np.linalg.norm(f.M) for f in filters]
     assert norms[0] < 1e-4 * norms[10]
     # for a small q the gain is proportional to q (P is, to first order)

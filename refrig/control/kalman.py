@@ -5,24 +5,42 @@ The paper's Luenberger observer (:mod:`refrig.control.observer`) places its pole
 to the inputs. A Kalman filter chooses its gain from the noise instead: the steady-state gain
 that minimizes the error covariance of the estimate for the model
 
-    x(k+1) = A_d x(k) + B_d ũ(k) + B_d S w(k),    ỹ(k) = C x(k) + D ũ(k) + v(k),
+    x(k+1) = A_d x(k) + B_d ũ(k) + w(k),    ỹ(k) = C x(k) + D ũ(k) + v(k),
 
 with ``(A_d, B_d)`` the exact ZOH discretization of the identified model at ``Ts`` (the
-discretization of the ``'predictor'`` observer), ``w`` white with covariance ``q I`` and ``v``
+discretization of the ``'predictor'`` observer), ``w`` white with covariance ``Q`` and ``v``
 white with covariance ``R``.
 
 **Measurement noise** ``R = diag(σ²)`` with σ the sensors' random error per sample
 (:data:`refrig.plant.sensors.SENSOR_SIGMA`, the benchmark's ``sensor`` level, by default).
 
-**Process noise** ``Q = q B_d S Sᵀ B_dᵀ``, input-disturbance shaped. The identified model differs
-from the plant through what the inputs do to it (its gains and time constants are the
-identified ones, the heat loads enter the plant like an input change), so the mismatch the filter
-must follow is an unknown input added to ``ũ``: it acts along the columns of ``B_d``. A
-``q I`` shape would instead depend on the arbitrary coordinates of the identified realization
-(the states of an ERA model have no physical units), and would spread noise on directions no
-input or load reaches. ``S = diag(u_max - u_min)`` (Av %, N Hz) makes ``q`` dimensionless: ``q``
-is the variance per sample of that input disturbance as a fraction of each input's range,
-squared (``q = 1e-4``: 1 % of the range, 0.9 % valve opening and 0.2 Hz, per sample).
+**Process noise** ``Q = q G_w G_wᵀ`` (``w = G_w η``, ``η`` white of covariance ``q I``), in one of two
+documented shapes (``shape``):
+
+``'modal'`` (the default)
+    One column per mode of the model (a real eigenvector, or the real and the imaginary part of
+    a complex pair), each scaled to move the outputs by a vector of unit norm:
+    ``G_w = [v_i / |C v_i|]``. ``q`` is then the variance per sample, K² (°C and K differences
+    alike), by which each mode's contribution to the outputs may drift. The shape does not
+    depend on the coordinates of the realization, and it gives the nearly unobservable modes
+    of the identified model (the slowest, -0.029 1/s, moves TSH by 0.0014 K per unit state)
+    the noise that lets the filter move them: they then absorb the model-plant mismatch
+    as disturbance states do, which is what the paper's fast observer does with its large
+    gain on them (about 6000 on that state).
+``'input'``
+    Input-disturbance shaped, ``G_w = B_d S`` with ``S = diag(u_max - u_min)`` (Av %, N Hz):
+    ``q`` is the variance per sample of an unknown input added to ``ũ``, as a fraction of each
+    input's range, squared. It is the textbook shape for a mismatch that acts through the
+    inputs (the identified gains and time constants, the heat loads that enter the plant like
+    an input change), but as ``q`` grows the filter's poles go to the transmission zeros of
+    ``(A_d, B_d, C)``, and for the identified model one of them is at 0.972 (a 35-s mode): that
+    mode is then corrected no faster than the model runs, the filter leaves the mismatch in the
+    estimate's drift, and the conditional integral, blocked by its threshold, cannot remove the
+    offset (on clean ``pid2018`` J against C2 is about 40 for any ``q``). It is kept to show
+    that.
+
+A ``q I`` shape is not offered: it would depend on the arbitrary coordinates of the identified
+realization (the states of an ERA model have no physical units).
 
 **Forms**, following how the observer is stepped (``update(y_k)`` then ``hold(u_k)``,
 :class:`refrig.control.observer.LinearEstimator`):
@@ -51,10 +69,13 @@ from refrig.control.observer import LinearEstimator
 from refrig.plant.sensors import SENSOR_SIGMA
 from refrig.plant.signals import U_MAX, U_MIN
 
-__all__ = ["KALMAN_FORMS", "SteadyStateKalmanFilter", "kalman_form", "process_noise"]
+__all__ = ["KALMAN_FORMS", "NOISE_SHAPES", "SteadyStateKalmanFilter", "kalman_form",
+           "noise_input"]
 
 #: The forms of the filter (see the module docstring).
 KALMAN_FORMS = ("current", "predictor")
+#: The shapes of the process noise (see the module docstring).
+NOISE_SHAPES = ("modal", "input")
 
 
 def kalman_form(observer_discretization: str) -> str:
@@ -73,10 +94,32 @@ def kalman_form(observer_discretization: str) -> str:
     return forms[observer_discretization]
 
 
-def process_noise(Bd: np.ndarray, q: float, input_scale) -> np.ndarray:
-    """``Q = q B_d S Sᵀ B_dᵀ`` with ``S = diag(input_scale)``: input-disturbance-shaped."""
-    G = np.asarray(Bd, dtype=float) * np.asarray(input_scale, dtype=float)
-    return q * (G @ G.T)
+def noise_input(model: LinearModel, shape: str, Bd: np.ndarray, input_scale) -> np.ndarray:
+    """``G_w`` of the process noise ``Q = q G_w G_wᵀ`` in the shape ``shape`` (module docstring).
+
+    Raises
+    ------
+    ValueError
+        For an unknown shape, or (``'modal'``) a mode that does not reach the outputs (the filter
+        could not estimate it).
+    """
+    if shape == "input":
+        return np.asarray(Bd, dtype=float) * np.asarray(input_scale, dtype=float)
+    if shape != "modal":
+        raise ValueError(f"shape must be one of {NOISE_SHAPES}, got {shape!r}")
+    w, V = np.linalg.eig(model.A)
+    cols = []
+    for i in np.argsort(-w.real, kind="stable"):
+        if w[i].imag < 0:
+            continue  # its conjugate gives the same real and imaginary parts
+        parts = [V[:, i].real, V[:, i].imag] if w[i].imag > 0 else [V[:, i].real]
+        for v in parts:
+            reach = np.linalg.norm(model.C @ v)
+            if not reach > 1e-12 * np.linalg.norm(v):
+                raise ValueError(f"the mode at {w[i]:.4g} 1/s does not reach the outputs: "
+                                 "the Kalman filter cannot estimate it")
+            cols.append(v / reach)
+    return np.column_stack(cols)
 
 
 class SteadyStateKalmanFilter(LinearEstimator):
@@ -88,21 +131,26 @@ class SteadyStateKalmanFilter(LinearEstimator):
     model : LinearModel
         The (identified) model, in deviation variables.
     q : float
-        Process-noise intensity, ``> 0``, dimensionless: variance per sample of the input
-        disturbance as a fraction of each input's range (``input_scale``), squared.
+        Process-noise intensity, ``> 0``: K² per sample for ``'modal'``, dimensionless for
+        ``'input'`` (see the module docstring).
     sigma_y : sequence of float
         Measurement noise σ per output, ``> 0`` (°C, K); the sensor level by default.
     Ts_s : float
         Sampling period, s.
     form : {'current', 'predictor'}
         See the module docstring (:func:`kalman_form` maps an observer discretization to it).
+    shape : {'modal', 'input'}
+        Shape of the process noise (see the module docstring).
     input_scale : sequence of float
-        ``S``, per input (Av %, N Hz); the benchmark's input ranges by default.
+        ``S`` of the ``'input'`` shape, per input (Av %, N Hz); the benchmark's input ranges by
+        default.
 
     Attributes
     ----------
     Ad, Bd : ndarray
         The model's ZOH discretization.
+    G_w : ndarray
+        Process-noise input (n, r): ``Q = q G_w G_wᵀ``.
     Q, R : ndarray
         Process and measurement noise covariances of the design.
     P : ndarray
@@ -118,7 +166,7 @@ class SteadyStateKalmanFilter(LinearEstimator):
     """
 
     def __init__(self, model: LinearModel, q: float, sigma_y=SENSOR_SIGMA, Ts_s: float = 1.0,
-                 form: str = "current", input_scale=None):
+                 form: str = "current", shape: str = "modal", input_scale=None):
         if not (np.isfinite(Ts_s) and Ts_s > 0):
             raise ValueError(f"Ts_s must be a positive number of seconds, got {Ts_s!r}")
         if form not in KALMAN_FORMS:
@@ -134,11 +182,13 @@ class SteadyStateKalmanFilter(LinearEstimator):
         scale = np.asarray(scale, dtype=float).ravel()
         if scale.shape != (m,) or not np.all(np.isfinite(scale) & (scale > 0)):
             raise ValueError(f"input_scale = {scale.tolist()}: expected {m} finite numbers > 0")
-        self.model, self.q, self.sigma_y, self.Ts_s, self.form = model, float(q), sigma_y, \
-            float(Ts_s), form
+        self.model, self.q, self.sigma_y, self.Ts_s = model, float(q), sigma_y, float(Ts_s)
+        self.form, self.shape = form, shape
         C, D = model.C, model.D
         self.Ad, self.Bd = zoh_discretize(model.A, model.B, self.Ts_s)
-        self.Q = process_noise(self.Bd, self.q, scale)
+        self.G_w = noise_input(model, shape, self.Bd, scale)
+        self.Q = self.q * (self.G_w @ self.G_w.T)
+        self.Q = 0.5 * (self.Q + self.Q.T)  # exactly symmetric
         self.R = np.diag(sigma_y ** 2)
         try:
             self.P = sla.solve_discrete_are(self.Ad.T, C.T, self.Q, self.R)

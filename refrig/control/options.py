@@ -424,11 +424,15 @@ RMPC_OPTIONS = Options(
     Option("estimator", "choice", "luenberger", choices=ESTIMATORS,
            doc="state estimator: the paper's Luenberger observer or a steady-state Kalman "
                "filter (its form follows observer_discretization)"),
-    Option("kalman_q", "float", 1e-4, 0.0, 1e6, low_open=True,
-           doc="Kalman filter's process noise: variance per sample of an input disturbance, "
-               "as a fraction of each input's range, squared (Q = q Bd S S' Bd')",
-           search=Search(1e-7, 1e-1, log=True,
-                         meanings=("Kalman process noise q (fraction of the input ranges)²",))),
+    Option("kalman_shape", "choice", "modal", choices=("modal", "input"),
+           doc="shape of the Kalman filter's process noise: each mode's drift in output units, "
+               "or an input disturbance (refrig.control.kalman)"),
+    Option("kalman_q", "float", 1e-3, 0.0, 1e6, low_open=True,
+           doc="Kalman filter's process noise Q = q G_w G_w': K² per sample ('modal'), or the "
+               "input disturbance's variance as a fraction of each input's range squared "
+               "('input')",
+           search=Search(1e-6, 1.0, log=True,
+                         meanings=("Kalman process noise q ('modal': K² per sample)",))),
     Option("kalman_sigma", "vector", SENSOR_SIGMA, 0.0, 10.0, size=2, low_open=True,
            unit="(°C, K)",
            doc="Kalman filter's measurement noise σ (R = diag σ²); the sensor level's"),

@@ -104,11 +104,13 @@ class RMPC:
         Use the scenario's reference at ``t_k+1`` as ``r_d(k+1)`` (see the module docstring).
     estimator : {'luenberger', 'kalman'}
         The paper's Luenberger observer (``observer_poles``), or a steady-state Kalman filter
-        designed for the sensors' noise (``kalman_q``, ``kalman_sigma``;
+        designed for the sensors' noise (``kalman_shape``, ``kalman_q``, ``kalman_sigma``;
         :class:`refrig.control.kalman.SteadyStateKalmanFilter`), in the current form for
         ``observer_discretization='foh'`` and the predictor form for ``'predictor'``.
+    kalman_shape : {'modal', 'input'}
+        Shape of the Kalman filter's process noise (see :mod:`refrig.control.kalman`).
     kalman_q : float
-        The Kalman filter's process noise (dimensionless, see :mod:`refrig.control.kalman`).
+        The Kalman filter's process-noise intensity (K² per sample for ``'modal'``).
     kalman_sigma : tuple
         The Kalman filter's measurement noise σ (°C, K); the sensor level by default.
     ci_filter_s : float
@@ -158,6 +160,7 @@ class RMPC:
     Ts_s: float = 1.0
     reference_preview: bool = _D["reference_preview"]
     estimator: str = _D["estimator"]
+    kalman_shape: str = _D["kalman_shape"]
     kalman_q: float = _D["kalman_q"]
     kalman_sigma: tuple = _D["kalman_sigma"]
     ci_filter_s: float = _D["ci_filter_s"]
@@ -214,7 +217,7 @@ class RMPC:
         if self.estimator == "kalman":
             return SteadyStateKalmanFilter(
                 self.model, q=self.kalman_q, sigma_y=self.kalman_sigma, Ts_s=self.Ts_s,
-                form=kalman_form(self.observer_discretization),
+                form=kalman_form(self.observer_discretization), shape=self.kalman_shape,
                 input_scale=self.u_max - self.u_min)
         return LuenbergerObserver(self.model, poles=self.observer_poles, Ts_s=self.Ts_s,
                                   discretization=self.observer_discretization)
