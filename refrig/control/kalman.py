@@ -3,7 +3,7 @@
 The paper's Luenberger observer (:mod:`refrig.control.observer`) places its poles at -1 .. -4
 1/s, chosen for speed: under the sensors' noise it passes the noise to the state estimate and so
 to the inputs. A Kalman filter chooses its gain from the noise instead: the steady-state gain
-that minimizes the error covariance of the estimate for the model
+that minimizes the error covariance of the estimate for the model::
 
     x(k+1) = A_d x(k) + B_d ũ(k) + w(k),    ỹ(k) = C x(k) + D ũ(k) + v(k),
 
@@ -23,7 +23,8 @@ documented shapes (``shape``):
     ``G_w = [v_i / |C v_i|]``. ``q`` is then the variance per sample, K² (°C and K differences
     alike), by which each mode's contribution to the outputs may drift. The shape does not
     depend on the coordinates of the realization, and it gives the nearly unobservable modes
-    of the identified model (the slowest, -0.029 1/s, moves TSH by 0.0014 K per unit state)
+    of the identified model (in the one of ``data/generated/models``, the slowest, -0.029 1/s,
+    moves TSH by 0.0014 K per unit state and Tsec_evap_out not at all)
     the noise that lets the filter move them: they then absorb the model-plant mismatch
     as disturbance states do, which is what the paper's fast observer does with its large
     gain on them (about 6000 on that state).
@@ -36,8 +37,8 @@ documented shapes (``shape``):
     ``(A_d, B_d, C)``, and for the identified model one of them is at 0.972 (a 35-s mode): that
     mode is then corrected no faster than the model runs, the filter leaves the mismatch in the
     estimate's drift, and the conditional integral, blocked by its threshold, cannot remove the
-    offset (on clean ``pid2018`` J against C2 is about 40 for any ``q``). It is kept to show
-    that.
+    offset (on clean ``pid2018``, J against C2 near 40 or worse for every ``q`` tried, 1e-6
+    to 1). It is kept to show that.
 
 A ``q I`` shape is not offered: it would depend on the arbitrary coordinates of the identified
 realization (the states of an ERA model have no physical units).
