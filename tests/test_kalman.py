@@ -292,3 +292,46 @@ def test_a_params_file_sets_them_and_a_bad_value_is_named(tmp_path):
     bad.write_text('controller = "rmpc"\n[params]\nkalman_q = 0.0\n')
     with pytest.raises(ValueError, match="kalman_q"):
         read_params(bad, "rmpc", RMPC_OPTIONS)
+
+
+def _transmission_zeros(Ad, Bd, C):
+    """Finite zeros of the square system (Ad, Bd, C, 0): the generalized eigenvalues of the
+    Rosenbrock pencil, an independent computation."""
+    import scipy.linalg as sla
+
+    n, m = Bd.shape
+    pencil = np.block([[Ad, Bd], [C, np.zeros((C.shape[0], m))]])
+    E = np.zeros_like(pencil)
+    E[:n, :n] = np.eye(n)
+    z = sla.eigvals(pencil, E)
+    return z[np.isfinite(z) & (np.abs(z) < 1e6)]
+
+
+def test_the_input_shaped_filter_tends_to_the_zeros_and_the_modal_one_moves_the_slow_mode():
+    """As q grows, the input-shaped filter's poles (current form) go to 0 (one per output) and to
+    the transmission zeros of (A_d, B_d, C), mirrored into the unit circle when outside it
+    (the cheap-estimation limit). On the identified model one zero is at 0.974: the input shape
+    leaves that 38-s mode as slow as the model for every q, the modal shape does not."""
+    from refrig.control import load_default_model
+
+    for m in (synthetic_model(), load_default_model()):
+        kf = SteadyStateKalmanFilter(m, q=1e6, shape="input")
+        z = _transmission_zeros(kf.Ad, kf.Bd, m.C)
+        z = np.where(np.abs(z) > 1, 1 / np.conj(z), z)
+        poles = np.linalg.eigvals(kf.Phi)
+        slow = np.sort(np.abs(poles))[-len(z):]
+        np.testing.assert_allclose(slow, np.sort(np.abs(z)), rtol=1e-6)
+        assert np.all(np.sort(np.abs(poles))[:-len(z)] < 1e-6)
+    m = load_default_model()
+    kf = SteadyStateKalmanFilter(m, q=1.0, shape="input")
+    z = np.abs(_transmission_zeros(kf.Ad, kf.Bd, m.C))
+    # the slow end: the model's slowest pole (q -> 0) and the zero inside the circle (q -> inf)
+    slowest = min(np.max(np.abs(np.linalg.eigvals(kf.Ad))), np.max(z[z < 1]))
+    assert slowest > 0.97
+    for q in (1e-4, 1e-3, 1e-2, 1.0):
+        rho_input = np.abs(np.linalg.eigvals(SteadyStateKalmanFilter(m, q=q, shape="input").Phi))
+        rho_modal = np.abs(np.linalg.eigvals(SteadyStateKalmanFilter(m, q=q).Phi))
+        # nearly as slow as the model: a time constant above 33 s (1 / -ln 0.97) for every q
+        assert rho_input.max() > 0.97
+        if q >= 1e-3:  # the modal filter's slowest mode: a time constant below 4.5 s
+            assert rho_modal.max() < 0.8
