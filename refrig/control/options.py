@@ -431,7 +431,7 @@ RMPC_OPTIONS = Options(
            doc="Kalman filter's process noise Q = q G_w G_w': K² per sample ('modal'), or the "
                "input disturbance's variance as a fraction of each input's range squared "
                "('input')",
-           search=Search(1e-6, 1.0, log=True,
+           search=Search(1e-5, 1e-1, log=True,
                          meanings=("Kalman process noise q ('modal': K² per sample)",))),
     Option("kalman_sigma", "vector", SENSOR_SIGMA, 0.0, 10.0, size=2, low_open=True,
            unit="(°C, K)",
