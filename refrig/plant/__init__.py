@@ -8,7 +8,8 @@ of its compiled functions), :mod:`~refrig.plant.calibration` (valve coefficient,
 and charge on the operating point), :mod:`~refrig.plant.responses` (open-loop runs, step
 responses, inputs for given outputs), :mod:`~refrig.plant.analysis` (RGA, steady-state maps,
 reachability of references), :mod:`~refrig.plant.variants` (plant variants sampled from the
-parameters' stated ranges).
+parameters' stated ranges), :mod:`~refrig.plant.sensors` (the random errors of the sensors
+that read the outputs).
 """
 
 from refrig._exports import lazy_exports
@@ -38,4 +39,6 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                  "steady_state_grid", "time_constants_s", "valve_for_superheat"),
     "variants": ("SEED_RANGE", "check_seed", "differences", "parameter_file_text",
                  "sample_variant", "write_parameter_file"),
+    "sensors": ("DTSAT_DP_K_PA", "PRESSURE_SIGMA_PA", "PT100_SIGMA_C", "SENSOR_SIGMA",
+                "SURFACE_SIGMA_K", "superheat_sigma_K"),
 })
