@@ -13,9 +13,11 @@ from refrig.control.conditional_integral import ConditionalIntegral
 from refrig.control.integrals import GeneralizedConditionalIntegral
 from refrig.control.rmpc import RMPC
 from refrig.control.rmpc_variants import make_rmpc_sci
+from refrig.published import PAPER_CONTROLLER
 
-E_TH = np.array([0.05, 0.3])
-K_I = np.array([0.2, 0.25])
+# the paper's law, as refrig.published stores it
+E_TH = np.array(PAPER_CONTROLLER.e_th)
+K_I = np.array(PAPER_CONTROLLER.K_I)
 
 
 def _paper_law(r, y, K_I=K_I, e_th=E_TH):
@@ -32,7 +34,7 @@ def _paper_law(r, y, K_I=K_I, e_th=E_TH):
 def test_zero_time_constant_is_the_papers_law_exactly(cls):
     rng = np.random.default_rng(0)
     r = np.repeat([[-22.45, 14.65], [-22.15, 16.15]], 100, axis=0)
-    y = r + rng.standard_normal(r.shape) * [0.05, 0.3]
+    y = r + rng.standard_normal(r.shape) * E_TH  # noise as large as the thresholds
     ci = cls(K_I=K_I, e_th=E_TH, filter_s=0.0)
     got = np.array([ci.update(rk, yk) for rk, yk in zip(r, y, strict=True)])
     np.testing.assert_array_equal(got, _paper_law(r, y))
