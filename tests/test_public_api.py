@@ -9,6 +9,7 @@ own module.
 from __future__ import annotations
 
 import importlib
+import re
 from pathlib import Path
 
 import pytest
@@ -49,3 +50,15 @@ def test_the_export_map_is_complete(subpackage):
         for n in names:
             assert getattr(package, n) is getattr(importlib.import_module(full), n), (
                 f"refrig.{subpackage}.{n} is not {full}.{n}")
+
+
+def test_the_api_reference_documents_every_public_module():
+    # the book's API page lists its modules by hand (one automodule each); a module added to the
+    # package and not to the page would be public but undocumented
+    page = (PACKAGE.parent / "book" / "api.md").read_text(encoding="utf-8")
+    documented = set(re.findall(r"^\.\. automodule:: (\S+)$", page, flags=re.MULTILINE))
+    layers = ("plant", "control", "identification", "benchmark", "tuning", "report")  # not cli
+    public = {f"refrig.{s}.{m}" for s in layers for m in _modules(s)} | {
+        f"refrig.{m}" for m in TOP_LEVEL}
+    missing = sorted(public - documented)
+    assert not missing, f"book/api.md has no automodule for {missing}"

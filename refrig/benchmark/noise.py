@@ -15,16 +15,16 @@ and what the controller believes, not noise, and are left out of σ.
   (IEC 60751; tolerance ±(0.15 + 0.002 abs(t)) °C, ±0.19 °C at -22 °C, a fixed offset of the
   individual sensor) immersed in the flux, read by a 4-20 mA head transmitter specified to
   ±0.1 % of a 100 K span (-50 to 50 °C), i.e. ±0.1 K. Taking that bound as two standard
-  deviations (95 %) gives σ1 = :data:`PT100_SIGMA_C` = 0.05 °C.
+  deviations (95 %) gives σ1 = :data:`~refrig.plant.sensors.PT100_SIGMA_C` = 0.05 °C.
 * **y2 = TSH**, the superheat, is computed, ``TSH = T_surface - T_sat(p_evap)``, from two
   independent sensors whose errors add in quadrature:
 
   - a pressure transducer at the evaporator outlet, 0-10 bar, with a random error (repeatability
-    and electrical noise) of 0.05 % of span, σp = :data:`PRESSURE_SIGMA_PA` = 500 Pa. Through
+    and electrical noise) of 0.05 % of span, σp = :data:`~refrig.plant.sensors.PRESSURE_SIGMA_PA` = 500 Pa. Through
     R404A's saturation curve at the evaporating pressure of the operating point (1.62 bar,
-    -35 °C), dT_sat/dp = :data:`DTSAT_DP_K_PA` (14.2 K/bar), so σ(T_sat) = 0.071 K;
+    -35 °C), dT_sat/dp = :data:`~refrig.plant.sensors.DTSAT_DP_K_PA` (14.2 K/bar), so σ(T_sat) = 0.071 K;
   - a clamp-on surface sensor on the suction pipe (a Pt100 strapped to the pipe under
-    insulation, with the same transmitter), σ = :data:`SURFACE_SIGMA_K` = 0.07 K: the
+    insulation, with the same transmitter), σ = :data:`~refrig.plant.sensors.SURFACE_SIGMA_K` = 0.07 K: the
     transmitter's 0.05 K and the fluctuating contact between sensor and pipe wall, taken as
     large again (sqrt(0.05² + 0.05²)).
 

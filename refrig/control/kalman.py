@@ -216,7 +216,7 @@ class SteadyStateKalmanFilter(LinearEstimator):
         self.reset()
 
     def error_covariance(self) -> np.ndarray:
-        """Steady-state covariance of ``x - x̂`` at the samples, for the estimate :meth:`update`
+        """Steady-state covariance of ``x - x̂`` at the samples, for the estimate ``update``
         returns: ``(I - M C) P`` (``'current'``) or ``P`` (``'predictor'``), model units²."""
         if self.form == "current":
             return (np.eye(self.model.n_states) - self.M @ self.model.C) @ self.P

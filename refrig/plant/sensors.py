@@ -3,7 +3,7 @@
 The reasoning behind each value (the sensor classes, the transmitter, the saturation slope) is in
 :mod:`refrig.benchmark.noise`, which builds its named noise levels from these numbers. They sit
 in the plant layer because they describe the plant's measurements, and both the benchmark (which
-adds the noise) and the estimators of :mod:`refrig.control` (which are designed for it) read
+adds the noise) and the estimators of ``refrig.control`` (which are designed for it) read
 them: :data:`SENSOR_SIGMA` is the ``sensor`` level and the default measurement noise of the
 RMPC's Kalman filter.
 """

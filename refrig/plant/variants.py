@@ -108,7 +108,7 @@ def parameter_file_text(params: PlantParameters, header: list[str] = ()) -> str:
     """A full parameter file holding ``params`` (values written exactly, with their reasons).
 
     ``header`` lines become the file's opening comments. Every value is written as Python's
-    shortest round-trip ``repr``, so :meth:`PlantParameters.load` reads back equal numbers.
+    shortest round-trip ``repr``, so :meth:`~refrig.plant.equations.PlantParameters.load` reads back equal numbers.
     """
     sections: dict[str, list[str]] = {s: [] for s in _SECTIONS}
     for f in fields(params):
