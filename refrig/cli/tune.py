@@ -18,6 +18,18 @@ the study ends with. A progress bar shows the trials done and the best J so far.
 the paper's parameters, the guideline procedure's (found and written first if the file does
 not exist) and the tuned ones on the validation scenarios, and writes J against C1 and C2 of
 every run.
+
+Both take ``--plant-params FILE.toml`` (as ``refrig simulate|benchmark``,
+:func:`refrig.cli.run.add_plant_params_argument`): every run, the C1 and C2 references
+included, is on the plant built from that parameter file (e.g. a variant of ``refrig plant
+sample``), started from its steady state at each scenario's initial references; the controllers
+keep the nominal model. The search records the file (path and SHA-256) in its settings, so a
+study is resumed only with the same file, and in the best file's provenance. A plant that cannot
+hold a training scenario's initial references is reported by ``refrig tune`` in one line with
+exit code 3 (:data:`refrig.cli.run.EXIT_UNREACHABLE`) before the study is opened (in the
+library, :class:`refrig.tuning.evaluation.Evaluator`, every trial on it would be a failed trial
+whose ``fail_reason`` says ``UnreachableStart``); ``refrig tune-validate`` leaves a validation
+scenario it cannot hold out of the distribution (its rows have that ``fail_reason``).
 """
 
 from __future__ import annotations
@@ -30,6 +42,7 @@ import time
 from pathlib import Path
 
 from refrig.benchmark.sweeps import DEFAULT_PLANT
+from refrig.cli.run import EXIT_UNREACHABLE, add_plant_params_argument, plant_file, start_or_report
 from refrig.files import check_writable_file, write_text_atomic
 from refrig.tuning.evaluation import AGGREGATES
 from refrig.tuning.storage import DEFAULT_BATCH_SIZE, OBJECTIVES, SAMPLERS
@@ -82,6 +95,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the validation scenarios are refused")
     parser.add_argument("--plant", default=DEFAULT_PLANT, metavar="MODULE:CLASS",
                         help=f"plant simulator class (default: {DEFAULT_PLANT})")
+    add_plant_params_argument(parser)
     parser.add_argument("--no-warm-start", action="store_true",
                         help="do not make trial 0 the paper's parameters")
     parser.add_argument("--no-cache", action="store_true",
@@ -142,11 +156,15 @@ def run(args: argparse.Namespace) -> int:
     csv = check_writable_file(Path(args.trials_csv), "--trials-csv") if args.trials_csv else None
     if args.trials < 1:
         raise ValueError(f"--trials must be >= 1, got {args.trials}")
+    plant = plant_file(args)
+    if plant is not None and _unreachable(plant, args.scenario or ("pid2018",), "tune"):
+        return EXIT_UNREACHABLE
     settings = SearchSettings(controller=args.controller, sampler=args.sampler, seed=args.seed,
                               batch_size=args.batch_size, objective=args.objective,
                               scenarios=tuple(args.scenario or ("pid2018",)),
                               plant=args.plant, warm_start=not args.no_warm_start,
-                              aggregate=args.aggregate, space=args.space)
+                              aggregate=args.aggregate, space=args.space,
+                              plant_params=args.plant_params)
     executor, close = _executor(args)
     t0 = time.perf_counter()
     try:
@@ -167,7 +185,7 @@ def run(args: argparse.Namespace) -> int:
         "seed": settings.seed, "batch_size": settings.batch_size,
         "objective": settings.objective, "aggregate": settings.aggregate,
         "scenarios": list(settings.scenarios),
-        "plant": settings.plant, "J_c2": best.user_attrs["J_c2"],
+        "plant": settings.plant, **_plant_provenance(settings), "J_c2": best.user_attrs["J_c2"],
         "J_c1": best.user_attrs["J_c1"], "search_space": space_reference(settings.space),
     }
     per = best.user_attrs.get("per_scenario", [])
@@ -191,6 +209,22 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _unreachable(plant, scenarios, command: str) -> bool:
+    """Whether ``plant`` (a PlantFile) cannot hold one of the scenarios' initial references
+    (reported in one line by :func:`refrig.cli.run.start_or_report`)."""
+    from refrig.benchmark.scenario import load_scenario
+
+    return any(start_or_report(plant, load_scenario(s), command) is None for s in scenarios)
+
+
+def _plant_provenance(settings) -> dict:
+    """``plant_params = {path, sha256}`` of a search on a plant file, else nothing."""
+    if settings.plant_params is None:
+        return {}
+    return {"plant_params": {"path": settings.plant_params,
+                             "sha256": settings.plant_params_sha256}}
+
+
 # --- refrig tune-validate -------------------------------------------------------------------
 
 
@@ -209,6 +243,7 @@ def add_validate_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plant", default=DEFAULT_PLANT, metavar="MODULE:CLASS",
                         help=f"plant simulator class of the validation runs (default: "
                              f"{DEFAULT_PLANT}; the guideline procedure needs the default)")
+    add_plant_params_argument(parser)
     parser.add_argument("--cache-dir", default=None, metavar="DIR",
                         help="folder of the run cache (default: refrig.benchmark.sweeps')")
     parser.add_argument("--out", required=True, metavar="FILE.csv",
@@ -273,6 +308,7 @@ def run_validate(args: argparse.Namespace) -> int:
     check_writable_file(guideline_file, "--guideline")
     controller = tuned_controller(args.tuned)
     tuned = read_params(args.tuned, controller, controller_options(controller))
+    plant = plant_file(args)
     try:
         scenarios = validation_scenarios(args.scenario_dir)
     except FileNotFoundError as exc:
@@ -280,7 +316,7 @@ def run_validate(args: argparse.Namespace) -> int:
     executor, close = _executor(args)
     try:
         if not guideline_file.exists():
-            if args.plant != DEFAULT_PLANT:
+            if args.plant != DEFAULT_PLANT or plant is not None:
                 raise ValueError(f"--guideline {guideline_file}: no such file, and the "
                                  "guideline procedure runs on the default plant only")
             write_guideline(guideline_file, executor, args.cache_dir)
@@ -292,11 +328,22 @@ def run_validate(args: argparse.Namespace) -> int:
             controllers[f"{controller} default"] = controller
         sets["tuned"] = tuned
         table = evaluate_on(sets, scenarios, plant=args.plant, executor=executor,
-                            cache_dir=args.cache_dir, progress=True, controllers=controllers)
+                            cache_dir=args.cache_dir, progress=True, controllers=controllers,
+                            plant_params=args.plant_params)
     finally:
         close()
+    held = ~table["fail_reason"].str.startswith("UnreachableStart")
+    if not held.any():
+        print(f"refrig tune-validate: unreachable: {plant.path}: the plant cannot hold the "
+              "initial references of any validation scenario; nothing written", file=sys.stderr)
+        return EXIT_UNREACHABLE
     write_text_atomic(table.to_csv(index=False, float_format="%.17g"), out)
-    print(distribution(table).to_string(float_format=lambda x: f"{x:.4f}"))
+    print(distribution(table[held]).to_string(float_format=lambda x: f"{x:.4f}"))
+    unreachable = table.loc[~held, "scenario"]
+    if len(unreachable):
+        print(f"{unreachable.nunique()} scenarios the plant {plant.path} cannot hold, left out "
+              "of the distribution (in the file with their fail_reason): "
+              + ", ".join(sorted(unreachable.unique())))
     print(f"{len(scenarios)} scenarios x {len(sets)} parameter sets -> {out}")
     return 0
 

@@ -7,7 +7,10 @@ other sweep; the J of the scenarios combine by one of :data:`AGGREGATES`.
 
 Failures. A run that fails (the plant leaves its valid region, the controller cannot be built
 with the parameters, J is not finite) or in which the QP solver failed at any step makes the
-parameter set *failed* (:attr:`Evaluation.fail_reason`), never a good value. An executor that
+parameter set *failed* (:attr:`Evaluation.fail_reason`), never a good value. On a plant variant
+(``plant_params``) that cannot hold a scenario's initial references, that scenario's runs, the
+references' included, fail with ``UnreachableStart``
+(:attr:`~refrig.benchmark.sweeps.RunOutcome.unreachable`): every parameter set evaluated on it is failed with that reason. An executor that
 breaks (a worker killed) raises instead: the search stops, and the trials are evaluated again
 when it resumes.
 """
@@ -153,6 +156,9 @@ class Evaluator:
     ----------
     scenarios : sequence of str
     plant : str
+    plant_params : str, optional
+        A plant parameter file: every run, C1's and C2's included, is on the plant built from
+        it (:attr:`~refrig.benchmark.sweeps.RunSpec.plant_params`).
     executor : concurrent.futures.Executor, optional
         Passed to :func:`~refrig.benchmark.sweeps.run_many` (default there: a process pool per call).
     cache_dir, cache, progress
@@ -171,6 +177,7 @@ class Evaluator:
     scenarios: Sequence[str] = ("pid2018",)
     plant: str = DEFAULT_PLANT
     executor: Executor | None = None
+    plant_params: str | None = None
     cache_dir: str | Path | None = None
     cache: bool = True
     progress: bool = False
@@ -202,6 +209,7 @@ class Evaluator:
                 if not o.ok:
                     raise RuntimeError(f"reference run {o.spec.controller} on {o.spec.scenario} "
                                        f"failed: {o.error}")
+                # None if unreachable
                 refs.setdefault(o.spec.scenario, {})[o.spec.controller] = o.indices
             self._refs = refs
         return self._refs
@@ -211,6 +219,7 @@ class Evaluator:
         another is named)."""
         controller = controller or self.controller
         return RunSpec.make(controller, scenario=scenario, plant=self.plant,
+                            plant_params=self.plant_params,
                             **{**fixed_params(controller, self.fixed), **params})
 
     def evaluate(self, param_sets: Sequence[Mapping], desc: str = "trials"

@@ -84,7 +84,7 @@ def run_search(settings: SearchSettings, n_trials: int, storage=None,
     study = open_study(settings, storage)
     check_training_scenarios(settings.scenarios)
     evaluator = Evaluator(scenarios=settings.scenarios, plant=settings.plant,
-                          executor=executor, cache_dir=cache_dir, cache=cache, worker=worker,
+                          plant_params=settings.plant_params, executor=executor, cache_dir=cache_dir, cache=cache, worker=worker,
                           controller=settings.controller, aggregate=settings.aggregate)
     dists = distributions(space_dimensions(settings.space))
     B = settings.batch_size

@@ -18,6 +18,7 @@ results of the trials of the *earlier batches* only:
 
 from __future__ import annotations
 
+import hashlib
 import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -88,6 +89,16 @@ class SearchSettings:
     space : str
         The search space, a name of :func:`~refrig.tuning.space.spaces` for ``controller``;
         empty: the controller's own.
+    plant_params : str, optional
+        A plant parameter file (``refrig tune --plant-params``): every run of the search, the
+        C1 and C2 references included, is on the project's plant built from it
+        (:attr:`refrig.benchmark.sweeps.RunSpec.plant_params`). Stored with its content hash
+        (:attr:`plant_params_sha256`, computed here), so that resuming with another file, or
+        the same file edited, is refused; a search without it stores no such entry, as the
+        searches made before the option.
+    plant_params_sha256 : str, optional
+        SHA-256 of ``plant_params``'s bytes; computed from the file (a value passed is
+        replaced).
     """
 
     controller: str = "rmpc"
@@ -100,6 +111,8 @@ class SearchSettings:
     warm_start: bool = True
     aggregate: str = "mean"
     space: str = ""
+    plant_params: str | None = None
+    plant_params_sha256: str | None = None
 
     def __post_init__(self):
         space_of(self.controller)
@@ -129,6 +142,18 @@ class SearchSettings:
         if not self.scenarios:
             raise SearchError("a search needs at least one training scenario")
         object.__setattr__(self, "scenarios", tuple(str(s) for s in self.scenarios))
+        digest = None
+        if self.plant_params is not None:
+            if self.plant != DEFAULT_PLANT:
+                raise SearchError("--plant-params builds the project's plant from a parameter "
+                                  f"file; it cannot be combined with --plant {self.plant}")
+            object.__setattr__(self, "plant_params", str(self.plant_params))
+            try:
+                digest = hashlib.sha256(Path(self.plant_params).read_bytes()).hexdigest()
+            except OSError as exc:
+                raise SearchError(f"--plant-params {self.plant_params}: cannot read it: "
+                                  f"{exc}") from None
+        object.__setattr__(self, "plant_params_sha256", digest)
 
     @property
     def study_name(self) -> str:
@@ -146,6 +171,10 @@ class SearchSettings:
             del d["aggregate"]
         if self.space != self.controller:
             d["space_name"] = self.space
+        # the plant file by content and path; absent on the nominal plant (the stored studies)
+        del d["plant_params"], d["plant_params_sha256"]
+        if self.plant_params is not None:
+            d["plant_params"] = {"path": self.plant_params, "sha256": self.plant_params_sha256}
         return d
 
 

@@ -63,11 +63,14 @@ def check_training_scenarios(scenarios: Sequence[str]) -> None:
 def evaluate_on(param_sets: Mapping[str, Mapping], scenarios: Sequence[str | Path],
                 plant: str = DEFAULT_PLANT, executor: Executor | None = None,
                 cache_dir=None, cache: bool = True, progress: bool = False,
-                controllers: Mapping[str, str] | None = None) -> pd.DataFrame:
+                controllers: Mapping[str, str] | None = None,
+                plant_params: str | Path | None = None) -> pd.DataFrame:
     """J of named parameter sets on every scenario (one :func:`~refrig.benchmark.sweeps.run_many` call for all runs).
 
     ``controllers`` names the controller of a parameter set (``{name: controller}``); the sets
-    it does not name are ``rmpc``'s.
+    it does not name are ``rmpc``'s. With ``plant_params`` (a plant parameter file) every run,
+    C1's and C2's included, is on the plant built from it; a scenario it cannot hold gives
+    NaN J and the ``fail_reason`` ``UnreachableStart: ...`` for every set.
 
     Returns
     -------
@@ -77,7 +80,8 @@ def evaluate_on(param_sets: Mapping[str, Mapping], scenarios: Sequence[str | Pat
     """
     scen = [str(s) for s in scenarios]
     ev = Evaluator(scenarios=scen, plant=plant, executor=executor, cache_dir=cache_dir,
-                   cache=cache, progress=progress)
+                   cache=cache, progress=progress,
+                   plant_params=None if plant_params is None else str(plant_params))
     names = list(param_sets)
     refs = ev.references()
     controllers = controllers or {}
