@@ -33,6 +33,7 @@ Examples
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -46,10 +47,23 @@ __all__ = [
     "check_writable_dir",
     "check_writable_file",
     "dumps_toml",
+    "file_sha256",
     "write_atomic",
     "write_bytes_atomic",
     "write_text_atomic",
 ]
+
+
+def file_sha256(path: str | Path) -> str:
+    """SHA-256 of a file's bytes, read in chunks (hex digest); ``OSError`` if unreadable.
+
+    The one hash of a file's content that cache keys and stored settings use.
+    """
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
 
 
 def _umask() -> int:

@@ -19,6 +19,7 @@ import optuna
 import pandas as pd
 import pytest
 
+from refrig.benchmark.mismatch import PlantFile
 from refrig.benchmark.registry import controller_options
 from refrig.benchmark.scenario import load_scenario, write_scenario
 from refrig.cli.main import main
@@ -46,6 +47,11 @@ def files(tmp_path_factory):
     weak = root / "weak.toml"
     weak.write_text(parameter_file_text(replace(
         nominal, comp_displacement_m3=0.7 * nominal.comp_displacement_m3)))
+    # compile each plant once here: on a cold cache a compile prints a warning line, which would
+    # precede the one-line messages the tests read
+    for path in (variant, other, weak):
+        PlantFile(path).plant.steady_state(load_scenario(str(short)).u0,
+                                           load_scenario(str(short)).d0)
     return {"short": str(short), "variant": variant, "other": other, "weak": weak}
 
 

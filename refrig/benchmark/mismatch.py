@@ -22,12 +22,12 @@ The protocol (the benchmark chapter states it):
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 import numpy as np
 
 from refrig.errors import ValidRegionError
+from refrig.files import file_sha256
 from refrig.plant.signals import U_MAX, U_MIN
 
 __all__ = ["START_TOLERANCE", "PlantFile", "UnreachableStart", "start_on_plant"]
@@ -66,7 +66,6 @@ def start_on_plant(plant, scenario, tol: float = START_TOLERANCE):
     UnreachableStart
         If no steady state with the inputs inside [10, 100] % and [30, 50] Hz holds them.
     """
-    from refrig.benchmark.scenario import Scenario
     from refrig.plant.responses import inputs_for_outputs
 
     plant = getattr(plant, "plant", plant)  # a PlantSimulator holds its model
@@ -92,9 +91,14 @@ def start_on_plant(plant, scenario, tol: float = START_TOLERANCE):
     if not err_y <= tol:
         raise UnreachableStart(f"{where}: the closest steady state misses them by "
                                f"{err_y:.3g} (more than {tol:g})")
+    return _with_initial_inputs(scenario, ss.u)
+
+
+def _with_initial_inputs(scenario, u0):
+    """A copy of ``scenario`` whose initial inputs are ``u0`` (%, Hz)."""
     data = scenario.to_mapping()
-    data["initial"]["Av_pct"], data["initial"]["N_Hz"] = (float(v) for v in ss.u)
-    return Scenario.from_mapping(data, source=scenario.source)
+    data["initial"]["Av_pct"], data["initial"]["N_Hz"] = (float(v) for v in u0)
+    return type(scenario).from_mapping(data, source=scenario.source)
 
 
 def _why_not(plant, scenario, err) -> str:
@@ -146,7 +150,7 @@ class PlantFile:
         self.path = Path(path)
         if not self.path.is_file():
             raise ValueError(f"--plant-params {self.path}: no such file")
-        self.sha256 = hashlib.sha256(self.path.read_bytes()).hexdigest()
+        self.sha256 = file_sha256(self.path)
         params = PlantParameters.load(self.path)
         self.plant = Plant(params, jit=jit)
         self._starts = {}
@@ -165,9 +169,7 @@ class PlantFile:
             raise UnreachableStart(str(error))
         if started.u0.tolist() == scenario.u0.tolist():
             return scenario
-        data = scenario.to_mapping()
-        data["initial"]["Av_pct"], data["initial"]["N_Hz"] = (float(v) for v in started.u0)
-        return type(scenario).from_mapping(data, source=scenario.source)
+        return _with_initial_inputs(scenario, started.u0)
 
     def simulator(self):
         """A new PlantSimulator on this plant (for one run)."""

@@ -51,7 +51,7 @@ from typing import Any
 import pandas as pd
 from tqdm.auto import tqdm
 
-from refrig.files import write_bytes_atomic
+from refrig.files import file_sha256, write_bytes_atomic
 from refrig.paths import DATA_DIR, REPO_ROOT, RUN_INPUT_DIRS
 
 __all__ = [
@@ -354,8 +354,7 @@ def _scenario_digest(scenario: str) -> str:
     from refrig.benchmark.scenario import load_scenario
 
     try:
-        source = Path(load_scenario(scenario).source)
-        return hashlib.sha256(source.read_bytes()).hexdigest()
+        return file_sha256(load_scenario(scenario).source)
     except (OSError, ValueError):
         return "unreadable"  # the run will fail with the scenario's own message
 
@@ -363,7 +362,7 @@ def _scenario_digest(scenario: str) -> str:
 def _file_digest(path: str) -> str:
     """SHA-256 of a file's bytes (``unreadable`` if it cannot be read: the run reports why)."""
     try:
-        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+        return file_sha256(path)
     except OSError:
         return "unreadable"
 

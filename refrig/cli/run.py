@@ -122,17 +122,13 @@ def start_or_report(plant, scenario, command: str):
         return None
 
 
-#: Seeds accepted by ``--seed`` (NumPy's generator refuses negative seeds).
-SEED_RANGE = (0, 2**32 - 1)
-
-
 def _parse_noise(text: str | None, seed: int | None, n_seeds: int | None = None,
                  seeds_option: bool = False):
     from refrig.benchmark.noise import parse_noise
+    from refrig.plant.variants import check_seed
 
-    if seed is not None and not SEED_RANGE[0] <= seed <= SEED_RANGE[1]:
-        raise ValueError(f"--seed = {seed} is outside the allowed range "
-                         f"[{SEED_RANGE[0]}, {SEED_RANGE[1]}]")
+    if seed is not None:
+        check_seed(seed, "--seed")  # NumPy's generator takes seeds in [0, 2**32 - 1]
     if seed is not None and n_seeds is not None:
         raise ValueError("--seed and --noise-seeds exclude each other: --seed S runs one noise "
                          "seed, --noise-seeds N the seeds 1..N")

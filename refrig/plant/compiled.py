@@ -46,6 +46,7 @@ from pathlib import Path
 import casadi as ca
 
 from refrig.errors import CacheWarning
+from refrig.files import file_sha256
 
 __all__ = ["CFLAGS", "FORMAT", "MANIFEST", "OPT", "artefact_key", "build", "cache_root", "load"]
 
@@ -72,14 +73,6 @@ def artefact_key(parts: dict) -> str:
     full = {"parts": parts, "format": FORMAT, "casadi": ca.__version__, "cflags": CFLAGS,
             "opt": OPT}
     return hashlib.sha256(json.dumps(full, sort_keys=True).encode()).hexdigest()
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def _refrig_version() -> str:
@@ -119,7 +112,7 @@ def _load_dir(folder: Path, key: str, names: tuple[str, ...]) -> tuple[dict, dic
         lib = folder / str(lib_entry.get("file", ""))
         if not lib.is_file() or lib.parent != folder:
             raise _Bad(f"incomplete (no library {lib.name})")
-        if _sha256(lib) != lib_entry.get("sha256"):
+        if file_sha256(lib) != lib_entry.get("sha256"):
             raise _Bad(f"wrong (the content hash of {lib.name} does not match the manifest)")
         for name in lib_entry.get("functions", ()):
             where[name] = lib
@@ -195,7 +188,7 @@ def build(key: str, groups: dict[str, list[ca.Function]], extra: dict, parts: di
                 raise RuntimeError(f"{cc} failed: {err.strip().splitlines()[-1:]}")
         libraries = {}
         for lib, fs in groups.items():
-            digest = _sha256(tmp / f"{lib}.so")
+            digest = file_sha256(tmp / f"{lib}.so")
             file = f"{lib}-{digest[:16]}.so"
             shutil.move(str(tmp / f"{lib}.so"), art / file)
             libraries[lib] = {"file": file, "sha256": digest, "opt": OPT[lib],

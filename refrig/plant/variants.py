@@ -34,7 +34,8 @@ from refrig.plant.equations import _NOT_VALUES, _SECTIONS, PlantParameters
 __all__ = ["SEED_RANGE", "check_seed", "differences", "parameter_file_text", "sample_variant",
            "write_parameter_file"]
 
-#: Seeds accepted by :func:`sample_variant` (NumPy's generator refuses negative seeds).
+#: Seeds accepted by :func:`sample_variant` and by the noise generator of a run (NumPy's generator
+#: refuses negative seeds; ``refrig simulate|benchmark --seed`` checks it with :func:`check_seed`).
 SEED_RANGE = (0, 2**32 - 1)
 
 

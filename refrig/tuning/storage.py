@@ -18,7 +18,6 @@ results of the trials of the *earlier batches* only:
 
 from __future__ import annotations
 
-import hashlib
 import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -27,6 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from refrig.benchmark.sweeps import DEFAULT_PLANT
+from refrig.files import file_sha256
 from refrig.tuning.evaluation import AGGREGATES
 from refrig.tuning.space import (
     SearchError,
@@ -149,7 +149,7 @@ class SearchSettings:
                                   f"file; it cannot be combined with --plant {self.plant}")
             object.__setattr__(self, "plant_params", str(self.plant_params))
             try:
-                digest = hashlib.sha256(Path(self.plant_params).read_bytes()).hexdigest()
+                digest = file_sha256(self.plant_params)
             except OSError as exc:
                 raise SearchError(f"--plant-params {self.plant_params}: cannot read it: "
                                   f"{exc}") from None
