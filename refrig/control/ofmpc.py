@@ -40,6 +40,17 @@ prediction from ``t_k-1`` is corrected with ``y(t_k)``. Its design values are st
 searched: measurement noise 0.01 °C and 0.01 K (the resolution the indices are read at),
 state noise 1 % of that per sample, disturbance noise ``sigma_d`` per sample in input units.
 
+**A filter that adapts to the noise** (``noise_window > 0``). The gain above is designed for
+one σ. Designed for the sensors' datasheet noise it averages the measurements of a bench whose
+noise is smaller, and removes disturbances late; designed for no noise, it hands the noise to the
+inputs. With ``noise_window = n`` the controller estimates σ of each output online from the
+last ``n`` second differences of the measurements (:class:`refrig.control.noise_scale.NoiseScaleEstimator`),
+bounds it below by ``sigma_y_floor`` and uses the steady-state gain of that σ, rounded to a
+quarter octave (factors of 2^(1/4), so a run uses a handful of gains, each solved once and kept).
+Until the window is full the gain is the design ``sigma_y``'s. The switch between two steady-state
+gains is not itself optimal (the covariance does not jump); it is the usual suboptimal adaptive
+filter, and the quarter-octave step keeps each switch small.
+
 **The target problem.** For the estimate ``d̂`` and the reference ``r``, the steady state
 ``(x_s, u_s)`` of the model solves::
 
@@ -68,6 +79,7 @@ import scipy.linalg as sla
 
 from refrig.control._common import StepRecord, diag_weight, load_default_model, run_summary
 from refrig.control.lti import LinearModel, zoh_discretize
+from refrig.control.noise_scale import NoiseScaleEstimator
 from refrig.control.ocp import CondensedQP, LinearQuadraticOCP
 from refrig.control.options import OFMPC_OPTIONS
 from refrig.plant.signals import U_MAX, U_MIN
@@ -337,6 +349,16 @@ class OffsetFreeMPC:
         Random-walk noise of the disturbances per sample (% and Hz for ``'input'``, °C and K
         for ``'output'``); the larger, the faster the offset is removed and the more the
         estimate follows noise.
+    W_target : tuple
+        Output weight of the steady-state target problem.
+    noise_window : int
+        Samples of the online noise estimate the filter adapts to; 0 keeps the design
+        ``sigma_y`` (see the module docstring).
+    sigma_y_floor : tuple
+        Smallest σ (°C, K) the adaptive filter is designed for.
+    W_du : tuple, optional
+        Weight of the input moves ``sum_j du_j' W_du du_j`` (1/%², 1/Hz²); None: the paper's
+        cost, without it.
     keep_predictions : bool
         Keep the predicted outputs of every step.
     name : str
@@ -356,6 +378,9 @@ class OffsetFreeMPC:
     sigma_x: float = _D["sigma_x"]
     sigma_d: tuple = _D["sigma_d"]
     W_target: tuple = _D["W_target"]
+    noise_window: int = _D["noise_window"]
+    sigma_y_floor: tuple = _D["sigma_y_floor"]
+    W_du: tuple | None = _D["W_du"]
     keep_predictions: bool = False
     name: str = "ofmpc"
 
@@ -378,13 +403,23 @@ class OffsetFreeMPC:
         self.u_min, self.u_max = u_min, u_max
         self.aug = augment(m, self.disturbance, self.Ts_s)
         self.L = kalman_gain(self.aug, self.sigma_y, self.sigma_x, self.sigma_d)
+        if not (isinstance(self.noise_window, (int, np.integer)) and self.noise_window >= 0):
+            raise ValueError("noise_window must be 0 (fixed design) or a number of samples "
+                             f">= 5, got {self.noise_window!r}")
+        self._floor = np.broadcast_to(np.asarray(self.sigma_y_floor, dtype=float), (p,))
+        if not (np.all(np.isfinite(self._floor)) and np.all(self._floor > 0)):
+            raise ValueError(f"sigma_y_floor must be {p} positive σ, got {self.sigma_y_floor}")
+        self._noise = (NoiseScaleEstimator(p, int(self.noise_window))
+                       if self.noise_window else None)
+        self._gains: dict[tuple, np.ndarray] = {}
+        self._R_du = None if self.W_du is None else diag_weight(self.W_du, m.n_inputs, "W_du")
         # the paper's problem on the augmented model: the disturbance is a constant state
         self.lq = LinearQuadraticOCP(
             A=self.aug.A_aug, B=self.aug.B_aug, Cz=self.aug.C_aug, Dz=m.D, Q=self._W_y,
             Qf=self._W_y, horizon=(0.0, float(self.N_p_s)), N_u=self.N_u, control=self.control,
             u_min=u_min - m.u_op, u_max=u_max - m.u_op,
         )
-        self._qp = CondensedQP(self.lq, solver=self.qp_solver)
+        self._qp = CondensedQP(self.lq, solver=self.qp_solver, R_du=self._R_du)
         self.history: list[StepRecord] = []
         self.n_failures = 0
         self.failures: list[tuple[float, str]] = []
@@ -403,6 +438,9 @@ class OffsetFreeMPC:
         x0 = np.linalg.solve(m.A, -m.B @ (u0 - m.u_op))
         self._z_pred = np.concatenate([x0, np.zeros(self.aug.Cd.shape[1])])
         self._u_prev = u0.copy()
+        if self._noise is not None:
+            self._noise.reset()
+        self.sigma_hat = None
         self._qp.reset()
         self.history = []
         self.n_failures = 0
@@ -429,14 +467,15 @@ class OffsetFreeMPC:
         du_prev = self._u_prev - m.u_op
         # filter: correct the prediction with y(t_k) (the input in force was u(t_k-1))
         innovation = (y - m.y_op) - self.aug.C_aug @ self._z_pred - m.D @ du_prev
-        z_hat = self._z_pred + self.L @ innovation
+        z_hat = self._z_pred + self._gain(y) @ innovation
         n = m.n_states
         d_hat = z_hat[n:]
         target = steady_state_target(self.aug, d_hat, r - m.y_op, self.u_min - m.u_op,
                                      self.u_max - m.u_op, self._W_target)
         sol, status = None, ""
         try:
-            sol = self._qp.solve(z_hat, target["y_s"])
+            sol = self._qp.solve(z_hat, target["y_s"],
+                                 u_prev=None if self._R_du is None else du_prev)
             ok = sol.success and bool(np.all(np.isfinite(sol.u)))
             status = sol.status
         except (RuntimeError, ValueError, ArithmeticError) as exc:
@@ -464,6 +503,22 @@ class OffsetFreeMPC:
         self.history.append(rec)
         rec.step_time_s = time.perf_counter() - t_start
         return u
+
+    def _gain(self, y) -> np.ndarray:
+        """The filter gain for this sample: the design one, or the one of the noise now
+        estimated (quarter-octave steps, each solved once)."""
+        if self._noise is None:
+            return self.L
+        sigma = self._noise.update(y)
+        if sigma is None:
+            return self.L
+        sigma = np.maximum(sigma, self._floor)
+        key = tuple(int(v) for v in np.round(4.0 * np.log2(sigma)))
+        if key not in self._gains:
+            self._gains[key] = kalman_gain(self.aug, 2.0 ** (np.array(key) / 4.0),
+                                           self.sigma_x, self.sigma_d)
+        self.sigma_hat = 2.0 ** (np.array(key) / 4.0)
+        return self._gains[key]
 
     def summary(self) -> dict:
         """Counts and timings of the run so far (as :meth:`refrig.control.rmpc.RMPC.summary`)."""

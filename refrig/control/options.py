@@ -488,6 +488,16 @@ OFMPC_OPTIONS = Options(
            doc="random-walk noise of the disturbances per sample (their units)"),
     Option("W_target", "vector", (1.0, 1e4), 0.0, 1e12, size=2, low_open=True,
            doc="output weight of the steady-state target problem"),
+    # designed for the sensors' noise; the defaults are the controller of the comparison
+    # chapters (a fixed filter, no move weight)
+    Option("noise_window", "int", 0, 0, 100000, unit="samples",
+           doc="second differences over which the measurement noise σ is estimated online "
+               "and the filter redesigned for it (refrig.control.noise_scale); 0: the fixed "
+               "design sigma_y"),
+    Option("sigma_y_floor", "vector", (0.01, 0.01), 0.0, math.inf, size=2, low_open=True,
+           unit="(°C, K)", doc="smallest σ the adaptive filter is designed for"),
+    Option("W_du", "vector", None, 0.0, 1e6, size=2, unit="(1/%², 1/Hz²)",
+           doc="weight of the input moves; None: no such term, the paper's cost"),
 )
 
 #: Options of ``nmpc`` (:class:`refrig.control.nmpc.NonlinearMPC`).
