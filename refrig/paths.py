@@ -18,9 +18,11 @@ __all__ = [
     "IDENTIFIED_MODEL_FILE",
     "INPUT_DIR",
     "MODELS_DIR",
+    "NOISE_RESULTS_DIR",
     "PEERS_FILE",
     "PLANT_DIR",
     "PLANT_PARAMETERS_FILE",
+    "PLANT_VARIANTS_DIR",
     "PUBLISHED_DIR",
     "REPO_ROOT",
     "RESULTS_DIR",
@@ -63,6 +65,9 @@ VALIDATION_SCENARIOS_DIR: Path = GENERATED_SCENARIOS_DIR / "validation"
 #: The training scenarios of the tuning searches (seeds 2001-2012; disjoint from the validation
 #: seeds; ``refrig data scenarios``, one of them ``refrig scenario random --seed S``).
 TRAINING_SCENARIOS_DIR: Path = GENERATED_SCENARIOS_DIR / "training"
+#: The plant variants of the noise-and-mismatch study, one parameter file per seed
+#: (``refrig data variants``; refrig.benchmark.uncertainty names the seeds).
+PLANT_VARIANTS_DIR: Path = GENERATED_DIR / "plants"
 #: The frozen baselines C1 and C2 (``refrig data baselines``).
 BASELINES_DIR: Path = GENERATED_DIR / "baselines"
 #: The identified model (``refrig data model``).
@@ -76,6 +81,9 @@ RUN_INPUT_DIRS: tuple[Path, ...] = (PLANT_DIR, BASELINES_DIR, MODELS_DIR, SCENAR
 TUNING_RESULTS_DIR: Path = RESULTS_DIR / "tuning"
 #: The stored beyond-the-paper study (runs, indices, segment errors, metadata).
 BEYOND_RESULTS_DIR: Path = RESULTS_DIR / "beyond"
+#: The stored noise-and-mismatch study (refrig.benchmark.uncertainty's test set; ``refrig data
+#: noise``) and the tuning of the controller designed for it.
+NOISE_RESULTS_DIR: Path = RESULTS_DIR / "noise"
 #: The stored side-by-side timing of refrig and the peer MPC tools (``bench/peers.py --write``).
 PEERS_FILE: Path = RESULTS_DIR / "bench" / "peers.json"
 

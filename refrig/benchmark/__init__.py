@@ -7,7 +7,9 @@ a plant variant: its own steady start), :mod:`~refrig.benchmark.runner`
 :mod:`~refrig.benchmark.baselines` (C1 and C2: tuning rule, frozen parameters),
 :mod:`~refrig.benchmark.sweeps` (many runs in parallel, cached), :mod:`~refrig.benchmark.registry`
 (the named controllers behind ``--controller``: factories and options),
-:mod:`~refrig.benchmark.noise` (named measurement-noise levels, runs over noise seeds).
+:mod:`~refrig.benchmark.noise` (named measurement-noise levels, runs over noise seeds),
+:mod:`~refrig.benchmark.uncertainty` (the conditions of the noise-and-mismatch study, in three
+disjoint sets).
 """
 
 from refrig._exports import lazy_exports
@@ -42,4 +44,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
               "parse_noise", "run_noise_seeds", "summarize_seeds", "superheat_sigma_K"),
     "registry": ("ControllerEntry", "added_entries", "controller_names", "controller_options",
                  "make_controller", "register_controller", "restore_entries"),
+    "uncertainty": ("CONDITION_KINDS", "NOISE_SEEDS", "SCENARIO_SEEDS", "SETS", "VARIANT_SEEDS",
+                    "Condition", "check_variant_files", "run_conditions", "set_conditions",
+                    "summarize", "variant_file", "write_variant_files"),
 })

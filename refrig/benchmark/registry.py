@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from refrig.control.open_loop import OpenLoop
 from refrig.control.options import (
     NMPC_OPTIONS,
+    OFMPC_ADAPTIVE_OPTIONS,
     OFMPC_OPTIONS,
     RMPC_FCI_OPTIONS,
     RMPC_OPTIONS,
@@ -65,6 +66,8 @@ _REGISTRY: dict[str, ControllerEntry] = {
     "c2": ControllerEntry("refrig.benchmark.baselines:make_c2"),
     "rmpc": ControllerEntry("refrig.control.rmpc:make_rmpc", RMPC_OPTIONS),
     "ofmpc": ControllerEntry("refrig.control.ofmpc:make_ofmpc", OFMPC_OPTIONS),
+    "ofmpc-adaptive": ControllerEntry("refrig.control.ofmpc:make_ofmpc_adaptive",
+                                      OFMPC_ADAPTIVE_OPTIONS),
     "rmpc-sci": ControllerEntry("refrig.control.rmpc_variants:make_rmpc_sci", RMPC_SCI_OPTIONS),
     "rmpc-fci": ControllerEntry("refrig.control.rmpc_variants:make_rmpc_fci", RMPC_FCI_OPTIONS),
     "nmpc": ControllerEntry("refrig.control.nmpc:make_nmpc", NMPC_OPTIONS),

@@ -2,7 +2,7 @@
 
 ``data/README.md`` lists every file of ``data/`` with its kind (input, generated, result), the
 command that makes it and what it depends on. The generated files, in their dependency order
-(``make data`` runs the first three):
+(``make data`` runs the first four):
 
 ``refrig data baselines``
     C1 and C2 tuned on the plant and frozen (:func:`refrig.benchmark.baselines.freeze_baselines`)
@@ -10,6 +10,11 @@ command that makes it and what it depends on. The generated files, in their depe
 ``refrig data model [--no-progress]``
     The identified 4th-order model (what ``refrig identify`` does with its defaults) into
     ``refrig.paths.IDENTIFIED_MODEL_FILE``; depends on the plant's parameters.
+``refrig data variants``
+    The plant variants of the noise-and-mismatch study
+    (:func:`refrig.benchmark.uncertainty.write_variant_files`: one parameter file per seed of
+    its training, selection and test sets) into ``refrig.paths.PLANT_VARIANTS_DIR``; depends on
+    the plant's parameters.
 ``refrig data scenarios``
     The validation scenarios (seeds 1001-1050, as ``refrig scenario validation``) and the
     training scenarios of the tuning searches (seeds 2001-2012, each as ``refrig scenario random
@@ -21,6 +26,11 @@ And the stored study of the chapter "Beyond the paper" (hours; run it in the bac
     :func:`refrig.report.beyond.run_and_store`; ``--sci-candidates`` instead compares
     ``rmpc-sci``'s candidate settled-condition settings on the training scenarios
     (:func:`refrig.report.beyond.store_sci_candidates`).
+
+And the stored study of the chapter "Noise and model mismatch" (an hour):
+
+``refrig data noise [--workers N] [--controllers LABEL ...]``
+    :func:`refrig.report.noise_mismatch.run_and_store`.
 
 The tuning studies are made by ``refrig tune`` and ``refrig tune-validate`` (``make
 tuning-data``), the peer comparison by ``python bench/peers.py --write``. Every file is written
@@ -39,7 +49,9 @@ ACTIONS = {
     "baselines": "tune C1 and C2 on the plant and freeze them (data/generated/baselines)",
     "model": "identify the 4th-order model (as `refrig identify`; data/generated/models)",
     "scenarios": "write the validation (1001-1050) and training (2001-2012) scenarios",
+    "variants": "write the plant variants of the noise-and-mismatch study (data/generated/plants)",
     "beyond": "run and store the study of 'Beyond the paper' (hours; data/results/beyond)",
+    "noise": "run and store the noise-and-mismatch study's test set (an hour; data/results/noise)",
 }
 
 
@@ -54,6 +66,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
             add_identify_arguments(p)
         if name == "beyond":
             _add_beyond_arguments(p)
+        if name == "noise":
+            _add_noise_arguments(p)
+
+
+def _add_noise_arguments(p: argparse.ArgumentParser) -> None:
+    from refrig.report.noise_mismatch import CONTROLLERS
+
+    p.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
+    p.add_argument("--controllers", nargs="+", default=None, metavar="LABEL",
+                   help=f"the study's controllers to run (default: all: {', '.join(CONTROLLERS)})")
+    p.add_argument("--cache-dir", default=None, help="run cache (default: refrig's)")
 
 
 def _add_beyond_arguments(p: argparse.ArgumentParser) -> None:
@@ -78,7 +101,35 @@ def run(args: argparse.Namespace) -> int:
     if action is None:
         raise ValueError(f"an action is required: {', '.join(ACTIONS)}")
     return {"baselines": run_baselines, "model": run_model, "scenarios": run_scenarios,
-            "beyond": run_beyond}[action](args)
+            "variants": run_variants, "beyond": run_beyond, "noise": run_noise}[action](args)
+
+
+def run_variants(args: argparse.Namespace) -> int:
+    from refrig.benchmark.uncertainty import write_variant_files
+    from refrig.paths import PLANT_VARIANTS_DIR
+
+    written = write_variant_files()
+    print(f"wrote {len(written)} plant variants to {PLANT_VARIANTS_DIR}")
+    return 0
+
+
+def run_noise(args: argparse.Namespace) -> int:
+    from refrig.benchmark.uncertainty import check_variant_files
+    from refrig.report import noise_mismatch
+
+    if args.workers < 1:
+        raise ValueError(f"--workers = {args.workers}: must be >= 1")
+    stale = check_variant_files()
+    if stale:
+        raise ValueError(f"the plant variants are not those of their seeds ({stale[0]}); "
+                         "run `refrig data variants` first")
+    given = " ".join(sys.argv[sys.argv.index("noise") + 1:]) if "noise" in sys.argv else ""
+    summary = noise_mismatch.run_and_store(args.workers, args.controllers, args.cache_dir,
+                                           command=f"refrig data noise {given}".strip())
+    print(summary.round(3).to_string())
+    print(f"wrote {noise_mismatch.RUNS_FILE}, {noise_mismatch.MECHANISMS_FILE}, "
+          f"{noise_mismatch.META_FILE}")
+    return 0
 
 
 def run_baselines(args: argparse.Namespace) -> int:

@@ -47,6 +47,7 @@ import refrig.cli.identify as cli_identify
 import refrig.cli.plant as cli_plant
 import refrig.cli.run as cli_run
 import refrig.cli.scenario as cli_scenario
+import refrig.cli.select as cli_select
 import refrig.cli.tune as cli_tune
 from refrig import __version__
 from refrig.errors import describe, one_line
@@ -99,7 +100,7 @@ COMMANDS: list[Command] = [
             cli_identify.add_arguments, cli_identify.run),
     Command("scenario", "Random scenarios (random), the margin rule (check), the validation set",
             cli_scenario.add_arguments, cli_scenario.run),
-    Command("data", "Regenerate data/: baselines, model, scenarios, the beyond study",
+    Command("data", "Regenerate data/: baselines, model, variants, scenarios, the studies",
             cli_data.add_arguments, cli_data.run),
     Command("tune", "Search a controller's parameters with Optuna (resumable, local or on Dask)",
             cli_tune.add_arguments, cli_tune.run),
@@ -107,6 +108,8 @@ COMMANDS: list[Command] = [
             "scenarios", cli_tune.add_validate_arguments, cli_tune.run_validate),
     Command("tune-front", "The trials good on one scenario, run on others (overfitting check)",
             cli_tune.add_front_arguments, cli_tune.run_front),
+    Command("tune-select", "Choose among a search's best trials on the selection set",
+            cli_select.add_arguments, cli_select.run),
 ]
 
 

@@ -7,7 +7,8 @@ the observer's place), :mod:`~refrig.control.conditional_integral`,
 :mod:`~refrig.control.integrals` (generalized conditional integrals), :mod:`~refrig.control.ocp`
 (optimal-control problems and their solvers), :mod:`~refrig.control.rmpc` (the paper's RMPC),
 :mod:`~refrig.control.rmpc_variants` (``rmpc-sci``, ``rmpc-fci``), :mod:`~refrig.control.ofmpc`
-(offset-free MPC), :mod:`~refrig.control.nmpc` (nonlinear MPC), :mod:`~refrig.control._common`
+(offset-free MPC, and ``ofmpc-adaptive``), :mod:`~refrig.control.noise_scale` (an online
+estimate of the measurement noise), :mod:`~refrig.control.nmpc` (nonlinear MPC), :mod:`~refrig.control._common`
 (what the MPCs share), :mod:`~refrig.control.options` (each controller option declared once),
 :mod:`~refrig.control.parameters` (controller parameter files, ``--params``). The named
 controllers behind ``--controller`` are in :mod:`refrig.benchmark.registry`.
@@ -29,9 +30,11 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "_common": ("StepRecord", "load_default_model"),
     "rmpc": ("RMPC", "make_rmpc"),
     "rmpc_variants": ("RMPCGeneralizedCI", "make_rmpc_sci", "make_rmpc_fci"),
-    "ofmpc": ("OffsetFreeMPC", "make_ofmpc"),
+    "ofmpc": ("OffsetFreeMPC", "make_ofmpc", "make_ofmpc_adaptive"),
+    "noise_scale": ("MAD_TO_SIGMA", "NoiseScaleEstimator"),
     "nmpc": ("NonlinearMPC", "make_nmpc"),
     "options": ("ESTIMATORS", "Option", "Options", "Search", "RMPC_OPTIONS", "RMPC_SCI_OPTIONS",
-                "RMPC_FCI_OPTIONS", "OFMPC_OPTIONS", "NMPC_OPTIONS"),
+                "RMPC_FCI_OPTIONS", "OFMPC_OPTIONS", "OFMPC_ADAPTIVE_OPTIONS",
+                "NMPC_OPTIONS"),
     "parameters": ("ParamsFileError", "read_params", "params_toml"),
 })

@@ -81,7 +81,7 @@ from refrig.control._common import StepRecord, diag_weight, load_default_model, 
 from refrig.control.lti import LinearModel, zoh_discretize
 from refrig.control.noise_scale import NoiseScaleEstimator
 from refrig.control.ocp import CondensedQP, LinearQuadraticOCP
-from refrig.control.options import OFMPC_OPTIONS
+from refrig.control.options import OFMPC_ADAPTIVE_OPTIONS, OFMPC_OPTIONS
 from refrig.plant.signals import U_MAX, U_MIN
 
 __all__ = [
@@ -91,6 +91,7 @@ __all__ = [
     "augment",
     "kalman_gain",
     "make_ofmpc",
+    "make_ofmpc_adaptive",
     "solve_box_qp",
     "steady_state_target",
 ]
@@ -528,3 +529,12 @@ class OffsetFreeMPC:
 def make_ofmpc(**kwargs) -> OffsetFreeMPC:
     """Factory for the controller registry (``make_controller('ofmpc', ...)``)."""
     return OffsetFreeMPC(**kwargs)
+
+
+def make_ofmpc_adaptive(**kwargs) -> OffsetFreeMPC:
+    """``ofmpc-adaptive``: ``ofmpc`` with the defaults of
+    :data:`~refrig.control.options.OFMPC_ADAPTIVE_OPTIONS` (the sensor level's σ, a filter that
+    adapts to the noise it measures over 60 samples)."""
+    defaults = {k: v for k, v in OFMPC_ADAPTIVE_OPTIONS.defaults().items()
+                if v != _D.get(k, object())}
+    return OffsetFreeMPC(**{**defaults, "name": "ofmpc-adaptive", **kwargs})

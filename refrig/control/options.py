@@ -36,6 +36,7 @@ __all__ = [
     "KINDS",
     "NMPC_OPTIONS",
     "NO_MOVE_WEIGHT",
+    "OFMPC_ADAPTIVE_OPTIONS",
     "OFMPC_OPTIONS",
     "RMPC_FCI_OPTIONS",
     "RMPC_OPTIONS",
@@ -498,6 +499,32 @@ OFMPC_OPTIONS = Options(
            unit="(°C, K)", doc="smallest σ the adaptive filter is designed for"),
     Option("W_du", "vector", None, 0.0, 1e6, size=2, unit="(1/%², 1/Hz²)",
            doc="weight of the input moves; None: no such term, the paper's cost"),
+)
+
+#: Options of ``ofmpc-adaptive``: ``ofmpc`` designed for a bench's noise. Its filter starts from
+#: the sensor level's σ and adapts to the σ it measures (a one-minute window: an estimate within
+#: 18 %, one quarter-octave gain step, and short against the five minutes between a schedule's
+#: changes); the output weight, horizon, intervals, the disturbances' noise and the move weights
+#: are searched (``refrig tune --controller ofmpc-adaptive``). The defaults of the searched
+#: options are ``ofmpc``'s, the design before any search.
+OFMPC_ADAPTIVE_OPTIONS = Options(
+    OFMPC_OPTIONS["disturbance"],
+    replace(OFMPC_OPTIONS["W_y"], search=RMPC_OPTIONS["W_y"].search),
+    replace(OFMPC_OPTIONS["N_p_s"],
+            search=Search(4.0, 40.0, units=("s",), meanings=("prediction horizon N_p",))),
+    replace(OFMPC_OPTIONS["N_u"], search=RMPC_OPTIONS["N_u"].search),
+    OFMPC_OPTIONS["control"],
+    replace(OFMPC_OPTIONS["sigma_y"], default=SENSOR_SIGMA,
+            doc="measurement noise the filter starts from; the sensor level's"),
+    OFMPC_OPTIONS["sigma_x"],
+    replace(OFMPC_OPTIONS["sigma_d"],
+            search=Search(0.005, 0.5, log=True, form="entries", units=("%", "Hz"),
+                          meanings=("random walk of the valve disturbance per sample",
+                                    "random walk of the compressor disturbance per sample"))),
+    OFMPC_OPTIONS["W_target"],
+    replace(OFMPC_OPTIONS["noise_window"], default=60),
+    OFMPC_OPTIONS["sigma_y_floor"],
+    replace(OFMPC_OPTIONS["W_du"], search=RMPC_OPTIONS["W_du"].search),
 )
 
 #: Options of ``nmpc`` (:class:`refrig.control.nmpc.NonlinearMPC`).

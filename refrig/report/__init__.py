@@ -9,7 +9,8 @@ were not found), :mod:`~refrig.report.plant_variants` (the plant variants' range
 grids), :mod:`~refrig.report.tuning_figures` (the search history), :mod:`~refrig.report.tuning_studies` (the stored tuning studies, read and compared),
 :mod:`~refrig.report.performance` (speed figures, the stored peer comparison),
 :mod:`~refrig.report.reproducibility` (versions, machine, timings), :mod:`~refrig.report.beyond`
-(the study of "Beyond the paper": its runs, its stored tables and their re-check).
+(the study of "Beyond the paper": its runs, its stored tables and their re-check),
+:mod:`~refrig.report.noise_mismatch` (the study of "Noise and model mismatch").
 No module here has a command line: every regeneration is a ``refrig`` command (``refrig data``).
 """
 
@@ -30,6 +31,10 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "tuning_figures": ("plot_search_history",),
     "plant_figures": ("failure_kind", "failure_kinds", "step_table"),
     "plant_variants": ("variant_starts_table", "variation_table"),
+    "noise_mismatch": ("CONTROLLERS", "MECHANISMS", "MECHANISMS_FILE", "META_FILE",
+                       "RECHECK_COLUMNS", "RECHECK_RTOL", "RUNS_FILE", "controller_params",
+                       "j_table", "load_stored", "mechanism_conditions", "plot_input_activity",
+                       "plot_j_distributions", "recheck", "run_and_store"),
     "guideline_figures": ("plot_grid_heat",),
     "tuning_studies": ("OVERFIT_MAX", "RATIO_TARGET", "THIRTEEN_SCHEDULE_STUDIES", "StoredStudy",
                        "study_values", "targets_met", "thirteen_schedule_table"),

@@ -6,7 +6,8 @@ spaces, made from the controllers' option declarations), :mod:`~refrig.tuning.st
 search's settings, its Optuna storage and study, the deterministic samplers),
 :mod:`~refrig.tuning.evaluation` (parameter sets run on scenarios, J combined),
 :mod:`~refrig.tuning.search` (the batched search and its tables), :mod:`~refrig.tuning.validation`
-(sets on scenarios the search never saw, the re-check of the stored studies).
+(sets on scenarios the search never saw, the re-check of the stored studies),
+:mod:`~refrig.tuning.selection` (a search's best trials compared on the selection set).
 """
 
 from refrig._exports import lazy_exports
@@ -25,4 +26,5 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "search": ("run_search", "best_trial", "trials_table", "importances", "study_from_table"),
     "validation": ("check_training_scenarios", "evaluate_on", "distribution", "relative_tables",
                    "benchmark_front", "recheck_stored", "guideline_tuning"),
+    "selection": ("choose", "select_candidates", "top_trials"),
 })

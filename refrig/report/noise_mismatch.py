@@ -1,0 +1,272 @@
+"""The study of the chapter "Noise and model mismatch": every controller on the test conditions
+of :mod:`refrig.benchmark.uncertainty`, stored under :data:`refrig.paths.NOISE_RESULTS_DIR` and
+re-checked at build time.
+
+Regenerate it (about 12 controllers x 111 conditions, the nonlinear MPC by far the slowest; run
+it in the background)::
+
+    refrig data noise --workers 2
+
+which writes ``noise_test_runs.csv`` (one row per controller and condition,
+:func:`refrig.benchmark.uncertainty.run_conditions`), ``noise_mechanisms.csv`` (the mechanism
+comparison on ``pid2018`` clean and under the sensor noise at seeds 1-5) and
+``noise_meta.json`` (the command, the controllers and their parameter files with their
+SHA-256). :func:`recheck` re-runs a few stored rows and compares them.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "CONTROLLERS",
+    "MECHANISMS",
+    "MECHANISMS_FILE",
+    "META_FILE",
+    "RECHECK_COLUMNS",
+    "RECHECK_RTOL",
+    "RUNS_FILE",
+    "controller_params",
+    "j_table",
+    "load_stored",
+    "mechanism_conditions",
+    "plot_input_activity",
+    "plot_j_distributions",
+    "recheck",
+    "run_and_store",
+]
+
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from refrig.benchmark.uncertainty import Condition, run_conditions, set_conditions, summarize
+from refrig.paths import NOISE_RESULTS_DIR, REPO_ROOT, TUNING_RESULTS_DIR
+
+#: The controllers of the study, in table order: ``{label: (registered name, parameter file
+#: relative to the repository or None for the defaults)}``.
+CONTROLLERS: dict[str, tuple[str, str | None]] = {
+    "c1": ("c1", None),
+    "c2": ("c2", None),
+    "rmpc": ("rmpc", None),
+    "rmpc tuned": ("rmpc", str((TUNING_RESULTS_DIR / "rmpc_best.toml").relative_to(REPO_ROOT))),
+    "rmpc-sci tuned": ("rmpc-sci",
+                       str((TUNING_RESULTS_DIR / "rmpc-sci_best.toml").relative_to(REPO_ROOT))),
+    "rmpc-fci": ("rmpc-fci", None),
+    "ofmpc": ("ofmpc", None),
+    "nmpc": ("nmpc", None),
+    "ofmpc-adaptive": ("ofmpc-adaptive",
+                       str((NOISE_RESULTS_DIR / "ofmpc-adaptive_best.toml").relative_to(REPO_ROOT))),
+}
+
+#: What each mechanism buys: ``{label: (controller label of CONTROLLERS, changed options)}``,
+#: run on :func:`mechanism_conditions`. The first group takes one mechanism away from the
+#: noise-designed controller at a time; the second adds them to the tuned RMPC one by one.
+MECHANISMS: dict[str, tuple[str, dict]] = {
+    "ofmpc-adaptive": ("ofmpc-adaptive", {}),
+    "  filter fixed at the sensor σ": ("ofmpc-adaptive", {"noise_window": 0}),
+    "  filter fixed at σ = 0.01": ("ofmpc-adaptive",
+                                   {"noise_window": 0, "sigma_y": (0.01, 0.01)}),
+    "  no move weight": ("ofmpc-adaptive", {"W_du": None}),
+    "rmpc tuned": ("rmpc tuned", {}),
+    "  + Kalman filter": ("rmpc tuned", {"estimator": "kalman"}),
+    "  + Kalman filter, filtered condition": ("rmpc tuned",
+                                              {"estimator": "kalman", "ci_filter_s": 5.0}),
+}
+
+RUNS_FILE = NOISE_RESULTS_DIR / "noise_test_runs.csv"
+MECHANISMS_FILE = NOISE_RESULTS_DIR / "noise_mechanisms.csv"
+META_FILE = NOISE_RESULTS_DIR / "noise_meta.json"
+#: Columns :func:`recheck` compares.
+RECHECK_COLUMNS = ("J_c1", "J_c2", "J_c2_measured", "IAVU2", "solver_failures")
+#: Relative tolerance of the re-check: the runs are deterministic, so a stored number and a
+#: re-run agree to the last digits written; 1e-6 leaves room for the CSV's rounding only.
+RECHECK_RTOL = 1e-6
+
+
+def controller_params(label: str, controllers: Mapping = CONTROLLERS) -> tuple[str, dict]:
+    """``(registered name, parameters)`` of a study controller (its file read and checked)."""
+    from refrig.benchmark.registry import controller_options
+    from refrig.control.parameters import read_params
+
+    name, path = controllers[label]
+    if path is None:
+        return name, {}
+    return name, read_params(REPO_ROOT / path, name, controller_options(name))
+
+
+def mechanism_conditions() -> list[Condition]:
+    """``pid2018`` clean and under the sensor noise at the test set's noise seeds."""
+    return set_conditions("test", kinds=("clean", "sensor"), validation=False)
+
+
+def _mechanism_entries() -> dict[str, tuple[str, dict]]:
+    out = {}
+    for label, (base, changes) in MECHANISMS.items():
+        name, params = controller_params(base)
+        out[label] = (name, {**params, **changes})
+    return out
+
+
+def run_and_store(workers: int = 2, labels: Sequence[str] | None = None, cache_dir=None,
+                  folder: str | Path = NOISE_RESULTS_DIR, command: str = "") -> pd.DataFrame:
+    """Run the study on the test set and the mechanism comparison, and store both.
+
+    Returns the summary (:func:`refrig.benchmark.uncertainty.summarize`) of the test runs.
+    """
+    from refrig.benchmark.sweeps import LazyProcessPool
+    from refrig.files import file_sha256, write_text_atomic
+
+    labels = list(CONTROLLERS) if labels is None else list(labels)
+    unknown = [lab for lab in labels if lab not in CONTROLLERS]
+    if unknown:
+        raise ValueError(f"controllers {unknown} are not in the study (allowed: "
+                         f"{', '.join(CONTROLLERS)})")
+    entries = {lab: controller_params(lab) for lab in labels}
+    pool = LazyProcessPool(workers)
+    try:
+        runs = run_conditions(entries, set_conditions("test"), executor=pool,
+                              cache_dir=cache_dir)
+        mech = run_conditions(_mechanism_entries(), mechanism_conditions(), executor=pool,
+                              cache_dir=cache_dir)
+    finally:
+        pool.shutdown()
+    mech = mech[mech["controller"].isin(list(MECHANISMS))]
+    files = {lab: path for lab, (_, path) in CONTROLLERS.items() if path and lab in labels}
+    meta = {"study": "noise-and-mismatch", "command": command or "refrig data noise",
+            "controllers": {lab: {"name": CONTROLLERS[lab][0], "params": CONTROLLERS[lab][1],
+                                  "sha256": (file_sha256(REPO_ROOT / files[lab])
+                                             if lab in files else None)}
+                            for lab in labels},
+            "mechanisms": {lab: {"base": b, "changes": {k: v for k, v in c.items()}}
+                           for lab, (b, c) in MECHANISMS.items()}}
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    # every file is written after all the runs, so a failure leaves the stored study whole
+    write_text_atomic(runs.to_csv(index=False, float_format="%.10g"), folder / RUNS_FILE.name)
+    write_text_atomic(mech.to_csv(index=False, float_format="%.10g"),
+                      folder / MECHANISMS_FILE.name)
+    write_text_atomic(json.dumps(meta, indent=2) + "\n", folder / META_FILE.name)
+    return summarize(runs)
+
+
+def load_stored(folder: str | Path = NOISE_RESULTS_DIR
+                ) -> tuple[pd.DataFrame, pd.DataFrame, dict]:
+    """``(runs, mechanisms, meta)`` of the stored study."""
+    folder = Path(folder)
+    runs = pd.read_csv(folder / RUNS_FILE.name)
+    mech = pd.read_csv(folder / MECHANISMS_FILE.name)
+    meta = json.loads((folder / META_FILE.name).read_text())
+    return runs, mech, meta
+
+
+def _condition_of(row: Mapping) -> Condition:
+    from refrig.benchmark.scenario import validation_path
+
+    scenario = row["scenario"]
+    if scenario != "pid2018":
+        scenario = str(validation_path(int(scenario.rsplit("-", 1)[-1])))
+    seed = None if pd.isna(row["seed"]) else int(row["seed"])
+    variant = None if pd.isna(row["variant"]) else int(row["variant"])
+    return Condition(row["kind"], scenario, seed=seed, variant=variant)
+
+
+def recheck(stored: pd.DataFrame, picks: Sequence[tuple[str, int]],
+            controllers: Mapping | None = None) -> pd.DataFrame:
+    """Re-run stored rows and compare them.
+
+    Parameters
+    ----------
+    stored : DataFrame
+        The stored runs (:func:`load_stored`) or mechanism rows.
+    picks : sequence of (label, row index)
+        The rows to re-run: a controller label and the index of the row in ``stored``.
+    controllers : mapping, optional
+        ``{label: (name, params)}`` for labels that are not in :data:`CONTROLLERS` (the
+        mechanism rows).
+
+    Returns
+    -------
+    DataFrame
+        One row per pick and column of :data:`RECHECK_COLUMNS`: stored, fresh, and whether
+        they agree to :data:`RECHECK_RTOL`.
+    """
+    rows = []
+    for label, index in picks:
+        row = stored.loc[index]
+        if row["controller"] != label:
+            raise ValueError(f"row {index} is {row['controller']!r}, not {label!r}")
+        cond = _condition_of(row)
+        entry = (controllers or {}).get(label) or controller_params(label)
+        fresh = run_conditions({label: entry}, [cond], progress=False)
+        fresh = fresh[fresh["controller"] == label].iloc[0]
+        for col in RECHECK_COLUMNS:
+            a, b = float(row[col]), float(fresh[col])
+            same = (np.isnan(a) and np.isnan(b)) or bool(
+                np.isclose(a, b, rtol=RECHECK_RTOL, atol=1e-12))
+            rows.append({"controller": label, "kind": cond.kind, "scenario": row["scenario"],
+                         "seed": cond.seed, "variant": cond.variant, "column": col,
+                         "stored": a, "fresh": b, "agree": same})
+    return pd.DataFrame(rows)
+
+
+def j_table(runs: pd.DataFrame, value: str = "J_c2", kinds: Sequence[str] | None = None,
+            scenario: str | None = "pid2018") -> pd.DataFrame:
+    """Controllers by kind of condition: mean ± std of ``value`` (text), over the reachable
+    runs of ``scenario`` (None: every scenario)."""
+    part = runs if scenario is None else runs[runs["scenario"] == scenario]
+    summ = summarize(part, value)
+    summ["cell"] = [f"{m:.3f} ± {s:.3f}" if n > 1 else f"{m:.3f}"
+                    for m, s, n in zip(summ["mean"], summ["std"], summ["runs"] - summ["unreachable"],
+                                       strict=True)]
+    table = summ.pivot(index="controller", columns="kind", values="cell")
+    order = [c for c in dict.fromkeys(runs["controller"]) if c in table.index]
+    cols = [k for k in (kinds or ("clean", "sensor", "sensor-4x", "variant")) if k in table]
+    return table.loc[order, cols]
+
+
+def plot_j_distributions(runs: pd.DataFrame, value: str = "J_c2",
+                         labels: Sequence[str] | None = None):
+    """Box plots of ``value`` per controller: one panel per kind of condition (the validation
+    scenarios under noise as a panel of their own). Returns the figure."""
+    import matplotlib.pyplot as plt
+
+    panels = [("clean", "pid2018", "clean pid2018"),
+              ("sensor", "pid2018", "sensor noise, pid2018 (5 seeds)"),
+              ("sensor-4x", "pid2018", "4× sensor noise, pid2018 (5 seeds)"),
+              ("variant", "pid2018", "plant variants, pid2018 (50)"),
+              ("sensor", "validation", "sensor noise, 50 validation scenarios")]
+    labels = [c for c in dict.fromkeys(runs["controller"]) if c not in ("c2",)] \
+        if labels is None else list(labels)
+    fig, axes = plt.subplots(1, len(panels), figsize=(15, 4.2), sharey=True)
+    for ax, (kind, where, title) in zip(axes, panels, strict=True):
+        part = runs[(runs["kind"] == kind) & ~runs["unreachable"]]
+        part = part[part["scenario"] == "pid2018"] if where == "pid2018" else \
+            part[part["scenario"] != "pid2018"]
+        data = [part.loc[part["controller"] == lab, value].dropna().to_numpy() for lab in labels]
+        ax.boxplot(data, vert=False, whis=(0, 100), widths=0.6)
+        ax.set_yticks(range(1, len(labels) + 1), labels)
+        ax.axvline(1.0, color="k", lw=0.8, ls="--")
+        ax.set_xscale("log")
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel(f"{value.replace('_', ' vs ').replace('c2', 'C2').replace('c1', 'C1')}")
+    axes[0].invert_yaxis()
+    fig.tight_layout()
+    return fig
+
+
+def plot_input_activity(records: Mapping[str, pd.DataFrame], window_s=(0.0, 1200.0)):
+    """Compressor speed over time for the given records (``{label: record}``). Returns the
+    figure."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 3.2))
+    for label, rec in records.items():
+        sel = (rec["t"] >= window_s[0]) & (rec["t"] <= window_s[1])
+        ax.plot(rec.loc[sel, "t"], rec.loc[sel, "u2"], lw=0.8, label=label)
+    ax.set_xlabel("t, s")
+    ax.set_ylabel("N, Hz")
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    return fig
