@@ -110,7 +110,7 @@ def test_the_evaluator_fails_a_set_on_an_unreachable_plant(files):
     ev = Evaluator(scenarios=[files["short"]], plant_params=str(files["weak"]),
                    executor=ThreadPoolExecutor(1), cache=False)
     res = ev.evaluate([PAPER_PARAMS])[0]
-    assert res.fail_reason.startswith(f"{files['short']}: UnreachableStart:")
+    assert res.fail_reason.startswith(f"{files['short']}, on {files['weak']}: UnreachableStart:")
     assert all(math.isnan(v) for v in res.J.values())
 
 

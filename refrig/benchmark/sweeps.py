@@ -76,8 +76,8 @@ DEFAULT_PLANT = "refrig.plant.model:PlantSimulator"
 #: cache pickles pandas objects).
 _VERSIONED_LIBRARIES = ("numpy", "scipy", "pandas", "casadi", "CoolProp", "control")
 
-#: Bumped when the layout of a cache entry changes.
-_CACHE_FORMAT = 2
+#: Bumped when the layout of a cache entry changes (3: RunOutcome.indices_measured).
+_CACHE_FORMAT = 3
 
 
 # --- the run specification ------------------------------------------------------------------
@@ -213,7 +213,12 @@ class RunOutcome:
         The run completed.
     indices : dict or None
         Raw indices (:func:`refrig.benchmark.indices.raw_indices`: IAE1, IAE2, the ITAE windows, IAVU1,
-        IAVU2) of a completed run.
+        IAVU2) of a completed run, on the plant's true outputs (``y1_true, y2_true``): under
+        measurement noise the IAE of the measured outputs carries a noise floor common to every
+        controller, which pulls every ratio to a reference toward 1 (:mod:`refrig.benchmark.noise`).
+        Without noise the measured outputs are the true ones, and so are the indices.
+    indices_measured : dict or None
+        The same on the measured outputs (``y1, y2``, what the controller saw).
     data : pandas.DataFrame or None
         The recorded run (:data:`refrig.benchmark.runner.COLUMNS`); for a plant failure, the samples up
         to the failure.
@@ -232,6 +237,7 @@ class RunOutcome:
     ok: bool
     indices: dict | None = None
     data: pd.DataFrame | None = None
+    indices_measured: dict | None = None
     stats: dict = field(default_factory=dict)
     error: str | None = None
     cacheable: bool = True
@@ -308,7 +314,8 @@ def run_spec(spec: RunSpec) -> RunOutcome:
     summary = getattr(controller, "summary", None)
     if callable(summary):
         stats.update(summary())
-    return RunOutcome(spec=spec, ok=True, indices=raw_indices(result.data, scenario),
+    return RunOutcome(spec=spec, ok=True, indices=raw_indices(result.data, scenario, "true"),
+                      indices_measured=raw_indices(result.data, scenario, "measured"),
                       data=result.data, stats=stats)
 
 

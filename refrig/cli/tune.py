@@ -95,7 +95,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the validation scenarios are refused")
     parser.add_argument("--plant", default=DEFAULT_PLANT, metavar="MODULE:CLASS",
                         help=f"plant simulator class (default: {DEFAULT_PLANT})")
-    add_plant_params_argument(parser)
+    parser.add_argument(
+        "--plant-params", action="append", default=None, metavar="FILE.toml",
+        help="a plant parameter file (e.g. from `refrig plant sample`). Once: every run is on "
+             "that plant. Repeated: every scenario runs clean on the nominal plant and on each "
+             "file, and a scenario a file's plant cannot hold is left out of J")
+    parser.add_argument("--noise", default=None, metavar="LEVEL|SIGMA",
+                        help="also run every scenario under this measurement noise at every "
+                             "--noise-seeds seed (as refrig benchmark --noise: sensor, "
+                             "sensor-4x, SIGMA or SIGMA1,SIGMA2 in °C, K)")
+    parser.add_argument("--noise-seeds", default=None, metavar="LIST",
+                        help="the noise seeds of --noise: a comma list of integers and ranges "
+                             "(e.g. 5001-5005); the judged sets' seeds (1-1000, 1001-1050) "
+                             "are refused")
     parser.add_argument("--no-warm-start", action="store_true",
                         help="do not make trial 0 the paper's parameters")
     parser.add_argument("--no-cache", action="store_true",
@@ -144,8 +156,10 @@ def _executor(args):
 
 def run(args: argparse.Namespace) -> int:
     """Run ``refrig tune``; raises ValueError on bad input (exit code 2)."""
+    from refrig.benchmark.noise import parse_noise
     from refrig.benchmark.registry import controller_options
     from refrig.control.parameters import params_toml
+    from refrig.tuning.conditions import parse_seed_list
     from refrig.tuning.search import best_trial, run_search, trials_table
     from refrig.tuning.space import space_reference, to_params
     from refrig.tuning.storage import SearchSettings
@@ -156,15 +170,25 @@ def run(args: argparse.Namespace) -> int:
     csv = check_writable_file(Path(args.trials_csv), "--trials-csv") if args.trials_csv else None
     if args.trials < 1:
         raise ValueError(f"--trials must be >= 1, got {args.trials}")
-    plant = plant_file(args)
-    if plant is not None and _unreachable(plant, args.scenario or ("pid2018",), "tune"):
-        return EXIT_UNREACHABLE
+    files = list(args.plant_params or ())
+    # one file: every run on it (plant_params); several: the nominal plant and each file
+    single = files[0] if len(files) == 1 else None
+    noise = None if args.noise is None else parse_noise(args.noise, "--noise")
+    if args.noise_seeds is not None and noise is None:
+        raise ValueError("--noise-seeds needs --noise (the σ the seeds draw)")
+    if noise is not None and args.noise_seeds is None:
+        raise ValueError("--noise needs --noise-seeds (e.g. 5001-5005)")
+    seeds = () if args.noise_seeds is None else parse_seed_list(args.noise_seeds)
     settings = SearchSettings(controller=args.controller, sampler=args.sampler, seed=args.seed,
                               batch_size=args.batch_size, objective=args.objective,
                               scenarios=tuple(args.scenario or ("pid2018",)),
                               plant=args.plant, warm_start=not args.no_warm_start,
                               aggregate=args.aggregate, space=args.space,
-                              plant_params=args.plant_params)
+                              plant_params=single, noise=noise, noise_seeds=seeds,
+                              plant_files=tuple(files) if len(files) > 1 else ())
+    plant = plant_file(argparse.Namespace(plant_params=single, plant=args.plant))
+    if plant is not None and _unreachable(plant, settings.scenarios, "tune"):
+        return EXIT_UNREACHABLE
     executor, close = _executor(args)
     t0 = time.perf_counter()
     try:
@@ -189,7 +213,10 @@ def run(args: argparse.Namespace) -> int:
         "J_c1": best.user_attrs["J_c1"], "search_space": space_reference(settings.space),
     }
     per = best.user_attrs.get("per_scenario", [])
-    if len(per) > 1:
+    detailed = settings.noise is not None or settings.plant_files
+    if detailed:
+        provenance.update(_conditions_provenance(settings, per))
+    elif len(per) > 1:
         # in the order of `scenarios`
         provenance["per_scenario_J_c2"] = [r["J_c2"] for r in per]
     if command:
@@ -203,6 +230,11 @@ def run(args: argparse.Namespace) -> int:
     write_text_atomic(text, out)
     if csv is not None:
         write_text_atomic(table.to_csv(index=False, float_format="%.17g"), csv)
+    lost = [r for r in per if r.get("unreachable")]
+    if lost:
+        print(f"{len(lost)} of {len(per)} conditions left out of J (the plant cannot hold the "
+              "scenario's initial references): " + "; ".join(
+                  f"{r['scenario']} on {r['plant_file']}" for r in lost), file=sys.stderr)
     print(f"{settings.study_name}: {len(table)} trials ({failed} failed) in {wall_s:.0f} s; "
           f"best trial {best.number}: {settings.objective} = {best.value:.6f} "
           f"(J_c2 {best.user_attrs['J_c2']:.6f}, J_c1 {best.user_attrs['J_c1']:.6f}) -> {out}")
@@ -223,6 +255,24 @@ def _plant_provenance(settings) -> dict:
         return {}
     return {"plant_params": {"path": settings.plant_params,
                              "sha256": settings.plant_params_sha256}}
+
+
+def _conditions_provenance(settings, per: list) -> dict:
+    """The noise, noise seeds, plant files (path, sha256) of a search with conditions, and the
+    best trial's J in each condition (``per_condition``, in the search's order; a key that
+    does not apply to a condition is absent, TOML having no null)."""
+    out: dict = {}
+    if settings.noise is not None:
+        out["noise"] = list(settings.noise)
+        out["noise_seeds"] = list(settings.noise_seeds)
+    if settings.plant_files:
+        out["plant_files"] = [{"path": p, "sha256": h} for p, h in
+                              zip(settings.plant_files, settings.plant_files_sha256,
+                                  strict=True)]
+    keys = ("scenario", "noise_seed", "plant_file", "J_c1", "J_c2", "solver_failures",
+            "unreachable")
+    out["per_condition"] = [{k: r[k] for k in keys if r.get(k) is not None} for r in per]
+    return out
 
 
 # --- refrig tune-validate -------------------------------------------------------------------

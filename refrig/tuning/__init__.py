@@ -4,7 +4,8 @@ Modules: :mod:`~refrig.tuning.guideline` (the paper's tuning guidelines as a pro
 :func:`~refrig.tuning.guideline.guideline_tune`), :mod:`~refrig.tuning.space` (the search
 spaces, made from the controllers' option declarations), :mod:`~refrig.tuning.storage` (the
 search's settings, its Optuna storage and study, the deterministic samplers),
-:mod:`~refrig.tuning.evaluation` (parameter sets run on scenarios, J combined),
+:mod:`~refrig.tuning.conditions` (the scenarios, noise seeds and plant files a search judges
+on), :mod:`~refrig.tuning.evaluation` (parameter sets run in those conditions, J combined),
 :mod:`~refrig.tuning.search` (the batched search and its tables), :mod:`~refrig.tuning.validation`
 (sets on scenarios the search never saw, the re-check of the stored studies).
 """
@@ -20,6 +21,9 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
               "RMPC_MOVES_SPACE"),
     "storage": ("SAMPLERS", "OBJECTIVES", "DEFAULT_BATCH_SIZE", "SearchSettings", "open_storage",
                 "open_study", "trial_seed", "batch_sampler"),
+    "conditions": ("Condition", "condition_product", "check_noise_pair",
+                   "check_training_noise_seeds", "parse_seed_list", "RESERVED_NOISE_SEEDS",
+                   "MAX_NOISE_SEEDS"),
     "evaluation": ("AGGREGATES", "GUARD_RATIO", "FIXED_PARAMS", "fixed_params", "aggregate",
                    "Evaluation", "Evaluator", "run_failure"),
     "search": ("run_search", "best_trial", "trials_table", "importances", "study_from_table"),

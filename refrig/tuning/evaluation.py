@@ -1,18 +1,24 @@
-"""How a parameter set is judged: closed-loop runs on scenarios, J against C1 and C2, combined.
+"""How a parameter set is judged: closed-loop runs in conditions, J against C1 and C2, combined.
 
-An :class:`Evaluator` runs a controller's parameter sets on the training (or other) scenarios
-through :func:`refrig.benchmark.sweeps.run_many`, on any :class:`concurrent.futures.Executor`
-(a local process pool, a Dask ``distributed`` client's executor, ...), cached on disk like every
-other sweep; the J of the scenarios combine by one of :data:`AGGREGATES`.
+An :class:`Evaluator` runs a controller's parameter sets in *conditions*
+(:class:`~refrig.tuning.conditions.Condition`: a scenario, clean or under a noise seed, on the
+nominal plant or a plant file; by default each scenario clean) through
+:func:`refrig.benchmark.sweeps.run_many`, on any :class:`concurrent.futures.Executor` (a local
+process pool, a Dask ``distributed`` client's executor, ...), cached on disk like every other
+sweep. The references C1 and C2 run in every condition with its noise seed and plant (common
+random numbers); J is on the plant's true outputs
+(:attr:`~refrig.benchmark.sweeps.RunOutcome.indices`), and the J of the conditions combine by
+one of :data:`AGGREGATES`.
 
 Failures. A run that fails (the plant leaves its valid region, the controller cannot be built
 with the parameters, J is not finite) or in which the QP solver failed at any step makes the
-parameter set *failed* (:attr:`Evaluation.fail_reason`), never a good value. On a plant variant
-(``plant_params``) that cannot hold a scenario's initial references, that scenario's runs, the
-references' included, fail with ``UnreachableStart``
-(:attr:`~refrig.benchmark.sweeps.RunOutcome.unreachable`): every parameter set evaluated on it is failed with that reason. An executor that
-breaks (a worker killed) raises instead: the search stops, and the trials are evaluated again
-when it resumes.
+parameter set *failed* (:attr:`Evaluation.fail_reason`), never a good value. On a plant file
+that cannot hold a scenario's initial references, that condition's runs, the references'
+included, fail with ``UnreachableStart``
+(:attr:`~refrig.benchmark.sweeps.RunOutcome.unreachable`): the condition is left out of J and
+flagged ``unreachable`` in its row, not a failure; a parameter set none of whose conditions is
+held is failed with that reason. An executor that breaks (a worker killed) raises instead: the
+search stops, and the trials are evaluated again when it resumes.
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from refrig.benchmark.sweeps import DEFAULT_PLANT, RunOutcome, RunSpec, run_many, run_spec
+from refrig.tuning.conditions import Condition
 from refrig.tuning.guideline import j_values
 from refrig.tuning.space import SearchError
 
@@ -112,17 +119,21 @@ def aggregate(values: Sequence[float], how: str = "mean") -> float:
 
 @dataclass
 class Evaluation:
-    """The result of one parameter set on the training (or validation) scenarios.
+    """The result of one parameter set on the conditions of an evaluator.
 
     Attributes
     ----------
     J : dict
-        ``{"J_c1": value, "J_c2": value}``: the scenarios' J combined by the evaluator's
-        aggregate (NaN if any run failed).
+        ``{"J_c1": value, "J_c2": value}``: the conditions' J combined by the evaluator's
+        aggregate, over the conditions whose plant holds the scenario (NaN if any run failed).
     per_scenario : list of dict
-        ``scenario``, ``J_c1``, ``J_c2``, ``solver_failures``, ``median_solve_time_s``.
+        One row per condition (:class:`~refrig.tuning.conditions.Condition`), in the
+        evaluator's order: ``scenario``, ``J_c1``, ``J_c2``, ``solver_failures``,
+        ``median_solve_time_s``; a search with noise or plant files adds ``noise_seed``,
+        ``plant_file`` (None where they do not apply) and ``unreachable`` (True: the plant cannot
+        hold the scenario's initial references, the condition is left out of J).
     fail_reason : str or None
-        Why the parameter set counts as failed (first failing scenario), or None.
+        Why the parameter set counts as failed (first failing condition), or None.
     """
 
     J: dict
@@ -147,18 +158,28 @@ def _executor_broke(outcome: RunOutcome) -> bool:
 
 @dataclass
 class Evaluator:
-    """Runs a controller's parameter sets on scenarios through :func:`~refrig.benchmark.sweeps.run_many`, with J
-    against C1 and C2.
+    """Runs a controller's parameter sets in conditions through
+    :func:`~refrig.benchmark.sweeps.run_many`, with J against C1 and C2.
 
-    The C1 and C2 runs of every scenario are made once (on first use) and kept.
+    The C1 and C2 runs of every condition are made once (on first use) and kept; they have the
+    condition's noise seed and plant (common random numbers, :mod:`refrig.tuning.conditions`).
+    A condition whose plant cannot hold its scenario's initial references (the references'
+    runs are :attr:`~refrig.benchmark.sweeps.RunOutcome.unreachable`) is left out of J and
+    flagged in its row; a parameter set all of whose conditions are so is failed.
 
     Parameters
     ----------
     scenarios : sequence of str
+        Without ``conditions``: one condition per scenario, clean, on the plant of
+        ``plant_params`` (the nominal one if None).
     plant : str
     plant_params : str, optional
-        A plant parameter file: every run, C1's and C2's included, is on the plant built from
-        it (:attr:`~refrig.benchmark.sweeps.RunSpec.plant_params`).
+        A plant parameter file: every run of the ``scenarios`` conditions, C1's and C2's
+        included, is on the plant built from it
+        (:attr:`~refrig.benchmark.sweeps.RunSpec.plant_params`).
+    conditions : sequence of Condition, optional
+        The conditions (e.g. :func:`~refrig.tuning.conditions.condition_product`); replace
+        ``scenarios`` and ``plant_params``.
     executor : concurrent.futures.Executor, optional
         Passed to :func:`~refrig.benchmark.sweeps.run_many` (default there: a process pool per call).
     cache_dir, cache, progress
@@ -171,7 +192,7 @@ class Evaluator:
     controller : str
         The registered controller the parameter sets are for.
     aggregate : str
-        How the scenarios' J combine (:func:`aggregate`).
+        How the conditions' J combine (:func:`aggregate`).
     """
 
     scenarios: Sequence[str] = ("pid2018",)
@@ -185,7 +206,20 @@ class Evaluator:
     worker: Callable[[RunSpec], RunOutcome] = run_spec
     controller: str = "rmpc"
     aggregate: str = "mean"
+    conditions: Sequence[Condition] | None = None
     _refs: dict | None = field(default=None, init=False, repr=False)
+
+    def __post_init__(self):
+        # the rows of a search with noise or plant files say which condition they are
+        self._detailed = self.conditions is not None and any(
+            c.seed is not None or c.plant_params is not None for c in self.conditions)
+        if self.conditions is None:
+            self.conditions = tuple(Condition(s, plant_params=self.plant_params)
+                                    for s in self.scenarios)
+        else:
+            self.conditions = tuple(self.conditions)
+            if not self.conditions:
+                raise SearchError("an evaluator needs at least one condition")
 
     def _run(self, specs, desc):
         return run_many(specs, executor=self.executor, cache_dir=self.cache_dir,
@@ -193,34 +227,40 @@ class Evaluator:
                         worker=self.worker)
 
     def references(self) -> dict:
-        """``{scenario: {"c1": raw indices, "c2": raw indices}}``.
+        """``{condition: {"c1": raw indices, "c2": raw indices}}``; a condition whose plant
+        cannot hold its scenario maps to None.
 
         Raises
         ------
         RuntimeError
-            If a reference run fails.
+            If a reference run fails otherwise.
         """
         if self._refs is None:
-            specs = [RunSpec.make(k, scenario=s, plant=self.plant)
-                     for s in self.scenarios for k in ("c1", "c2")]
+            specs = [c.spec(k, self.plant) for c in self.conditions for k in ("c1", "c2")]
             out = self._run(specs, "C1, C2")
             refs: dict = {}
-            for o in out:
-                if not o.ok:
-                    raise RuntimeError(f"reference run {o.spec.controller} on {o.spec.scenario} "
-                                       f"failed: {o.error}")
-                # None if unreachable
-                refs.setdefault(o.spec.scenario, {})[o.spec.controller] = o.indices
+            for i, c in enumerate(self.conditions):
+                pair = out[2 * i:2 * i + 2]
+                if any(o.unreachable for o in pair):
+                    refs[c] = None
+                    continue
+                for o in pair:
+                    if not o.ok:
+                        raise RuntimeError(f"reference run {o.spec.controller} on {c.label} "
+                                           f"failed: {o.error}")
+                refs[c] = {o.spec.controller: o.indices for o in pair}
             self._refs = refs
         return self._refs
 
-    def spec(self, params: Mapping, scenario: str, controller: str | None = None) -> RunSpec:
-        """The run spec of a parameter set on a scenario (of the evaluator's controller unless
-        another is named)."""
+    def spec(self, params: Mapping, scenario: str | Condition,
+             controller: str | None = None) -> RunSpec:
+        """The run spec of a parameter set in a condition (a scenario name: clean, on the
+        evaluator's ``plant_params``), of the evaluator's controller unless another is named."""
         controller = controller or self.controller
-        return RunSpec.make(controller, scenario=scenario, plant=self.plant,
-                            plant_params=self.plant_params,
-                            **{**fixed_params(controller, self.fixed), **params})
+        cond = scenario if isinstance(scenario, Condition) else Condition(
+            scenario, plant_params=self.plant_params)
+        return cond.spec(controller, self.plant,
+                         **{**fixed_params(controller, self.fixed), **params})
 
     def evaluate(self, param_sets: Sequence[Mapping], desc: str = "trials"
                  ) -> list[Evaluation]:
@@ -232,29 +272,41 @@ class Evaluator:
             If the executor broke (a run did not complete for a reason that is not the run's).
         """
         refs = self.references()
-        specs = [self.spec(p, s) for p in param_sets for s in self.scenarios]
+        conds = self.conditions
+        specs = [self.spec(p, c) for p in param_sets for c in conds]
         out = self._run(specs, desc)
         broke = [o for o in out if _executor_broke(o)]
         if broke:
             raise RuntimeError(f"the executor failed ({broke[0].error.splitlines()[0]}); the "
                                "trials are kept as running and evaluated again on resumption")
-        results = []
-        n = len(self.scenarios)
-        for i in range(len(param_sets)):
-            rows, reason = [], None
-            for s, o in zip(self.scenarios, out[i * n:(i + 1) * n], strict=True):
-                why = run_failure(o)
-                reason = reason or (None if why is None else f"{s}: {why}")
-                j = j_values(o, refs[s])
-                rows.append({"scenario": s, **j,
-                             "solver_failures": o.stats.get("failures", math.nan),
-                             "median_solve_time_s": o.stats.get("median_solve_time_s",
-                                                                math.nan)})
-            means = {k: aggregate([r[k] for r in rows], self.aggregate)
-                     for k in ("J_c1", "J_c2")}
-            if reason is None and not all(math.isfinite(v) for v in means.values()):
-                reason = "J is not finite"
-            if reason is not None:
-                means = {k: math.nan for k in means}
-            results.append(Evaluation(J=means, per_scenario=rows, fail_reason=reason))
-        return results
+        n = len(conds)
+        return [self._evaluation(out[i * n:(i + 1) * n], refs) for i in range(len(param_sets))]
+
+    def _evaluation(self, outcomes: Sequence[RunOutcome], refs: dict) -> Evaluation:
+        rows, reason, unreachable = [], None, None
+        for c, o in zip(self.conditions, outcomes, strict=True):
+            lost = refs[c] is None or o.unreachable
+            why = run_failure(o)
+            if lost:
+                unreachable = unreachable or f"{c.label}: {why or 'UnreachableStart'}"
+            else:
+                reason = reason or (None if why is None else f"{c.label}: {why}")
+            j = ({"J_c1": math.nan, "J_c2": math.nan} if lost else j_values(o, refs[c]))
+            row = {"scenario": c.scenario}
+            if self._detailed:
+                row |= {"noise_seed": c.seed, "plant_file": c.plant_params,
+                        "unreachable": lost}
+            rows.append(row | j | {
+                "solver_failures": o.stats.get("failures", math.nan),
+                "median_solve_time_s": o.stats.get("median_solve_time_s", math.nan)})
+        kept = [r for r, c, o in zip(rows, self.conditions, outcomes, strict=True)
+                if not (refs[c] is None or o.unreachable)]
+        if not kept:
+            reason = reason or unreachable or "no condition to judge"
+        means = ({k: aggregate([r[k] for r in kept], self.aggregate) for k in ("J_c1", "J_c2")}
+                 if kept else {"J_c1": math.nan, "J_c2": math.nan})
+        if reason is None and not all(math.isfinite(v) for v in means.values()):
+            reason = "J is not finite"
+        if reason is not None:
+            means = {k: math.nan for k in means}
+        return Evaluation(J=means, per_scenario=rows, fail_reason=reason)

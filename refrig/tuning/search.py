@@ -83,8 +83,8 @@ def run_search(settings: SearchSettings, n_trials: int, storage=None,
         raise SearchError(f"--trials must be an integer >= 1, got {n_trials!r}")
     study = open_study(settings, storage)
     check_training_scenarios(settings.scenarios)
-    evaluator = Evaluator(scenarios=settings.scenarios, plant=settings.plant,
-                          plant_params=settings.plant_params, executor=executor, cache_dir=cache_dir, cache=cache, worker=worker,
+    evaluator = Evaluator(conditions=settings.conditions(), plant=settings.plant,
+                          executor=executor, cache_dir=cache_dir, cache=cache, worker=worker,
                           controller=settings.controller, aggregate=settings.aggregate)
     dists = distributions(space_dimensions(settings.space))
     B = settings.batch_size

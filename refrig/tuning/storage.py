@@ -99,6 +99,21 @@ class SearchSettings:
     plant_params_sha256 : str, optional
         SHA-256 of ``plant_params``'s bytes; computed from the file (a value passed is
         replaced).
+    noise : tuple of 2 floats, optional
+        Measurement noise σ (y1 °C, y2 K), each in [0, ``NOISE_MAX``], not both 0 (``refrig
+        tune --noise``): every scenario also runs under it at every seed of ``noise_seeds``
+        (:func:`~refrig.tuning.conditions.condition_product`).
+    noise_seeds : tuple of int
+        The noise seeds of the search, given exactly with ``noise``; disjoint from the judged
+        sets' (:func:`~refrig.tuning.conditions.check_training_noise_seeds`).
+    plant_files : tuple of str
+        Plant parameter files (``refrig tune --plant-params`` given twice or more): every
+        scenario also runs clean on each, besides the nominal plant. Excludes ``plant_params``.
+    plant_files_sha256 : tuple of str
+        SHA-256 of each plant file; computed from the files (a value passed is replaced).
+
+    A search without ``noise`` and ``plant_files`` stores no such entries (:meth:`attrs`), as
+    the searches made before them, so those resume as they were.
     """
 
     controller: str = "rmpc"
@@ -113,6 +128,10 @@ class SearchSettings:
     space: str = ""
     plant_params: str | None = None
     plant_params_sha256: str | None = None
+    noise: tuple | None = None
+    noise_seeds: tuple = ()
+    plant_files: tuple = ()
+    plant_files_sha256: tuple = ()
 
     def __post_init__(self):
         space_of(self.controller)
@@ -154,6 +173,43 @@ class SearchSettings:
                 raise SearchError(f"--plant-params {self.plant_params}: cannot read it: "
                                   f"{exc}") from None
         object.__setattr__(self, "plant_params_sha256", digest)
+        self._check_conditions()
+
+    def _check_conditions(self) -> None:
+        from refrig.tuning.conditions import check_noise_pair, check_training_noise_seeds
+
+        if self.noise is not None:
+            object.__setattr__(self, "noise", check_noise_pair(self.noise, "--noise"))
+            object.__setattr__(self, "noise_seeds",
+                               check_training_noise_seeds(tuple(self.noise_seeds)))
+        elif self.noise_seeds:
+            raise SearchError("--noise-seeds needs --noise (the σ the seeds draw)")
+        files = tuple(str(f) for f in self.plant_files)
+        if files and self.plant_params is not None:
+            raise SearchError("plant_params (one file: every run on it) and plant_files "
+                              "(several: the nominal plant and each file) exclude each other")
+        if files and self.plant != DEFAULT_PLANT:
+            raise SearchError("--plant-params builds the project's plant from a parameter "
+                              f"file; it cannot be combined with --plant {self.plant}")
+        if len(set(files)) != len(files):
+            raise SearchError(f"--plant-params: {next(f for f in files if files.count(f) > 1)} "
+                              "is given twice")
+        digests = []
+        for f in files:
+            try:
+                digests.append(file_sha256(f))
+            except OSError as exc:
+                raise SearchError(f"--plant-params {f}: cannot read it: {exc}") from None
+        object.__setattr__(self, "plant_files", files)
+        object.__setattr__(self, "plant_files_sha256", tuple(digests))
+
+    def conditions(self) -> tuple:
+        """The conditions the search judges a trial on
+        (:func:`~refrig.tuning.conditions.condition_product`)."""
+        from refrig.tuning.conditions import condition_product
+
+        return condition_product(self.scenarios, self.noise, self.noise_seeds,
+                                 self.plant_files, self.plant_params)
 
     @property
     def study_name(self) -> str:
@@ -175,6 +231,14 @@ class SearchSettings:
         del d["plant_params"], d["plant_params_sha256"]
         if self.plant_params is not None:
             d["plant_params"] = {"path": self.plant_params, "sha256": self.plant_params_sha256}
+        # noise and plant files only when set (the stored studies have neither)
+        del d["noise"], d["noise_seeds"], d["plant_files"], d["plant_files_sha256"]
+        if self.noise is not None:
+            d["noise"] = list(self.noise)
+            d["noise_seeds"] = list(self.noise_seeds)
+        if self.plant_files:
+            d["plant_files"] = [{"path": p, "sha256": h} for p, h in
+                                zip(self.plant_files, self.plant_files_sha256, strict=True)]
         return d
 
 
