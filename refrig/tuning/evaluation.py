@@ -227,6 +227,24 @@ class Evaluator:
                         worker=self.worker)
 
     def references(self) -> dict:
+        """``{scenario: {"c1": raw indices, "c2": raw indices}}`` of an evaluator with one
+        condition per scenario (the indices None where the plant cannot hold the scenario).
+
+        Raises
+        ------
+        ValueError
+            If a scenario has several conditions (then :meth:`condition_references`).
+        RuntimeError
+            If a reference run fails otherwise.
+        """
+        scenarios = [c.scenario for c in self.conditions]
+        if len(set(scenarios)) != len(scenarios):
+            raise ValueError("the evaluator has several conditions per scenario: its "
+                             "references are condition_references()")
+        return {c.scenario: {"c1": None, "c2": None} if r is None else r
+                for c, r in self.condition_references().items()}
+
+    def condition_references(self) -> dict:
         """``{condition: {"c1": raw indices, "c2": raw indices}}``; a condition whose plant
         cannot hold its scenario maps to None.
 
@@ -271,7 +289,7 @@ class Evaluator:
         RuntimeError
             If the executor broke (a run did not complete for a reason that is not the run's).
         """
-        refs = self.references()
+        refs = self.condition_references()
         conds = self.conditions
         specs = [self.spec(p, c) for p in param_sets for c in conds]
         out = self._run(specs, desc)
