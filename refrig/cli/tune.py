@@ -30,6 +30,16 @@ exit code 3 (:data:`refrig.cli.run.EXIT_UNREACHABLE`) before the study is opened
 library, :class:`refrig.tuning.evaluation.Evaluator`, every trial on it would be a failed trial
 whose ``fail_reason`` says ``UnreachableStart``); ``refrig tune-validate`` leaves a validation
 scenario it cannot hold out of the distribution (its rows have that ``fail_reason``).
+
+``refrig tune`` also judges a trial under noise and on plant variants at once
+(:mod:`refrig.tuning.conditions`): ``--noise LEVEL|SIGMA --noise-seeds LIST`` runs every
+scenario also under that measurement noise at every seed (the references C1 and C2 with the
+same seed), and ``--plant-params`` given twice or more runs every scenario clean on the nominal
+plant and on each file (one file keeps the behaviour above); J is the aggregate over all these
+conditions, on the true outputs. A condition a plant file cannot hold is left out of J and
+reported. The seeds the judged sets use (the benchmark's 1-1000, the validation family's
+1001-1050) are refused. The best file's provenance records the noise, the seeds, the plant
+files (path and SHA-256) and the best trial's J in every condition (``per_condition``).
 """
 
 from __future__ import annotations
