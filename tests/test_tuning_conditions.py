@@ -25,7 +25,9 @@ import pytest
 from refrig.benchmark.noise import NOISE_LEVELS
 from refrig.benchmark.sweeps import DEFAULT_PLANT, RunOutcome, RunSpec, run_spec
 from refrig.cli.main import main
+from refrig.plant.variants import write_parameter_file
 from refrig.tuning.conditions import (
+    JUDGED_VARIANT_SEEDS,
     RESERVED_NOISE_SEEDS,
     Condition,
     check_training_noise_seeds,
@@ -168,9 +170,10 @@ def test_a_condition_on_a_plant_that_cannot_hold_the_scenario_is_left_out(tmp_pa
 
 @pytest.fixture
 def plant_files(tmp_path):
+    """Two variants outside the judged ones (the files are hashed and read, not run)."""
     files = [tmp_path / "a.toml", tmp_path / "b.toml"]
-    for i, f in enumerate(files):
-        f.write_text(f"# stands for a variant {i}\n")
+    for seed, f in zip((5001, 5002), files, strict=True):
+        write_parameter_file(seed, f)
     return [str(f) for f in files]
 
 
@@ -191,7 +194,7 @@ def test_settings_store_noise_seeds_and_plant_files_and_resume_only_on_them(tmp_
     open_study(replace(on), journal)  # the same settings resume
     with pytest.raises(SearchError, match=r"other settings \(noise_seeds differ\)"):
         open_study(replace(on, noise_seeds=(5001, 5003)), journal)
-    Path(plant_files[1]).write_text("# edited\n")
+    Path(plant_files[1]).write_text(Path(plant_files[1]).read_text() + "# edited\n")
     with pytest.raises(SearchError, match=r"other settings \(plant_files differ\)"):
         open_study(replace(on), journal)
 
@@ -206,6 +209,21 @@ def test_settings_store_noise_seeds_and_plant_files_and_resume_only_on_them(tmp_
 def test_bad_condition_settings(kw, match):
     with pytest.raises(ValueError, match=match):
         SearchSettings(scenarios=(SCENARIO,), **kw)
+
+
+def test_a_judged_variant_is_refused_whatever_its_name(tmp_path, plant_files):
+    judged = tmp_path / "mine.toml"
+    write_parameter_file(JUDGED_VARIANT_SEEDS[-1], judged)
+    # its header names the seed: drop every comment, the values still say which variant it is
+    judged.write_text("".join(line for line in judged.read_text().splitlines(keepends=True)
+                              if not line.startswith("#")))
+    with pytest.raises(ValueError, match=rf"{judged}: the plant variant of seed 50, one of "
+                                         r"the judged variants \(seeds 1-50\)"):
+        SearchSettings(plant_files=(plant_files[0], str(judged)))
+    not_plant = tmp_path / "not.toml"
+    not_plant.write_text("x = 1\n")
+    with pytest.raises(ValueError, match=f"{not_plant}: not a plant parameter file"):
+        SearchSettings(plant_files=(plant_files[0], str(not_plant)))
 
 
 def test_bad_plant_file_combinations(plant_files):

@@ -18,7 +18,9 @@ benchmark under noise runs the seeds 1..N (:func:`refrig.benchmark.noise.noise_s
 :data:`~refrig.benchmark.noise.NOISE_SEEDS_MAX`), and the validation family under noise takes
 one noise seed per scenario among :data:`~refrig.benchmark.scenario.VALIDATION_SEEDS`.
 :func:`check_training_noise_seeds` refuses every seed of :data:`RESERVED_NOISE_SEEDS`; training
-seeds are chosen above them (e.g. 5001-5005).
+seeds are chosen above them (e.g. 5001-5005). In the same way the plant files of a search may
+not be the judged plant variants (:data:`JUDGED_VARIANT_SEEDS`, refused by
+:func:`check_training_plant_files` by their values, whatever the file is called).
 """
 
 from __future__ import annotations
@@ -36,11 +38,13 @@ from refrig.plant.variants import check_seed
 from refrig.tuning.space import SearchError
 
 __all__ = [
+    "JUDGED_VARIANT_SEEDS",
     "MAX_NOISE_SEEDS",
     "RESERVED_NOISE_SEEDS",
     "Condition",
     "check_noise_pair",
     "check_training_noise_seeds",
+    "check_training_plant_files",
     "condition_product",
     "parse_seed_list",
 ]
@@ -49,6 +53,10 @@ __all__ = [
 #: ``refrig benchmark --noise-seeds N`` can run) and the validation family's
 #: (one noise seed per validation scenario, among its scenario seeds).
 RESERVED_NOISE_SEEDS = frozenset(range(1, NOISE_SEEDS_MAX + 1)) | frozenset(VALIDATION_SEEDS)
+
+#: The plant variants the controllers are judged on (``refrig plant sample --seed S`` for these
+#: S): a search's plant files must be other variants.
+JUDGED_VARIANT_SEEDS = range(1, 51)
 
 #: Most noise seeds of one search: each seed multiplies the runs of a trial by one per
 #: scenario; past a few dozen the mean J over the seeds moves by less than its trial-to-trial
@@ -160,6 +168,37 @@ def check_training_noise_seeds(seeds: Sequence[int], field: str = "--noise-seeds
             f"1-{NOISE_SEEDS_MAX}, the validation family's {VALIDATION_SEEDS[0]}-"
             f"{VALIDATION_SEEDS[-1]}); a search trains on other draws, e.g. 5001-5005")
     return seeds
+
+
+def check_training_plant_files(files: Sequence[str | Path], field: str = "--plant-params"
+                               ) -> None:
+    """Refuse a plant file whose values are those of a judged variant
+    (:data:`JUDGED_VARIANT_SEEDS`), whatever its name or comments.
+
+    Raises
+    ------
+    ValueError
+        Naming ``field``, the file and the variant's seed; also for a file that is not a
+        plant parameter file.
+    """
+    from refrig.plant.equations import PlantParameters
+    from refrig.plant.variants import sample_variant
+
+    nominal = PlantParameters.load()
+    judged = None
+    for f in files:
+        try:
+            values = PlantParameters.load(f).as_dict()
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"{field} {f}: not a plant parameter file: {exc}") from None
+        if judged is None:
+            judged = {s: sample_variant(s, nominal).as_dict() for s in JUDGED_VARIANT_SEEDS}
+        seed = next((s for s, v in judged.items() if v == values), None)
+        if seed is not None:
+            raise ValueError(f"{field} {f}: the plant variant of seed {seed}, one of the judged "
+                             f"variants (seeds {JUDGED_VARIANT_SEEDS[0]}-"
+                             f"{JUDGED_VARIANT_SEEDS[-1]}); a search trains on other variants, "
+                             "e.g. refrig plant sample --seed 5001")
 
 
 def parse_seed_list(text: str, field: str = "--noise-seeds") -> tuple[int, ...]:

@@ -176,7 +176,11 @@ class SearchSettings:
         self._check_conditions()
 
     def _check_conditions(self) -> None:
-        from refrig.tuning.conditions import check_noise_pair, check_training_noise_seeds
+        from refrig.tuning.conditions import (
+            check_noise_pair,
+            check_training_noise_seeds,
+            check_training_plant_files,
+        )
 
         if self.noise is not None:
             object.__setattr__(self, "noise", check_noise_pair(self.noise, "--noise"))
@@ -200,6 +204,7 @@ class SearchSettings:
                 digests.append(file_sha256(f))
             except OSError as exc:
                 raise SearchError(f"--plant-params {f}: cannot read it: {exc}") from None
+        check_training_plant_files(files)
         object.__setattr__(self, "plant_files", files)
         object.__setattr__(self, "plant_files_sha256", tuple(digests))
 
