@@ -90,9 +90,10 @@ def test_seed_lists_and_the_seeds_of_the_judged_sets():
 class Recorder:
     """A worker that records every spec and runs it on the fake plant.
 
-    A spec on a plant file (which needs the default plant) runs the fake plant too; a file
-    named ``weak*`` stands for a plant that cannot hold the scenario (the outcome run_spec
-    gives then: failed, ``UnreachableStart``, not cached as a success)."""
+    A spec on the default plant or on a plant file (which needs the default plant) runs the
+    fake plant too (the project's plant is not run in threads); a file named ``weak*`` stands
+    for a plant that cannot hold the scenario (the outcome run_spec gives then: failed,
+    ``UnreachableStart``)."""
 
     def __init__(self):
         self.specs: list[RunSpec] = []
@@ -101,9 +102,9 @@ class Recorder:
     def __call__(self, spec: RunSpec) -> RunOutcome:
         with self._lock:
             self.specs.append(spec)
-        if spec.plant_params is None:
+        if spec.plant == FAKE_PLANT:
             return run_spec(spec)
-        if Path(spec.plant_params).name.startswith("weak"):
+        if spec.plant_params is not None and Path(spec.plant_params).name.startswith("weak"):
             return RunOutcome(spec=spec, ok=False, error="UnreachableStart: no steady state "
                               "holds the initial references")
         fake = RunSpec.make(spec.controller, scenario=spec.scenario, plant=FAKE_PLANT,
