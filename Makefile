@@ -150,5 +150,21 @@ tuning-data-13: $(STAMP)
 		--guideline $(TUNING)/guideline_best.toml --workers 2 --out $(TUNING)/validation_sci.csv
 	$(BIN)/refrig data beyond --sci-candidates --workers 2
 
+# The noise-and-mismatch study (data/results/noise/), which the chapter "Noise and model
+# mismatch" reads and re-checks. noise-tuning: the search of ofmpc-adaptive on the training set of
+# refrig.benchmark.uncertainty (training scenarios 2001-2004, each clean, under the sensor noise
+# at seeds 5001 and 5002, and on the plant variants 101 and 102), then the choice among its five
+# best trials on the selection set (refrig tune-select); about 30 min. data-noise: every
+# controller on the test set (about an hour, the nonlinear MPC most of it).
+NOISE := data/results/noise
+PLANTS := data/generated/plants
+noise-tuning: data
+	rm -f $(NOISE)/ofmpc-adaptive_study.journal
+	$(BIN)/refrig tune --controller ofmpc-adaptive --space ofmpc-adaptive --trials 100 --workers 2 --seed 0 --scenario $(TRAINING)/seed-2001.toml --scenario $(TRAINING)/seed-2002.toml --scenario $(TRAINING)/seed-2003.toml --scenario $(TRAINING)/seed-2004.toml --noise sensor --noise-seeds 5001,5002 --plant-params $(PLANTS)/variant-0101.toml --plant-params $(PLANTS)/variant-0102.toml --storage $(NOISE)/ofmpc-adaptive_study.journal --out $(NOISE)/ofmpc-adaptive_search.toml --trials-csv $(NOISE)/ofmpc-adaptive_trials.csv
+	$(BIN)/refrig tune-select --controller ofmpc-adaptive --space ofmpc-adaptive --trials-csv $(NOISE)/ofmpc-adaptive_trials.csv --top 5 --workers 2 --table $(NOISE)/ofmpc-adaptive_selection.csv --out $(NOISE)/ofmpc-adaptive_best.toml
+
+data-noise: data
+	$(BIN)/refrig data noise --workers 2
+
 clean:
 	rm -rf _build $(NBVAL_DIR) .pytest_cache .ruff_cache

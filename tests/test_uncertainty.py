@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -46,8 +47,9 @@ def test_the_three_sets_share_no_scenario_noise_seed_or_variant():
 
 def test_set_shapes():
     train = set_conditions("training")
-    assert len(train) == len(SCENARIO_SEEDS["training"]) * (2 + len(NOISE_SEEDS["training"]))
-    assert sorted(c.variant for c in train if c.kind == "variant") == list(
+    assert len(train) == len(SCENARIO_SEEDS["training"]) * (
+        1 + len(NOISE_SEEDS["training"]) + len(VARIANT_SEEDS["training"]))
+    assert sorted({c.variant for c in train if c.kind == "variant"}) == list(
         VARIANT_SEEDS["training"])
     test = set_conditions("test", validation=False)
     kinds = pd.Series([c.kind for c in test]).value_counts().to_dict()
@@ -58,18 +60,39 @@ def test_set_shapes():
         set_conditions("validation")
 
 
-def test_condition_checks_its_fields():
-    with pytest.raises(ValueError, match="kind must be one of"):
-        Condition("noisy", "pid2018", seed=1)
-    with pytest.raises(ValueError, match="needs noise seed"):
-        Condition("sensor", "pid2018")
-    with pytest.raises(ValueError, match="takes no noise seed"):
-        Condition("clean", "pid2018", seed=3)
-    with pytest.raises(ValueError, match="needs variant seed"):
-        Condition("variant", "pid2018")
-    spec = Condition("variant", "pid2018", variant=7).spec("rmpc", {"N_u": 5})
+def test_condition_kind_and_variant_are_read_from_its_fields():
+    sensor, four = NOISE_LEVELS["sensor"].sigma, NOISE_LEVELS["sensor-4x"].sigma
+    assert Condition("pid2018").kind == "clean"
+    assert Condition("pid2018", sensor, 1).kind == "sensor"
+    assert Condition("pid2018", four, 1).kind == "sensor-4x"
+    assert Condition("pid2018", (0.3, 0.3), 1).kind == "noise"
+    on = Condition("pid2018", plant_params=str(variant_file(7)))
+    assert on.kind == "variant" and on.variant == 7
+    assert Condition("pid2018", plant_params="mine.toml").variant is None
+    with pytest.raises(ValueError, match="noise seed exactly when it has a noise"):
+        Condition("pid2018", sensor)
+    spec = on.spec("rmpc", N_u=5)
     assert spec.plant_params == str(variant_file(7)) and spec.noise_std is None
     assert spec.kwargs == {"N_u": 5}
+
+
+def test_training_set_is_what_refrig_tune_builds_from_the_makefiles_options():
+    # the noise-tuning target's options, read from the Makefile, give the training set
+    from refrig.paths import REPO_ROOT
+    from refrig.tuning.conditions import check_training_noise_seeds, check_training_plant_files
+
+    text = (REPO_ROOT / "Makefile").read_text()
+    block = text[text.index("noise-tuning:"):].split("\n\n")[0]
+    seeds = re.search(r"--noise-seeds (\S+)", block)[1]
+    assert tuple(int(s) for s in seeds.split(",")) == NOISE_SEEDS["training"]
+    assert re.findall(r"variant-(\d{4})\.toml", block) == [f"{v:04d}" for v in
+                                                         VARIANT_SEEDS["training"]]
+    assert re.findall(r"seed-(\d{4})\.toml", block) == [str(s) for s in
+                                                      SCENARIO_SEEDS["training"]]
+    # and the search's own checks accept it: no judged noise seed, no judged variant
+    check_training_noise_seeds(NOISE_SEEDS["training"] + NOISE_SEEDS["selection"])
+    check_training_plant_files([variant_file(v) for v in
+                                VARIANT_SEEDS["training"] + VARIANT_SEEDS["selection"]])
 
 
 def test_stored_variants_are_those_of_their_seeds(tmp_path):
@@ -83,7 +106,7 @@ def test_stored_variants_are_those_of_their_seeds(tmp_path):
 
 
 def test_run_conditions_common_noise_and_relative_indices():
-    conds = [Condition("clean", SCENARIO), Condition("sensor", SCENARIO, seed=7)]
+    conds = [Condition(SCENARIO), Condition(SCENARIO, NOISE_LEVELS["sensor"].sigma, 7)]
     table = run_conditions({"c1 again": ("c1", {})}, conds, progress=False)
     assert list(table["controller"]) == ["c1", "c2", "c1 again"] * 2
     # the same controller in the same condition gives the same run: J against itself is 1

@@ -12,11 +12,11 @@ what it was chosen on:
 
 ``training`` (what a search minimizes over)
     The training scenarios of seeds 2001-2004 (:data:`~refrig.benchmark.scenario.TRAINING_SEEDS`),
-    each clean and under the ``sensor`` noise at seeds 101 and 102, and the i-th of them clean
-    on the variant of seed 100 + i (16 runs per controller).
+    each clean, under the ``sensor`` noise at seeds 5001 and 5002, and clean on the variants of
+    seeds 101 and 102 (20 runs per controller).
 ``selection`` (what chooses among a search's best candidates)
-    The training-family scenarios of seeds 2009-2012 in the same pattern, with noise seeds 201
-    and 202 and the variants of seeds 201-204.
+    The training-family scenarios of seeds 2009-2012 in the same pattern, with noise seeds 6001
+    and 6002 and the variants of seeds 201 and 202.
 ``test`` (what the book reports; nothing is chosen on it)
     ``pid2018`` clean, under the ``sensor`` noise and under 4 times that noise at seeds 1-5, on
     the variants of seeds 1-50 (clean), and the 50 validation scenarios (seeds 1001-1050) under
@@ -30,16 +30,18 @@ plant by a parameter file (:attr:`refrig.benchmark.sweeps.RunSpec.plant_params`)
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
 
-from refrig.benchmark.noise import NOISE_LEVELS
+from refrig.benchmark.noise import NOISE_LEVELS, NOISE_MAX
 from refrig.benchmark.scenario import TRAINING_SEEDS, VALIDATION_SEEDS, validation_scenarios
 from refrig.benchmark.sweeps import DEFAULT_PLANT, RunOutcome, RunSpec, run_many
 from refrig.paths import PLANT_VARIANTS_DIR, TRAINING_SCENARIOS_DIR
+from refrig.plant.variants import check_seed
 
 __all__ = [
     "CONDITION_KINDS",
@@ -48,9 +50,12 @@ __all__ = [
     "SETS",
     "VARIANT_SEEDS",
     "Condition",
+    "check_noise_pair",
     "check_variant_files",
+    "condition_product",
     "run_conditions",
     "set_conditions",
+    "set_scenarios",
     "summarize",
     "variant_file",
     "write_variant_files",
@@ -61,10 +66,11 @@ CONDITION_KINDS = ("clean", "sensor", "sensor-4x", "variant")
 #: The sets, in the order they are used.
 SETS = ("training", "selection", "test")
 #: Noise seeds of each set (the test set's validation scenarios add one seed each: their own).
-NOISE_SEEDS = {"training": (101, 102), "selection": (201, 202), "test": (1, 2, 3, 4, 5)}
+#: The training and selection seeds are above every seed a judged set can use
+#: (:data:`refrig.tuning.conditions.RESERVED_NOISE_SEEDS`).
+NOISE_SEEDS = {"training": (5001, 5002), "selection": (6001, 6002), "test": (1, 2, 3, 4, 5)}
 #: Variant seeds of each set.
-VARIANT_SEEDS = {"training": (101, 102, 103, 104), "selection": (201, 202, 203, 204),
-                 "test": tuple(range(1, 51))}
+VARIANT_SEEDS = {"training": (101, 102), "selection": (201, 202), "test": tuple(range(1, 51))}
 #: Scenario seeds of the training and selection sets (training-family files); the test set runs
 #: ``pid2018`` and the validation family.
 SCENARIO_SEEDS = {"training": TRAINING_SEEDS[:4], "selection": TRAINING_SEEDS[-4:]}
@@ -72,56 +78,135 @@ SCENARIO_SEEDS = {"training": TRAINING_SEEDS[:4], "selection": TRAINING_SEEDS[-4
 
 @dataclass(frozen=True)
 class Condition:
-    """One run's circumstances.
+    """One setting a parameter set is run in.
 
-    Attributes
+    Parameters
     ----------
-    kind : str
-        One of :data:`CONDITION_KINDS`.
     scenario : str
         A scenario name or file.
+    noise_std : tuple of 2 floats, optional
+        Measurement noise σ on (y1 °C, y2 K); None for a clean run.
     seed : int, optional
-        The noise seed (noisy kinds).
-    variant : int, optional
-        The variant seed (kind ``'variant'``).
+        The noise seed (required with ``noise_std``, absent without it).
+    plant_params : str, optional
+        A plant parameter file the run's plant is built from; None: the nominal plant.
     """
 
-    kind: str
     scenario: str
+    noise_std: tuple | None = None
     seed: int | None = None
-    variant: int | None = None
+    plant_params: str | None = None
 
     def __post_init__(self):
-        if self.kind not in CONDITION_KINDS:
-            raise ValueError(f"kind must be one of {CONDITION_KINDS}, got {self.kind!r}")
-        noisy = self.kind in ("sensor", "sensor-4x")
-        if noisy != (self.seed is not None):
-            raise ValueError(f"a {self.kind} condition {'needs' if noisy else 'takes no'} "
-                             "noise seed")
-        if (self.kind == "variant") != (self.variant is not None):
-            raise ValueError(f"a {self.kind} condition "
-                             f"{'needs' if self.kind == 'variant' else 'takes no'} variant seed")
+        object.__setattr__(self, "scenario", str(self.scenario))
+        if self.noise_std is not None:
+            object.__setattr__(self, "noise_std", check_noise_pair(self.noise_std, "noise_std"))
+        if (self.noise_std is None) != (self.seed is None):
+            raise ValueError("a condition has a noise seed exactly when it has a noise σ "
+                             f"(noise_std = {self.noise_std!r}, seed = {self.seed!r})")
+        if self.seed is not None:
+            object.__setattr__(self, "seed", check_seed(self.seed, "seed"))
+        if self.plant_params is not None:
+            object.__setattr__(self, "plant_params", str(self.plant_params))
 
     @property
-    def noise_std(self) -> tuple[float, float] | None:
-        """σ of the measurement noise (°C, K), or None."""
-        return None if self.seed is None else tuple(NOISE_LEVELS[self.kind].sigma)
+    def label(self) -> str:
+        """The scenario, then ``noise seed S`` and ``on FILE`` where they apply (messages)."""
+        parts = [self.scenario]
+        if self.seed is not None:
+            parts.append(f"noise seed {self.seed}")
+        if self.plant_params is not None:
+            parts.append(f"on {self.plant_params}")
+        return ", ".join(parts)
 
-    @property
-    def plant_params(self) -> str | None:
-        """The variant's parameter file, or None for the nominal plant."""
-        return None if self.variant is None else str(variant_file(self.variant))
-
-    def spec(self, controller: str, params: Mapping | None = None) -> RunSpec:
-        """The run of ``controller`` with ``params`` in this condition."""
-        return RunSpec.make(controller, scenario=self.scenario, plant=DEFAULT_PLANT,
+    def spec(self, controller: str, plant: str = DEFAULT_PLANT, **params) -> RunSpec:
+        """The run of ``controller`` in this condition (a reference's run has the same noise
+        seed and plant: common random numbers)."""
+        return RunSpec.make(controller, scenario=self.scenario, plant=plant,
                             noise_std=self.noise_std, seed=self.seed,
-                            plant_params=self.plant_params, **dict(params or {}))
+                            plant_params=self.plant_params, **params)
+
+    def row(self) -> dict:
+        """``scenario``, ``noise_seed``, ``plant_file`` (None where it does not apply)."""
+        return {"scenario": self.scenario, "noise_seed": self.seed,
+                "plant_file": self.plant_params}
+
+    @property
+    def kind(self) -> str:
+        """``'clean'``, the name of the noise level (``'sensor'``, ``'sensor-4x'``; ``'noise'``
+        for another σ), or ``'variant'`` on a plant file."""
+        if self.plant_params is not None:
+            return "variant"
+        if self.seed is None:
+            return "clean"
+        return next((name for name, level in NOISE_LEVELS.items()
+                     if tuple(level.sigma) == tuple(self.noise_std)), "noise")
+
+    @property
+    def variant(self) -> int | None:
+        """The seed of the study's variant file the condition runs on (``variant-0007.toml``),
+        or None."""
+        if self.plant_params is None:
+            return None
+        m = re.fullmatch(r"variant-(\d+)\.toml", Path(self.plant_params).name)
+        return None if m is None else int(m[1])
 
     @property
     def scenario_name(self) -> str:
         """The scenario's name (a file's stem)."""
         return Path(self.scenario).stem if self.scenario.endswith(".toml") else self.scenario
+
+
+def check_noise_pair(noise, field: str = "noise") -> tuple[float, float]:
+    """``noise`` (one σ or two, °C and K) as a pair of floats in [0, NOISE_MAX], not both 0.
+
+    Raises
+    ------
+    ValueError
+        Naming ``field`` and the allowed range.
+    """
+    values = list(noise) if isinstance(noise, list | tuple) else [noise]
+    try:
+        pair = tuple(float(v) for v in (values * 2 if len(values) == 1 else values))
+    except (TypeError, ValueError):
+        raise ValueError(f"{field} = {noise!r}: expected one or two numbers (°C, K)") from None
+    if len(pair) != 2 or not all(math.isfinite(v) and 0 <= v <= NOISE_MAX for v in pair) \
+            or not any(pair):
+        raise ValueError(f"{field} = {noise!r}: expected one or two σ in the allowed range "
+                         f"[0, {NOISE_MAX:g}] (°C, K), not both 0 (a clean run has no noise)")
+    return pair
+
+
+
+def condition_product(scenarios: Sequence[str], noise=None, noise_seeds: Sequence[int] = (),
+                      plant_files: Sequence[str | Path] = (),
+                      plant_params: str | Path | None = None) -> tuple[Condition, ...]:
+    """The conditions of a search, in this order: every scenario clean on the base plant
+    (``plant_params``, else the nominal one); every scenario under ``noise`` at every seed of
+    ``noise_seeds`` (seed by seed), on the base plant; every scenario clean on every plant file
+    (file by file).
+
+    The first condition is the first scenario clean: the benchmark of the ``balanced`` and
+    ``guarded`` aggregates (:func:`refrig.tuning.evaluation.aggregate`).
+
+    Examples
+    --------
+    >>> [c.label for c in condition_product(["a", "b"], 0.1, [5001], ["v.toml"])]
+    ['a', 'b', 'a, noise seed 5001', 'b, noise seed 5001', 'a, on v.toml', 'b, on v.toml']
+    """
+    scenarios = [str(s) for s in scenarios]
+    if not scenarios:
+        raise ValueError("a set of conditions needs at least one scenario")
+    if (noise is None) != (not noise_seeds):
+        raise ValueError("noise and noise seeds go together: a noise σ needs at least one "
+                         "noise seed, and noise seeds need a σ")
+    base = None if plant_params is None else str(plant_params)
+    out = [Condition(s, plant_params=base) for s in scenarios]
+    if noise is not None:
+        sigma = check_noise_pair(noise)
+        out += [Condition(s, sigma, seed, base) for seed in noise_seeds for s in scenarios]
+    out += [Condition(s, plant_params=str(f)) for f in plant_files for s in scenarios]
+    return tuple(out)
 
 
 def variant_file(seed: int, folder: str | Path | None = None) -> Path:
@@ -166,34 +251,39 @@ def check_variant_files(seeds: Iterable[int] | None = None, folder: str | Path |
     return bad
 
 
+def set_scenarios(name: str) -> list[str]:
+    """The scenarios of set ``name``: files of the training family, or ``pid2018`` for the test
+    set (whose validation scenarios :func:`set_conditions` adds)."""
+    if name not in SETS:
+        raise ValueError(f"set must be one of {SETS}, got {name!r}")
+    if name == "test":
+        return ["pid2018"]
+    return [str(TRAINING_SCENARIOS_DIR / f"seed-{s}.toml") for s in SCENARIO_SEEDS[name]]
+
+
 def set_conditions(name: str, kinds: Sequence[str] = CONDITION_KINDS,
                    validation: bool = True) -> list[Condition]:
     """The conditions of set ``name`` (:data:`SETS`), in a fixed order.
 
-    ``kinds`` keeps only some kinds; ``validation=False`` leaves the test set's 50 validation
-    scenarios out (they are the bulk of its runs).
+    The training and selection sets are the product a search uses
+    (:func:`condition_product`: ``refrig tune`` with their scenarios, ``--noise sensor``,
+    ``--noise-seeds`` and one ``--plant-params`` per variant file gives the same conditions).
+    The test set is ``pid2018`` clean, under ``sensor`` and ``sensor-4x`` at its noise seeds
+    and on its 50 variants, then the validation scenarios under ``sensor``, each at the noise
+    seed equal to its scenario seed. ``kinds`` keeps only some kinds; ``validation=False``
+    leaves the validation scenarios out (they are the bulk of the test set's runs).
     """
-    if name not in SETS:
-        raise ValueError(f"set must be one of {SETS}, got {name!r}")
-    out: list[Condition] = []
+    scenarios = set_scenarios(name)
+    files = [str(variant_file(v)) for v in VARIANT_SEEDS[name]]
+    sensor = NOISE_LEVELS["sensor"].sigma
+    out = list(condition_product(scenarios, sensor, NOISE_SEEDS[name], files))
     if name == "test":
-        scenarios = ["pid2018"]
-    else:
-        scenarios = [str(TRAINING_SCENARIOS_DIR / f"seed-{s}.toml") for s in SCENARIO_SEEDS[name]]
-    for i, sc in enumerate(scenarios):
-        out.append(Condition("clean", sc))
-        for s in NOISE_SEEDS[name]:
-            out.append(Condition("sensor", sc, seed=s))
-        if name == "test":
-            for s in NOISE_SEEDS[name]:
-                out.append(Condition("sensor-4x", sc, seed=s))
-        # the test set runs every variant on pid2018; the others pair the i-th variant with the
-        # i-th scenario (each variant and each scenario once: a quarter of the runs)
-        variants = VARIANT_SEEDS[name] if name == "test" else VARIANT_SEEDS[name][i:i + 1]
-        out += [Condition("variant", sc, variant=v) for v in variants]
-    if name == "test" and validation:
-        for seed, path in zip(VALIDATION_SEEDS, validation_scenarios(), strict=True):
-            out.append(Condition("sensor", str(path), seed=seed))
+        four = NOISE_LEVELS["sensor-4x"].sigma
+        out[1 + len(NOISE_SEEDS[name]):1 + len(NOISE_SEEDS[name])] = [
+            Condition("pid2018", four, s) for s in NOISE_SEEDS[name]]
+        if validation:
+            out += [Condition(str(path), sensor, seed) for seed, path in
+                    zip(VALIDATION_SEEDS, validation_scenarios(), strict=True)]
     return [c for c in out if c.kind in kinds]
 
 
@@ -251,7 +341,8 @@ def run_conditions(controllers: Mapping[str, tuple[str, Mapping]],
         hold the scenario's initial references has ``unreachable`` True and no J.
     """
     entries = {"c1": ("c1", {}), "c2": ("c2", {}), **dict(controllers)}
-    specs = [c.spec(name, params) for c in conditions for name, params in entries.values()]
+    specs = [c.spec(name, **dict(params)) for c in conditions
+             for name, params in entries.values()]
     out = run_many(specs, cache_dir=cache_dir, executor=executor, progress=progress,
                    desc="conditions")
     n = len(entries)

@@ -162,14 +162,17 @@ def load_stored(folder: str | Path = NOISE_RESULTS_DIR
 
 
 def _condition_of(row: Mapping) -> Condition:
+    from refrig.benchmark.noise import NOISE_LEVELS
     from refrig.benchmark.scenario import validation_path
+    from refrig.benchmark.uncertainty import variant_file
 
     scenario = row["scenario"]
     if scenario != "pid2018":
         scenario = str(validation_path(int(scenario.rsplit("-", 1)[-1])))
     seed = None if pd.isna(row["seed"]) else int(row["seed"])
-    variant = None if pd.isna(row["variant"]) else int(row["variant"])
-    return Condition(row["kind"], scenario, seed=seed, variant=variant)
+    sigma = None if seed is None else NOISE_LEVELS[row["kind"]].sigma
+    plant = None if pd.isna(row["variant"]) else str(variant_file(int(row["variant"])))
+    return Condition(scenario, sigma, seed, plant)
 
 
 def recheck(stored: pd.DataFrame, picks: Sequence[tuple[str, int]],

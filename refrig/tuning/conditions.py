@@ -1,8 +1,9 @@
 """The conditions a tuning search judges a parameter set on: scenarios, noise seeds, plant files.
 
-A :class:`Condition` is one closed-loop setting: a scenario, optionally under measurement noise
+A :class:`~refrig.benchmark.uncertainty.Condition` (defined in the benchmark layer, where the
+noise-and-mismatch study's sets use it too) is one closed-loop setting: a scenario, optionally under measurement noise
 of a given σ and seed, optionally on a plant built from a parameter file (a variant of
-``refrig plant sample``). :func:`condition_product` builds the set a search uses, so that the
+``refrig plant sample``). :func:`~refrig.benchmark.uncertainty.condition_product` builds the set a search uses, so that the
 minimized J asks a controller to be good clean, under sensor noise and on plant variants at once:
 
 * every scenario clean on the base plant (the nominal one, or ``plant_params``);
@@ -25,17 +26,14 @@ not be the judged plant variants (:data:`JUDGED_VARIANT_SEEDS`, refused by
 
 from __future__ import annotations
 
-import math
 import re
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
-from refrig.benchmark.noise import NOISE_MAX, NOISE_SEEDS_MAX
+from refrig.benchmark.noise import NOISE_SEEDS_MAX
 from refrig.benchmark.scenario import VALIDATION_SEEDS
-from refrig.benchmark.sweeps import DEFAULT_PLANT, RunSpec
+from refrig.benchmark.uncertainty import Condition, check_noise_pair, condition_product
 from refrig.plant.variants import check_seed
-from refrig.tuning.space import SearchError
 
 __all__ = [
     "JUDGED_VARIANT_SEEDS",
@@ -64,80 +62,6 @@ JUDGED_VARIANT_SEEDS = range(1, 51)
 MAX_NOISE_SEEDS = 100
 
 
-@dataclass(frozen=True)
-class Condition:
-    """One setting a parameter set is run in.
-
-    Parameters
-    ----------
-    scenario : str
-        A scenario name or file.
-    noise_std : tuple of 2 floats, optional
-        Measurement noise σ on (y1 °C, y2 K); None for a clean run.
-    seed : int, optional
-        The noise seed (required with ``noise_std``, absent without it).
-    plant_params : str, optional
-        A plant parameter file the run's plant is built from; None: the nominal plant.
-    """
-
-    scenario: str
-    noise_std: tuple | None = None
-    seed: int | None = None
-    plant_params: str | None = None
-
-    def __post_init__(self):
-        object.__setattr__(self, "scenario", str(self.scenario))
-        if self.noise_std is not None:
-            object.__setattr__(self, "noise_std", check_noise_pair(self.noise_std, "noise_std"))
-        if (self.noise_std is None) != (self.seed is None):
-            raise ValueError("a condition has a noise seed exactly when it has a noise σ "
-                             f"(noise_std = {self.noise_std!r}, seed = {self.seed!r})")
-        if self.seed is not None:
-            object.__setattr__(self, "seed", check_seed(self.seed, "seed"))
-        if self.plant_params is not None:
-            object.__setattr__(self, "plant_params", str(self.plant_params))
-
-    @property
-    def label(self) -> str:
-        """The scenario, then ``noise seed S`` and ``on FILE`` where they apply (messages)."""
-        parts = [self.scenario]
-        if self.seed is not None:
-            parts.append(f"noise seed {self.seed}")
-        if self.plant_params is not None:
-            parts.append(f"on {self.plant_params}")
-        return ", ".join(parts)
-
-    def spec(self, controller: str, plant: str = DEFAULT_PLANT, **params) -> RunSpec:
-        """The run of ``controller`` in this condition (a reference's run has the same noise
-        seed and plant: common random numbers)."""
-        return RunSpec.make(controller, scenario=self.scenario, plant=plant,
-                            noise_std=self.noise_std, seed=self.seed,
-                            plant_params=self.plant_params, **params)
-
-    def row(self) -> dict:
-        """``scenario``, ``noise_seed``, ``plant_file`` (None where it does not apply)."""
-        return {"scenario": self.scenario, "noise_seed": self.seed,
-                "plant_file": self.plant_params}
-
-
-def check_noise_pair(noise, field: str = "noise") -> tuple[float, float]:
-    """``noise`` (one σ or two, °C and K) as a pair of floats in [0, NOISE_MAX], not both 0.
-
-    Raises
-    ------
-    ValueError
-        Naming ``field`` and the allowed range.
-    """
-    values = list(noise) if isinstance(noise, list | tuple) else [noise]
-    try:
-        pair = tuple(float(v) for v in (values * 2 if len(values) == 1 else values))
-    except (TypeError, ValueError):
-        raise ValueError(f"{field} = {noise!r}: expected one or two numbers (°C, K)") from None
-    if len(pair) != 2 or not all(math.isfinite(v) and 0 <= v <= NOISE_MAX for v in pair) \
-            or not any(pair):
-        raise ValueError(f"{field} = {noise!r}: expected one or two σ in the allowed range "
-                         f"[0, {NOISE_MAX:g}] (°C, K), not both 0 (a clean run has no noise)")
-    return pair
 
 
 def check_training_noise_seeds(seeds: Sequence[int], field: str = "--noise-seeds"
@@ -224,34 +148,3 @@ def parse_seed_list(text: str, field: str = "--noise-seeds") -> tuple[int, ...]:
                              f"{MAX_NOISE_SEEDS}] seeds)")
         seeds.extend(range(lo, hi + 1))
     return tuple(seeds)
-
-
-def condition_product(scenarios: Sequence[str], noise=None, noise_seeds: Sequence[int] = (),
-                      plant_files: Sequence[str | Path] = (),
-                      plant_params: str | Path | None = None) -> tuple[Condition, ...]:
-    """The conditions of a search, in this order: every scenario clean on the base plant
-    (``plant_params``, else the nominal one); every scenario under ``noise`` at every seed of
-    ``noise_seeds`` (seed by seed), on the base plant; every scenario clean on every plant file
-    (file by file).
-
-    The first condition is the first scenario clean: the benchmark of the ``balanced`` and
-    ``guarded`` aggregates (:func:`refrig.tuning.evaluation.aggregate`).
-
-    Examples
-    --------
-    >>> [c.label for c in condition_product(["a", "b"], 0.1, [5001], ["v.toml"])]
-    ['a', 'b', 'a, noise seed 5001', 'b, noise seed 5001', 'a, on v.toml', 'b, on v.toml']
-    """
-    scenarios = [str(s) for s in scenarios]
-    if not scenarios:
-        raise SearchError("a search needs at least one scenario")
-    if (noise is None) != (not noise_seeds):
-        raise ValueError("noise and noise seeds go together: a noise σ needs at least one "
-                         "noise seed, and noise seeds need a σ")
-    base = None if plant_params is None else str(plant_params)
-    out = [Condition(s, plant_params=base) for s in scenarios]
-    if noise is not None:
-        sigma = check_noise_pair(noise)
-        out += [Condition(s, sigma, seed, base) for seed in noise_seeds for s in scenarios]
-    out += [Condition(s, plant_params=str(f)) for f in plant_files for s in scenarios]
-    return tuple(out)
