@@ -145,3 +145,32 @@ def test_tune_validate_on_a_variant(tmp_path, files, capsys):
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert err.startswith(f"refrig tune-validate: unreachable: {files['weak']}")
     assert not weak_out.exists()
+
+
+def test_tune_front_on_a_variant(tmp_path, files, capsys):
+    # two trials of a one-scenario study, run on the short scenario on the variant: the table's
+    # J are the runs' J against C2 on that variant, and a plant that cannot hold it is exit 3
+    from refrig.tuning.space import from_params
+
+    point = from_params(PAPER_PARAMS, "rmpc")
+    trials = pd.DataFrame([{"number": n, "state": "COMPLETE", **point,
+                            "N_u": nu, "J_c2": 0.5} for n, nu in ((0, 3), (1, 5))])
+    csv = tmp_path / "trials.csv"
+    trials.to_csv(csv, index=False)
+    out = tmp_path / "front.csv"
+    args = ["tune-front", "--trials-csv", str(csv), "--max-J", "1", "--scenario",
+            files["short"], "--workers", "1", "--plant-params", str(files["variant"]),
+            "--cache-dir", str(tmp_path / "cache"), "--out", str(out)]
+    assert main(args) == 0
+    front = pd.read_csv(out)
+    ev = Evaluator(scenarios=(files["short"],), plant_params=str(files["variant"]),
+                   executor=ThreadPoolExecutor(1), cache_dir=tmp_path / "cache")
+    direct = ev.evaluate([{**PAPER_PARAMS, "N_u": 3}])[0].J["J_c2"]
+    # the same runs; the two paths differ only in rounding (1e-12 relative seen)
+    assert front.set_index("number").loc[0, "median"] == pytest.approx(direct, rel=1e-9)
+    weak_out = tmp_path / "weak.csv"
+    weak = [str(files["weak"]) if a == str(files["variant"]) else
+            str(weak_out) if a == str(out) else a for a in args]
+    assert main(weak) == EXIT_UNREACHABLE
+    assert "refrig tune-front: unreachable" in capsys.readouterr().err
+    assert not weak_out.exists()

@@ -426,6 +426,7 @@ def add_front_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"plant simulator class (default: {DEFAULT_PLANT})")
     parser.add_argument("--cache-dir", default=None, metavar="DIR",
                         help="folder of the run cache (default: refrig.benchmark.sweeps')")
+    add_plant_params_argument(parser)
     parser.add_argument("--out", required=True, metavar="FILE.csv",
                         help="one row per kept trial: its J, the median and worst elsewhere")
 
@@ -449,10 +450,14 @@ def run_front(args: argparse.Namespace) -> int:
     if missing:
         raise ValueError(f"--trials-csv {args.trials_csv}: not a trials table (no column "
                          f"{min(missing)!r})")
+    plant = plant_file(args)
+    if plant is not None and _unreachable(plant, args.scenario, "tune-front"):
+        return EXIT_UNREACHABLE
     executor, close = _executor(args)
     try:
         table = benchmark_front(trials, args.max_J, args.scenario, plant=args.plant,
-                                executor=executor, cache_dir=args.cache_dir, progress=True)
+                                executor=executor, cache_dir=args.cache_dir, progress=True,
+                                plant_params=args.plant_params)
     finally:
         close()
     write_text_atomic(table.to_csv(index=False, float_format="%.17g"), out)

@@ -222,8 +222,8 @@ def recheck_stored(params_file: str | Path, executor: Executor | None = None,
 
 def benchmark_front(trials: pd.DataFrame, max_J: float, scenarios: Sequence[str | Path],
                     plant: str = DEFAULT_PLANT, executor: Executor | None = None,
-                    cache_dir=None, cache: bool = True, progress: bool = False
-                    ) -> pd.DataFrame:
+                    cache_dir=None, cache: bool = True, progress: bool = False,
+                    plant_params: str | Path | None = None) -> pd.DataFrame:
     """Every completed trial of a single-scenario study with J against C2 at most ``max_J``
     there, run on other scenarios: does what is good on the benchmark hold elsewhere?
 
@@ -236,6 +236,8 @@ def benchmark_front(trials: pd.DataFrame, max_J: float, scenarios: Sequence[str 
         Largest J against C2 on the study's scenario kept.
     scenarios : sequence
         Where the kept sets run (not the validation scenarios).
+    plant_params : str or Path, optional
+        A plant parameter file every run (C1 and C2 included) is on (:func:`evaluate_on`).
 
     Returns
     -------
@@ -252,7 +254,7 @@ def benchmark_front(trials: pd.DataFrame, max_J: float, scenarios: Sequence[str 
     if not sets:
         raise SearchError(f"no completed trial has J_c2 <= {max_J:g}")
     table = evaluate_on(sets, scenarios, plant=plant, executor=executor, cache_dir=cache_dir,
-                        cache=cache, progress=progress)
+                        cache=cache, progress=progress, plant_params=plant_params)
     v = table["J_c2"].to_numpy(dtype=float)
     table = table.assign(J_c2=np.where(np.isfinite(v), v, np.inf))  # a failed run: the worst
     g = table.groupby("params", sort=False)["J_c2"]
