@@ -259,3 +259,25 @@ def test_cli_tune_under_noise_records_the_conditions(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "--noise-seeds: seed(s) 101 are the noise seeds" in err
     assert not bad.exists()
+
+
+def test_recheck_stored_rebuilds_the_conditions_of_the_provenance(tmp_path):
+    # a search under noise on two plant files: the stored J is reproduced from the provenance
+    # alone (its noise, seeds and files), and an edited plant file is refused
+    from refrig.tuning.validation import recheck_stored
+
+    files = [tmp_path / "v101.toml", tmp_path / "v102.toml"]
+    for seed, f in zip((101, 102), files, strict=True):
+        write_parameter_file(seed, f)
+    out = tmp_path / "best.toml"
+    args = ["tune", "--controller", "rmpc", "--trials", "1", "--workers", "1",
+            "--batch-size", "1", "--seed", "3", "--scenario", SCENARIO, "--noise", "sensor",
+            "--noise-seeds", "5001", "--plant-params", str(files[0]), "--plant-params",
+            str(files[1]), "--no-progress", "--cache-dir", str(tmp_path / "cache"),
+            "--out", str(out)]
+    assert main(args) == 0
+    res = recheck_stored(out, cache=False)
+    assert len(res.per_scenario) == 4   # clean, one noise seed, two plant files
+    files[1].write_text(files[1].read_text() + "\n# edited\n")
+    with pytest.raises(SearchError, match="changed since the study ran on it"):
+        recheck_stored(out, cache=False)

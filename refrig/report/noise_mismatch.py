@@ -2,12 +2,14 @@
 of :mod:`refrig.benchmark.uncertainty`, stored under :data:`refrig.paths.NOISE_RESULTS_DIR` and
 re-checked at build time.
 
-Regenerate it (about 12 controllers x 111 conditions, the nonlinear MPC by far the slowest; run
-it in the background)::
+Regenerate it (9 controllers on the 61 conditions of ``pid2018``, all but the nonlinear MPC on
+the 50 validation scenarios under noise, and the mechanism comparison; about 40 minutes, most of
+it the nonlinear MPC; run it in the background)::
 
     refrig data noise --workers 2
 
-which writes ``noise_test_runs.csv`` (one row per controller and condition,
+which writes ``noise_variants.csv`` (where each test variant starts on ``pid2018``, and the
+segments in which it breaks the margin rule), ``noise_test_runs.csv`` (one row per controller and condition,
 :func:`refrig.benchmark.uncertainty.run_conditions`), ``noise_mechanisms.csv`` (the mechanism
 comparison on ``pid2018`` clean and under the sensor noise at seeds 1-5) and
 ``noise_meta.json`` (the command, the controllers and their parameter files with their
@@ -21,9 +23,11 @@ __all__ = [
     "MECHANISMS",
     "MECHANISMS_FILE",
     "META_FILE",
+    "NO_VALIDATION",
     "RECHECK_COLUMNS",
     "RECHECK_RTOL",
     "RUNS_FILE",
+    "VARIANTS_FILE",
     "controller_params",
     "j_table",
     "load_stored",
@@ -60,6 +64,11 @@ CONTROLLERS: dict[str, tuple[str, str | None]] = {
                        str((NOISE_RESULTS_DIR / "ofmpc-adaptive_best.toml").relative_to(REPO_ROOT))),
 }
 
+#: The controllers not run on the 50 validation scenarios: the nonlinear MPC takes about half a
+#: minute per run, and the question of those scenarios is whether the best linear controller's
+#: lead holds on schedules it was not chosen on.
+NO_VALIDATION = ("nmpc",)
+
 #: What each mechanism buys: ``{label: (controller label of CONTROLLERS, changed options)}``,
 #: run on :func:`mechanism_conditions`. The first group takes one mechanism away from the
 #: noise-designed controller at a time; the second adds them to the tuned RMPC one by one.
@@ -78,6 +87,9 @@ MECHANISMS: dict[str, tuple[str, dict]] = {
 RUNS_FILE = NOISE_RESULTS_DIR / "noise_test_runs.csv"
 MECHANISMS_FILE = NOISE_RESULTS_DIR / "noise_mechanisms.csv"
 META_FILE = NOISE_RESULTS_DIR / "noise_meta.json"
+#: Where the test set's variants start on pid2018 and how many segments break the margin rule
+#: on each (:func:`refrig.report.plant_variants.variant_starts_table`).
+VARIANTS_FILE = NOISE_RESULTS_DIR / "noise_variants.csv"
 #: Columns :func:`recheck` compares.
 RECHECK_COLUMNS = ("J_c1", "J_c2", "J_c2_measured", "IAVU2", "solver_failures")
 #: Relative tolerance of the re-check: the runs are deterministic, so a stored number and a
@@ -124,17 +136,28 @@ def run_and_store(workers: int = 2, labels: Sequence[str] | None = None, cache_d
         raise ValueError(f"controllers {unknown} are not in the study (allowed: "
                          f"{', '.join(CONTROLLERS)})")
     entries = {lab: controller_params(lab) for lab in labels}
+    fast = {lab: e for lab, e in entries.items() if lab not in NO_VALIDATION}
     pool = LazyProcessPool(workers)
     try:
-        runs = run_conditions(entries, set_conditions("test"), executor=pool,
-                              cache_dir=cache_dir)
+        runs = run_conditions(entries, set_conditions("test", validation=False),
+                              executor=pool, cache_dir=cache_dir)
+        val = run_conditions(fast, [c for c in set_conditions("test")
+                                    if c.scenario != "pid2018"],
+                             executor=pool, cache_dir=cache_dir)
+        runs = pd.concat([runs, val], ignore_index=True)
         mech = run_conditions(_mechanism_entries(), mechanism_conditions(), executor=pool,
                               cache_dir=cache_dir)
     finally:
         pool.shutdown()
     mech = mech[mech["controller"].isin(list(MECHANISMS))]
+    from refrig.benchmark.scenario import load_scenario
+    from refrig.benchmark.uncertainty import VARIANT_SEEDS
+    from refrig.report.plant_variants import variant_starts_table
+
+    variants = variant_starts_table(load_scenario("pid2018"), VARIANT_SEEDS["test"])
     files = {lab: path for lab, (_, path) in CONTROLLERS.items() if path and lab in labels}
     meta = {"study": "noise-and-mismatch", "command": command or "refrig data noise",
+            "not_on_validation": [lab for lab in labels if lab in NO_VALIDATION],
             "controllers": {lab: {"name": CONTROLLERS[lab][0], "params": CONTROLLERS[lab][1],
                                   "sha256": (file_sha256(REPO_ROOT / files[lab])
                                              if lab in files else None)}
@@ -147,18 +170,18 @@ def run_and_store(workers: int = 2, labels: Sequence[str] | None = None, cache_d
     write_text_atomic(runs.to_csv(index=False, float_format="%.10g"), folder / RUNS_FILE.name)
     write_text_atomic(mech.to_csv(index=False, float_format="%.10g"),
                       folder / MECHANISMS_FILE.name)
+    write_text_atomic(variants.to_csv(float_format="%.10g"), folder / VARIANTS_FILE.name)
     write_text_atomic(json.dumps(meta, indent=2) + "\n", folder / META_FILE.name)
     return summarize(runs)
 
 
-def load_stored(folder: str | Path = NOISE_RESULTS_DIR
-                ) -> tuple[pd.DataFrame, pd.DataFrame, dict]:
-    """``(runs, mechanisms, meta)`` of the stored study."""
+def load_stored(folder: str | Path = NOISE_RESULTS_DIR) -> dict:
+    """The stored study: ``{"runs", "mechanisms", "variants"}`` tables and its ``"meta"``."""
     folder = Path(folder)
-    runs = pd.read_csv(folder / RUNS_FILE.name)
-    mech = pd.read_csv(folder / MECHANISMS_FILE.name)
-    meta = json.loads((folder / META_FILE.name).read_text())
-    return runs, mech, meta
+    return {"runs": pd.read_csv(folder / RUNS_FILE.name),
+            "mechanisms": pd.read_csv(folder / MECHANISMS_FILE.name),
+            "variants": pd.read_csv(folder / VARIANTS_FILE.name, index_col=0),
+            "meta": json.loads((folder / META_FILE.name).read_text())}
 
 
 def _condition_of(row: Mapping) -> Condition:

@@ -20,6 +20,7 @@ import pandas as pd
 
 from refrig.benchmark.scenario import VALIDATION_SEEDS
 from refrig.benchmark.sweeps import DEFAULT_PLANT
+from refrig.benchmark.uncertainty import condition_product
 from refrig.tuning.evaluation import Evaluation, Evaluator, run_failure
 from refrig.tuning.guideline import j_values
 from refrig.tuning.space import RMPC_SPACE, SearchError, to_params
@@ -180,7 +181,8 @@ def recheck_stored(params_file: str | Path, executor: Executor | None = None,
     scenarios, and check that they give the stored objective.
 
     The file names the controller; its provenance the scenarios (paths relative to the
-    repository or absolute), the plant and the aggregate (nothing is imported from it: its
+    repository or absolute), the plant, the plant files and the noise of its conditions (each
+    plant file must still have the SHA-256 stored) and the aggregate (nothing is imported from it: its
     ``search_space`` is a note for the reader); J against C1 and C2 must both agree with the
     stored ones to ``tol``. The runs are deterministic, so a difference means that the plant,
     the controller or its solver changed since the study was made.
@@ -206,8 +208,16 @@ def recheck_stored(params_file: str | Path, executor: Executor | None = None,
     prov = data.get("provenance", {})
     params = read_params(path, controller, controller_options(controller))
     # a name (pid2018) as it is; a file relative to the repository, where the study ran
-    scenarios = [str(REPO_ROOT / s) if s.endswith(".toml") else s for s in prov["scenarios"]]
-    ev = Evaluator(scenarios=scenarios, plant=prov.get("plant", DEFAULT_PLANT),
+    def here(name: str) -> str:
+        return str(REPO_ROOT / name) if name.endswith(".toml") else name
+
+    scenarios = [here(s) for s in prov["scenarios"]]
+    base = _stored_plant_file(path, prov.get("plant_params"), here)
+    files = [_stored_plant_file(path, f, here) for f in prov.get("plant_files", ())]
+    noise = prov.get("noise")
+    conditions = condition_product(scenarios, None if noise is None else tuple(noise),
+                                   tuple(prov.get("noise_seeds", ())), files, base)
+    ev = Evaluator(conditions=conditions, plant=prov.get("plant", DEFAULT_PLANT),
                    executor=executor, cache_dir=cache_dir, cache=cache, controller=controller,
                    aggregate=prov.get("aggregate", "mean"))
     res = ev.evaluate([params], desc=f"re-check {path.name}")[0]
@@ -218,6 +228,22 @@ def recheck_stored(params_file: str | Path, executor: Executor | None = None,
             raise SearchError(f"{path}: {k} is now {res.J[k]:.9g}, stored {prov[k]:.9g} "
                               f"(more than {tol:g} apart): regenerate the study")
     return res
+
+
+def _stored_plant_file(params_file: Path, entry, here) -> str | None:
+    """The plant file of a stored study's provenance (``{path, sha256}``), resolved like its
+    scenarios and checked to be the file the study ran on."""
+    from refrig.files import file_sha256
+
+    if entry is None:
+        return None
+    plant = Path(here(entry["path"]))
+    if not plant.is_file():
+        raise SearchError(f"{params_file}: the study's plant file {entry['path']} does not exist")
+    if file_sha256(plant) != entry["sha256"]:
+        raise SearchError(f"{params_file}: the plant file {entry['path']} changed since the "
+                          "study ran on it (its SHA-256 differs): regenerate the study")
+    return str(plant)
 
 
 def benchmark_front(trials: pd.DataFrame, max_J: float, scenarios: Sequence[str | Path],
