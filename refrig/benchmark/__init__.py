@@ -45,7 +45,8 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "registry": ("ControllerEntry", "added_entries", "controller_names", "controller_options",
                  "make_controller", "register_controller", "restore_entries"),
     "uncertainty": ("CONDITION_KINDS", "NOISE_SEEDS", "SCENARIO_SEEDS", "SETS", "VARIANT_SEEDS",
-                    "Condition", "check_noise_pair", "check_variant_files", "condition_product",
+                    "Condition", "check_noise_pair", "check_variant_files", "condition_of_row",
+                    "condition_product",
                     "run_conditions", "set_conditions", "set_scenarios", "summarize",
                     "variant_file", "write_variant_files"),
 })

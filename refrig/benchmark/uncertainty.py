@@ -52,6 +52,7 @@ __all__ = [
     "Condition",
     "check_noise_pair",
     "check_variant_files",
+    "condition_of_row",
     "condition_product",
     "run_conditions",
     "set_conditions",
@@ -287,12 +288,46 @@ def set_conditions(name: str, kinds: Sequence[str] = CONDITION_KINDS,
     return [c for c in out if c.kind in kinds]
 
 
+def _relative(path: str | None) -> str | None:
+    """A file under the repository as a path relative to it (tables stay valid in a clone
+    elsewhere); a name or another path as it is."""
+    from refrig.paths import REPO_ROOT
+
+    if path is None or not str(path).endswith(".toml"):
+        return path
+    try:
+        return str(Path(path).resolve().relative_to(REPO_ROOT))
+    except ValueError:
+        return str(path)
+
+
+def condition_of_row(row: Mapping) -> Condition:
+    """The condition of a row of :func:`run_conditions` (files relative to the repository
+    resolved against it)."""
+    from refrig.paths import REPO_ROOT
+
+    def here(value):
+        if value is None or (isinstance(value, float) and math.isnan(value)):
+            return None
+        value = str(value)
+        return str(REPO_ROOT / value) if value.endswith(".toml") else value
+
+    seed = row.get("seed")
+    noisy = seed is not None and not (isinstance(seed, float) and math.isnan(seed))
+    noise = (float(row["noise_std_1"]), float(row["noise_std_2"])) if noisy else None
+    return Condition(here(row["scenario_file"]), noise, int(seed) if noisy else None,
+                     here(row.get("plant_file")))
+
+
 def _row(label: str, cond: Condition, outcome: RunOutcome, refs: Mapping) -> dict:
     from refrig.benchmark.indices import raw_indices, relative_indices
     from refrig.benchmark.scenario import load_scenario
 
     row = {"controller": label, "name": outcome.spec.controller, "kind": cond.kind,
            "scenario": cond.scenario_name, "seed": cond.seed, "variant": cond.variant,
+           "scenario_file": _relative(cond.scenario), "plant_file": _relative(cond.plant_params),
+           "noise_std_1": None if cond.noise_std is None else cond.noise_std[0],
+           "noise_std_2": None if cond.noise_std is None else cond.noise_std[1],
            "ok": outcome.ok, "unreachable": outcome.unreachable,
            "error": None if outcome.ok else (outcome.error or "").splitlines()[0],
            "solver_failures": outcome.stats.get("failures", 0 if outcome.ok else math.nan)}
@@ -334,7 +369,8 @@ def run_conditions(controllers: Mapping[str, tuple[str, Mapping]],
     -------
     pandas.DataFrame
         One row per controller and condition: the condition (``kind``, ``scenario``, ``seed``,
-        ``variant``), ``ok``, ``unreachable``, ``error``, ``solver_failures``, ``J_c1`` and
+        ``variant``; ``scenario_file``, ``plant_file`` and ``noise_std_1``, ``noise_std_2`` to
+        rebuild it, :func:`condition_of_row`), ``ok``, ``unreachable``, ``error``, ``solver_failures``, ``J_c1`` and
         ``J_c2`` on the true outputs (the headline under noise), ``J_c1_measured`` and
         ``J_c2_measured``, the relative entries against C1 (``RIAE1_c1`` ...) and the raw
         indices on the true outputs (``IAE1`` ... ``IAVU2``). A condition whose variant cannot

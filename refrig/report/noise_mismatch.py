@@ -45,7 +45,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from refrig.benchmark.uncertainty import Condition, run_conditions, set_conditions, summarize
+from refrig.benchmark.uncertainty import (
+    Condition,
+    condition_of_row,
+    run_conditions,
+    set_conditions,
+    summarize,
+)
 from refrig.paths import NOISE_RESULTS_DIR, REPO_ROOT, TUNING_RESULTS_DIR
 
 #: The controllers of the study, in table order: ``{label: (registered name, parameter file
@@ -184,20 +190,6 @@ def load_stored(folder: str | Path = NOISE_RESULTS_DIR) -> dict:
             "meta": json.loads((folder / META_FILE.name).read_text())}
 
 
-def _condition_of(row: Mapping) -> Condition:
-    from refrig.benchmark.noise import NOISE_LEVELS
-    from refrig.benchmark.scenario import validation_path
-    from refrig.benchmark.uncertainty import variant_file
-
-    scenario = row["scenario"]
-    if scenario != "pid2018":
-        scenario = str(validation_path(int(scenario.rsplit("-", 1)[-1])))
-    seed = None if pd.isna(row["seed"]) else int(row["seed"])
-    sigma = None if seed is None else NOISE_LEVELS[row["kind"]].sigma
-    plant = None if pd.isna(row["variant"]) else str(variant_file(int(row["variant"])))
-    return Condition(scenario, sigma, seed, plant)
-
-
 def recheck(stored: pd.DataFrame, picks: Sequence[tuple[str, int]],
             controllers: Mapping | None = None) -> pd.DataFrame:
     """Re-run stored rows and compare them.
@@ -223,7 +215,7 @@ def recheck(stored: pd.DataFrame, picks: Sequence[tuple[str, int]],
         row = stored.loc[index]
         if row["controller"] != label:
             raise ValueError(f"row {index} is {row['controller']!r}, not {label!r}")
-        cond = _condition_of(row)
+        cond = condition_of_row(row.to_dict())
         entry = (controllers or {}).get(label) or controller_params(label)
         fresh = run_conditions({label: entry}, [cond], progress=False)
         fresh = fresh[fresh["controller"] == label].iloc[0]
@@ -271,7 +263,7 @@ def plot_j_distributions(runs: pd.DataFrame, value: str = "J_c2",
         part = part[part["scenario"] == "pid2018"] if where == "pid2018" else \
             part[part["scenario"] != "pid2018"]
         data = [part.loc[part["controller"] == lab, value].dropna().to_numpy() for lab in labels]
-        ax.boxplot(data, vert=False, whis=(0, 100), widths=0.6)
+        ax.boxplot(data, orientation="horizontal", whis=(0, 100), widths=0.6)
         ax.set_yticks(range(1, len(labels) + 1), labels)
         ax.axvline(1.0, color="k", lw=0.8, ls="--")
         ax.set_xscale("log")

@@ -1,0 +1,78 @@
+"""The stored noise-and-mismatch study's tables, figures and re-check
+(refrig.report.noise_mismatch), on a small table of real runs of the 300-s test scenario."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from refrig.benchmark.noise import NOISE_LEVELS
+from refrig.benchmark.uncertainty import Condition, condition_of_row, run_conditions
+from refrig.report import noise_mismatch as nm
+
+SCENARIO = str(Path(__file__).parent / "data" / "short_two_events.toml")
+SENSOR = NOISE_LEVELS["sensor"].sigma
+
+
+@pytest.fixture(scope="module")
+def table():
+    conds = [Condition(SCENARIO), Condition(SCENARIO, SENSOR, 11), Condition(SCENARIO, SENSOR, 12)]
+    return run_conditions({"rmpc": ("rmpc", {"N_u": 3})}, conds, progress=False)
+
+
+def test_rows_rebuild_their_condition(table):
+    for _, row in table.iterrows():
+        cond = condition_of_row(row.to_dict())
+        assert Path(cond.scenario) == Path(SCENARIO).resolve() or cond.scenario == SCENARIO
+        assert cond.seed == (None if pd.isna(row["seed"]) else int(row["seed"]))
+        assert cond.kind == row["kind"]
+
+
+def test_j_table_is_mean_and_spread_over_the_seeds(table):
+    jt = nm.j_table(table, "J_c2", scenario=None)
+    assert list(jt.index) == ["c1", "c2", "rmpc"] and list(jt.columns) == ["clean", "sensor"]
+    noisy = table[(table["controller"] == "rmpc") & (table["kind"] == "sensor")]["J_c2"]
+    assert jt.loc["rmpc", "sensor"] == f"{noisy.mean():.3f} ± {noisy.std(ddof=0):.3f}"
+    # one clean run: no spread shown; C2 against itself is 1
+    assert jt.loc["c2", "clean"] == "1.000"
+
+
+def test_recheck_agrees_with_the_table_and_catches_a_change(table, tmp_path):
+    stored = pd.read_csv(_csv(table, tmp_path))
+    i = int(stored.index[(stored["controller"] == "rmpc") & (stored["kind"] == "sensor")][0])
+    entries = {"rmpc": ("rmpc", {"N_u": 3})}
+    ok = nm.recheck(stored, [("rmpc", i)], controllers=entries)
+    assert ok["agree"].all() and set(ok["column"]) == set(nm.RECHECK_COLUMNS)
+    stored.loc[i, "J_c2"] *= 1.001
+    bad = nm.recheck(stored, [("rmpc", i)], controllers=entries)
+    assert not bad.set_index("column").loc["J_c2", "agree"]
+    with pytest.raises(ValueError, match="is 'c1', not 'rmpc'"):
+        nm.recheck(stored, [("rmpc", 0)], controllers=entries)
+
+
+def _csv(table, tmp_path):
+    path = tmp_path / "runs.csv"
+    table.to_csv(path, index=False, float_format="%.10g")
+    return path
+
+
+def test_figures_draw(table):
+    runs = table.assign(scenario="pid2018")
+    fig = nm.plot_j_distributions(runs, "J_c2", labels=["c1", "rmpc"])
+    assert len(fig.axes) == 5
+    rec = pd.DataFrame({"t": np.arange(10.0), "u2": np.linspace(30, 40, 10)})
+    fig2 = nm.plot_input_activity({"a": rec, "b": rec.assign(u2=rec["u2"] + 1)})
+    assert len(fig2.axes[0].lines) == 2
+
+
+def test_study_controllers_read_their_files():
+    name, params = nm.controller_params("rmpc tuned")
+    assert name == "rmpc" and "W_du" in params
+    assert nm.controller_params("c1") == ("c1", {})
