@@ -15,6 +15,7 @@ parts:
       - file: book/tuning
       - file: book/optimized_tuning
       - file: book/beyond
+      - file: book/noise_mismatch
   - caption: Appendix
     chapters:
       - file: book/z_performance
