@@ -26,7 +26,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "margin": ("DEFAULT_RULE", "MarginReport", "MarginRule", "SegmentMargin", "check_margin",
                "check_segment"),
     "mismatch": ("START_TOLERANCE", "PlantFile", "UnreachableStart", "start_on_plant"),
-    "runner": ("COLUMNS", "PartialRunError", "RunResult", "make_plant", "new_simulator",
+    "runner": ("COLUMNS", "PartialRunError", "PlantLoop", "RunResult", "make_plant", "new_simulator",
                "real_pair", "run_closed_loop", "write_csv_atomic"),
     "indices": ("OUTPUT_COLUMNS", "WEIGHTS", "combined_index", "iae", "iavu", "itae",
                 "output_columns", "ratio", "raw_indices", "relative_indices", "relative_table",

@@ -33,6 +33,7 @@ from refrig.plant.signals import DISTURBANCES, U_MAX, U_MIN
 __all__ = [
     "COLUMNS",
     "PartialRunError",
+    "PlantLoop",
     "RunResult",
     "make_plant",
     "new_simulator",
@@ -177,6 +178,198 @@ def _noise(n_rows: int, noise_std, seed) -> np.ndarray:
     return rng.standard_normal((n_rows, 2)) * sigma
 
 
+class PlantLoop:
+    """The plant's side of a closed-loop run, one sample at a time.
+
+    What :func:`run_closed_loop` and the Gymnasium environment (:mod:`refrig.gym`) share: the
+    plant reset at the scenario's initial point, the measurement noise of the whole run drawn
+    from the seed before it starts, the inputs saturated and held over ``[t_k, t_k+1)`` with the
+    scenario's disturbances of ``t_k``, and the record (:data:`COLUMNS`). Whoever drives the loop
+    (a controller, a policy) reads :meth:`measure` at sample ``k`` and gives the inputs to
+    :meth:`apply`, for ``k = 0 .. N``; at the last sample the inputs are recorded, not applied.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (its initial inputs are the plant's start).
+    plant : PlantSimulator-like, optional
+        Anything with ``Ts_s``, ``reset(u0, d0) -> y0`` and ``step(u, d) -> y``; a new
+        ``refrig.plant.PlantSimulator`` if omitted.
+    noise_std : float or array of 2, optional
+        Standard deviation of the additive Gaussian measurement noise on (y1 °C, y2 K).
+    seed : int, optional
+        Seed of the noise generator (``numpy.random.default_rng``); required with noise.
+    controller_name : str
+        Who drives the loop, for the messages and :attr:`RunResult.meta`.
+
+    Attributes
+    ----------
+    k : int
+        The current sample (0 .. N; ``n_rows`` once the run is over).
+    n_rows : int
+        Samples of the run, N + 1.
+    step_s : numpy.ndarray
+        Wall time of each controller step, s (NaN where the driver does not time it).
+
+    Raises
+    ------
+    ValueError
+        If the plant's sampling period differs from the scenario's or the noise is
+        ill-specified.
+    """
+
+    def __init__(self, scenario: Scenario, plant=None, noise_std=None, seed=None,
+                 controller_name: str = "controller"):
+        plant = new_simulator() if plant is None else plant
+        if not np.isclose(plant.Ts_s, scenario.Ts_s, rtol=1e-12, atol=0):
+            raise ValueError(
+                f"plant samples every {plant.Ts_s:g} s but scenario {scenario.name!r} every "
+                f"{scenario.Ts_s:g} s"
+            )
+        self.scenario = scenario
+        self.plant = plant
+        self.noise_std = noise_std
+        self.seed = seed
+        self.controller_name = controller_name
+        self.plant_name = f"{type(plant).__module__}:{type(plant).__qualname__}"
+        self.n_rows = scenario.n_steps + 1
+        self.step_s = np.full(self.n_rows, np.nan)
+        self.t = scenario.t
+        self.R = scenario.references()
+        self.D = scenario.disturbances()
+        self.noise = _noise(self.n_rows, noise_std, seed)
+        self.rec = np.full((self.n_rows, 8), np.nan)  # y(2), y_true(2), u(2), u_cmd(2)
+        self.k = 0
+        self.y_true = None
+        self._start = None
+
+    @property
+    def t_k(self) -> float:
+        """Time of the current sample, s."""
+        return float(self.t[self.k])
+
+    @property
+    def done(self) -> bool:
+        """True once the inputs of the last sample have been recorded."""
+        return self.k >= self.n_rows
+
+    def reset(self) -> np.ndarray:
+        """Reset the plant at the scenario's initial point and start the clock.
+
+        Returns
+        -------
+        numpy.ndarray
+            The plant's outputs at ``t_0`` (y1 °C, y2 K), without noise (what a controller's
+            ``reset`` receives).
+
+        Raises
+        ------
+        ScenarioError
+            If the plant has no valid steady state there.
+        UserCodeError
+            If the plant raises or returns something other than two finite real numbers.
+        """
+        scenario, plant, plant_name = self.scenario, self.plant, self.plant_name
+        self._start = time.perf_counter()
+        try:
+            self.y_true = _checked_outputs(
+                call_user("plant", plant_name, plant, "reset", scenario.u0.copy(),
+                          self.D[0].copy(), t_s=0.0, passthrough=(ValidRegionError,)),
+                plant, plant_name, "reset", 0.0)
+        except ValidRegionError as exc:
+            raise ScenarioError(scenario.source, "[initial]",
+                                f"the plant has no valid steady state there: {exc}") from exc
+        self.k = 0
+        return self.y_true
+
+    def measure(self) -> np.ndarray:
+        """The outputs measured at the current sample (noisy if noise was asked), °C and K."""
+        return self.y_true + self.noise[self.k]
+
+    def apply(self, u_cmd: np.ndarray) -> np.ndarray:
+        """Record the current sample with the inputs asked and move to the next one.
+
+        Parameters
+        ----------
+        u_cmd : numpy.ndarray
+            The inputs asked (Av %, N Hz), two finite numbers (:func:`real_pair`).
+
+        Returns
+        -------
+        numpy.ndarray
+            The inputs applied, ``u_cmd`` saturated to ``U_MIN .. U_MAX``; before the last
+            sample the plant integrates them over ``[t_k, t_k+1)``.
+
+        Raises
+        ------
+        PartialRunError
+            If the plant leaves its valid region in that step; it holds the record up to and
+            including the current sample.
+        UserCodeError
+            If the plant raises anything else or returns something other than two finite real
+            numbers.
+        """
+        k, t, rec = self.k, self.t, self.rec
+        u = np.clip(u_cmd, U_MIN, U_MAX)
+        rec[k, 0:2] = self.measure()
+        rec[k, 2:4] = self.y_true
+        rec[k, 4:6] = u
+        rec[k, 6:8] = u_cmd
+        if k < self.n_rows - 1:
+            t_k = float(t[k])
+            plant, plant_name = self.plant, self.plant_name
+            try:
+                self.y_true = _checked_outputs(
+                    call_user("plant", plant_name, plant, "step", u, self.D[k].copy(), t_s=t_k,
+                              passthrough=(ValidRegionError,)),
+                    plant, plant_name, "step", t_k)
+            except ValidRegionError as exc:
+                partial = self.result(k + 1)
+                raise PartialRunError(
+                    f"plant left its valid region in the step from t = {t[k]:g} s "
+                    f"(controller {self.controller_name!r}, scenario {self.scenario.name!r}): "
+                    f"{exc}",
+                    t_s=float(t[k]),
+                    partial=partial,
+                ) from exc
+        self.k = k + 1
+        return u
+
+    def result(self, n_done: int | None = None) -> RunResult:
+        """The record of the first ``n_done`` samples (default: those done) and its metadata."""
+        n_done = self.k if n_done is None else n_done
+        wall_s = time.perf_counter() - self._start
+        t, R, D, rec, step_s = self.t, self.R, self.D, self.rec, self.step_s
+        noise_std = self.noise_std
+        data = pd.DataFrame(
+            {
+                "t": t[:n_done], "r1": R[:n_done, 0], "r2": R[:n_done, 1],
+                "y1": rec[:n_done, 0], "y2": rec[:n_done, 1],
+                "y1_true": rec[:n_done, 2], "y2_true": rec[:n_done, 3],
+                "u1": rec[:n_done, 4], "u2": rec[:n_done, 5],
+                "u1_cmd": rec[:n_done, 6], "u2_cmd": rec[:n_done, 7],
+                **{d: D[:n_done, j] for j, d in enumerate(DISTURBANCES)},
+            },
+            columns=list(COLUMNS),
+        )
+        timed = step_s[:n_done]
+        meta = {
+            "controller": self.controller_name,
+            "scenario": self.scenario.name,
+            "scenario_source": self.scenario.source,
+            "plant": f"{type(self.plant).__module__}.{type(self.plant).__qualname__}",
+            "noise_std": None if noise_std is None else np.broadcast_to(
+                np.asarray(noise_std, dtype=float), (2,)).tolist(),
+            "seed": self.seed,
+            "samples": n_done,
+            "wall_s": float(wall_s),
+            "speed_factor": float(t[n_done - 1] / wall_s) if wall_s > 0 and n_done else None,
+            "controller_step_max_s": (float(np.nanmax(timed))
+                                      if n_done and np.isfinite(timed).any() else None),
+        }
+        return RunResult(data=data, meta=meta)
+
+
 def run_closed_loop(
     controller: Controller,
     scenario: Scenario,
@@ -237,94 +430,28 @@ def run_closed_loop(
     >>> bool((run.data["r1"] - run.data["y1"])[late].abs().max() < 0.1)
     True
     """
-    plant = new_simulator() if plant is None else plant
-    if not np.isclose(plant.Ts_s, scenario.Ts_s, rtol=1e-12, atol=0):
-        raise ValueError(
-            f"plant samples every {plant.Ts_s:g} s but scenario {scenario.name!r} every "
-            f"{scenario.Ts_s:g} s"
-        )
-    name = getattr(controller, "name", type(controller).__name__)
-    plant_name = f"{type(plant).__module__}:{type(plant).__qualname__}"
-    n_rows = scenario.n_steps + 1
-    step_s = np.full(n_rows, np.nan)  # wall time of each controller step, s
-    t = scenario.t
-    R = scenario.references()
-    D = scenario.disturbances()
-    noise = _noise(n_rows, noise_std, seed)
-    rec = np.full((n_rows, 8), np.nan)  # y(2), y_true(2), u(2), u_cmd(2)
-
-    def result(n_done: int, wall_s: float) -> RunResult:
-        data = pd.DataFrame(
-            {
-                "t": t[:n_done], "r1": R[:n_done, 0], "r2": R[:n_done, 1],
-                "y1": rec[:n_done, 0], "y2": rec[:n_done, 1],
-                "y1_true": rec[:n_done, 2], "y2_true": rec[:n_done, 3],
-                "u1": rec[:n_done, 4], "u2": rec[:n_done, 5],
-                "u1_cmd": rec[:n_done, 6], "u2_cmd": rec[:n_done, 7],
-                **{d: D[:n_done, j] for j, d in enumerate(DISTURBANCES)},
-            },
-            columns=list(COLUMNS),
-        )
-        meta = {
-            "controller": name,
-            "scenario": scenario.name,
-            "scenario_source": scenario.source,
-            "plant": f"{type(plant).__module__}.{type(plant).__qualname__}",
-            "noise_std": None if noise_std is None else np.broadcast_to(
-                np.asarray(noise_std, dtype=float), (2,)).tolist(),
-            "seed": seed,
-            "samples": n_done,
-            "wall_s": float(wall_s),
-            "speed_factor": float(t[n_done - 1] / wall_s) if wall_s > 0 and n_done else None,
-            "controller_step_max_s": float(np.nanmax(step_s[:n_done])) if n_done else None,
-        }
-        return RunResult(data=data, meta=meta)
-
-    start = time.perf_counter()
-    try:
-        y_true = _checked_outputs(
-            call_user("plant", plant_name, plant, "reset", scenario.u0.copy(), D[0].copy(),
-                      t_s=0.0, passthrough=(ValidRegionError,)),
-            plant, plant_name, "reset", 0.0)
-    except ValidRegionError as exc:
-        raise ScenarioError(scenario.source, "[initial]",
-                            f"the plant has no valid steady state there: {exc}") from exc
-    call_user("controller", name, controller, "reset", y_true.copy(), scenario.u0.copy(),
-              scenario, t_s=0.0)
-    bar = tqdm(total=n_rows, desc=f"{name} on {scenario.name}", disable=not progress,
+    loop = PlantLoop(scenario, plant, noise_std, seed,
+                     controller_name=getattr(controller, "name", type(controller).__name__))
+    name, R = loop.controller_name, loop.R
+    y_true = loop.reset()
+    call_user("controller", name, controller, "reset", y_true.copy(), loop.scenario.u0.copy(),
+              loop.scenario, t_s=0.0)
+    bar = tqdm(total=loop.n_rows, desc=f"{name} on {scenario.name}", disable=not progress,
                unit="sample", leave=False)
     try:
-        for k in range(n_rows):
-            y = y_true + noise[k]
-            t_k = float(t[k])
+        for k in range(loop.n_rows):
+            y = loop.measure()
+            t_k = loop.t_k
             tic = time.perf_counter()
             value = call_user("controller", name, controller, "step", t_k, y.copy(), R[k].copy(),
                               t_s=t_k)
-            step_s[k] = time.perf_counter() - tic
+            loop.step_s[k] = time.perf_counter() - tic
             u_cmd = real_pair(value)
             if isinstance(u_cmd, str):
                 raise UserCodeError("controller", name, qualified(controller, "step"), t_k,
                                     f"returned {_short_repr(value)}; {u_cmd} (Av %, N Hz)")
-            u = np.clip(u_cmd, U_MIN, U_MAX)
-            rec[k, 0:2] = y
-            rec[k, 2:4] = y_true
-            rec[k, 4:6] = u
-            rec[k, 6:8] = u_cmd
-            if k < n_rows - 1:
-                try:
-                    y_true = _checked_outputs(
-                        call_user("plant", plant_name, plant, "step", u, D[k].copy(), t_s=t_k,
-                                  passthrough=(ValidRegionError,)),
-                        plant, plant_name, "step", t_k)
-                except ValidRegionError as exc:
-                    partial = result(k + 1, time.perf_counter() - start)
-                    raise PartialRunError(
-                        f"plant left its valid region in the step from t = {t[k]:g} s "
-                        f"(controller {name!r}, scenario {scenario.name!r}): {exc}",
-                        t_s=float(t[k]),
-                        partial=partial,
-                    ) from exc
+            loop.apply(u_cmd)
             bar.update(1)
     finally:
         bar.close()
-    return result(n_rows, time.perf_counter() - start)
+    return loop.result()
