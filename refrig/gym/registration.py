@@ -1,0 +1,44 @@
+"""The Gymnasium id of the benchmark and its registration.
+
+``import refrig.gym`` registers :data:`ENV_ID`; Gymnasium's module prefix does the import too:
+``gymnasium.make("refrig.gym:refrig/PID2018-v0")``.
+"""
+
+from __future__ import annotations
+
+__all__ = ["ENTRY_POINT", "ENV_ID", "register_envs", "require_gymnasium"]
+
+#: The registered id: the pid2018 scenario, no noise, the nominal plant (the keywords of
+#: :class:`refrig.gym.env.RefrigEnv` change them, through :func:`gymnasium.make`).
+ENV_ID = "refrig/PID2018-v0"
+#: What Gymnasium imports to make the environment.
+ENTRY_POINT = "refrig.gym.env:RefrigEnv"
+
+
+def require_gymnasium():
+    """The ``gymnasium`` module, or an ImportError that names the extra to install.
+
+    Raises
+    ------
+    ImportError
+        If Gymnasium is not installed: ``pip install refrig[gym]``.
+    """
+    try:
+        import gymnasium
+    except ImportError as exc:
+        raise ImportError("refrig.gym needs Gymnasium, which is not installed: "
+                          "pip install refrig[gym]") from exc
+    return gymnasium
+
+
+def register_envs() -> None:
+    """Register :data:`ENV_ID` with Gymnasium (once; a second call does nothing).
+
+    Raises
+    ------
+    ImportError
+        If Gymnasium is not installed (:func:`require_gymnasium`).
+    """
+    gymnasium = require_gymnasium()
+    if ENV_ID not in gymnasium.registry:
+        gymnasium.register(id=ENV_ID, entry_point=ENTRY_POINT, kwargs={"scenario": "pid2018"})
