@@ -32,3 +32,4 @@ dependencies:
       - dask==2026.11.0
       - distributed==2026.11.0
       - hypothesis==6.170.15
+      - gymnasium==1.4.0

@@ -3,7 +3,7 @@
 Layers, low to high::
 
     top-level modules (errors, files, paths, published, _exports, __init__)
-    < plant < control < identification < benchmark < tuning < report (= study) < cli
+    < plant < control < identification < benchmark < gym < tuning < report (= study) < cli
 
 Every module of ``refrig/`` is parsed (nothing is imported) and each name it gives of another
 module counts, wherever it is written:
@@ -40,10 +40,11 @@ LAYERS = {
     "control": 2,
     "identification": 3,
     "benchmark": 4,
-    "tuning": 5,
-    "report": 6,
-    "study": 6,  # replaced by report/; the same layer, so the test holds before and after
-    "cli": 7,
+    "gym": 5,  # the Gymnasium environment: the benchmark stepped by a policy
+    "tuning": 6,
+    "report": 7,
+    "study": 7,  # replaced by report/; the same layer, so the test holds before and after
+    "cli": 8,
 }
 #: Top-level modules that sit in a subpackage's layer instead of layer 0, and why.
 TOP_LEVEL_EXCEPTIONS = {
@@ -158,7 +159,8 @@ def test_every_subpackage_has_a_layer():
 def test_no_lower_layer_names_a_higher_one():
     found = violations()
     assert not found, ("a lower layer names a higher one (layers, low to high: top-level < "
-                       "plant < control < identification < benchmark < tuning < report < cli):\n"
+                       "plant < control < identification < benchmark < gym < tuning < report "
+                       "< cli):\n"
                        + "\n".join(found))
 
 

@@ -1,8 +1,8 @@
 """The public API is declared: ``__all__`` in each public module, and complete export maps.
 
-Each public module of ``plant/``, ``identification/``, ``benchmark/`` and the top-level modules
-lists its public names in ``__all__`` (what the API reference, ``book/api.md``, documents), each
-name there exists, and the subpackage's ``__init__`` re-exports every one of them, each from its
+Each public module of ``plant/``, ``identification/``, ``benchmark/``, ``gym/`` and the top-level
+modules lists its public names in ``__all__`` (what the API reference, ``book/api.md``,
+documents), each name there exists, and the subpackage's ``__init__`` re-exports every one of them, each from its
 own module.
 """
 
@@ -16,7 +16,7 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parent.parent / "refrig"
 #: Subpackages whose export maps are checked.
-SUBPACKAGES = ("plant", "identification", "benchmark")
+SUBPACKAGES = ("plant", "identification", "benchmark", "gym")
 TOP_LEVEL = ("errors", "files", "paths", "published")
 
 
@@ -57,7 +57,8 @@ def test_the_api_reference_documents_every_public_module():
     # package and not to the page would be public but undocumented
     page = (PACKAGE.parent / "book" / "api.md").read_text(encoding="utf-8")
     documented = set(re.findall(r"^\.\. automodule:: (\S+)$", page, flags=re.MULTILINE))
-    layers = ("plant", "control", "identification", "benchmark", "tuning", "report")  # not cli
+    layers = ("plant", "control", "identification", "benchmark", "gym", "tuning",
+              "report")  # not cli
     public = {f"refrig.{s}.{m}" for s in layers for m in _modules(s)} | {
         f"refrig.{m}" for m in TOP_LEVEL}
     missing = sorted(public - documented)

@@ -47,20 +47,25 @@ to and including the one whose step failed.
 
 Examples
 --------
-The registered environment, driven by a constant policy (the initial inputs) for 100 s:
+The registered environment (pid2018) with a policy that holds the initial inputs, open loop:
+the episode runs to the scenario's end, its return is minus its J against C2, and its score
+is the benchmark's (an open loop does far worse than C2: J well above 1).
 
 >>> import gymnasium
->>> import numpy as np
 >>> import refrig.gym  # registers refrig/PID2018-v0
->>> env = gymnasium.make("refrig/PID2018-v0", scenario="tests/data/short_two_events.toml")
+>>> env = gymnasium.make("refrig/PID2018-v0")
 >>> obs, info = env.reset(seed=1)
->>> obs.tolist() == [*info["y_true"], -22.15, 14.65]  # y measured (no noise here), r
+>>> list(obs) == [*info["y_true"], *env.unwrapped.scenario.r0]  # y (no noise here), r
 True
->>> for _ in range(100):
-...     obs, reward, terminated, truncated, info = env.step(info["u0"])
->>> record = env.unwrapped.record()
->>> len(record), list(record.columns[:5])
-(100, ['t', 'r1', 'r2', 'y1', 'y2'])
+>>> u0, total, done = info["u0"], 0.0, False  # the initial inputs (Av %, N Hz)
+>>> while not done:
+...     obs, reward, terminated, truncated, info = env.step(u0)
+...     total, done = total + reward, terminated or truncated
+>>> len(env.unwrapped.record()) == env.unwrapped.scenario.n_steps + 1, truncated
+(True, True)
+>>> score = env.unwrapped.score()  # relative entries and J against C1 and C2
+>>> bool(score.loc["J", "c2"] > 1), bool(abs(total + score.loc["J", "c2"]) < 1e-9)
+(True, True)
 """
 
 from __future__ import annotations
