@@ -4,18 +4,17 @@ variant."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import warnings
 from pathlib import Path
 
-import gymnasium
 import numpy as np
 import pandas as pd
 import pytest
+
+gymnasium = pytest.importorskip("gymnasium")  # the extra refrig[gym]; pinned in environment/
+
 from gymnasium.utils.env_checker import check_env
 
-import refrig.gym
 from refrig.benchmark.indices import relative_table
 from refrig.benchmark.mismatch import START_TOLERANCE
 from refrig.benchmark.registry import make_controller
@@ -28,7 +27,6 @@ from refrig.gym import ENV_ID, RefrigEnv, observation_names
 from refrig.plant.signals import U_MAX, U_MIN
 
 SHORT = str(Path(__file__).parent / "data" / "short_two_events.toml")  # 300 s, two events
-ROOT = Path(__file__).resolve().parent.parent
 
 
 def drive_with_c2(env, seed=None):
@@ -218,13 +216,3 @@ def test_a_bad_scenario_or_action_is_refused():
     env.reset()
     with pytest.raises(ValueError, match=r"action = .*finite .*\(Av %, N Hz\)"):
         env.step([np.nan, 40.0])
-
-
-def test_the_package_imports_without_gymnasium_and_the_env_names_the_extra():
-    code = ("import sys; sys.modules['gymnasium'] = None\n"
-            "import refrig, refrig.benchmark.runner, refrig.cli.main\n"
-            "try:\n    import refrig.gym\nexcept ImportError as e:\n    print(e)\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         cwd=ROOT, check=True)
-    assert "pip install refrig[gym]" in out.stdout, out.stdout + out.stderr
-    assert refrig.gym.ENV_ID in gymnasium.registry

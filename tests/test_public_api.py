@@ -29,8 +29,16 @@ PUBLIC = [f"refrig.{s}.{m}" for s in SUBPACKAGES for m in _modules(s)] + [
     f"refrig.{m}" for m in TOP_LEVEL]
 
 
+def _needs_optional(name: str) -> None:
+    """Skip a module of ``refrig.gym`` when Gymnasium, its extra (``refrig[gym]``), is absent
+    (it is pinned in environment/, so the book's environment always checks them)."""
+    if name.split(".")[1] == "gym":
+        pytest.importorskip("gymnasium")
+
+
 @pytest.mark.parametrize("name", PUBLIC)
 def test_every_public_module_declares_all(name):
+    _needs_optional(name)
     module = importlib.import_module(name)
     declared = getattr(module, "__all__", None)
     assert declared is not None, f"{name} has no __all__"
@@ -41,6 +49,7 @@ def test_every_public_module_declares_all(name):
 
 @pytest.mark.parametrize("subpackage", SUBPACKAGES)
 def test_the_export_map_is_complete(subpackage):
+    _needs_optional(f"refrig.{subpackage}")
     package = importlib.import_module(f"refrig.{subpackage}")
     for module in _modules(subpackage):
         full = f"refrig.{subpackage}.{module}"

@@ -192,13 +192,9 @@ class PlantLoop:
     ----------
     scenario : Scenario
         The scenario (its initial inputs are the plant's start).
-    plant : PlantSimulator-like, optional
-        Anything with ``Ts_s``, ``reset(u0, d0) -> y0`` and ``step(u, d) -> y``; a new
-        ``refrig.plant.PlantSimulator`` if omitted.
-    noise_std : float or array of 2, optional
-        Standard deviation of the additive Gaussian measurement noise on (y1 °C, y2 K).
-    seed : int, optional
-        Seed of the noise generator (``numpy.random.default_rng``); required with noise.
+    plant, noise_std, seed
+        The plant (a new ``refrig.plant.PlantSimulator`` if omitted), the noise σ on (y1 °C,
+        y2 K) and its seed, as :func:`run_closed_loop` takes them.
     controller_name : str
         Who drives the loop, for the messages and :attr:`RunResult.meta`.
 

@@ -232,7 +232,6 @@ class RefrigEnv(gymnasium.Env):
                              "allowed range [0, 1e6] (units of J)")
         self.termination_penalty = float(termination_penalty)
         self.noise_std = _noise_pair(noise)
-        self._scenario_arg = str(scenario)
         self.scenario = load_scenario(scenario)
         self.plant_params = None if plant_params is None else str(plant_params)
         if plant_params is not None:
