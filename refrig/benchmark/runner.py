@@ -181,7 +181,7 @@ def _noise(n_rows: int, noise_std, seed) -> np.ndarray:
 class PlantLoop:
     """The plant's side of a closed-loop run, one sample at a time.
 
-    What :func:`run_closed_loop` and the Gymnasium environment (:mod:`refrig.gym`) share: the
+    What :func:`run_closed_loop` and the Gymnasium environment (``refrig.gym``) share: the
     plant reset at the scenario's initial point, the measurement noise of the whole run drawn
     from the seed before it starts, the inputs saturated and held over ``[t_k, t_k+1)`` with the
     scenario's disturbances of ``t_k``, and the record (:data:`COLUMNS`). Whoever drives the loop

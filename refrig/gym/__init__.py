@@ -2,7 +2,7 @@
 
 Importing ``refrig.gym`` registers :data:`~refrig.gym.registration.ENV_ID`
 (``refrig/PID2018-v0``: the pid2018 scenario, no noise, the nominal plant) with Gymnasium; any
-scenario, noise level or plant variant is a keyword of :func:`gymnasium.make` or of
+scenario, noise level or plant variant is a keyword of ``gymnasium.make`` or of
 :class:`~refrig.gym.env.RefrigEnv`. Modules: :mod:`~refrig.gym.env` (the environment, its
 reward and the score of an episode), :mod:`~refrig.gym.registration` (the registered id).
 

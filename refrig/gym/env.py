@@ -1,8 +1,8 @@
 """The benchmark's plant as a Gymnasium environment.
 
-An episode is one run of a scenario, stepped the way :func:`refrig.benchmark.runner.
-run_closed_loop` runs a controller (both drive a :class:`refrig.benchmark.runner.PlantLoop`): at
-every sample ``t_k = k Ts`` (k = 0 .. N) the policy sees the measured outputs and the references
+An episode is one run of a scenario, stepped the way
+:func:`~refrig.benchmark.runner.run_closed_loop` runs a controller (both drive a
+:class:`refrig.benchmark.runner.PlantLoop`): at every sample ``t_k = k Ts`` (k = 0 .. N) the policy sees the measured outputs and the references
 of ``t_k`` and answers with the inputs, which are saturated to the plant's limits and held over
 ``[t_k, t_k+1)``; the measurement noise of the whole episode is drawn from its seed before it
 starts. An episode has N + 1 steps: the inputs of the last one are recorded, not applied (as in
@@ -162,8 +162,8 @@ class RefrigEnv(gymnasium.Env):
         and every episode starts from its own steady state at the scenario's initial references
         (:class:`refrig.benchmark.mismatch.PlantFile`).
     plant : PlantSimulator-like, optional
-        Another plant (``Ts_s``, ``reset``, ``step``, as :func:`~refrig.benchmark.runner.
-        run_closed_loop` takes); not with ``plant_params``.
+        Another plant (``Ts_s``, ``reset``, ``step``, as
+        :func:`~refrig.benchmark.runner.run_closed_loop` takes); not with ``plant_params``.
     observe_disturbances : bool
         Add the four disturbances to the observation.
     normalize_actions : bool
@@ -180,7 +180,7 @@ class RefrigEnv(gymnasium.Env):
         [0, 1e6]; the default 1 costs as much again as the whole episode of the reward's
         reference (whose return is -1).
     render_mode : None
-        No rendering (``record()`` gives the run; :mod:`refrig.report` draws records).
+        No rendering (:meth:`record` gives the run, which the project's figures can draw).
 
     Attributes
     ----------
@@ -196,8 +196,8 @@ class RefrigEnv(gymnasium.Env):
     ValueError
         An argument out of its range (the message names it and the range); a scenario that
         cannot be read (:class:`~refrig.benchmark.scenario.ScenarioError`); a variant that
-        cannot hold the initial references (:class:`~refrig.benchmark.mismatch.
-        UnreachableStart`).
+        cannot hold the initial references
+        (:class:`~refrig.benchmark.mismatch.UnreachableStart`).
     """
 
     metadata: ClassVar[dict] = {"render_modes": []}

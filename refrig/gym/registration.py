@@ -9,7 +9,7 @@ from __future__ import annotations
 __all__ = ["ENTRY_POINT", "ENV_ID", "register_envs", "require_gymnasium"]
 
 #: The registered id: the pid2018 scenario, no noise, the nominal plant (the keywords of
-#: :class:`refrig.gym.env.RefrigEnv` change them, through :func:`gymnasium.make`).
+#: :class:`refrig.gym.env.RefrigEnv` change them, through ``gymnasium.make``).
 ENV_ID = "refrig/PID2018-v0"
 #: What Gymnasium imports to make the environment.
 ENTRY_POINT = "refrig.gym.env:RefrigEnv"
