@@ -1,8 +1,8 @@
 """The public API is declared: ``__all__`` in each public module, and complete export maps.
 
-Each public module of ``plant/``, ``identification/``, ``benchmark/`` and the top-level modules
-lists its public names in ``__all__`` (what the API reference, ``book/api.md``, documents), each
-name there exists, and the subpackage's ``__init__`` re-exports every one of them, each from its
+Each public module of ``plant/``, ``identification/``, ``benchmark/``, ``gym/`` and the top-level
+modules lists its public names in ``__all__`` (what the API reference, ``book/api.md``,
+documents), each name there exists, and the subpackage's ``__init__`` re-exports every one of them, each from its
 own module.
 """
 
@@ -16,7 +16,7 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parent.parent / "refrig"
 #: Subpackages whose export maps are checked.
-SUBPACKAGES = ("plant", "identification", "benchmark")
+SUBPACKAGES = ("plant", "identification", "benchmark", "gym")
 TOP_LEVEL = ("errors", "files", "paths", "published")
 
 
@@ -29,8 +29,16 @@ PUBLIC = [f"refrig.{s}.{m}" for s in SUBPACKAGES for m in _modules(s)] + [
     f"refrig.{m}" for m in TOP_LEVEL]
 
 
+def _needs_optional(name: str) -> None:
+    """Skip a module of ``refrig.gym`` when Gymnasium, its extra (``refrig[gym]``), is absent
+    (it is pinned in environment/, so the book's environment always checks them)."""
+    if name.split(".")[1] == "gym":
+        pytest.importorskip("gymnasium")
+
+
 @pytest.mark.parametrize("name", PUBLIC)
 def test_every_public_module_declares_all(name):
+    _needs_optional(name)
     module = importlib.import_module(name)
     declared = getattr(module, "__all__", None)
     assert declared is not None, f"{name} has no __all__"
@@ -41,6 +49,7 @@ def test_every_public_module_declares_all(name):
 
 @pytest.mark.parametrize("subpackage", SUBPACKAGES)
 def test_the_export_map_is_complete(subpackage):
+    _needs_optional(f"refrig.{subpackage}")
     package = importlib.import_module(f"refrig.{subpackage}")
     for module in _modules(subpackage):
         full = f"refrig.{subpackage}.{module}"
@@ -57,7 +66,8 @@ def test_the_api_reference_documents_every_public_module():
     # package and not to the page would be public but undocumented
     page = (PACKAGE.parent / "book" / "api.md").read_text(encoding="utf-8")
     documented = set(re.findall(r"^\.\. automodule:: (\S+)$", page, flags=re.MULTILINE))
-    layers = ("plant", "control", "identification", "benchmark", "tuning", "report")  # not cli
+    layers = ("plant", "control", "identification", "benchmark", "gym", "tuning",
+              "report")  # not cli
     public = {f"refrig.{s}.{m}" for s in layers for m in _modules(s)} | {
         f"refrig.{m}" for m in TOP_LEVEL}
     missing = sorted(public - documented)
