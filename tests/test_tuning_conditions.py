@@ -24,14 +24,13 @@ import pytest
 
 from refrig.benchmark.noise import NOISE_LEVELS
 from refrig.benchmark.sweeps import DEFAULT_PLANT, RunOutcome, RunSpec, run_spec
+from refrig.benchmark.uncertainty import Condition, condition_product
 from refrig.cli.main import main
 from refrig.plant.variants import write_parameter_file
 from refrig.tuning.conditions import (
     JUDGED_VARIANT_SEEDS,
     RESERVED_NOISE_SEEDS,
-    Condition,
     check_training_noise_seeds,
-    condition_product,
     parse_seed_list,
 )
 from refrig.tuning.evaluation import Evaluator, aggregate

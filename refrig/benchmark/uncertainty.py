@@ -11,7 +11,7 @@ same condition.
 what it was chosen on:
 
 ``training`` (what a search minimizes over)
-    The training scenarios of seeds 2001-2004 (:data:`~refrig.benchmark.scenario.TRAINING_SEEDS`),
+    The training scenarios of seeds 2001-2004 (``refrig.benchmark.scenario.TRAINING_SEEDS``),
     each clean, under the ``sensor`` noise at seeds 5001 and 5002, and clean on the variants of
     seeds 101 and 102 (20 runs per controller).
 ``selection`` (what chooses among a search's best candidates)

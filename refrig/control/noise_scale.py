@@ -17,7 +17,7 @@ removes its level and its slope. For a white measurement noise of σ it has the 
 seconds, contributes its curvature only, which is small except in the few samples after a step.
 The estimate is a robust scale of the last ``window`` second differences,
 
-    σ̂ = 1.4826 median |Δ²y| / √6,
+    σ̂ = 1.4826 median(abs(Δ²y)) / √6,
 
 the median absolute value (around zero: Δ²y has no mean) scaled to a Gaussian's σ
 (1.4826 = 1 / Φ⁻¹(3/4)). The median ignores the few large values a step leaves, where a standard

@@ -32,18 +32,14 @@ from pathlib import Path
 
 from refrig.benchmark.noise import NOISE_SEEDS_MAX
 from refrig.benchmark.scenario import VALIDATION_SEEDS
-from refrig.benchmark.uncertainty import Condition, check_noise_pair, condition_product
 from refrig.plant.variants import check_seed
 
 __all__ = [
     "JUDGED_VARIANT_SEEDS",
     "MAX_NOISE_SEEDS",
     "RESERVED_NOISE_SEEDS",
-    "Condition",
-    "check_noise_pair",
     "check_training_noise_seeds",
     "check_training_plant_files",
-    "condition_product",
     "parse_seed_list",
 ]
 

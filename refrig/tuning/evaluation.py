@@ -1,7 +1,7 @@
 """How a parameter set is judged: closed-loop runs in conditions, J against C1 and C2, combined.
 
 An :class:`Evaluator` runs a controller's parameter sets in *conditions*
-(:class:`~refrig.tuning.conditions.Condition`: a scenario, clean or under a noise seed, on the
+(:class:`~refrig.benchmark.uncertainty.Condition`: a scenario, clean or under a noise seed, on the
 nominal plant or a plant file; by default each scenario clean) through
 :func:`refrig.benchmark.sweeps.run_many`, on any :class:`concurrent.futures.Executor` (a local
 process pool, a Dask ``distributed`` client's executor, ...), cached on disk like every other
@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from refrig.benchmark.sweeps import DEFAULT_PLANT, RunOutcome, RunSpec, run_many, run_spec
-from refrig.tuning.conditions import Condition
+from refrig.benchmark.uncertainty import Condition
 from refrig.tuning.guideline import j_values
 from refrig.tuning.space import SearchError
 
@@ -127,7 +127,7 @@ class Evaluation:
         ``{"J_c1": value, "J_c2": value}``: the conditions' J combined by the evaluator's
         aggregate, over the conditions whose plant holds the scenario (NaN if any run failed).
     per_scenario : list of dict
-        One row per condition (:class:`~refrig.tuning.conditions.Condition`), in the
+        One row per condition (:class:`~refrig.benchmark.uncertainty.Condition`), in the
         evaluator's order: ``scenario``, ``J_c1``, ``J_c2``, ``solver_failures``,
         ``median_solve_time_s``; a search with noise or plant files adds ``noise_seed``,
         ``plant_file`` (None where they do not apply) and ``unreachable`` (True: the plant cannot
@@ -178,7 +178,7 @@ class Evaluator:
         included, is on the plant built from it
         (:attr:`~refrig.benchmark.sweeps.RunSpec.plant_params`).
     conditions : sequence of Condition, optional
-        The conditions (e.g. :func:`~refrig.tuning.conditions.condition_product`); replace
+        The conditions (e.g. :func:`~refrig.benchmark.uncertainty.condition_product`); replace
         ``scenarios`` and ``plant_params``.
     executor : concurrent.futures.Executor, optional
         Passed to :func:`~refrig.benchmark.sweeps.run_many` (default there: a process pool per call).

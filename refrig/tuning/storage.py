@@ -102,7 +102,7 @@ class SearchSettings:
     noise : tuple of 2 floats, optional
         Measurement noise σ (y1 °C, y2 K), each in [0, ``NOISE_MAX``], not both 0 (``refrig
         tune --noise``): every scenario also runs under it at every seed of ``noise_seeds``
-        (:func:`~refrig.tuning.conditions.condition_product`).
+        (:func:`~refrig.benchmark.uncertainty.condition_product`).
     noise_seeds : tuple of int
         The noise seeds of the search, given exactly with ``noise``; disjoint from the judged
         sets' (:func:`~refrig.tuning.conditions.check_training_noise_seeds`).
@@ -176,8 +176,8 @@ class SearchSettings:
         self._check_conditions()
 
     def _check_conditions(self) -> None:
+        from refrig.benchmark.uncertainty import check_noise_pair
         from refrig.tuning.conditions import (
-            check_noise_pair,
             check_training_noise_seeds,
             check_training_plant_files,
         )
@@ -210,8 +210,8 @@ class SearchSettings:
 
     def conditions(self) -> tuple:
         """The conditions the search judges a trial on
-        (:func:`~refrig.tuning.conditions.condition_product`)."""
-        from refrig.tuning.conditions import condition_product
+        (:func:`~refrig.benchmark.uncertainty.condition_product`)."""
+        from refrig.benchmark.uncertainty import condition_product
 
         return condition_product(self.scenarios, self.noise, self.noise_seeds,
                                  self.plant_files, self.plant_params)
