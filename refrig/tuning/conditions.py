@@ -11,7 +11,8 @@ minimized J asks a controller to be good clean, under sensor noise and on plant 
 * every scenario clean on every plant file.
 
 **Common random numbers.** The references C1 and C2 of a condition run under the same noise
-seed as the controller (:meth:`Condition.spec` gives the three runs the same seed and plant),
+seed as the controller (:meth:`~refrig.benchmark.uncertainty.Condition.spec` gives the three
+runs the same seed and plant),
 so a ratio to a reference compares controllers on the same noise draw, not two draws.
 
 **Disjoint from the judged sets.** A search must not see the noise draws it is judged on: the
