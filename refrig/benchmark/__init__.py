@@ -9,7 +9,8 @@ a plant variant: its own steady start), :mod:`~refrig.benchmark.runner`
 (the named controllers behind ``--controller``: factories and options),
 :mod:`~refrig.benchmark.noise` (named measurement-noise levels, runs over noise seeds),
 :mod:`~refrig.benchmark.uncertainty` (the conditions of the noise-and-mismatch study, in three
-disjoint sets).
+disjoint sets), :mod:`~refrig.benchmark.suite` (the benchmark suite for any controller,
+``refrig evaluate``).
 """
 
 from refrig._exports import lazy_exports
@@ -44,6 +45,8 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
               "parse_noise", "run_noise_seeds", "summarize_seeds", "superheat_sigma_K"),
     "registry": ("ControllerEntry", "added_entries", "controller_names", "controller_options",
                  "make_controller", "register_controller", "restore_entries"),
+    "suite": ("BOOTSTRAP_RESAMPLES", "MAX_VARIANTS", "SCENARIO_SETS", "evaluate",
+              "expand_scenarios", "suite_conditions", "summarize_suite"),
     "uncertainty": ("CONDITION_KINDS", "NOISE_SEEDS", "SCENARIO_SEEDS", "SETS", "VARIANT_SEEDS",
                     "Condition", "check_noise_pair", "check_variant_files", "condition_of_row",
                     "condition_product",

@@ -43,6 +43,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import refrig.cli.data as cli_data
+import refrig.cli.evaluate as cli_evaluate
 import refrig.cli.identify as cli_identify
 import refrig.cli.plant as cli_plant
 import refrig.cli.run as cli_run
@@ -102,6 +103,9 @@ COMMANDS: list[Command] = [
             cli_scenario.add_arguments, cli_scenario.run),
     Command("data", "Regenerate data/: baselines, model, variants, scenarios, the studies",
             cli_data.add_arguments, cli_data.run),
+    Command("evaluate", "A controller on the benchmark suite (scenario sets, noise seeds, plant "
+            "variants) against C1 and C2, summarized", cli_evaluate.add_arguments,
+            cli_evaluate.run),
     Command("tune", "Search a controller's parameters with Optuna (resumable, local or on Dask)",
             cli_tune.add_arguments, cli_tune.run),
     Command("tune-validate", "Paper, guideline and tuned rmpc parameters on the validation "
