@@ -17,7 +17,26 @@ Commands check their outputs with :func:`check_writable_file` before any computa
   replaced atomically and the link stays a link (as the shell's ``>`` does); a link whose target
   folder does not exist is refused;
 * a destination that is one of the command's input files (compared after resolving links, and
-  as the same inode for hard links) is refused.
+  as the same inode for hard links) is refused;
+* a destination that is a *stream* -- a character device (``/dev/null``, a terminal), a FIFO,
+  or a file descriptor (``/dev/stdout``, ``/dev/fd/N``, ``/proc/...``) -- is written to as a
+  stream, never replaced: the content is made in full in a private temporary folder first, then
+  copied into the stream (so a failure writes nothing there; a reader that stops early, as
+  ``| head`` does, ends the copy). A FIFO is opened as the shell's ``>`` does, waiting for its
+  reader. Any other special file (a socket, a block device) is refused.
+
+One check serves every command (:class:`CommandFiles`): a command declares each file it reads
+(:meth:`CommandFiles.input`) and each it writes (:meth:`CommandFiles.output`) before any work,
+and before any user code runs (a controller or plant module is imported only after). The rule:
+
+* no output is the same file as an input (``os.path.samefile``: symbolic links and hard links
+  included; for a file that does not exist yet, the same path after resolving links) or as
+  another output, streams excepted (writing two outputs into ``/dev/null`` destroys nothing);
+* an input is a regular file of at most :data:`MAX_INPUT_BYTES` (a FIFO, ``/dev/zero`` or a
+  folder is refused in one line instead of blocking or filling the memory), and
+  :func:`read_input_bytes` reads one without ever blocking on a special file;
+* an output path is made absolute when it is declared, so that a controller that changes the
+  working directory (``os.chdir``) cannot move it.
 
 Examples
 --------
@@ -37,6 +56,9 @@ import hashlib
 import json
 import math
 import os
+import shutil
+import stat
+import sys
 import tempfile
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -44,10 +66,18 @@ from pathlib import Path
 import numpy as np
 
 __all__ = [
+    "MAX_INPUT_BYTES",
+    "CommandFiles",
+    "InputFileError",
+    "check_input_file",
     "check_writable_dir",
     "check_writable_file",
     "dumps_toml",
     "file_sha256",
+    "is_stream",
+    "module_file",
+    "read_input_bytes",
+    "read_input_text",
     "write_atomic",
     "write_bytes_atomic",
     "write_text_atomic",
@@ -106,8 +136,45 @@ def _same_file(a: Path, b: Path) -> bool:
     return os.path.realpath(a) == os.path.realpath(b)
 
 
+def _kind(mode: int) -> str | None:
+    """What a special file is, in words (None for a regular file)."""
+    for test, name in ((stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"),
+                       (stat.S_ISDIR, "a folder")):
+        if test(mode):
+            return name
+    return None if stat.S_ISREG(mode) else "not a regular file"
+
+
+#: Where a path names an open file descriptor rather than a file (``/dev/stdout`` links there).
+_DESCRIPTOR_ROOTS = ("/proc/", "/dev/fd/")
+
+
+def _via_descriptor(path: Path) -> bool:
+    """Whether ``path`` or a link on its way names a file descriptor (``/dev/stdout``)."""
+    p = os.path.abspath(path)
+    for _ in range(40):  # the kernel's limit on nested links
+        if p.startswith(_DESCRIPTOR_ROOTS):
+            return True
+        if not os.path.islink(p):
+            return False
+        p = os.path.abspath(os.path.join(os.path.dirname(p), os.readlink(p)))
+    return False
+
+
+def is_stream(path: str | Path) -> bool:
+    """Whether ``path`` is an existing stream (a character device, a FIFO, a file descriptor):
+    written to, never replaced."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return False
+    return stat.S_ISCHR(mode) or stat.S_ISFIFO(mode) or (
+        stat.S_ISREG(mode) and _via_descriptor(Path(path)))
+
+
 def check_writable_file(path: str | Path, option: str,
-                        inputs: Iterable[str | Path | None] = ()) -> Path:
+                        inputs: Iterable[str | Path | None] = (), streams: bool = True) -> Path:
     """Fail early, before any computation, when ``path`` cannot or must not be written.
 
     Parameters
@@ -118,6 +185,9 @@ def check_writable_file(path: str | Path, option: str,
         The command-line option (or field) named in the error message.
     inputs : iterable of paths, optional
         The command's input files; ``path`` must be none of them (``None`` entries are skipped).
+    streams : bool
+        Accept a stream (a character device, a FIFO, ``/dev/stdout``), written to as a stream;
+        False for a file that is read back (a study's storage).
 
     Returns
     -------
@@ -127,15 +197,25 @@ def check_writable_file(path: str | Path, option: str,
     Raises
     ------
     ValueError
-        If ``path`` is a folder, its folder does not exist or is not writable, it exists and is
-        not writable, or it is one of ``inputs``.
+        If ``path`` is a folder or a special file that is not a stream, its folder does not
+        exist or is not writable, it exists and is not writable, or it is one of ``inputs``.
     """
     path = Path(path)
+    if is_stream(path):
+        if not streams:
+            raise ValueError(f"{option} {path}: is {_kind(os.stat(path).st_mode) or 'a stream'}"
+                             ", not a regular file (this file is read back)")
+        if not os.access(path, os.W_OK):
+            raise ValueError(f"{option} {path}: the stream is not writable")
+        return path
     if path.is_dir():
         raise ValueError(f"{option} {path}: is a directory, expected a file name")
     target = _target(path)
     if target.is_dir():
         raise ValueError(f"{option} {path}: links to the directory {target}, expected a file")
+    if target.exists() and _kind(target.stat().st_mode) is not None:
+        raise ValueError(f"{option} {path}: is {_kind(target.stat().st_mode)}; refusing to "
+                         "replace it (refrig writes regular files and streams)")
     parent = target.parent if str(target.parent) else Path(".")
     if not parent.is_dir():
         what = f"links to {target}, whose folder" if target != path else "folder"
@@ -150,6 +230,212 @@ def check_writable_file(path: str | Path, option: str,
             raise ValueError(f"{option} {path}: is the input file {source}; writing it would "
                              "destroy the input, choose another name")
     return path
+
+
+#: Largest input file refrig reads (bytes). The largest inputs are trial tables (about 350 bytes
+#: a trial; the stored ones are below 150 kB) and parameter or scenario files (a few kB), so
+#: 64 MiB is some 190 000 trials, far beyond any search, while a parser's copies of it stay far
+#: below the memory of a laptop (``/dev/zero`` or a runaway file is refused, not read).
+MAX_INPUT_BYTES = 64 * 2**20
+
+
+class InputFileError(ValueError):
+    """An input that is not a regular file, or is larger than :data:`MAX_INPUT_BYTES`."""
+
+
+def _check_input_stat(st: os.stat_result, label: str, limit: int) -> None:
+    kind = _kind(st.st_mode)
+    if kind is not None:
+        raise InputFileError(f"{label}: is {kind}, not a regular file; refrig reads its inputs "
+                             "from regular files only")
+    if st.st_size > limit:
+        raise InputFileError(f"{label}: {st.st_size} bytes, more than the {limit} bytes an "
+                             "input file may have")
+
+
+def check_input_file(path: str | Path, option: str, limit: int = MAX_INPUT_BYTES) -> Path:
+    """Fail early when an existing input ``path`` is not a regular file or is too large (a
+    missing file is left to its reader's message). Never opens the file, so never blocks.
+
+    Raises
+    ------
+    InputFileError
+    """
+    path = Path(path)
+    try:
+        st = os.stat(path)
+    except OSError:
+        return path
+    _check_input_stat(st, f"{option} {path}", limit)
+    return path
+
+
+def read_input_bytes(path: str | Path, label: str | None = None,
+                     limit: int = MAX_INPUT_BYTES) -> bytes:
+    """The bytes of an input file, refusing a special file or one over ``limit`` bytes.
+
+    The file is opened without blocking (``O_NONBLOCK``: a FIFO without a writer does not hang
+    the open) and checked on the open descriptor, so a file swapped for a FIFO after a check is
+    refused too.
+
+    Parameters
+    ----------
+    path : str or Path
+    label : str, optional
+        How the file is named in the message (e.g. ``"--params p.toml"``); default the path.
+    limit : int
+        Largest size read, bytes.
+
+    Raises
+    ------
+    FileNotFoundError, OSError
+        If it cannot be opened.
+    InputFileError
+        If it is not a regular file or is larger than ``limit``.
+    """
+    label = str(path) if label is None else label
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    try:
+        _check_input_stat(os.fstat(fd), label, limit)
+        os.set_blocking(fd, True)
+        with os.fdopen(fd, "rb") as fh:
+            fd = -1  # closed by the file object
+            data = fh.read(limit + 1)
+    finally:
+        if fd >= 0:
+            os.close(fd)
+    if len(data) > limit:
+        raise InputFileError(f"{label}: more than the {limit} bytes an input file may have")
+    return data
+
+
+def read_input_text(path: str | Path, label: str | None = None, encoding: str = "utf-8",
+                    limit: int = MAX_INPUT_BYTES) -> str:
+    """:func:`read_input_bytes` decoded, with universal newlines (as ``Path.read_text``)."""
+    text = read_input_bytes(path, label, limit).decode(encoding)
+    return text.replace("\r\n", "\n").replace("\r", "\n")
+
+
+def module_file(module: str) -> Path | None:
+    """The file of an importable module, found without running any of its code (None for a
+    built-in module or one that cannot be found: importing it reports that)."""
+    from importlib.machinery import PathFinder
+
+    loaded = sys.modules.get(module)
+    if loaded is not None:
+        origin = getattr(loaded, "__file__", None)
+        return Path(origin) if origin else None
+    search, spec = None, None
+    for part in module.split("."):
+        if spec is not None and search is None:
+            return None  # a module's submodule: not a package
+        try:
+            spec = PathFinder.find_spec(part, search)
+        except (ImportError, ValueError, OSError):
+            return None
+        if spec is None:
+            return None
+        search = spec.submodule_search_locations
+    if spec is None or not spec.has_location or not spec.origin:
+        return None
+    return Path(spec.origin)
+
+
+class CommandFiles:
+    """The files one command reads and writes, checked together before any work starts.
+
+    The rule of the module docstring: :meth:`input` and :meth:`output` may be called in any
+    order, each new file is compared with every one declared before it.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = (folder / "p.toml").write_text("[params]\\n")
+    >>> files = CommandFiles()
+    >>> files.input(folder / "p.toml", "--params") == folder / "p.toml"
+    True
+    >>> files.output(folder / "p.toml", "--out")
+    Traceback (most recent call last):
+    ...
+    ValueError: --out .../p.toml: is the input file --params .../p.toml; writing it would destroy the input, choose another name
+    """
+
+    def __init__(self) -> None:
+        self._inputs: list[tuple[str, Path]] = []
+        self._outputs: list[tuple[str, Path, bool]] = []  # option, absolute path, is a stream
+
+    def input(self, path: str | Path | None, option: str, read: bool = True) -> Path | None:
+        """Declare an input file (``None`` is skipped); ``read=False`` for a file that is only
+        protected (a user's module, which Python imports). Returns ``path`` as given.
+
+        Raises
+        ------
+        ValueError
+            If it is a declared output, or (``read``) a special file or too large.
+        """
+        if path is None:
+            return None
+        path = Path(path)
+        if read:
+            check_input_file(path, option)
+        for out_option, out, stream in self._outputs:
+            if not stream and _same_file(out, path):
+                raise self._destroys(out_option, out, option, path)
+        self._inputs.append((option, path))
+        return path
+
+    def inputs(self, paths: Iterable[str | Path | None], option: str) -> None:
+        """Declare several inputs of one option."""
+        for p in paths:
+            self.input(p, option)
+
+    def module(self, spec: str | None, option: str) -> None:
+        """Declare the module file of a ``module:Class`` spec as an input (nothing for a
+        registered name or a module that is not a file: nothing an output could destroy)."""
+        if spec and ":" in spec:
+            self.input(module_file(spec.partition(":")[0]), f"{option} {spec}: module",
+                       read=False)
+
+    def output(self, path: str | Path, option: str, replaces: str | Path | None = None,
+               streams: bool = True) -> Path:
+        """Declare an output file: checked (:func:`check_writable_file`) and compared with the
+        declared files; returns its absolute path, what the command writes to.
+
+        Parameters
+        ----------
+        replaces : path, optional
+            An input this output may be, by intent (an update in place: the input is read in
+            full before the output is written).
+        streams : bool
+            Accept a stream (False for a file read back, e.g. a study's storage).
+
+        Raises
+        ------
+        ValueError
+        """
+        given = Path(path)
+        check_writable_file(given, option, streams=streams)
+        stream = is_stream(given)
+        if not stream:
+            for in_option, source in self._inputs:
+                if replaces is not None and _same_file(source, Path(replaces)):
+                    continue
+                if _same_file(given, source):
+                    raise self._destroys(option, given, in_option, source)
+            for other_option, other, other_stream in self._outputs:
+                if not other_stream and _same_file(given, other):
+                    raise ValueError(f"{option} {given}: is also the output {other_option} "
+                                     f"{other}; one would overwrite the other, choose another "
+                                     "name")
+        absolute = given.absolute()
+        self._outputs.append((option, absolute, stream))
+        return absolute
+
+    @staticmethod
+    def _destroys(out_option, out, in_option, source) -> ValueError:
+        return ValueError(f"{out_option} {out}: is the input file {in_option} {source}; writing "
+                          "it would destroy the input, choose another name")
 
 
 def check_writable_dir(path: str | Path, option: str) -> Path:
@@ -188,6 +474,9 @@ def write_atomic(path: str | Path, write: Callable[[Path], object]) -> Path:
         If ``path`` exists and is not writable.
     """
     path = Path(path)
+    if is_stream(path):
+        _write_stream(path, write)
+        return path
     target = _target(path)
     if target.exists():
         if not _writable(target):
@@ -208,6 +497,18 @@ def write_atomic(path: str | Path, write: Callable[[Path], object]) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def _write_stream(path: Path, write: Callable[[Path], object]) -> None:
+    """``write`` into a private temporary file, then its bytes into the stream ``path``."""
+    folder = tempfile.mkdtemp(prefix=".refrig-stream-")
+    try:
+        tmp = Path(folder) / f"out{path.suffix}"
+        write(tmp)
+        with open(tmp, "rb") as src, open(path, "wb") as dst:
+            shutil.copyfileobj(src, dst)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def write_text_atomic(text: str, path: str | Path, newline: str | None = None) -> Path:

@@ -46,6 +46,7 @@ __all__ = [
     "random_command",
     "random_scenario",
     "scenario_dir",
+    "scenario_path",
     "training_scenarios",
     "validation_dir",
     "validation_header",
@@ -406,6 +407,15 @@ def available_scenarios() -> list[str]:
     return sorted(p.stem for p in folder.glob("*.toml")) if folder.is_dir() else []
 
 
+def scenario_path(name_or_path: str | Path) -> Path:
+    """The file :func:`load_scenario` reads for a name (``data/input/scenarios/NAME.toml``, if
+    there is one) or a path."""
+    text = str(name_or_path)
+    named = scenario_dir() / f"{text}.toml"
+    is_name = isinstance(name_or_path, str) and "/" not in text and not text.endswith(".toml")
+    return named if is_name and named.is_file() else Path(name_or_path)
+
+
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Read and check a scenario.
 
@@ -425,10 +435,9 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         If the file does not exist, is not valid TOML, or fails a check; the message names the
         file, the entry and the allowed range.
     """
-    text = str(name_or_path)
-    named = scenario_dir() / f"{text}.toml"
-    is_name = isinstance(name_or_path, str) and "/" not in text and not text.endswith(".toml")
-    path = named if is_name and named.is_file() else Path(name_or_path)
+    from refrig.files import InputFileError, read_input_bytes
+
+    path = scenario_path(name_or_path)
     source = str(path)
     if not path.is_file():
         known = ", ".join(available_scenarios()) or "none"
@@ -436,16 +445,19 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             source, "file", f"no such scenario file (named scenarios: {known})"
         )
     try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
+        raw = read_input_bytes(path, source)
+    except InputFileError as exc:
+        raise ScenarioError(source, "file", str(exc).removeprefix(f"{source}: ")) from None
+    except OSError as exc:
+        raise ScenarioError(source, "file", f"cannot be read: {exc.strerror or exc}") from exc
+    try:
+        data = tomllib.loads(raw.decode())
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(source, "file", f"not valid TOML: {exc}") from exc
     except UnicodeDecodeError as exc:
         raise ScenarioError(source, "file", f"not UTF-8 text: {exc}") from exc
     except (ValueError, RecursionError) as exc:  # e.g. an integer beyond Python's digit limit
         raise ScenarioError(source, "file", f"not usable TOML: {exc}") from exc
-    except OSError as exc:
-        raise ScenarioError(source, "file", f"cannot be read: {exc.strerror or exc}") from exc
     return Scenario.from_mapping(data, source=source)
 
 

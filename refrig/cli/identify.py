@@ -57,6 +57,14 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.is_dir():
         raise ValueError(f"--out {out} is a directory, not a file")
+    if out.parent.is_dir():  # (a missing folder is made when the model is written)
+        from refrig.files import CommandFiles
+        from refrig.paths import PLANT_PARAMETERS_FILE
+
+        files = CommandFiles()
+        files.input(PLANT_PARAMETERS_FILE, "the plant's parameter file")
+        out = files.output(out, "--out")
+    out = out.absolute()
 
     from refrig import identification as ide
     from refrig.plant.model import PlantSimulator
@@ -68,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     ide.save_result(res, out)
 
     meta = res.model.meta
-    lines = [f"identified model written to {out}",
+    lines = [f"identified model written to {args.out}",
              f"  start chosen: {meta['start_chosen']} (of {len(res.candidates)} tried)",
              "  fit % (Tsec_evap_out, TSH), identification experiments:"]
     lines += _fmt_fits(res.fit_identification)

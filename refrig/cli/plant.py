@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from refrig.files import check_writable_file, write_text_atomic
+from refrig.files import CommandFiles, write_text_atomic
 from refrig.plant.signals import D0, DISTURBANCES, OUTPUTS, U0, U_MAX, U_MIN
 
 # refrig.plant.model imports CasADi, so it is imported inside the run functions (``refrig --help``
@@ -117,13 +117,21 @@ def steady_state_record(av_pct: float, n_hz: float) -> dict[str, float]:
     return record
 
 
+def _nominal_plant_files() -> CommandFiles:
+    """The files of a command on the nominal plant: its parameter file is an input."""
+    from refrig.paths import PLANT_PARAMETERS_FILE
+
+    files = CommandFiles()
+    files.input(PLANT_PARAMETERS_FILE, "the plant's parameter file")
+    return files
+
+
 def run_steady_state(args: argparse.Namespace) -> int:
-    if args.json is not None:
-        check_writable_file(args.json, "--json")
+    out = None if args.json is None else _nominal_plant_files().output(args.json, "--json")
     record = steady_state_record(args.av, args.n)
     print(format_table(record))
-    if args.json is not None:
-        write_text_atomic(json.dumps(record, indent=2, allow_nan=False) + "\n", args.json)
+    if out is not None:
+        write_text_atomic(json.dumps(record, indent=2, allow_nan=False) + "\n", out)
         print(f"wrote {args.json}")
     return 0
 
@@ -179,9 +187,9 @@ def step_response_record(input_name: str, step: float, duration_s: float):
 
 
 def run_step_response(args: argparse.Namespace) -> int:
-    check_writable_file(args.out, "--out")
+    out = _nominal_plant_files().output(args.out, "--out")
     df = step_response_record(args.input, args.step, args.duration)
-    write_text_atomic(df.to_csv(index=False), args.out)
+    write_text_atomic(df.to_csv(index=False), out)
     print(f"wrote {args.out}: {len(df)} samples, {df.shape[1]} columns")
     return 0
 
@@ -213,8 +221,12 @@ def run_calibrate(args: argparse.Namespace) -> int:
     from refrig.plant.calibration import CALIBRATED, calibrate, write_calibration
     from refrig.plant.model import Plant
 
+    files = CommandFiles()
+    files.input(args.parameters, "--parameters")
     _existing_parameters(args)
-    out = check_writable_file(args.parameters if args.out is None else args.out, "--out")
+    # in place (the default) is an update: the file is read in full before it is written
+    out = files.output(args.parameters if args.out is None else args.out, "--out",
+                       replaces=args.parameters)
     plant = Plant(args.parameters)
     values = calibrate(plant)
     for name in CALIBRATED:
@@ -222,7 +234,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
         print(f"{name:<26} {values[name]:.10g}  (was {old:.10g}, relative change "
               f"{values[name] / old - 1:+.2e})")
     write_calibration(values, args.parameters, out)
-    print(f"wrote {out}")
+    print(f"wrote {args.parameters if args.out is None else args.out}")
     return 0
 
 
@@ -249,12 +261,14 @@ def run_plant(args: argparse.Namespace) -> int:
     from refrig.plant.variants import check_seed, write_parameter_file
 
     seed = check_seed(args.seed, "--seed")
+    files = _nominal_plant_files()
+    files.input(args.parameters, "--parameters")
     _existing_parameters(args)
-    out = check_writable_file(args.out, "--out", inputs=[args.parameters, PLANT_PARAMETERS_FILE])
+    out = files.output(args.out, "--out")
     command = f"refrig plant sample --seed {seed} --out {args.out}"
     if args.parameters.resolve() != PLANT_PARAMETERS_FILE.resolve():
         command += f" --parameters {args.parameters}"
-    path, variant = write_parameter_file(seed, out, command=command, base=args.parameters)
+    _, variant = write_parameter_file(seed, out, command=command, base=args.parameters)
     n = len(variant.as_dict())
-    print(f"wrote {path}: plant variant of seed {seed} ({n} parameters)")
+    print(f"wrote {args.out}: plant variant of seed {seed} ({n} parameters)")
     return 0

@@ -47,7 +47,7 @@ from pathlib import Path
 
 from refrig.benchmark.noise import NOISE_LEVELS
 from refrig.benchmark.sweeps import DEFAULT_PLANT
-from refrig.files import check_writable_dir, check_writable_file, write_text_atomic
+from refrig.files import CommandFiles, check_writable_dir, write_text_atomic
 
 #: Exit code when the plant of ``--plant-params`` cannot hold the scenario's initial references
 #: (distinct from bad input, 2, and from a bug, 1: a study leaves such a plant out of J).
@@ -104,6 +104,26 @@ def plant_file(args: argparse.Namespace):
         raise ValueError("--plant-params builds the project's plant from a parameter file; it "
                          f"cannot be combined with --plant {args.plant}")
     return PlantFile(args.plant_params)
+
+
+def declare_inputs(files: CommandFiles, args: argparse.Namespace,
+                   controllers=()) -> None:
+    """Declare the inputs of a run command to ``files`` (:class:`refrig.files.CommandFiles`):
+    the scenario file(s) (``--scenario``, one or a list), ``--params``, ``--plant-params`` (one
+    or a list) and the module files of a user's plant (``--plant``) and of the controllers
+    given, so that no output can be one of them."""
+    from refrig.benchmark.scenario import scenario_path
+
+    scenarios = getattr(args, "scenario", None)
+    for s in [scenarios] if isinstance(scenarios, str) else scenarios or ():
+        files.input(scenario_path(s), "--scenario")
+    files.input(getattr(args, "params", None), "--params")
+    plants = getattr(args, "plant_params", None)
+    files.inputs([plants] if isinstance(plants, str) else plants or (), "--plant-params")
+    if getattr(args, "plant", DEFAULT_PLANT) != DEFAULT_PLANT:
+        files.module(args.plant, "--plant")
+    for spec in controllers:
+        files.module(spec, "--controller")
 
 
 def start_or_report(plant, scenario, command: str):
@@ -227,11 +247,11 @@ def run_simulate(args: argparse.Namespace) -> int:
     """Run ``refrig simulate``; raises ValueError on bad input (exit code 2)."""
     from refrig.benchmark.scenario import load_scenario
 
-    out = Path(args.out)
-    check_writable_file(out, "--out")
+    files = CommandFiles()
+    out = files.output(args.out, "--out")  # absolute: a controller's os.chdir cannot move it
+    declare_inputs(files, args, [args.controller])
     noise = _parse_noise(args.noise, args.seed)
     scenario = load_scenario(args.scenario)
-    check_writable_file(out, "--out", inputs=[scenario.source, args.plant_params])
     plant = plant_file(args)
     plant_factory = _plant_factory(args.plant, plant)
     params = _read_params(args)
@@ -481,17 +501,15 @@ def run_benchmark(args: argparse.Namespace) -> int:
     from refrig.benchmark.noise import NOISE_LEVELS, noise_seeds
     from refrig.benchmark.scenario import load_scenario
 
-    json_path = Path(args.json) if args.json else None
+    files = CommandFiles()
+    json_path = files.output(args.json, "--json") if args.json else None
     noise = _parse_noise(args.noise, args.seed, args.noise_seeds, seeds_option=True)
     seeds = None if args.noise_seeds is None else noise_seeds(args.noise_seeds)
     level = args.noise.strip() if args.noise and args.noise.strip() in NOISE_LEVELS else None
     if seeds is not None and args.csv_dir:
         raise ValueError("--csv-dir writes one record per controller: use it with --seed S, "
                          "not with --noise-seeds")
-    scenario = load_scenario(args.scenario)
-    if json_path is not None:
-        check_writable_file(json_path, "--json", inputs=[scenario.source, args.plant_params])
-    csv_dir = Path(args.csv_dir) if args.csv_dir else None
+    csv_dir = Path(args.csv_dir).absolute() if args.csv_dir else None
     names = {spec: _csv_name(spec) for spec in dict.fromkeys([args.controller, *args.against])}
     if csv_dir is not None:
         # every file is checked before the runs, so that a folder that cannot be written is
@@ -500,8 +518,9 @@ def run_benchmark(args: argparse.Namespace) -> int:
         if len(set(names.values())) != len(names):
             raise ValueError(f"--csv-dir: controller names give the same file names {names}")
         for name in names.values():
-            check_writable_file(csv_dir / name, "--csv-dir",
-                                inputs=[scenario.source, json_path, args.plant_params])
+            files.output(csv_dir / name, "--csv-dir")
+    declare_inputs(files, args, [args.controller, *args.against])
+    scenario = load_scenario(args.scenario)
     plant = plant_file(args)
     plant_factory = _plant_factory(args.plant, plant)
     params = _read_params(args)
@@ -534,5 +553,5 @@ def run_benchmark(args: argparse.Namespace) -> int:
             report["runs"][spec]["csv"] = names[spec]
     if json_path is not None:
         write_text_atomic(json.dumps(report, indent=2, allow_nan=False) + "\n", json_path)
-        print(f"-> {json_path}")
+        print(f"-> {args.json}")
     return 0

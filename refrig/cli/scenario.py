@@ -23,8 +23,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from refrig.cli.run import add_plant_params_argument, plant_file
-from refrig.files import check_writable_file
+from refrig.cli.run import add_plant_params_argument, declare_inputs, plant_file
+from refrig.files import CommandFiles
 
 #: Exit code of ``check`` when the scenario breaks the margin rule.
 EXIT_RULE_FAILS = 1
@@ -66,10 +66,14 @@ def run_random(args: argparse.Namespace) -> int:
 
     if args.seed < 0:
         raise ValueError(f"--seed = {args.seed}: must be an integer >= 0")
-    out = check_writable_file(args.out, "--out")
+    from refrig.paths import PLANT_PARAMETERS_FILE
+
+    files = CommandFiles()
+    files.input(PLANT_PARAMETERS_FILE, "the plant's parameter file")  # the margin rule's plant
+    out = files.output(args.out, "--out")
     scenario = random_scenario(args.seed, saturation_episode=args.saturation_episode)
     write_scenario(scenario, out)
-    print(f"wrote {out} ({len(scenario.events)} events"
+    print(f"wrote {args.out} ({len(scenario.events)} events"
           + (f", saturation segment from {scenario.saturation_segments_s[0]:g} s"
              if scenario.saturation_segments_s else "") + ")")
     return 0
@@ -81,6 +85,8 @@ def run_check(args: argparse.Namespace) -> int:
     from refrig.benchmark.margin import check_margin
     from refrig.benchmark.scenario import load_scenario
 
+    files = CommandFiles()  # no outputs: the inputs are checked (a FIFO would block)
+    declare_inputs(files, args)
     scenario = load_scenario(args.scenario)
     plant = plant_file(args)
     report = check_margin(scenario, None if plant is None else plant.plant)

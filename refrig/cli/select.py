@@ -13,9 +13,8 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
-from pathlib import Path
 
-from refrig.files import check_writable_file, write_text_atomic
+from refrig.files import CommandFiles, write_text_atomic
 
 __all__ = ["add_arguments", "run"]
 
@@ -42,10 +41,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``refrig tune-select``; raises ValueError on bad input (exit code 2)."""
-    import pandas as pd
-
     from refrig.benchmark.registry import controller_names, controller_options
     from refrig.benchmark.sweeps import LazyProcessPool
+    from refrig.cli.tune import read_trials_csv
     from refrig.control.parameters import params_toml
     from refrig.files import file_sha256
     from refrig.tuning.selection import choose, select_candidates, top_trials
@@ -59,12 +57,11 @@ def run(args: argparse.Namespace) -> int:
                          f"{space_controller(args.space)!r}, not of {args.controller!r}")
     if args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
-    out = check_writable_file(Path(args.out), "--out")
-    table_path = check_writable_file(Path(args.table), "--table")
-    trials_path = Path(args.trials_csv)
-    if not trials_path.is_file():
-        raise ValueError(f"--trials-csv {trials_path}: no such file")
-    candidates = top_trials(pd.read_csv(trials_path), args.space, args.top)
+    files = CommandFiles()
+    out = files.output(args.out, "--out")
+    table_path = files.output(args.table, "--table")
+    trials_path = files.input(args.trials_csv, "--trials-csv")
+    candidates = top_trials(read_trials_csv(trials_path), args.space, args.top)
     pool = LazyProcessPool(args.workers)
     try:
         table = select_candidates(args.controller, candidates, executor=pool,

@@ -52,8 +52,21 @@ import time
 from pathlib import Path
 
 from refrig.benchmark.sweeps import DEFAULT_PLANT
-from refrig.cli.run import EXIT_UNREACHABLE, add_plant_params_argument, plant_file, start_or_report
-from refrig.files import check_writable_file, write_text_atomic
+from refrig.cli.run import (
+    EXIT_UNREACHABLE,
+    add_plant_params_argument,
+    declare_inputs,
+    plant_file,
+    start_or_report,
+)
+from refrig.files import (
+    CommandFiles,
+    InputFileError,
+    is_stream,
+    read_input_bytes,
+    read_input_text,
+    write_text_atomic,
+)
 from refrig.tuning.evaluation import AGGREGATES
 from refrig.tuning.storage import DEFAULT_BATCH_SIZE, OBJECTIVES, SAMPLERS
 
@@ -174,10 +187,17 @@ def run(args: argparse.Namespace) -> int:
     from refrig.tuning.space import space_reference, to_params
     from refrig.tuning.storage import SearchSettings
 
-    out = check_writable_file(Path(args.out), "--out")
-    storage = Path(args.storage) if args.storage else out.with_suffix(".journal")
-    check_writable_file(storage, "--storage")
-    csv = check_writable_file(Path(args.trials_csv), "--trials-csv") if args.trials_csv else None
+    files = CommandFiles()
+    out = files.output(args.out, "--out")
+    if args.storage is None and is_stream(out):
+        raise ValueError(f"--out {args.out}: is a stream; the default --storage (the --out file "
+                         "with suffix .journal) needs a file: give --storage")
+    storage = files.output(args.storage or Path(args.out).with_suffix(".journal"),
+                           "--storage" if args.storage else "--storage (default: --out with "
+                           "suffix .journal)", streams=False)
+    csv = files.output(args.trials_csv, "--trials-csv") if args.trials_csv else None
+    declare_inputs(files, argparse.Namespace(scenario=args.scenario or ["pid2018"],
+                                             plant_params=args.plant_params, plant=args.plant))
     if args.trials < 1:
         raise ValueError(f"--trials must be >= 1, got {args.trials}")
     files = list(args.plant_params or ())
@@ -247,7 +267,8 @@ def run(args: argparse.Namespace) -> int:
                   f"{r['scenario']} on {r['plant_file']}" for r in lost), file=sys.stderr)
     print(f"{settings.study_name}: {len(table)} trials ({failed} failed) in {wall_s:.0f} s; "
           f"best trial {best.number}: {settings.objective} = {best.value:.6f} "
-          f"(J_c2 {best.user_attrs['J_c2']:.6f}, J_c1 {best.user_attrs['J_c1']:.6f}) -> {out}")
+          f"(J_c2 {best.user_attrs['J_c2']:.6f}, J_c1 {best.user_attrs['J_c1']:.6f}) -> "
+          f"{args.out}")
     return 0
 
 
@@ -325,9 +346,11 @@ def tuned_controller(path: str | Path) -> str:
     from refrig.tuning.space import spaces
 
     try:
-        name = tomllib.loads(Path(path).read_text(encoding="utf-8")).get("controller", "rmpc")
+        name = tomllib.loads(read_input_text(path, f"--tuned {path}")).get("controller", "rmpc")
     except FileNotFoundError:
         raise ParamsFileError(f"--tuned {path}: no such file") from None
+    except InputFileError as exc:
+        raise ParamsFileError(str(exc)) from None
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ParamsFileError(f"--tuned {path}: cannot read it: {exc}") from None
     if name not in {c for c, _ in spaces().values()}:
@@ -363,9 +386,17 @@ def run_validate(args: argparse.Namespace) -> int:
     from refrig.tuning.guideline import PAPER_PARAMS
     from refrig.tuning.validation import distribution, evaluate_on
 
-    out = check_writable_file(Path(args.out), "--out")
+    files = CommandFiles()
+    out = files.output(args.out, "--out")
+    files.input(args.tuned, "--tuned")
     guideline_file = Path(args.guideline)
-    check_writable_file(guideline_file, "--guideline")
+    if guideline_file.exists() or guideline_file.is_symlink():
+        files.input(guideline_file, "--guideline")
+    else:  # found by the procedure and written there
+        guideline_file = files.output(guideline_file, "--guideline")
+    if args.scenario_dir is not None and Path(args.scenario_dir).is_dir():
+        files.inputs(sorted(Path(args.scenario_dir).glob("*.toml")), "--scenario-dir")
+    declare_inputs(files, argparse.Namespace(plant_params=args.plant_params, plant=args.plant))
     controller = tuned_controller(args.tuned)
     tuned = read_params(args.tuned, controller, controller_options(controller))
     plant = plant_file(args)
@@ -404,7 +435,7 @@ def run_validate(args: argparse.Namespace) -> int:
         print(f"{unreachable.nunique()} scenarios the plant {plant.path} cannot hold, left out "
               "of the distribution (in the file with their fail_reason): "
               + ", ".join(sorted(unreachable.unique())))
-    print(f"{len(scenarios)} scenarios x {len(sets)} parameter sets -> {out}")
+    print(f"{len(scenarios)} scenarios x {len(sets)} parameter sets -> {args.out}")
     return 0
 
 
@@ -414,8 +445,11 @@ def run_validate(args: argparse.Namespace) -> int:
 def add_front_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``refrig tune-front``."""
     parser.add_argument("--trials-csv", required=True, metavar="FILE.csv",
-                        help="the trials of an rmpc study on one scenario (refrig tune's "
+                        help="the trials of a study on one scenario (refrig tune's "
                              "--trials-csv)")
+    parser.add_argument("--space", default=None, metavar="NAME",
+                        help="the search space of the trials (as refrig tune --space; default: "
+                             "the one whose dimensions are the table's parameter columns)")
     parser.add_argument("--max-J", type=float, required=True, metavar="J",
                         help="keep the completed trials with J against C2 at most this")
     parser.add_argument("--scenario", action="append", required=True, metavar="NAME|FILE",
@@ -431,25 +465,47 @@ def add_front_arguments(parser: argparse.ArgumentParser) -> None:
                         help="one row per kept trial: its J, the median and worst elsewhere")
 
 
+def read_trials_csv(path: str | Path, option: str = "--trials-csv"):
+    """A trials table (``refrig tune --trials-csv``) read from ``path`` as a DataFrame.
+
+    Raises
+    ------
+    ValueError
+        If it is missing, not a regular file, too large or not CSV.
+    """
+    import io
+
+    import pandas as pd
+
+    try:
+        data = read_input_bytes(path, f"{option} {path}")
+    except FileNotFoundError:
+        raise ValueError(f"{option} {path}: no such file") from None
+    try:
+        return pd.read_csv(io.BytesIO(data))
+    except (ValueError, UnicodeDecodeError, pd.errors.ParserError) as exc:
+        raise ValueError(f"{option} {path}: not a CSV table: {exc}") from None
+
+
 def run_front(args: argparse.Namespace) -> int:
     """Run ``refrig tune-front``; raises ValueError on bad input (exit code 2)."""
     import math
 
-    import pandas as pd
+    from refrig.tuning.space import trials_space
+    from refrig.tuning.validation import benchmark_front, front_sets
 
-    from refrig.tuning.validation import benchmark_front
-
-    out = check_writable_file(Path(args.out), "--out")
+    files = CommandFiles()
+    out = files.output(args.out, "--out")
+    files.input(args.trials_csv, "--trials-csv")
+    declare_inputs(files, args)
     if not (math.isfinite(args.max_J) and args.max_J > 0):
         raise ValueError(f"--max-J must be a positive number, got {args.max_J}")
+    trials = read_trials_csv(args.trials_csv)
     try:
-        trials = pd.read_csv(args.trials_csv)
-    except FileNotFoundError:
-        raise ValueError(f"--trials-csv {args.trials_csv}: no such file") from None
-    missing = {"number", "state", "J_c2"} - set(trials.columns)
-    if missing:
-        raise ValueError(f"--trials-csv {args.trials_csv}: not a trials table (no column "
-                         f"{min(missing)!r})")
+        space = trials_space(trials, args.space)
+        front_sets(trials, args.max_J, space)  # a table that does not fit is refused here
+    except ValueError as exc:
+        raise ValueError(f"--trials-csv {args.trials_csv}: {exc}") from None
     plant = plant_file(args)
     if plant is not None and _unreachable(plant, args.scenario, "tune-front"):
         return EXIT_UNREACHABLE
@@ -457,12 +513,12 @@ def run_front(args: argparse.Namespace) -> int:
     try:
         table = benchmark_front(trials, args.max_J, args.scenario, plant=args.plant,
                                 executor=executor, cache_dir=args.cache_dir, progress=True,
-                                plant_params=args.plant_params)
+                                plant_params=args.plant_params, space=space)
     finally:
         close()
     write_text_atomic(table.to_csv(index=False, float_format="%.17g"), out)
     print(f"{len(table)} trials with J_c2 <= {args.max_J:g}: median elsewhere "
           f"{table['median'].min():.4f} to {table['median'].max():.4f}, "
           f"{table['median_over_J'].min():.2f} to {table['median_over_J'].max():.2f} times "
-          f"their J -> {out}")
+          f"their J -> {args.out}")
     return 0

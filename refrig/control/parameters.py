@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from refrig.control.options import OptionError, Options
-from refrig.files import dumps_toml
+from refrig.files import InputFileError, dumps_toml, read_input_text
 
 __all__ = ["ParamsFileError", "check_params", "params_toml", "read_params", "read_provenance"]
 
@@ -99,9 +99,11 @@ def read_params(path: str | Path, controller: str, options: Options) -> dict:
     """
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        data = tomllib.loads(read_input_text(path, f"--params {path}"))
     except FileNotFoundError:
         raise ParamsFileError(f"--params {path}: no such file") from None
+    except InputFileError as exc:
+        raise ParamsFileError(str(exc)) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ParamsFileError(f"--params {path}: cannot read it: {exc}") from None
     except tomllib.TOMLDecodeError as exc:

@@ -43,6 +43,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from refrig.files import read_input_text
 from refrig.paths import PLANT_PARAMETERS_FILE
 from refrig.plant.properties import air_properties, glycol_properties, r404a
 from refrig.plant.signals import D0, U_MAX, U_MIN, ZERO_CELSIUS_K
@@ -127,7 +128,7 @@ class PlantParameters:
         """
         path = Path(path)
         try:
-            data = tomllib.loads(path.read_text())
+            data = tomllib.loads(read_input_text(path))
         except tomllib.TOMLDecodeError as err:
             raise ValueError(f"{path}: not a valid TOML file ({err})") from None
         values, reasons, variations, why = {}, {}, {}, {}

@@ -19,7 +19,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "space": ("SearchError", "Dimension", "NAMED_SPACES", "spaces", "space_controller",
               "space_dimensions", "space_of", "space_reference", "distributions", "to_params",
               "from_params", "warm_start_params", "RMPC_SPACE", "RMPC_SCI_SPACE",
-              "RMPC_MOVES_SPACE"),
+              "RMPC_MOVES_SPACE", "TRIAL_COLUMNS", "trials_space"),
     "storage": ("SAMPLERS", "OBJECTIVES", "DEFAULT_BATCH_SIZE", "SearchSettings", "open_storage",
                 "open_study", "trial_seed", "batch_sampler"),
     "conditions": ("Condition", "condition_product", "check_noise_pair",
@@ -30,6 +30,6 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                    "Evaluation", "Evaluator", "run_failure"),
     "search": ("run_search", "best_trial", "trials_table", "importances", "study_from_table"),
     "validation": ("check_training_scenarios", "evaluate_on", "distribution", "relative_tables",
-                   "benchmark_front", "recheck_stored", "guideline_tuning"),
+                   "benchmark_front", "front_sets", "recheck_stored", "guideline_tuning"),
     "selection": ("choose", "select_candidates", "top_trials"),
 })

@@ -40,6 +40,7 @@ __all__ = [
     "RMPC_MOVES_SPACE",
     "RMPC_SCI_SPACE",
     "RMPC_SPACE",
+    "TRIAL_COLUMNS",
     "Dimension",
     "SearchError",
     "distributions",
@@ -50,6 +51,7 @@ __all__ = [
     "space_reference",
     "spaces",
     "to_params",
+    "trials_space",
     "warm_start_params",
 ]
 
@@ -199,6 +201,51 @@ def from_params(params: Mapping[str, Any], space: str | None = None) -> dict:
         if o.name in params:
             point.update(o.value_to_point(params[o.name], params))
     return point
+
+
+#: The columns of a trials table (:func:`refrig.tuning.search.trials_table`) that are not
+#: dimensions of its space; every other column is one.
+TRIAL_COLUMNS = ("number", "state", "value", "J_c2", "J_c1", "fail_reason", "origin",
+                 "best_so_far")
+
+
+def trials_space(trials, space: str | None = None) -> str:
+    """The search space the trials of a table (:func:`refrig.tuning.search.trials_table`, or
+    its CSV read back) are points of: ``space`` if given, else the one space whose dimensions
+    are exactly the table's parameter columns (every column but :data:`TRIAL_COLUMNS`).
+
+    A space is never guessed from a part of the columns: a table of ``rmpc-moves`` read as one
+    of ``rmpc`` would lose the move weights and run another controller.
+
+    Raises
+    ------
+    SearchError
+        If ``space`` is unknown or its dimensions are not the table's parameter columns, or no
+        space (or more than one) has the table's parameter columns as dimensions.
+    """
+    columns = [str(c) for c in trials.columns if c not in TRIAL_COLUMNS]
+    if space is not None:
+        dims = [d.name for d in space_dimensions(space)]
+        missing = [n for n in dims if n not in columns]
+        if missing:
+            raise SearchError(f"no column {missing[0]!r}, a dimension of space {space!r} "
+                              f"({', '.join(dims)})")
+        extra = [c for c in columns if c not in dims]
+        if extra:
+            raise SearchError(f"column {extra[0]!r} is not a dimension of space {space!r} "
+                              f"({', '.join(dims)}): the trials are of another space")
+        return space
+    found = [name for name in spaces()
+             if sorted(d.name for d in space_dimensions(name)) == sorted(columns)]
+    if len(found) == 1:
+        return found[0]
+    if found:
+        raise SearchError(f"its parameter columns are the dimensions of the spaces "
+                          f"{', '.join(found)}: give --space")
+    raise SearchError(f"its parameter columns ({', '.join(columns) or 'none'}) are the "
+                      "dimensions of no search space (spaces: "
+                      + "; ".join(f"{n}: {', '.join(d.name for d in space_dimensions(n))}"
+                                  for n in spaces()) + ")")
 
 
 def warm_start_params(space: str) -> dict:

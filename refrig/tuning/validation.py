@@ -23,13 +23,20 @@ from refrig.benchmark.sweeps import DEFAULT_PLANT
 from refrig.benchmark.uncertainty import condition_product
 from refrig.tuning.evaluation import Evaluation, Evaluator, run_failure
 from refrig.tuning.guideline import j_values
-from refrig.tuning.space import RMPC_SPACE, SearchError, to_params
+from refrig.tuning.space import (
+    SearchError,
+    space_controller,
+    space_dimensions,
+    to_params,
+    trials_space,
+)
 
 __all__ = [
     "benchmark_front",
     "check_training_scenarios",
     "distribution",
     "evaluate_on",
+    "front_sets",
     "guideline_tuning",
     "recheck_stored",
     "relative_tables",
@@ -246,24 +253,89 @@ def _stored_plant_file(params_file: Path, entry, here) -> str | None:
     return str(plant)
 
 
+def front_sets(trials: pd.DataFrame, max_J: float, space: str
+               ) -> tuple[pd.DataFrame, dict[str, dict]]:
+    """The completed trials of a table with J against C2 at most ``max_J`` (best first) and
+    their parameters as points of ``space``: ``(kept rows, {trial number: parameters})``.
+
+    Raises
+    ------
+    SearchError
+        If a column is missing, a J, trial number or searched value is not a number, or no
+        completed trial has J_c2 <= ``max_J``.
+    """
+    names = [d.name for d in space_dimensions(space)]
+    missing = [c for c in ("number", "state", "J_c2", *names) if c not in trials.columns]
+    if missing:
+        raise SearchError(f"not a trials table of space {space!r} (no column {missing[0]!r})")
+    trials = trials.assign(J_c2=_numbers(trials, "J_c2"), number=_numbers(trials, "number"))
+    bad = trials["number"].isna() | (trials["number"] % 1 != 0)
+    if bad.any():
+        raise SearchError(f"row {int(np.flatnonzero(bad)[0]) + 1}: number = "
+                          f"{trials['number'][bad].iloc[0]!r} is not a trial number")
+    twice = trials["number"].duplicated()
+    if twice.any():
+        raise SearchError(f"trial {int(trials['number'][twice].iloc[0])} is in the table twice")
+    kept = trials[(trials["state"] == "COMPLETE") & (trials["J_c2"] <= max_J)]
+    kept = kept.sort_values(["J_c2", "number"])
+    for n in names:
+        v = _numbers(kept, n)
+        if not np.isfinite(v.to_numpy(dtype=float)).all():
+            row = kept[~np.isfinite(v.to_numpy(dtype=float))].iloc[0]
+            raise SearchError(f"trial {int(row['number'])}: {n} = {row[n]!r} is not a finite "
+                              "number")
+        if kept[n].dtype == object:
+            kept = kept.assign(**{n: v})
+    sets = {str(int(r["number"])): to_params({k: r[k] for k in names}, space)
+            for _, r in kept.iterrows()}
+    if not sets:
+        raise SearchError(f"no completed trial has J_c2 <= {max_J:g}")
+    return kept, sets
+
+
+def _numbers(table: pd.DataFrame, column: str) -> pd.Series:
+    """A column as numbers (itself if it is numeric; NaN stays NaN).
+
+    Raises
+    ------
+    SearchError
+        If an entry is not a number.
+    """
+    col = table[column]
+    if pd.api.types.is_numeric_dtype(col) and not pd.api.types.is_bool_dtype(col):
+        return col
+    out = pd.to_numeric(col, errors="coerce")
+    bad = out.isna() & col.notna() & (col.astype(str).str.strip() != "")
+    if bad.any() or pd.api.types.is_bool_dtype(col):
+        where = table.loc[bad].iloc[0] if bad.any() else table.iloc[0]
+        what = f"trial {where['number']!r}" if "number" in table else "a row"
+        raise SearchError(f"{what}: {column} = {where[column]!r} is not a number")
+    return out.astype(float)
+
+
 def benchmark_front(trials: pd.DataFrame, max_J: float, scenarios: Sequence[str | Path],
                     plant: str = DEFAULT_PLANT, executor: Executor | None = None,
                     cache_dir=None, cache: bool = True, progress: bool = False,
-                    plant_params: str | Path | None = None) -> pd.DataFrame:
+                    plant_params: str | Path | None = None,
+                    space: str | None = None) -> pd.DataFrame:
     """Every completed trial of a single-scenario study with J against C2 at most ``max_J``
     there, run on other scenarios: does what is good on the benchmark hold elsewhere?
 
     Parameters
     ----------
     trials : pandas.DataFrame
-        A :func:`~refrig.tuning.search.trials_table` (e.g. read back from ``rmpc_pid2018_trials.csv``) of an
-        ``rmpc`` study.
+        A :func:`~refrig.tuning.search.trials_table` (e.g. read back from
+        ``rmpc_pid2018_trials.csv``) of a study.
     max_J : float
         Largest J against C2 on the study's scenario kept.
     scenarios : sequence
         Where the kept sets run (not the validation scenarios).
     plant_params : str or Path, optional
         A plant parameter file every run (C1 and C2 included) is on (:func:`evaluate_on`).
+    space : str, optional
+        The search space of the trials (default: :func:`~refrig.tuning.space.trials_space`
+        finds it from the columns); the kept sets run on its controller, with all its
+        dimensions (``rmpc-moves``'s move weights, ``rmpc-sci``'s settled condition).
 
     Returns
     -------
@@ -272,15 +344,13 @@ def benchmark_front(trials: pd.DataFrame, max_J: float, scenarios: Sequence[str 
         and ``worst`` J against C2 over ``scenarios``, ``median_over_J``.
     """
     check_training_scenarios([str(s) for s in scenarios])
-    kept = trials[(trials["state"] == "COMPLETE") & (trials["J_c2"] <= max_J)]
-    kept = kept.sort_values(["J_c2", "number"])
-    names = [d.name for d in RMPC_SPACE]
-    sets = {str(int(r["number"])): to_params({k: r[k] for k in names}, "rmpc")
-            for _, r in kept.iterrows()}
-    if not sets:
-        raise SearchError(f"no completed trial has J_c2 <= {max_J:g}")
+    space = trials_space(trials, space)
+    kept, sets = front_sets(trials, max_J, space)
+    controller = space_controller(space)
     table = evaluate_on(sets, scenarios, plant=plant, executor=executor, cache_dir=cache_dir,
-                        cache=cache, progress=progress, plant_params=plant_params)
+                        cache=cache, progress=progress, plant_params=plant_params,
+                        controllers=None if controller == "rmpc" else dict.fromkeys(sets,
+                                                                                   controller))
     v = table["J_c2"].to_numpy(dtype=float)
     table = table.assign(J_c2=np.where(np.isfinite(v), v, np.inf))  # a failed run: the worst
     g = table.groupby("params", sort=False)["J_c2"]
