@@ -308,7 +308,10 @@ def _numbers(table: pd.DataFrame, column: str) -> pd.Series:
     bad = out.isna() & col.notna() & (col.astype(str).str.strip() != "")
     if bad.any() or pd.api.types.is_bool_dtype(col):
         where = table.loc[bad].iloc[0] if bad.any() else table.iloc[0]
-        what = f"trial {where['number']!r}" if "number" in table else "a row"
+        number = where["number"] if "number" in table else None
+        whole = isinstance(number, int | float | np.number) and float(number) % 1 == 0
+        what = "a row" if number is None else (
+            f"trial {int(number)}" if whole else f"trial {number!r}")
         raise SearchError(f"{what}: {column} = {where[column]!r} is not a number")
     return out.astype(float)
 
