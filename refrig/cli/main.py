@@ -30,7 +30,11 @@ One error path serves every command (:func:`run_command`), so a new command gets
 
 Tracebacks are shown only with ``--debug`` (before or after the command's name). Commands write
 their files only after the work succeeded, atomically (``refrig.files``), so none of these
-endings leaves a file written or a temporary file behind.
+endings leaves a file written or a temporary file behind. Every command declares the files it
+reads and writes to one :class:`refrig.files.CommandFiles` before any work and before any user
+code runs: no output is an input or another output, a stream (``/dev/null``, ``/dev/stdout``, a
+FIFO) is written to and never replaced, output paths are absolute (a controller's ``os.chdir``
+cannot move them), and an input is a regular file of bounded size.
 """
 
 from __future__ import annotations
