@@ -266,7 +266,7 @@ def run_simulate(args: argparse.Namespace) -> int:
                                    f"N = {scenario.u0[1]:.3f} Hz)")
     print(
         f"{meta['controller']} on {scenario.name}{on}: {meta['samples']} samples in "
-        f"{meta['wall_s']:.2f} s ({meta['speed_factor']:.0f}x real time) -> {out}"
+        f"{meta['wall_s']:.2f} s ({meta['speed_factor']:.0f}x real time) -> {args.out}"
     )
     return 0
 

@@ -89,5 +89,5 @@ def run(args: argparse.Namespace) -> int:
     write_text_atomic(table.to_csv(index=False, float_format="%.10g"), table_path)
     write_text_atomic(text, out)
     print(table.round(4).to_string(index=False))
-    print(f"chose trial {chosen} (mean J_c2 {row['mean_J_c2']:.4f} on the selection set) -> {out}")
+    print(f"chose trial {chosen} (mean J_c2 {row['mean_J_c2']:.4f} on the selection set) -> {args.out}")
     return 0
