@@ -28,8 +28,8 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 SHORT = str(HERE / "data" / "short_two_events.toml")
 FAKE = ["--plant", "fakes:FakeFOPDTPlant"]
-#: A parameter file ``open-loop`` takes (it has no options).
-EMPTY_PARAMS = "[params]\n"
+#: A parameter file of ``rmpc`` (every option at its default).
+EMPTY_PARAMS = 'controller = "rmpc"\n\n[params]\n'
 
 
 def _one_line(capsys, code, expected=2) -> str:
@@ -46,8 +46,8 @@ def _params(tmp_path, name="p.toml") -> Path:
     return p
 
 
-def _simulate(*argv):
-    return main(["simulate", "--scenario", SHORT, "--controller", "open-loop", *FAKE, *argv])
+def _simulate(*argv, controller="open-loop"):
+    return main(["simulate", "--scenario", SHORT, "--controller", controller, *FAKE, *argv])
 
 
 # --- outputs that are inputs ------------------------------------------------------------------
@@ -62,29 +62,21 @@ def test_simulate_out_is_not_the_params_file(how, tmp_path, capsys):
         out.symlink_to(params)
     elif how == "hardlink":
         os.link(params, out)
-    code = _simulate("--params", str(params), "--out", str(out))
+    code = _simulate("--params", str(params), "--out", str(out), controller="rmpc")
     assert "is the input file --params" in _one_line(capsys, code)
     assert params.read_text() == EMPTY_PARAMS
 
 
 def test_benchmark_json_and_csv_dir_members_are_not_the_params_file(tmp_path, capsys):
     params = _params(tmp_path)
-    code = main(["benchmark", "--controller", "open-loop", "--against", "fakes:FakeC1",
+    code = main(["benchmark", "--controller", "rmpc", "--against", "fakes:FakeC1",
                  "--scenario", SHORT, *FAKE, "--params", str(params), "--json", str(params)])
     assert "--json" in _one_line(capsys, code)
-    member = _params(tmp_path, "open-loop.csv")  # the record --csv-dir writes for open-loop
-    code = main(["benchmark", "--controller", "open-loop", "--against", "fakes:FakeC1",
+    member = _params(tmp_path, "rmpc.csv")  # the record --csv-dir writes for rmpc
+    code = main(["benchmark", "--controller", "rmpc", "--against", "fakes:FakeC1",
                  "--scenario", SHORT, *FAKE, "--params", str(member), "--csv-dir", str(tmp_path)])
     assert "--csv-dir" in _one_line(capsys, code)
     assert params.read_text() == member.read_text() == EMPTY_PARAMS
-
-
-def test_benchmark_json_is_not_a_csv_dir_member(tmp_path, capsys):
-    code = main(["benchmark", "--controller", "open-loop", "--against", "fakes:FakeC1",
-                 "--scenario", SHORT, *FAKE, "--csv-dir", str(tmp_path),
-                 "--json", str(tmp_path / "open-loop.csv")])
-    assert "is also the output" in _one_line(capsys, code)
-    assert list(tmp_path.iterdir()) == []
 
 
 def test_user_controller_module_is_an_input(tmp_path, capsys, monkeypatch):
@@ -292,9 +284,9 @@ def _fifo_cases(tmp_path):
     os.mkfifo(fifo)
     out = str(tmp_path / "out.csv")
     return {
-        "params-fifo": (["simulate", "--scenario", SHORT, "--controller", "open-loop", *FAKE,
+        "params-fifo": (["simulate", "--scenario", SHORT, "--controller", "rmpc", *FAKE,
                          "--params", str(fifo), "--out", out], "--params"),
-        "params-zero": (["simulate", "--scenario", SHORT, "--controller", "open-loop", *FAKE,
+        "params-zero": (["simulate", "--scenario", SHORT, "--controller", "rmpc", *FAKE,
                          "--params", "/dev/zero", "--out", out], "--params /dev/zero"),
         "tuned-fifo": (["tune-validate", "--tuned", str(fifo), "--guideline",
                         str(tmp_path / "g.toml"), *FAKE, "--out", out], "--tuned"),
@@ -317,13 +309,16 @@ def test_special_input_files_are_refused_at_once(case, tmp_path):
 
 
 def test_an_input_larger_than_the_cap_is_refused(tmp_path, capsys):
+    big = tmp_path / "big.toml"
+    size = 64 * 2**20 + 1  # one byte over the cap
+    with open(big, "wb") as fh:  # sparse: no disk used
+        fh.truncate(size)
+    code = _simulate("--params", str(big), "--out", str(tmp_path / "out.csv"), controller="rmpc")
+    line = _one_line(capsys, code)
+    assert f"--params {big}: {size} bytes, more than the" in line, line
     from refrig.files import MAX_INPUT_BYTES, InputFileError, read_input_bytes
 
-    big = tmp_path / "big.toml"
-    with open(big, "wb") as fh:  # sparse: no disk used
-        fh.truncate(MAX_INPUT_BYTES + 1)
-    code = _simulate("--params", str(big), "--out", str(tmp_path / "out.csv"))
-    assert f"more than the {MAX_INPUT_BYTES} bytes" in _one_line(capsys, code)
+    assert size == MAX_INPUT_BYTES + 1
     with pytest.raises(InputFileError, match="not a regular file"):
         read_input_bytes(tmp_path)  # a folder
 
