@@ -418,3 +418,64 @@ def test_tune_front_space_option_must_fit_the_table(tmp_path, capsys):
     code = main(["tune-front", "--trials-csv", str(csv), "--space", "rmpc", "--max-J", "2",
                  "--scenario", SHORT, "--workers", "1", *FAKE, "--out", str(tmp_path / "f.csv")])
     assert "'W_du_1' is not a dimension of space 'rmpc'" in _one_line(capsys, code)
+
+
+# --- generated trial tables -------------------------------------------------------------------
+
+
+def _generated_table():
+    """Trial tables of a named space, mostly well formed: a column dropped or added now and
+    then, and now and then a cell that is not a number (or a state that is not one)."""
+    from hypothesis import strategies as st
+
+    from refrig.tuning.space import space_dimensions
+
+    good = st.floats(0.05, 20.0)
+    bad = st.sampled_from(["", "abc", "1e400", "nan", None, float("inf"), True])
+    cell = st.one_of(good, good, good, bad)
+
+    def rows(space, change, column):
+        cols = [d.name for d in space_dimensions(space)]
+        cols = ([c for c in cols if c != column] if change == "drop" else
+                [*cols, column] if change == "add" else cols)
+        row = st.fixed_dictionaries({
+            "number": st.one_of(st.integers(0, 3), bad), "state": st.sampled_from(
+                ["COMPLETE", "COMPLETE", "FAIL", 3]), "J_c2": st.one_of(good, bad),
+            **{c: cell for c in cols}})
+        return st.lists(row, min_size=1, max_size=4)
+
+    return st.tuples(st.sampled_from(["rmpc", "rmpc-moves", "rmpc-sci", "ofmpc-adaptive"]),
+                     st.sampled_from(["keep", "keep", "drop", "add"]),
+                     st.sampled_from(["W_du_1", "W_du_2", "settle_window", "K_I_1", "extra"])
+                     ).flatmap(lambda t: rows(*t))
+
+
+def test_any_trials_table_fits_a_space_or_is_refused_in_words():
+    from hypothesis import given, settings
+
+    from refrig.tuning.space import SearchError, space_dimensions, spaces, trials_space
+    from refrig.tuning.validation import front_sets
+
+    # the table of every named space is read as that space: all its options, no other
+    for space in ("rmpc", "rmpc-moves", "rmpc-sci"):
+        table = _trials_table(space)
+        assert trials_space(table) == space
+        _, sets = front_sets(table, 1.0, space)
+        assert set(sets["0"]) == {o.name for o in spaces()[space][1]}
+
+    @settings(max_examples=150, derandomize=True, database=None, deadline=None)
+    @given(_generated_table())
+    def check(rows):
+        table = pd.DataFrame(rows)
+        try:
+            space = trials_space(table)
+            kept, sets = front_sets(table, 10.0, space)
+        except SearchError as exc:
+            assert str(exc) and "\n" not in str(exc)
+            return
+        dims = {d.name for d in space_dimensions(space)}
+        assert dims == set(table.columns) - {"number", "state", "J_c2"}
+        assert len(sets) == len(kept) >= 1 and (kept["J_c2"] <= 10.0).all()
+        assert all(set(p) == {o.name for o in spaces()[space][1]} for p in sets.values())
+
+    check()

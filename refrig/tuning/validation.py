@@ -304,10 +304,11 @@ def _numbers(table: pd.DataFrame, column: str) -> pd.Series:
     col = table[column]
     if pd.api.types.is_numeric_dtype(col) and not pd.api.types.is_bool_dtype(col):
         return col
-    out = pd.to_numeric(col, errors="coerce")
+    out = pd.to_numeric(col.where(~col.map(lambda v: isinstance(v, bool | np.bool_)), "x"),
+                        errors="coerce")
     bad = out.isna() & col.notna() & (col.astype(str).str.strip() != "")
-    if bad.any() or pd.api.types.is_bool_dtype(col):
-        where = table.loc[bad].iloc[0] if bad.any() else table.iloc[0]
+    if bad.any():
+        where = table.loc[bad].iloc[0]
         number = where["number"] if "number" in table else None
         whole = isinstance(number, int | float | np.number) and float(number) % 1 == 0
         what = "a row" if number is None else (
