@@ -432,6 +432,22 @@ class CommandFiles:
         self._outputs.append((option, absolute, stream))
         return absolute
 
+    def folder(self, path: str | Path | None, option: str) -> Path | None:
+        """Declare a folder the command writes files into (a run cache, whose entries are
+        named by a hash): its absolute path (None for None), made when first written.
+
+        Raises
+        ------
+        ValueError
+            If it exists and is not a folder (a declared file included).
+        """
+        if path is None:
+            return None
+        path = Path(path)
+        if path.exists() and not path.is_dir():
+            raise ValueError(f"{option} {path}: is not a folder")
+        return path.absolute()
+
     @staticmethod
     def _destroys(out_option, out, in_option, source) -> ValueError:
         return ValueError(f"{out_option} {out}: is the input file {in_option} {source}; writing "

@@ -129,6 +129,17 @@ def test_tune_outputs_are_distinct_and_not_inputs(case, tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
 
 
+def test_tune_cache_dir_that_is_a_file_is_refused_before_the_study(tmp_path, capsys):
+    afile = tmp_path / "afile"
+    afile.write_text("not a folder\n")
+    code = main(["tune", "--controller", "rmpc", "--trials", "1", "--workers", "1",
+                 "--batch-size", "1", "--plant", "fakes:FakeFOPDTPlant", "--no-progress",
+                 "--scenario", SHORT, "--cache-dir", str(afile),
+                 "--out", str(tmp_path / "best.toml")])
+    assert f"--cache-dir {afile}: is not a folder" in _one_line(capsys, code)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]  # no study was opened
+
+
 def _validation_dir(tmp_path) -> Path:
     folder = tmp_path / "validation"
     folder.mkdir()
@@ -189,12 +200,17 @@ def test_tune_select_outputs_are_distinct_and_not_the_trials_table(tmp_path, cap
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv"]
 
 
-def test_scenario_random_and_plant_sample_outputs_are_not_inputs(tmp_path, capsys):
+def test_scenario_random_and_plant_sample_outputs_are_not_inputs(tmp_path, capsys, monkeypatch):
+    import refrig.paths
     from refrig.paths import PLANT_PARAMETERS_FILE
 
-    link = tmp_path / "nominal.toml"
-    link.symlink_to(PLANT_PARAMETERS_FILE)
-    before = PLANT_PARAMETERS_FILE.read_bytes()
+    # the nominal plant file the commands read, as a copy: a regression destroys only the copy
+    nominal = tmp_path / "nominal.toml"
+    shutil.copy(PLANT_PARAMETERS_FILE, nominal)
+    monkeypatch.setattr(refrig.paths, "PLANT_PARAMETERS_FILE", nominal)
+    before = nominal.read_bytes()
+    link = tmp_path / "link.toml"
+    link.symlink_to(nominal)
     code = main(["scenario", "random", "--seed", "3", "--out", str(link)])
     assert "is the input file the plant's parameter file" in _one_line(capsys, code)
     copy = tmp_path / "p.toml"
@@ -203,7 +219,7 @@ def test_scenario_random_and_plant_sample_outputs_are_not_inputs(tmp_path, capsy
     os.link(copy, hard)
     code = main(["plant", "sample", "--seed", "1", "--parameters", str(copy), "--out", str(hard)])
     assert "is the input file --parameters" in _one_line(capsys, code)
-    assert PLANT_PARAMETERS_FILE.read_bytes() == before == copy.read_bytes()
+    assert nominal.read_bytes() == before == copy.read_bytes()
 
 
 # --- special outputs --------------------------------------------------------------------------

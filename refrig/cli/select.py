@@ -65,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     pool = LazyProcessPool(args.workers)
     try:
         table = select_candidates(args.controller, candidates, executor=pool,
-                                  cache_dir=args.cache_dir)
+                                  cache_dir=files.folder(args.cache_dir, "--cache-dir"))
     finally:
         pool.shutdown()
     chosen = choose(table)

@@ -196,6 +196,7 @@ def run(args: argparse.Namespace) -> int:
                            "--storage" if args.storage else "--storage (default: --out with "
                            "suffix .journal)", streams=False)
     csv = files.output(args.trials_csv, "--trials-csv") if args.trials_csv else None
+    cache_dir = files.folder(args.cache_dir, "--cache-dir")
     declare_inputs(files, argparse.Namespace(scenario=args.scenario or ["pid2018"],
                                              plant_params=args.plant_params, plant=args.plant))
     if args.trials < 1:
@@ -223,7 +224,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     try:
         study = run_search(settings, args.trials, storage=storage, executor=executor,
-                           cache_dir=args.cache_dir, cache=not args.no_cache,
+                           cache_dir=cache_dir, cache=not args.no_cache,
                            progress=not args.no_progress)
     finally:
         close()
@@ -397,6 +398,7 @@ def run_validate(args: argparse.Namespace) -> int:
     if args.scenario_dir is not None and Path(args.scenario_dir).is_dir():
         files.inputs(sorted(Path(args.scenario_dir).glob("*.toml")), "--scenario-dir")
     declare_inputs(files, argparse.Namespace(plant_params=args.plant_params, plant=args.plant))
+    cache_dir = files.folder(args.cache_dir, "--cache-dir")
     controller = tuned_controller(args.tuned)
     tuned = read_params(args.tuned, controller, controller_options(controller))
     plant = plant_file(args)
@@ -410,7 +412,7 @@ def run_validate(args: argparse.Namespace) -> int:
             if args.plant != DEFAULT_PLANT or plant is not None:
                 raise ValueError(f"--guideline {guideline_file}: no such file, and the "
                                  "guideline procedure runs on the default plant only")
-            write_guideline(guideline_file, executor, args.cache_dir)
+            write_guideline(guideline_file, executor, cache_dir)
         guideline = read_params(guideline_file, "rmpc", controller_options("rmpc"))
         sets = {"paper": dict(PAPER_PARAMS), "guideline": guideline}
         controllers = {"tuned": controller}
@@ -419,7 +421,7 @@ def run_validate(args: argparse.Namespace) -> int:
             controllers[f"{controller} default"] = controller
         sets["tuned"] = tuned
         table = evaluate_on(sets, scenarios, plant=args.plant, executor=executor,
-                            cache_dir=args.cache_dir, progress=True, controllers=controllers,
+                            cache_dir=cache_dir, progress=True, controllers=controllers,
                             plant_params=args.plant_params)
     finally:
         close()
@@ -498,6 +500,7 @@ def run_front(args: argparse.Namespace) -> int:
     out = files.output(args.out, "--out")
     files.input(args.trials_csv, "--trials-csv")
     declare_inputs(files, args)
+    cache_dir = files.folder(args.cache_dir, "--cache-dir")
     if not (math.isfinite(args.max_J) and args.max_J > 0):
         raise ValueError(f"--max-J must be a positive number, got {args.max_J}")
     trials = read_trials_csv(args.trials_csv)
@@ -512,7 +515,7 @@ def run_front(args: argparse.Namespace) -> int:
     executor, close = _executor(args)
     try:
         table = benchmark_front(trials, args.max_J, args.scenario, plant=args.plant,
-                                executor=executor, cache_dir=args.cache_dir, progress=True,
+                                executor=executor, cache_dir=cache_dir, progress=True,
                                 plant_params=args.plant_params, space=space)
     finally:
         close()
