@@ -258,6 +258,23 @@ def test_dev_stdout_output_is_a_stream_into_a_pipe(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_dev_stdout_read_by_head_ends_in_one_line(tmp_path):
+    # `refrig simulate --out /dev/stdout | head -1`: the reader closes the pipe after a line.
+    # pid2018's record (1401 rows, about 170 kB) is larger than a pipe's buffer (64 kB), so
+    # the writer is still writing when the pipe closes
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), str(HERE)])}
+    proc = subprocess.Popen([sys.executable, "-m", "refrig", "simulate", "--scenario", "pid2018",
+                             "--controller", "open-loop", *FAKE, "--out", "/dev/stdout"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, env=env, cwd=tmp_path)
+    first = proc.stdout.readline()
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141, err
+    assert first.startswith(b"t,r1,r2")
+    lines = [x for x in err.splitlines() if x.strip()]
+    assert len(lines) == 1 and "broken pipe" in lines[0], err
+
+
 def test_storage_cannot_be_a_stream(tmp_path, capsys):
     code = _tune(tmp_path, "--scenario", SHORT, "--storage", "/dev/null",
                  "--out", str(tmp_path / "best.toml"))

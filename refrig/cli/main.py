@@ -22,6 +22,8 @@ One error path serves every command (:func:`run_command`), so a new command gets
   the class, the method, the time and the exception) and an ``OSError`` (a file that cannot be
   read or written, a full disk) are reported as one line, exit code 2;
 * Ctrl-C (``KeyboardInterrupt``) is reported as one line, exit code 130;
+* a stream output whose reader stopped reading (``--out /dev/stdout | head``) is one line,
+  exit code 141 (128 + SIGPIPE);
 * any other exception is a bug in refrig: one line, exit code 1;
 * usage errors found by argparse also exit with 2;
 * a plant of ``--plant-params`` that cannot hold the scenario's initial references is reported
@@ -62,6 +64,9 @@ EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 #: Exit code for an unexpected exception (a bug in refrig).
 EXIT_BUG = 1
+#: Exit code when the reader of a stream output stopped reading (128 + SIGPIPE, the shell's
+#: convention: ``refrig simulate --out /dev/stdout | head``).
+EXIT_BROKEN_PIPE = 141
 
 
 @dataclass(frozen=True)
@@ -215,6 +220,11 @@ def run_command(name: str, run: Callable[[argparse.Namespace], int | None],
                 traceback.print_exc()
             print(f"refrig {name}: interrupted (Ctrl-C); nothing written", file=sys.stderr)
             return EXIT_INTERRUPTED
+        except BrokenPipeError:
+            _quiet_stdout()
+            print(f"refrig {name}: the reader of an output stream stopped reading (broken pipe); "
+                  "the stream has a part of the output", file=sys.stderr)
+            return EXIT_BROKEN_PIPE
         except (ValueError, OSError) as exc:
             if debug:
                 traceback.print_exc()
@@ -227,6 +237,18 @@ def run_command(name: str, run: Callable[[argparse.Namespace], int | None],
                   "the traceback, and please report it)", file=sys.stderr)
             return EXIT_BUG
     return 0 if code is None else int(code)
+
+
+def _quiet_stdout() -> None:
+    """Point stdout at /dev/null, so that flushing it at exit into a closed pipe is silent."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):  # stdout without a descriptor (captured in a test)
+        pass
 
 
 def _message(exc: BaseException) -> str:
