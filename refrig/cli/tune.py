@@ -187,18 +187,19 @@ def run(args: argparse.Namespace) -> int:
     from refrig.tuning.space import space_reference, to_params
     from refrig.tuning.storage import SearchSettings
 
-    files = CommandFiles()
-    out = files.output(args.out, "--out")
+    declared = CommandFiles()
+    out = declared.output(args.out, "--out")
     if args.storage is None and is_stream(out):
         raise ValueError(f"--out {args.out}: is a stream; the default --storage (the --out file "
                          "with suffix .journal) needs a file: give --storage")
-    storage = files.output(args.storage or Path(args.out).with_suffix(".journal"),
-                           "--storage" if args.storage else "--storage (default: --out with "
-                           "suffix .journal)", streams=False)
-    csv = files.output(args.trials_csv, "--trials-csv") if args.trials_csv else None
-    cache_dir = files.folder(args.cache_dir, "--cache-dir")
-    declare_inputs(files, argparse.Namespace(scenario=args.scenario or ["pid2018"],
-                                             plant_params=args.plant_params, plant=args.plant))
+    storage = declared.output(args.storage or Path(args.out).with_suffix(".journal"),
+                              "--storage" if args.storage else "--storage (default: --out "
+                              "with suffix .journal)", streams=False)
+    csv = declared.output(args.trials_csv, "--trials-csv") if args.trials_csv else None
+    cache_dir = declared.folder(args.cache_dir, "--cache-dir")
+    declare_inputs(declared, argparse.Namespace(scenario=args.scenario or ["pid2018"],
+                                                plant_params=args.plant_params,
+                                                plant=args.plant))
     if args.trials < 1:
         raise ValueError(f"--trials must be >= 1, got {args.trials}")
     files = list(args.plant_params or ())
