@@ -77,3 +77,29 @@ def test_cli_evaluates_a_user_controller_from_the_current_folder(tmp_path, monke
     assert json.loads((tmp_path / "s.json").read_text()) == doc
     assert main(["evaluate", "--controller", "nope", "--no-progress"]) == 2
     assert "not registered" in capsys.readouterr().err
+
+
+def test_cli_evaluate_outputs_never_replace_its_inputs(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mine_hold2.py").write_text("class Hold:\n    pass\n")
+    before = (tmp_path / "mine_hold2.py").read_text()
+    args = ["evaluate", "--controller", "mine_hold2:Hold", "--scenarios", SCENARIO,
+            "--no-progress", "--csv", "mine_hold2.py"]
+    assert main(args) == 2
+    assert "would destroy the input" in capsys.readouterr().err
+    assert (tmp_path / "mine_hold2.py").read_text() == before
+
+
+def test_cli_evaluate_a_controller_fault_is_one_line_not_a_summary(tmp_path, monkeypatch,
+                                                                   capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mine_broken.py").write_text(
+        "class Broken:\n    def reset(self, y0, u0, scenario=None):\n        pass\n\n"
+        "    def step(self, t_s, y, r):\n        raise RuntimeError('boom')\n")
+    args = ["evaluate", "--controller", "mine_broken:Broken", "--scenarios", SCENARIO,
+            "--workers", "1", "--no-progress", "--cache-dir", str(tmp_path / "cache"),
+            "--json", "s.json"]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert "1 of 1 runs failed in the controller's code" in err and "boom" in err
+    assert not (tmp_path / "s.json").exists()

@@ -21,9 +21,13 @@ import os
 import sys
 from pathlib import Path
 
-from refrig.files import check_writable_file, write_text_atomic
+from refrig.files import CommandFiles, write_text_atomic
 
 __all__ = ["add_arguments", "run"]
+
+#: Failed runs that are results, not faults: the plant left its valid region, or a variant
+#: cannot hold the scenario's start.
+_PLANT_ERRORS = r"(ValidRegionError|PartialRunError|UnreachableStart):"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -67,8 +71,6 @@ def _controller(spec: str) -> tuple[str, object]:
             raise ValueError(f"--controller {spec!r} is not registered (registered: "
                              f"{', '.join(controller_names())}; or give module:Class)")
         return spec, controller_options(spec)
-    if os.getcwd() not in sys.path:
-        sys.path.insert(0, os.getcwd())
     import_object(spec)  # fails here, in one line, if it cannot be imported
     name = spec.replace(":", ".")
     register_controller(name, spec)
@@ -81,20 +83,35 @@ def run(args: argparse.Namespace) -> int:
     from refrig.benchmark.sweeps import LazyProcessPool
     from refrig.control.parameters import read_params
 
-    outputs = {k: check_writable_file(Path(v), f"--{k}") for k, v in
-               (("csv", args.csv), ("json", args.json), ("plot", args.plot)) if v}
     if args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    # every file is declared (outputs made absolute) before the user's code is imported
+    files = CommandFiles()
+    files.input(args.params, "--params")
+    scenarios = expand_scenarios(args.scenarios)
+    files.inputs([s for s in scenarios if s.endswith(".toml")], "--scenarios")
+    if ":" in args.controller and os.getcwd() not in sys.path:
+        sys.path.insert(0, os.getcwd())  # a user's module:Class from this folder
+    files.module(args.controller, "--controller")
+    outputs = {k: files.output(v, f"--{k}") for k, v in
+               (("csv", args.csv), ("json", args.json), ("plot", args.plot)) if v}
+    cache_dir = files.folder(args.cache_dir, "--cache-dir")
     name, options = _controller(args.controller)
     params = read_params(args.params, name, options) if args.params else {}
-    scenarios = expand_scenarios(args.scenarios)
     conditions = suite_conditions(scenarios, args.noise, args.noise_seeds, args.plant_variants)
     pool = LazyProcessPool(args.workers)
     try:
         table, summary = evaluate(name, params, conditions, executor=pool,
-                                  cache_dir=args.cache_dir, progress=not args.no_progress)
+                                  cache_dir=cache_dir, progress=not args.no_progress)
     finally:
         pool.shutdown()
+    faults = table[(table["controller"] == name) & table["error"].notna()
+                   & ~table["error"].fillna("").str.match(_PLANT_ERRORS)]
+    if not faults.empty:
+        # the controller's own code failed (not the plant leaving its valid region): no
+        # summary of runs that did not happen
+        raise ValueError(f"{args.controller}: {len(faults)} of {len(conditions)} runs failed in "
+                         f"the controller's code; the first: {faults['error'].iloc[0]}")
     print(f"{args.controller} on {len(conditions)} conditions ({len(scenarios)} scenarios)")
     print(summary.round(4).to_string(index=False))
     if "csv" in outputs:
