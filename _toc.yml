@@ -16,6 +16,7 @@ parts:
       - file: book/optimized_tuning
       - file: book/beyond
       - file: book/noise_mismatch
+      - file: book/own_controller
   - caption: Appendix
     chapters:
       - file: book/z_performance

@@ -128,14 +128,17 @@ def summarize_suite(table: pd.DataFrame, label: str, seed: int = 0,
 
 
 def evaluate(controller: str, params: Mapping | None, conditions: Sequence[Condition], *,
-             label: str | None = None, executor=None, cache_dir=None, progress: bool = True
-             ) -> tuple[pd.DataFrame, pd.DataFrame]:
+             label: str | None = None, executor=None, cache_dir=None, cache: bool = True,
+             progress: bool = True) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Run a registered controller on a suite: ``(per-run table, summary)``.
 
     The table is :func:`refrig.benchmark.uncertainty.run_conditions`'s (C1 and C2 rows
-    included); the summary is :func:`summarize_suite`'s for the controller.
+    included); the summary is :func:`summarize_suite`'s for the controller. ``cache=False``
+    runs everything again (the run cache keys a controller by its registered name and
+    parameters, not by the code of a class that changed under the same name).
     """
     label = label or controller
     table = run_conditions({label: (controller, dict(params or {}))}, conditions,
-                           executor=executor, cache_dir=cache_dir, progress=progress)
+                           executor=executor, cache_dir=cache_dir, cache=cache,
+                           progress=progress)
     return table, summarize_suite(table, label)

@@ -353,7 +353,7 @@ def _row(label: str, cond: Condition, outcome: RunOutcome, refs: Mapping) -> dic
 
 def run_conditions(controllers: Mapping[str, tuple[str, Mapping]],
                    conditions: Sequence[Condition], *, executor=None, cache_dir=None,
-                   progress: bool = True) -> pd.DataFrame:
+                   cache: bool = True, progress: bool = True) -> pd.DataFrame:
     """Run every controller in every condition, C1 and C2 with them, and tabulate.
 
     Parameters
@@ -362,7 +362,7 @@ def run_conditions(controllers: Mapping[str, tuple[str, Mapping]],
         ``{label: (registered name, parameters)}``; ``c1`` and ``c2`` are added when absent
         (labels ``c1``, ``c2``).
     conditions : sequence of Condition
-    executor, cache_dir, progress
+    executor, cache_dir, cache, progress
         As for :func:`refrig.benchmark.sweeps.run_many`.
 
     Returns
@@ -379,8 +379,8 @@ def run_conditions(controllers: Mapping[str, tuple[str, Mapping]],
     entries = {"c1": ("c1", {}), "c2": ("c2", {}), **dict(controllers)}
     specs = [c.spec(name, **dict(params)) for c in conditions
              for name, params in entries.values()]
-    out = run_many(specs, cache_dir=cache_dir, executor=executor, progress=progress,
-                   desc="conditions")
+    out = run_many(specs, cache_dir=cache_dir, cache=cache, executor=executor,
+                   progress=progress, desc="conditions")
     n = len(entries)
     rows = []
     for i, cond in enumerate(conditions):
