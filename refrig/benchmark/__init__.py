@@ -9,7 +9,8 @@ a plant variant: its own steady start), :mod:`~refrig.benchmark.runner`
 (the named controllers behind ``--controller``: factories and options),
 :mod:`~refrig.benchmark.noise` (named measurement-noise levels, runs over noise seeds),
 :mod:`~refrig.benchmark.uncertainty` (the conditions of the noise-and-mismatch study, in three
-disjoint sets).
+disjoint sets), :mod:`~refrig.benchmark.suite` (the benchmark suite for any controller,
+``refrig evaluate``).
 """
 
 from refrig._exports import lazy_exports
@@ -19,14 +20,14 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                  "RANDOM_BANDS", "RANDOM_DURATION_S", "RANDOM_LAST_SEGMENT_S", "RANDOM_MIN_GAP_S",
                  "SATURATION_SHORTFALL_K", "STEP_SIZES", "TRAINING_SEEDS", "VALIDATION_SEEDS", "Event",
                  "RitaeWindow", "Scenario", "ScenarioError", "available_scenarios",
-                 "load_scenario", "random_command", "random_scenario", "scenario_dir",
+                 "load_scenario", "random_command", "random_scenario", "scenario_dir", "scenario_path",
                  "training_scenarios", "validation_dir", "validation_header", "validation_path",
                  "validation_scenarios", "write_scenario", "write_training_set",
                  "write_validation_set"),
     "margin": ("DEFAULT_RULE", "MarginReport", "MarginRule", "SegmentMargin", "check_margin",
                "check_segment"),
     "mismatch": ("START_TOLERANCE", "PlantFile", "UnreachableStart", "start_on_plant"),
-    "runner": ("COLUMNS", "PartialRunError", "RunResult", "make_plant", "new_simulator",
+    "runner": ("COLUMNS", "PartialRunError", "PlantLoop", "RunResult", "make_plant", "new_simulator",
                "real_pair", "run_closed_loop", "write_csv_atomic"),
     "indices": ("OUTPUT_COLUMNS", "WEIGHTS", "combined_index", "iae", "iavu", "itae",
                 "output_columns", "ratio", "raw_indices", "relative_indices", "relative_table",
@@ -44,6 +45,8 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
               "parse_noise", "run_noise_seeds", "summarize_seeds", "superheat_sigma_K"),
     "registry": ("ControllerEntry", "added_entries", "controller_names", "controller_options",
                  "make_controller", "register_controller", "restore_entries"),
+    "suite": ("BOOTSTRAP_RESAMPLES", "MAX_VARIANTS", "SCENARIO_SETS", "evaluate",
+              "expand_scenarios", "suite_conditions", "summarize_suite"),
     "uncertainty": ("CONDITION_KINDS", "NOISE_SEEDS", "SCENARIO_SEEDS", "SETS", "VARIANT_SEEDS",
                     "Condition", "check_noise_pair", "check_variant_files", "condition_of_row",
                     "condition_product",
