@@ -31,11 +31,12 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "tuning_figures": ("plot_search_history",),
     "plant_figures": ("failure_kind", "failure_kinds", "step_table"),
     "plant_variants": ("variant_starts_table", "variation_table"),
-    "noise_mismatch": ("CONTROLLERS", "MECHANISMS", "MECHANISMS_FILE", "META_FILE", "NO_VALIDATION",
-                       "RECHECK_COLUMNS", "RECHECK_RTOL", "RUNS_FILE", "VARIANTS_FILE",
-                       "controller_params",
-                       "j_table", "load_stored", "mechanism_conditions", "plot_input_activity",
-                       "plot_j_distributions", "recheck", "run_and_store"),
+    # its CONTROLLERS, RUNS_FILE, META_FILE and RECHECK_* share their names with beyond's and
+    # are reached as noise_mismatch.RUNS_FILE, ...
+    "noise_mismatch": ("MECHANISMS", "MECHANISMS_FILE", "NO_VALIDATION", "VARIANTS_FILE",
+                       "controller_params", "j_table", "load_stored", "mechanism_conditions",
+                       "plot_input_activity", "plot_j_distributions", "recheck",
+                       "run_and_store"),
     "guideline_figures": ("plot_grid_heat",),
     "tuning_studies": ("OVERFIT_MAX", "RATIO_TARGET", "THIRTEEN_SCHEDULE_STUDIES", "StoredStudy",
                        "study_values", "targets_met", "thirteen_schedule_table"),
