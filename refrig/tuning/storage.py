@@ -112,6 +112,8 @@ class SearchSettings:
     plant_files_sha256 : tuple of str
         SHA-256 of each plant file; computed from the files (a value passed is replaced).
 
+    Notes
+    -----
     A search without ``noise`` and ``plant_files`` stores no such entries (:meth:`attrs`), as
     the searches made before them, so those resume as they were.
     """
