@@ -76,3 +76,21 @@ def test_study_controllers_read_their_files():
     name, params = nm.controller_params("rmpc tuned")
     assert name == "rmpc" and "W_du" in params
     assert nm.controller_params("c1") == ("c1", {})
+
+
+def test_mechanism_table_means_per_kind():
+    rows = []
+    for i, label in enumerate(nm.MECHANISMS):
+        rows += [{"controller": label, "kind": "clean", "J_c2": 1.0 + i, "J_c1": 9.0,
+                  "RIAVU2_c1": 9.0}]
+        rows += [{"controller": label, "kind": "sensor", "J_c2": j, "J_c1": 2 * j,
+                  "RIAVU2_c1": 3 * j} for j in (0.5 + i, 0.7 + i)]
+    rows.append({"controller": "other", "kind": "sensor", "J_c2": 99.0, "J_c1": 99.0,
+                 "RIAVU2_c1": 99.0})
+    table = nm.mechanism_table(pd.DataFrame(rows))
+    assert list(table.index) == list(nm.MECHANISMS)
+    first = table.iloc[0]
+    assert first["J vs C2, clean"] == 1.0
+    assert first["J vs C2, noise"] == pytest.approx(0.6)
+    assert first["J vs C1, noise"] == pytest.approx(1.2)
+    assert first["IAVU of N / C1's, noise"] == pytest.approx(1.8)

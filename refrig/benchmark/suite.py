@@ -28,8 +28,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from refrig.benchmark.noise import NOISE_LEVELS, NOISE_SEEDS_MAX, parse_noise
-from refrig.benchmark.uncertainty import Condition, run_conditions, variant_file
+from refrig.benchmark.noise import NOISE_SEEDS_MAX, parse_noise
+from refrig.benchmark.uncertainty import Condition, check_noise_pair, run_conditions, variant_file
 
 #: The named scenario sets (a scenario file is accepted too).
 SCENARIO_SETS = ("pid2018", "capacity-stress", "validation")
@@ -87,9 +87,8 @@ def suite_conditions(scenarios: Sequence[str], noise=None, noise_seeds: int = 0,
                          f"{plant_variants!r}")
     sigma = None
     if noise is not None:
-        sigma = NOISE_LEVELS[noise].sigma if isinstance(noise, str) and noise in NOISE_LEVELS \
-            else parse_noise(str(noise)) if isinstance(noise, str) else noise
-        sigma = tuple(np.broadcast_to(np.asarray(sigma, dtype=float), (2,)))
+        sigma = check_noise_pair(parse_noise(noise) if isinstance(noise, str) else noise,
+                                 "--noise")
     out = [Condition(s) for s in scenarios]
     out += [Condition(s, sigma, seed) for seed in range(1, noise_seeds + 1) for s in scenarios]
     out += [Condition(s, plant_params=str(variant_file(v)))

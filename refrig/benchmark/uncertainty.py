@@ -319,9 +319,25 @@ def condition_of_row(row: Mapping) -> Condition:
                      here(row.get("plant_file")))
 
 
-def _row(label: str, cond: Condition, outcome: RunOutcome, refs: Mapping) -> dict:
-    from refrig.benchmark.indices import raw_indices, relative_indices
+_OUTPUT_KINDS = ("true", "measured")
+
+
+def _judged_scenario(cond: Condition):
+    """The scenario as the runs of ``cond`` ran it: on a plant file, from that plant's start."""
     from refrig.benchmark.scenario import load_scenario
+
+    scenario = load_scenario(cond.scenario)
+    if cond.plant_params is not None:
+        from refrig.benchmark.mismatch import PlantFile
+
+        scenario = PlantFile(cond.plant_params).start(scenario)
+    return scenario
+
+
+def _row(label: str, cond: Condition, outcome: RunOutcome, scenario, ref_raw) -> dict:
+    """One table row; ``ref_raw`` is ``{outputs: {ref: raw indices}}`` of the condition's
+    references, or None when a reference run failed."""
+    from refrig.benchmark.indices import raw_indices, relative_indices
 
     row = {"controller": label, "name": outcome.spec.controller, "kind": cond.kind,
            "scenario": cond.scenario_name, "seed": cond.seed, "variant": cond.variant,
@@ -331,23 +347,18 @@ def _row(label: str, cond: Condition, outcome: RunOutcome, refs: Mapping) -> dic
            "ok": outcome.ok, "unreachable": outcome.unreachable,
            "error": None if outcome.ok else (outcome.error or "").splitlines()[0],
            "solver_failures": outcome.stats.get("failures", 0 if outcome.ok else math.nan)}
-    if not outcome.ok or any(r is None for r in refs.values()):
+    if not outcome.ok or ref_raw is None:
         return row
-    scenario = load_scenario(cond.scenario)
-    if cond.variant is not None:
-        from refrig.benchmark.mismatch import PlantFile
-
-        scenario = PlantFile(cond.plant_params).start(scenario)
-    for outputs in ("true", "measured"):
+    for outputs in _OUTPUT_KINDS:
         raw = raw_indices(outcome.data, scenario, outputs)
-        for ref, ref_data in refs.items():
-            rel = relative_indices(raw, raw_indices(ref_data, scenario, outputs))
-            suffix = "" if outputs == "true" else "_measured"
+        suffix = "" if outputs == "true" else "_measured"
+        for ref, ref_indices in ref_raw[outputs].items():
+            rel = relative_indices(raw, ref_indices)
             row[f"J_{ref}{suffix}"] = rel["J"]
             if outputs == "true" and ref == "c1":
                 row.update({f"{k}_c1": v for k, v in rel.items() if k != "J"})
         if outputs == "true":
-            row.update({k: v for k, v in raw.items()})
+            row.update(raw)
     return row
 
 
@@ -385,8 +396,15 @@ def run_conditions(controllers: Mapping[str, tuple[str, Mapping]],
     rows = []
     for i, cond in enumerate(conditions):
         block = dict(zip(entries, out[i * n:(i + 1) * n], strict=True))
-        refs = {k: (block[k].data if block[k].ok else None) for k in ("c1", "c2")}
-        rows += [_row(label, cond, block[label], refs) for label in entries]
+        scenario, ref_raw = None, None
+        if block["c1"].ok and block["c2"].ok and any(o.ok for o in block.values()):
+            # the scenario (a variant's start) and the references' indices, once per condition
+            from refrig.benchmark.indices import raw_indices
+
+            scenario = _judged_scenario(cond)
+            ref_raw = {outputs: {k: raw_indices(block[k].data, scenario, outputs)
+                                 for k in ("c1", "c2")} for outputs in _OUTPUT_KINDS}
+        rows += [_row(label, cond, block[label], scenario, ref_raw) for label in entries]
     return pd.DataFrame(rows)
 
 

@@ -515,10 +515,9 @@ class OffsetFreeMPC:
             return self.L
         sigma = np.maximum(sigma, self._floor)
         key = tuple(int(v) for v in np.round(4.0 * np.log2(sigma)))
-        if key not in self._gains:
-            self._gains[key] = kalman_gain(self.aug, 2.0 ** (np.array(key) / 4.0),
-                                           self.sigma_x, self.sigma_d)
         self.sigma_hat = 2.0 ** (np.array(key) / 4.0)
+        if key not in self._gains:
+            self._gains[key] = kalman_gain(self.aug, self.sigma_hat, self.sigma_x, self.sigma_d)
         return self._gains[key]
 
     def summary(self) -> dict:
@@ -535,6 +534,5 @@ def make_ofmpc_adaptive(**kwargs) -> OffsetFreeMPC:
     """``ofmpc-adaptive``: ``ofmpc`` with the defaults of
     :data:`~refrig.control.options.OFMPC_ADAPTIVE_OPTIONS` (the sensor level's σ, a filter that
     adapts to the noise it measures over 60 samples)."""
-    defaults = {k: v for k, v in OFMPC_ADAPTIVE_OPTIONS.defaults().items()
-                if v != _D.get(k, object())}
-    return OffsetFreeMPC(**{**defaults, "name": "ofmpc-adaptive", **kwargs})
+    return OffsetFreeMPC(**{**OFMPC_ADAPTIVE_OPTIONS.defaults(), "name": "ofmpc-adaptive",
+                            **kwargs})

@@ -32,6 +32,7 @@ __all__ = [
     "j_table",
     "load_stored",
     "mechanism_conditions",
+    "mechanism_table",
     "plot_input_activity",
     "plot_j_distributions",
     "recheck",
@@ -201,8 +202,8 @@ def recheck(stored: pd.DataFrame, picks: Sequence[tuple[str, int]],
     picks : sequence of (label, row index)
         The rows to re-run: a controller label and the index of the row in ``stored``.
     controllers : mapping, optional
-        ``{label: (name, params)}`` for labels that are not in :data:`CONTROLLERS` (the
-        mechanism rows).
+        ``{label: (name, params)}`` for labels that are neither in :data:`CONTROLLERS` nor in
+        :data:`MECHANISMS`.
 
     Returns
     -------
@@ -216,7 +217,9 @@ def recheck(stored: pd.DataFrame, picks: Sequence[tuple[str, int]],
         if row["controller"] != label:
             raise ValueError(f"row {index} is {row['controller']!r}, not {label!r}")
         cond = condition_of_row(row.to_dict())
-        entry = (controllers or {}).get(label) or controller_params(label)
+        entry = ((controllers or {}).get(label)
+                 or (_mechanism_entries()[label] if label in MECHANISMS
+                     else controller_params(label)))
         fresh = run_conditions({label: entry}, [cond], progress=False)
         fresh = fresh[fresh["controller"] == label].iloc[0]
         for col in RECHECK_COLUMNS:
@@ -227,6 +230,21 @@ def recheck(stored: pd.DataFrame, picks: Sequence[tuple[str, int]],
                          "seed": cond.seed, "variant": cond.variant, "column": col,
                          "stored": a, "fresh": b, "agree": same})
     return pd.DataFrame(rows)
+
+
+def mechanism_table(mech: pd.DataFrame) -> pd.DataFrame:
+    """The mechanism comparison, one row per :data:`MECHANISMS` label: J against C2 clean and
+    under the sensor noise, J against C1 under noise, and the compressor's variation relative to
+    C1's under noise (means over the noise seeds)."""
+    rows = []
+    for label in MECHANISMS:
+        g = mech[mech["controller"] == label]
+        clean, noisy = g[g["kind"] == "clean"], g[g["kind"] == "sensor"]
+        rows.append({"controller": label, "J vs C2, clean": float(clean["J_c2"].mean()),
+                     "J vs C2, noise": float(noisy["J_c2"].mean()),
+                     "J vs C1, noise": float(noisy["J_c1"].mean()),
+                     "IAVU of N / C1's, noise": float(noisy["RIAVU2_c1"].mean())})
+    return pd.DataFrame(rows).set_index("controller")
 
 
 def j_table(runs: pd.DataFrame, value: str = "J_c2", kinds: Sequence[str] | None = None,
