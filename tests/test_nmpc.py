@@ -83,3 +83,62 @@ def test_tracks_a_short_scenario():
         tail = run[(run["t"] > t_end - 10) & (run["t"] <= t_end)]
         assert abs((tail["r1"] - tail["y1"]).mean()) < 0.01
         assert abs((tail["r2"] - tail["y2"]).mean()) < 0.01
+
+
+# --- the offset-free form (nmpc-of): output-bias states in the EKF ---------------------------
+
+VARIANT = Path(__file__).parents[1] / "data" / "generated" / "plants" / "variant-0101.toml"
+
+
+def test_offset_free_options_are_checked():
+    with pytest.raises(ValueError, match="sigma_dy"):
+        NonlinearMPC(sigma_dy=(-0.01, 0.01))
+    with pytest.raises(ValueError, match="both 0"):
+        NonlinearMPC(sigma_dy=(0.0, 0.01))
+    assert make_controller("nmpc-of").name == "nmpc-of"
+
+
+def test_offset_free_start_explains_the_initial_offset_by_the_bias():
+    """At reset the bias is y0 - h(x_ss): a measured start that the nominal equations do not
+    reach at u0 (a mismatched plant) gives no innovation and, with r = y0, no move."""
+    scenario = load_scenario(SHORT)
+    plant = default_plant()
+    u0 = np.asarray(scenario.u0, dtype=float)
+    y_nominal = plant.outputs(plant.steady_state(u0, scenario.disturbances()[0]).x)
+    y0 = y_nominal + np.array([0.4, -0.8])  # a plant 0.4 °C warmer, 0.8 K less superheat
+    c = make_controller("nmpc-of")
+    c.reset(y0, u0, scenario)
+    u = c.step(0.0, y0, y0)
+    # the bias takes the whole offset, so the states stay at the steady state and the plan is
+    # to hold u0; 1e-3 % and 1e-3 Hz are far below one sample's move on an offset of 0.4 °C
+    np.testing.assert_allclose(u, u0, atol=1e-3)
+    plain = make_controller("nmpc")
+    plain.reset(y0, u0, scenario)
+    assert np.abs(plain.step(0.0, y0, y0) - u0).max() > 0.05
+
+
+def test_offset_free_without_bias_states_is_the_plain_nmpc():
+    scenario = load_scenario(SHORT)
+    runs = [run_closed_loop(c, scenario).data for c in
+            (make_controller("nmpc"),
+             make_controller("nmpc-of", sigma_dy=(0.0, 0.0), ekf_r=(0.01, 0.01)))]
+    np.testing.assert_array_equal(runs[0][["u1", "u2", "y1", "y2"]].to_numpy(),
+                                  runs[1][["u1", "u2", "y1", "y2"]].to_numpy())
+
+
+def test_offset_free_tracks_on_a_mismatched_plant():
+    """On a plant variant (the training set's first), the measured outputs reach the references
+    at the end of each segment: the bias closes the gap the model error leaves."""
+    from refrig.benchmark.sweeps import RunSpec, run_many
+
+    spec = RunSpec.make("nmpc-of", scenario=SHORT, plant_params=VARIANT)
+    (out,) = run_many([spec], cache=False, progress=False)
+    assert out.ok, out.error
+    run = out.data
+    assert out.stats["failures"] == 0
+    for t_end in (49.0, 149.0, 300.0):
+        tail = run[(run["t"] > t_end - 10) & (run["t"] <= t_end)]
+        # the bias is a random walk of 0.01 °C and 0.02 K per sample, so after the ~50-s
+        # segments its residual error is a few hundredths; 0.05 is twice what was measured
+        assert abs((tail["r1"] - tail["y1"]).mean()) < 0.05, t_end
+        assert abs((tail["r2"] - tail["y2"]).mean()) < 0.05, t_end

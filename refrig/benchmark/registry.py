@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 from refrig.control.open_loop import OpenLoop
 from refrig.control.options import (
+    NMPC_OF_OPTIONS,
     NMPC_OPTIONS,
     OFMPC_ADAPTIVE_OPTIONS,
     OFMPC_OPTIONS,
@@ -71,6 +72,7 @@ _REGISTRY: dict[str, ControllerEntry] = {
     "rmpc-sci": ControllerEntry("refrig.control.rmpc_variants:make_rmpc_sci", RMPC_SCI_OPTIONS),
     "rmpc-fci": ControllerEntry("refrig.control.rmpc_variants:make_rmpc_fci", RMPC_FCI_OPTIONS),
     "nmpc": ControllerEntry("refrig.control.nmpc:make_nmpc", NMPC_OPTIONS),
+    "nmpc-of": ControllerEntry("refrig.control.nmpc:make_nmpc_offset_free", NMPC_OF_OPTIONS),
 }
 
 #: The names registered at run time (by :func:`register_controller`), which worker processes

@@ -32,9 +32,9 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "rmpc_variants": ("RMPCGeneralizedCI", "make_rmpc_sci", "make_rmpc_fci"),
     "ofmpc": ("OffsetFreeMPC", "make_ofmpc", "make_ofmpc_adaptive"),
     "noise_scale": ("MAD_TO_SIGMA", "NoiseScaleEstimator"),
-    "nmpc": ("NonlinearMPC", "make_nmpc"),
+    "nmpc": ("NonlinearMPC", "make_nmpc", "make_nmpc_offset_free"),
     "options": ("ESTIMATORS", "Option", "Options", "Search", "RMPC_OPTIONS", "RMPC_SCI_OPTIONS",
                 "RMPC_FCI_OPTIONS", "OFMPC_OPTIONS", "OFMPC_ADAPTIVE_OPTIONS",
-                "NMPC_OPTIONS"),
+                "NMPC_OPTIONS", "NMPC_OF_OPTIONS"),
     "parameters": ("ParamsFileError", "read_params", "params_toml"),
 })

@@ -32,6 +32,19 @@ Diehl et al. 2005) of direct multiple shooting with a Gauss-Newton Hessian:
 If the step fails (non-finite numbers, a least-squares failure, or the model evaluated outside
 its valid region), the last input is held, the failure is counted and the guess restarts from
 the estimate.
+
+**Offset-free form** (``sigma_dy > 0``; registered as ``nmpc-of``). The plain ``nmpc`` has no
+disturbance model: on a plant whose parameters differ from its equations, the EKF can only
+explain the output error by moving the states, and the moves computed on that estimate drove
+the plant out of its valid region within the first minute on 18 of the 50 test variants. With
+``sigma_dy`` the EKF also estimates a constant output bias ``d_y`` per output (a random walk of
+``sigma_dy`` per sample), the prediction is ``h(x) + d_y`` held over the horizon, and the bias
+starts at ``y0 - h(x_ss)``: the start of a variant, which the nominal equations do not reach
+at the variant's inputs, is explained by the bias instead of a jump of the states. This is the
+output-disturbance form of offset-free MPC (Muske and Badgwell 2002; Pannocchia and Rawlings
+2003): at a steady state of the loop the measured output equals the reference, whatever the
+mismatch, because the bias is what closes the gap. ``sigma_dy = 0`` is the plain ``nmpc``
+unchanged.
 """
 
 from __future__ import annotations
@@ -155,6 +168,9 @@ class NonlinearMPC:
         EKF process noise per sample, as a fraction of each state's scale.
     ekf_r : tuple
         EKF measurement noise (°C, K).
+    sigma_dy : tuple
+        Random walk per sample of the estimated output biases (°C, K); 0 (the default): no
+        bias states, the plain ``nmpc``.
     u_min, u_max : array_like
         Input bounds.
     plant : Plant, optional
@@ -168,6 +184,7 @@ class NonlinearMPC:
     lm: float = _D["lm"]
     ekf_q: float = _D["ekf_q"]
     ekf_r: tuple = _D["ekf_r"]
+    sigma_dy: tuple = _D["sigma_dy"]
     u_min: np.ndarray | None = None
     u_max: np.ndarray | None = None
     plant: Plant | None = None
@@ -188,6 +205,14 @@ class NonlinearMPC:
             raise ValueError(f"u_min {self.u_min} must be below u_max {self.u_max}")
         if not (self.lm >= 0 and self.ekf_q > 0 and np.all(np.asarray(self.ekf_r) > 0)):
             raise ValueError("lm must be >= 0, ekf_q and ekf_r positive")
+        sigma_dy = np.asarray(self.sigma_dy, dtype=float).ravel()
+        if sigma_dy.shape != (2,) or not np.all(np.isfinite(sigma_dy)) or np.any(sigma_dy < 0):
+            raise ValueError(f"sigma_dy must be 2 finite numbers >= 0 (°C, K), got {self.sigma_dy!r}")
+        if np.any(sigma_dy > 0) and not np.all(sigma_dy > 0):
+            raise ValueError(f"sigma_dy must be both 0 (no bias states) or both positive, got "
+                             f"{self.sigma_dy!r}")
+        self._offset_free = bool(np.all(sigma_dy > 0))
+        self._Qd = np.diag(sigma_dy ** 2)
         funcs = interval_functions(self.plant)
         self._G, self._Y = funcs["G"], funcs["Y"]
         self._Gmap = self._G.map(self.N)
@@ -225,6 +250,14 @@ class NonlinearMPC:
         ss = self.plant.steady_state(u0, self._disturbances[0])
         self._x_hat = ss.x.copy()
         self._P = np.diag((1e-3 * X_SCALE) ** 2)
+        self._dy_hat = np.zeros(2)
+        if self._offset_free:
+            y0 = np.asarray(y0, dtype=float).ravel()
+            if y0.shape != (2,) or not np.all(np.isfinite(y0)):
+                raise ValueError(f"y0 must be 2 finite numbers, got {y0}")
+            self._dy_hat = y0 - np.asarray(self._Y(self._x_hat))[:, 0]
+            self._Pd = np.zeros((N_STATES, 2))
+            self._Pdd = np.diag(np.asarray(self.ekf_r, dtype=float) ** 2)
         self._u_prev = u0.copy()
         self._d_prev = self._disturbances[0].copy()
         self._cold_guess()
@@ -239,6 +272,9 @@ class NonlinearMPC:
 
     def _ekf(self, y) -> None:
         """Predict with the input held over the last sample, then correct with ``y``."""
+        if self._offset_free:
+            self._ekf_offset_free(y)
+            return
         if not self._first:
             x_pred, S = self._G(self._x_hat, self._u_prev, self._d_prev)
             x_pred, A = np.asarray(x_pred).ravel(), np.asarray(S)[:, :N_STATES]
@@ -253,6 +289,31 @@ class NonlinearMPC:
         self._x_hat = self._x_hat + K @ innov
         IKH = np.eye(N_STATES) - K @ H
         self._P = IKH @ self._P @ IKH.T + K @ self._R @ K.T
+
+    def _ekf_offset_free(self, y) -> None:
+        """The EKF on the states and the output biases ``d_y`` (``y = h(x) + d_y``)."""
+        n = N_STATES
+        P = np.block([[self._P, self._Pd], [self._Pd.T, self._Pdd]])
+        if not self._first:
+            x_pred, S = self._G(self._x_hat, self._u_prev, self._d_prev)
+            A = np.eye(n + 2)
+            A[:n, :n] = np.asarray(S)[:, :n]
+            P = A @ P @ A.T
+            P[:n, :n] += self._Q
+            P[n:, n:] += self._Qd
+            self._x_hat = np.asarray(x_pred).ravel()
+        self._first = False
+        YJ = np.asarray(self._Y(self._x_hat))
+        H = np.hstack([YJ[:, 1:], np.eye(2)])
+        innov = y - YJ[:, 0] - self._dy_hat
+        Sinn = H @ P @ H.T + self._R
+        K = np.linalg.solve(Sinn, H @ P).T
+        step = K @ innov
+        self._x_hat = self._x_hat + step[:n]
+        self._dy_hat = self._dy_hat + step[n:]
+        IKH = np.eye(n + 2) - K @ H
+        P = IKH @ P @ IKH.T + K @ self._R @ K.T
+        self._P, self._Pd, self._Pdd = P[:n, :n], P[:n, n:], P[n:, n:]
 
     def _rti(self, d, r) -> tuple[np.ndarray, float]:
         """One Gauss-Newton SQP iteration; returns the controls (2, N) and the solve time."""
@@ -325,7 +386,8 @@ class NonlinearMPC:
             self._ekf(y)
             if not np.all(np.isfinite(self._x_hat)):
                 raise ArithmeticError("the state estimate is not finite")
-            U, solve_s = self._rti(d, r)
+            # the biases held over the horizon: track r - d_y with the model's outputs
+            U, solve_s = self._rti(d, r - self._dy_hat)
             u = U[:, 0].copy()
         except (RuntimeError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             ok, status = False, f"{type(exc).__name__}: {exc}"
@@ -339,6 +401,8 @@ class NonlinearMPC:
                 except (RuntimeError, ValueError, ArithmeticError):
                     self._x_hat = self._Xbar[:, 0].copy()
                 self._P = np.diag((1e-3 * X_SCALE) ** 2)
+                if self._offset_free:
+                    self._Pd = np.zeros((N_STATES, 2))
             self._cold_guess()
         self._u_prev = u.copy()
         self._d_prev = d.copy()
@@ -356,3 +420,11 @@ class NonlinearMPC:
 def make_nmpc(**kwargs) -> NonlinearMPC:
     """Factory for the controller registry (``make_controller('nmpc', ...)``)."""
     return NonlinearMPC(**kwargs)
+
+
+def make_nmpc_offset_free(**kwargs) -> NonlinearMPC:
+    """Factory of ``nmpc-of``: :class:`NonlinearMPC` with output-bias states, its defaults
+    those of :data:`refrig.control.options.NMPC_OF_OPTIONS`."""
+    from refrig.control.options import NMPC_OF_OPTIONS
+
+    return NonlinearMPC(**{**NMPC_OF_OPTIONS.defaults(), "name": "nmpc-of", **kwargs})

@@ -34,6 +34,8 @@ __all__ = [
     "ESTIMATORS",
     "FORMS",
     "KINDS",
+    "NMPC_OF_OPTIONS",
+    "NMPC_OF_SIGMA_DY",
     "NMPC_OPTIONS",
     "NO_MOVE_WEIGHT",
     "OFMPC_ADAPTIVE_OPTIONS",
@@ -56,6 +58,11 @@ FORMS = ("value", "entries", "ratio", "scale", "relative")
 
 #: ``rmpc-sci``'s default tolerance of a settled error, as a fraction of ``e_th``.
 SCI_TOL_RATIO = 0.4
+
+#: ``nmpc-of``'s default random walk of its output biases per sample (°C, K): a fifth of the
+#: sensor classes' σ (:data:`refrig.plant.sensors.SENSOR_SIGMA`), so that one sample's noise
+#: moves the bias little while a model error of 0.5 °C is taken up within a minute or two.
+NMPC_OF_SIGMA_DY = (0.01, 0.02)
 
 #: The move weight that stands for "none" in a search point (the lower end of its range).
 NO_MOVE_WEIGHT = 1e-6
@@ -537,4 +544,16 @@ NMPC_OPTIONS = Options(
            doc="EKF process noise per sample, a fraction of each state's scale"),
     Option("ekf_r", "vector", (0.01, 0.01), 0.0, math.inf, size=2, low_open=True,
            unit="(°C, K)", doc="EKF measurement noise"),
+    Option("sigma_dy", "vector", (0.0, 0.0), 0.0, math.inf, size=2, unit="(°C, K)",
+           doc="random walk per sample of the estimated output biases; 0: no bias states"),
+)
+
+#: Options of ``nmpc-of``, the offset-free ``nmpc`` (output-bias states in its EKF): the EKF's
+#: measurement noise is the sensor classes' (:data:`refrig.plant.sensors.SENSOR_SIGMA`).
+NMPC_OF_OPTIONS = Options(
+    *(NMPC_OPTIONS[name] for name in NMPC_OPTIONS if name not in ("ekf_r", "sigma_dy")),
+    replace(NMPC_OPTIONS["ekf_r"], default=SENSOR_SIGMA,
+            doc="EKF measurement noise; the sensor classes'"),
+    replace(NMPC_OPTIONS["sigma_dy"], default=NMPC_OF_SIGMA_DY, low_open=True,
+            doc="random walk per sample of the estimated output biases"),
 )
