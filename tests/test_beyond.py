@@ -199,3 +199,32 @@ def test_compare_runs_tolerance_nan_and_missing_pairs():
     assert table["agrees"].tolist() == [True, True, True, False]  # NaN = NaN; 1e-5 > 1e-6
     with pytest.raises(ValueError, match="exactly once"):
         beyond.compare_runs([("s", "c")], stored, fresh)
+
+
+def test_cli_needs_an_out_folder_for_a_plant_file(capsys):
+    from refrig.cli.main import main
+
+    variant = Path(__file__).parents[1] / "data" / "generated" / "plants" / "variant-0101.toml"
+    assert main(["data", "beyond", "--plant-params", str(variant)]) == 2
+    assert "--out" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="nominal plant's"):
+        beyond.run_and_store(1, 0, ("c1",), plant_params=variant)
+
+
+def test_study_on_a_plant_file_is_the_conditions_runs_on_it():
+    """run_study on a plant file gives J against C2 as run_conditions does on the same file
+    (the two paths start the variant and run the references each their own way)."""
+    from refrig.benchmark.uncertainty import Condition, run_conditions
+
+    variant = Path(__file__).parents[1] / "data" / "generated" / "plants" / "variant-0101.toml"
+    runs, _, segments = beyond.run_study([SHORT], ["c1"], plant_params=variant, progress=False)
+    other = run_conditions({}, [Condition(str(SHORT), plant_params=str(variant))],
+                           progress=False)
+    j = runs.set_index("controller")["J_vs_C2"]
+    ref = other.set_index("controller")["J_c2"]
+    assert j["c2"] == 1.0
+    assert j["c1"] == pytest.approx(ref["c1"], rel=1e-12)
+    nominal, _, _ = beyond.run_study([SHORT], ["c1"], progress=False)
+    # the variant is another plant: C1 against C2 differs from the nominal plant's
+    assert abs(nominal.set_index("controller")["J_vs_C2"]["c1"] - j["c1"]) > 1e-3
+    assert segments["reachable"].all()

@@ -22,8 +22,10 @@ command that makes it and what it depends on. The generated files, in their depe
 
 And the stored study of the chapter "Beyond the paper" (hours; run it in the background):
 
-``refrig data beyond [--workers N] [--seeds N] [--nmpc-seeds N] [--validation-controllers ...]``
-    :func:`refrig.report.beyond.run_and_store`; ``--sci-candidates`` instead compares
+``refrig data beyond [--workers N] [--seeds N] [--nmpc-seeds N] [--validation-controllers ...] [--plant-params FILE --out DIR]``
+    :func:`refrig.report.beyond.run_and_store`; with ``--plant-params`` the same study on a
+    plant file (every run from that plant's steady state), written to ``--out`` (the stored
+    study is the nominal plant's); ``--sci-candidates`` instead compares
     ``rmpc-sci``'s candidate settled-condition settings on the training scenarios
     (:func:`refrig.report.beyond.store_sci_candidates`).
 
@@ -43,6 +45,7 @@ __all__ = ["add_arguments", "run"]
 
 import argparse
 import sys
+from pathlib import Path
 
 #: The actions, in dependency order, with their one-line help.
 ACTIONS = {
@@ -91,6 +94,13 @@ def _add_beyond_arguments(p: argparse.ArgumentParser) -> None:
                    help="controllers of the study run on the validation seeds (default: all; "
                         "C2 always)")
     p.add_argument("--cache-dir", default=None, help="run cache (default: refrig's)")
+    p.add_argument("--plant-params", default=None, metavar="FILE.toml",
+                   help="run the study on this plant file (e.g. from `refrig plant sample`; "
+                        "every run, the references' too, starts from its steady state); needs "
+                        "--out")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="folder the study is written to (default: data/results/beyond, the "
+                        "nominal plant's study)")
     p.add_argument("--sci-candidates", action="store_true",
                    help="instead: compare rmpc-sci's candidate settled-condition settings on "
                         "the training scenarios and store the table")
@@ -165,6 +175,9 @@ def run_beyond(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise ValueError(f"--workers = {args.workers}: must be >= 1")
     if args.sci_candidates:
+        if args.plant_params is not None or args.out is not None:
+            raise ValueError("--sci-candidates compares on the nominal training scenarios and "
+                             "writes its own table: it takes neither --plant-params nor --out")
         table = beyond.store_sci_candidates(args.workers, args.cache_dir)
         print(beyond.sci_candidate_summary(table).round(4).to_string())
         print(f"chosen by the rule: {beyond.choose_sci_candidate(table)} -> "
@@ -172,10 +185,16 @@ def run_beyond(args: argparse.Namespace) -> int:
         return 0
     chosen = (beyond.CONTROLLERS if args.validation_controllers is None
               else args.validation_controllers)
-    dist = beyond.run_and_store(args.seeds, args.nmpc_seeds, chosen, args.workers, args.cache_dir, command=_beyond_command())
+    if args.plant_params is not None and args.out is None:
+        raise ValueError(f"--plant-params {args.plant_params}: give --out DIR (the stored "
+                         f"study in {beyond.RESULTS_DIR} is the nominal plant's)")
+    folder = beyond.RESULTS_DIR if args.out is None else Path(args.out)
+    dist = beyond.run_and_store(args.seeds, args.nmpc_seeds, chosen, args.workers,
+                                args.cache_dir, command=_beyond_command(), folder=folder,
+                                plant_params=args.plant_params)
     print(dist.round(3).to_string())
-    print(f"wrote {beyond.RUNS_FILE}, {beyond.INDICES_FILE}, {beyond.SEGMENTS_FILE}, "
-          f"{beyond.META_FILE}")
+    names = (beyond.RUNS_FILE, beyond.INDICES_FILE, beyond.SEGMENTS_FILE, beyond.META_FILE)
+    print(f"wrote {', '.join(str(folder / f.name) for f in names)}")
     return 0
 
 

@@ -145,17 +145,19 @@ def segment_end_errors(run: pd.DataFrame, scenario, n_samples: int = END_SAMPLES
     return pd.DataFrame(rows)
 
 
-def reachable_segments(scenario) -> list[bool]:
-    """Whether each segment's references have a steady state with the inputs in the box."""
+def reachable_segments(scenario, plant=None) -> list[bool]:
+    """Whether each segment's references have a steady state with the inputs in the box, on
+    ``plant`` (default: the nominal plant)."""
     from refrig.plant.analysis import reachability, scenario_segments
     from refrig.plant.model import default_plant
 
-    return [r.reachable for r in reachability(default_plant(), scenario_segments(scenario))]
+    plant = default_plant() if plant is None else plant
+    return [r.reachable for r in reachability(plant, scenario_segments(scenario))]
 
 
 def run_study(scenarios: Sequence[str | Path], controllers: Sequence[str] = CONTROLLERS,
-              skip: set | None = None, executor=None, cache_dir=None, progress: bool = True
-              ) -> tuple[pd.DataFrame, pd.DataFrame]:
+              skip: set | None = None, executor=None, cache_dir=None, progress: bool = True,
+              plant_params: str | Path | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Run every controller on every scenario; the per-run and per-segment tables.
 
     Parameters
@@ -169,6 +171,10 @@ def run_study(scenarios: Sequence[str | Path], controllers: Sequence[str] = CONT
         Pairs not to run (their rows are absent); C2 is never skipped.
     executor, cache_dir, progress
         As :func:`refrig.benchmark.sweeps.run_many`.
+    plant_params : str or Path, optional
+        A plant parameter file (``--plant-params``): every run, the references' included, on
+        that plant, each scenario started from its steady state; the segments' reachability is
+        that of this plant. None: the nominal plant.
 
     Returns
     -------
@@ -181,13 +187,22 @@ def run_study(scenarios: Sequence[str | Path], controllers: Sequence[str] = CONT
     ctrls = list(dict.fromkeys(["c1", "c2", *controllers]))
     pairs = [(str(s), c) for s in scenarios for c in ctrls
              if (str(s), c) not in skip or c == "c2"]
-    outcomes = run_many([RunSpec.make(c, scenario=s) for s, c in pairs], executor=executor,
+    pfile = None
+    if plant_params is not None:
+        from refrig.benchmark.mismatch import PlantFile
+
+        pfile = PlantFile(plant_params)
+        plant_params = str(plant_params)
+    outcomes = run_many([RunSpec.make(c, scenario=s, plant_params=plant_params)
+                         for s, c in pairs], executor=executor,
                         cache_dir=cache_dir, progress=progress, desc="beyond")
     by_pair = dict(zip(pairs, outcomes))
     run_rows, index_rows, seg_rows = [], [], []
     for s in dict.fromkeys(str(x) for x in scenarios):
         scenario = load_scenario(s)
-        reach = reachable_segments(scenario)
+        if pfile is not None:
+            scenario = pfile.start(scenario)
+        reach = reachable_segments(scenario, None if pfile is None else pfile.plant)
         ref1, ref2 = by_pair.get((s, "c1")), by_pair[(s, "c2")]
         for c in ctrls:
             if (s, c) not in by_pair:
@@ -430,7 +445,8 @@ def store_study(runs: pd.DataFrame, indices: pd.DataFrame, segments: pd.DataFram
 def run_and_store(seeds: int = len(VALIDATION_SEEDS), nmpc_seeds: int = len(VALIDATION_SEEDS),
                   validation_controllers: Sequence[str] = CONTROLLERS, workers: int = 2,
                   cache_dir=None, command: str = "refrig data beyond",
-                  folder: str | Path = RESULTS_DIR) -> pd.DataFrame:
+                  folder: str | Path = RESULTS_DIR,
+                  plant_params: str | Path | None = None) -> pd.DataFrame:
     """Run the study (pid2018, capacity-stress, the first ``seeds`` validation scenarios) and
     store it (:func:`store_study`); what ``refrig data beyond`` does.
 
@@ -446,6 +462,12 @@ def run_and_store(seeds: int = len(VALIDATION_SEEDS), nmpc_seeds: int = len(VALI
         The run cache (default: refrig's).
     command : str
         The command line stored in the meta file (the one that regenerates the result).
+    folder : str or Path
+        Where the study is written.
+    plant_params : str or Path, optional
+        Run the study on this plant file (:func:`run_study`); the meta file records it and its
+        SHA-256. The stored study of the chapter is the nominal plant's, so a study on a plant
+        file must be written to another ``folder``.
 
     Returns
     -------
@@ -461,6 +483,14 @@ def run_and_store(seeds: int = len(VALIDATION_SEEDS), nmpc_seeds: int = len(VALI
     unknown = [c for c in validation_controllers if c not in CONTROLLERS]
     if unknown:
         raise ValueError(f"--validation-controllers: {unknown} not in {list(CONTROLLERS)}")
+    if plant_params is not None and Path(folder).resolve() == Path(RESULTS_DIR).resolve():
+        raise ValueError(f"--plant-params {plant_params}: the study in {RESULTS_DIR} is the "
+                         "nominal plant's; give --out DIR for a study on a plant file")
+    plant_meta = None
+    if plant_params is not None:
+        from refrig.benchmark.mismatch import PlantFile
+
+        plant_meta = PlantFile(plant_params, jit=False).describe()
     chosen = VALIDATION_SEEDS[:seeds]
     paths = [str(validation_scenario(s)) for s in chosen]
     scenarios = ["pid2018", "capacity-stress", *paths]
@@ -468,10 +498,12 @@ def run_and_store(seeds: int = len(VALIDATION_SEEDS), nmpc_seeds: int = len(VALI
     skip |= {(p, c) for p in paths for c in CONTROLLERS if c not in validation_controllers}
     with LazyProcessPool(workers) as pool:
         runs, indices, segments = run_study(scenarios, CONTROLLERS, skip=skip, executor=pool,
-                                            cache_dir=cache_dir)
+                                            cache_dir=cache_dir, plant_params=plant_params)
     nmpc_run = None
     if "nmpc" in CONTROLLERS:
-        (out,) = run_many([RunSpec.make("nmpc")], cache_dir=cache_dir, progress=False)
+        (out,) = run_many([RunSpec.make("nmpc", plant_params=None if plant_params is None
+                                        else str(plant_params))],
+                          cache_dir=cache_dir, progress=False)
         nmpc_run = out.data if out.ok else None
     meta = {"command": command,
             "scenarios": ["pid2018", "capacity-stress"] + [f"seed-{s}" for s in chosen],
@@ -481,6 +513,8 @@ def run_and_store(seeds: int = len(VALIDATION_SEEDS), nmpc_seeds: int = len(VALI
             "nmpc_validation_seeds": (list(chosen[:nmpc_seeds])
                                       if "nmpc" in validation_controllers else []),
             "controllers": list(CONTROLLERS), "end_samples": END_SAMPLES}
+    if plant_meta is not None:
+        meta["plant_params"] = plant_meta
     store_study(runs, indices, segments, meta, nmpc_run, folder)
     return distribution(runs, [f"seed-{s}" for s in chosen])
 
