@@ -87,10 +87,23 @@ def test_mechanism_table_means_per_kind():
                   "RIAVU2_c1": 3 * j} for j in (0.5 + i, 0.7 + i)]
     rows.append({"controller": "other", "kind": "sensor", "J_c2": 99.0, "J_c1": 99.0,
                  "RIAVU2_c1": 99.0})
-    table = nm.mechanism_table(pd.DataFrame(rows))
+    # the variant rows: one run ended early (no J), one variant unreachable (left out)
+    for label in nm.VARIANT_MECHANISMS:
+        rows += [{"controller": label, "kind": "variant", "J_c2": j, "ok": ok,
+                  "unreachable": unreach}
+                 for j, ok, unreach in ((0.4, True, False), (0.8, True, False),
+                                        (np.nan, False, False), (np.nan, False, True))]
+    table = pd.DataFrame(rows)
+    table["ok"] = table["ok"].fillna(True).astype(bool)
+    table["unreachable"] = table["unreachable"].fillna(False).astype(bool)
+    table = nm.mechanism_table(table)
     assert list(table.index) == list(nm.MECHANISMS)
     first = table.iloc[0]
     assert first["J vs C2, clean"] == 1.0
     assert first["J vs C2, noise"] == pytest.approx(0.6)
     assert first["J vs C1, noise"] == pytest.approx(1.2)
     assert first["IAVU of N / C1's, noise"] == pytest.approx(1.8)
+    assert np.isnan(first["J vs C2, variants"]) and first["variants ended early"] is None
+    on_variants = table.loc[nm.VARIANT_MECHANISMS[1]]
+    assert on_variants["J vs C2, variants"] == pytest.approx(0.6)
+    assert on_variants["variants ended early"] == 1

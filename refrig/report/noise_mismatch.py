@@ -3,8 +3,9 @@ of :mod:`refrig.benchmark.uncertainty`, stored under :data:`refrig.paths.NOISE_R
 re-checked at build time.
 
 Regenerate it (9 controllers on the 61 conditions of ``pid2018``, all but the nonlinear MPC on
-the 50 validation scenarios under noise, and the mechanism comparison; about 40 minutes, most of
-it the nonlinear MPC; run it in the background)::
+the 50 validation scenarios under noise, and the mechanism comparison, the nonlinear MPC's with
+and without its output biases also on the 50 variants; about an hour, most of it the nonlinear
+MPC; run it in the background)::
 
     refrig data noise --workers 2
 
@@ -28,6 +29,7 @@ __all__ = [
     "RECHECK_RTOL",
     "RUNS_FILE",
     "VARIANTS_FILE",
+    "VARIANT_MECHANISMS",
     "controller_params",
     "j_table",
     "load_stored",
@@ -66,7 +68,7 @@ CONTROLLERS: dict[str, tuple[str, str | None]] = {
                        str((TUNING_RESULTS_DIR / "rmpc-sci_best.toml").relative_to(REPO_ROOT))),
     "rmpc-fci": ("rmpc-fci", None),
     "ofmpc": ("ofmpc", None),
-    "nmpc": ("nmpc", None),
+    "nmpc-of": ("nmpc-of", None),
     "ofmpc-adaptive": ("ofmpc-adaptive",
                        str((NOISE_RESULTS_DIR / "ofmpc-adaptive_best.toml").relative_to(REPO_ROOT))),
 }
@@ -74,7 +76,7 @@ CONTROLLERS: dict[str, tuple[str, str | None]] = {
 #: The controllers not run on the 50 validation scenarios: the nonlinear MPC takes about half a
 #: minute per run, and the question of those scenarios is whether the best linear controller's
 #: lead holds on schedules it was not chosen on.
-NO_VALIDATION = ("nmpc",)
+NO_VALIDATION = ("nmpc-of",)
 
 #: What each mechanism buys: ``{label: (controller label of CONTROLLERS, changed options)}``,
 #: run on :func:`mechanism_conditions`. The first group takes one mechanism away from the
@@ -89,7 +91,14 @@ MECHANISMS: dict[str, tuple[str, dict]] = {
     "  + Kalman filter": ("rmpc tuned", {"estimator": "kalman"}),
     "  + Kalman filter, filtered condition": ("rmpc tuned",
                                               {"estimator": "kalman", "ci_filter_s": 5.0}),
+    "nmpc-of": ("nmpc-of", {}),
+    # exactly the plain nmpc of the chapter "Beyond the paper" (tests/test_nmpc.py)
+    "  no output biases (nmpc)": ("nmpc-of", {"sigma_dy": (0.0, 0.0), "ekf_r": (0.01, 0.01)}),
 }
+
+#: The mechanisms also run on the test set's plant variants: what the nonlinear MPC's output
+#: biases buy is seen on a plant that differs from its equations.
+VARIANT_MECHANISMS = ("nmpc-of", "  no output biases (nmpc)")
 
 RUNS_FILE = NOISE_RESULTS_DIR / "noise_test_runs.csv"
 MECHANISMS_FILE = NOISE_RESULTS_DIR / "noise_mechanisms.csv"
@@ -115,14 +124,17 @@ def controller_params(label: str, controllers: Mapping = CONTROLLERS) -> tuple[s
     return name, read_params(REPO_ROOT / path, name, controller_options(name))
 
 
-def mechanism_conditions() -> list[Condition]:
-    """``pid2018`` clean and under the sensor noise at the test set's noise seeds."""
-    return set_conditions("test", kinds=("clean", "sensor"), validation=False)
+def mechanism_conditions(variants: bool = False) -> list[Condition]:
+    """``pid2018`` clean and under the sensor noise at the test set's noise seeds; with
+    ``variants``, on the test set's plant variants instead."""
+    kinds = ("variant",) if variants else ("clean", "sensor")
+    return set_conditions("test", kinds=kinds, validation=False)
 
 
-def _mechanism_entries() -> dict[str, tuple[str, dict]]:
+def _mechanism_entries(labels: Sequence[str] = tuple(MECHANISMS)) -> dict[str, tuple[str, dict]]:
     out = {}
-    for label, (base, changes) in MECHANISMS.items():
+    for label in labels:
+        base, changes = MECHANISMS[label]
         name, params = controller_params(base)
         out[label] = (name, {**params, **changes})
     return out
@@ -154,8 +166,12 @@ def run_and_store(workers: int = 2, labels: Sequence[str] | None = None, cache_d
         runs = pd.concat([runs, val], ignore_index=True)
         mech = run_conditions(_mechanism_entries(), mechanism_conditions(), executor=pool,
                               cache_dir=cache_dir)
+        mech_var = run_conditions(_mechanism_entries(VARIANT_MECHANISMS),
+                                  mechanism_conditions(variants=True), executor=pool,
+                                  cache_dir=cache_dir)
     finally:
         pool.shutdown()
+    mech = pd.concat([mech, mech_var], ignore_index=True)
     mech = mech[mech["controller"].isin(list(MECHANISMS))]
     from refrig.benchmark.scenario import load_scenario
     from refrig.benchmark.uncertainty import VARIANT_SEEDS
@@ -235,16 +251,28 @@ def recheck(stored: pd.DataFrame, picks: Sequence[tuple[str, int]],
 def mechanism_table(mech: pd.DataFrame) -> pd.DataFrame:
     """The mechanism comparison, one row per :data:`MECHANISMS` label: J against C2 clean and
     under the sensor noise, J against C1 under noise, and the compressor's variation relative to
-    C1's under noise (means over the noise seeds)."""
+    C1's under noise (means over the noise seeds); for the labels run on the variants
+    (:data:`VARIANT_MECHANISMS`), the median J against C2 over the variants whose run ended
+    (NaN for the others) and the number of runs that ended early (None for the others)."""
     rows = []
     for label in MECHANISMS:
         g = mech[mech["controller"] == label]
         clean, noisy = g[g["kind"] == "clean"], g[g["kind"] == "sensor"]
+        var = g[(g["kind"] == "variant") & ~g["unreachable"].astype(bool)]
         rows.append({"controller": label, "J vs C2, clean": float(clean["J_c2"].mean()),
                      "J vs C2, noise": float(noisy["J_c2"].mean()),
                      "J vs C1, noise": float(noisy["J_c1"].mean()),
-                     "IAVU of N / C1's, noise": float(noisy["RIAVU2_c1"].mean())})
-    return pd.DataFrame(rows).set_index("controller")
+                     "IAVU of N / C1's, noise": float(noisy["RIAVU2_c1"].mean()),
+                     "J vs C2, variants": (
+                         float(var.loc[var["ok"].astype(bool), "J_c2"].median()) if len(var)
+                         else np.nan),
+                     "variants ended early": (int((~var["ok"].astype(bool)).sum())
+                                              if len(var) else None)})
+    table = pd.DataFrame(rows).set_index("controller")
+    # a count, blank where the mechanism did not run on the variants (not a float column)
+    table["variants ended early"] = pd.Series([r["variants ended early"] for r in rows],
+                                              index=table.index, dtype=object)
+    return table
 
 
 def j_table(runs: pd.DataFrame, value: str = "J_c2", kinds: Sequence[str] | None = None,
