@@ -18,6 +18,8 @@ Commands check their outputs with :func:`check_writable_file` before any computa
   folder does not exist is refused;
 * a destination that is one of the command's input files (compared after resolving links, and
   as the same inode for hard links) is refused;
+* a destination inside the data of an installed package (``site-packages/refrig/_data``) is
+  refused (:func:`refrig.paths.check_writable`): only a source checkout writes ``data/``;
 * a destination that is a *stream* -- a character device (``/dev/null``, a terminal), a FIFO,
   or a file descriptor (``/dev/stdout``, ``/dev/fd/N``, ``/proc/...``) -- is written to as a
   stream, never replaced: the content is made in full in a private temporary folder first, then
@@ -64,6 +66,8 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
+
+from refrig.paths import check_writable as _check_not_installed_data
 
 __all__ = [
     "MAX_INPUT_BYTES",
@@ -211,6 +215,7 @@ def check_writable_file(path: str | Path, option: str,
     if path.is_dir():
         raise ValueError(f"{option} {path}: is a directory, expected a file name")
     target = _target(path)
+    _check_not_installed_data(target, option)
     if target.is_dir():
         raise ValueError(f"{option} {path}: links to the directory {target}, expected a file")
     if target.exists() and _kind(target.stat().st_mode) is not None:
@@ -459,6 +464,7 @@ def check_writable_dir(path: str | Path, option: str) -> Path:
     path = Path(path)
     if not path.is_dir():
         raise ValueError(f"{option} {path}: no such folder")
+    _check_not_installed_data(path, option)
     if not (_writable(path) and os.access(path, os.X_OK)):
         raise ValueError(f"{option} {path}: folder is not writable")
     return path
@@ -487,13 +493,15 @@ def write_atomic(path: str | Path, write: Callable[[Path], object]) -> Path:
     Raises
     ------
     ValueError
-        If ``path`` exists and is not writable.
+        If ``path`` exists and is not writable, or is in the data of an installed package
+        (:func:`refrig.paths.check_writable`).
     """
     path = Path(path)
     if is_stream(path):
         _write_stream(path, write)
         return path
     target = _target(path)
+    _check_not_installed_data(target, "writing")
     if target.exists():
         if not _writable(target):
             raise ValueError(f"{path}: the file is not writable (read-only); refusing to "

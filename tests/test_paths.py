@@ -61,3 +61,45 @@ def test_data_readme_names_every_file_and_folder():
     for kind in sorted(p for p in DATA_DIR.iterdir() if p.is_dir()):
         for entry in sorted(kind.iterdir()):
             assert f"{entry.relative_to(DATA_DIR).as_posix()}" in text, entry
+
+
+@pytest.fixture
+def installed(monkeypatch):
+    """refrig.paths as in an installed package (its data read-only), on this checkout's data."""
+    from refrig import paths
+
+    monkeypatch.setattr(paths, "SOURCE_CHECKOUT", False)
+    return paths
+
+
+@pytest.mark.parametrize(("argv", "words"), [
+    (["data", "baselines"], "refrig data: error: refrig data baselines writes into data/"),
+    (["identify"], "refrig identify: error: --out "),
+    (["calibrate"], "refrig calibrate: error: --out "),
+])
+def test_an_installed_package_refuses_to_write_its_data_in_one_line(installed, argv, words,
+                                                                    capsys):
+    from refrig.cli.main import main
+
+    before = {p: p.stat().st_mtime_ns for p in DATA_DIR.rglob("*") if p.is_file()}
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(words) and "needs a source checkout" in err and "\n" not in err, err
+    assert {p: p.stat().st_mtime_ns for p in DATA_DIR.rglob("*") if p.is_file()} == before
+
+
+def test_the_write_check_is_only_for_the_installed_data(installed, tmp_path):
+    installed.check_writable(tmp_path / "x.csv", "--out")  # anywhere else: fine
+    with pytest.raises(installed.InstalledDataError, match="--out .*parameters.toml: is in the "
+                       "data installed with refrig"):
+        installed.check_writable(installed.PLANT_PARAMETERS_FILE, "--out")
+    with pytest.raises(installed.InstalledDataError, match="needs a source checkout"):
+        installed.require_source_checkout("refrig data model")
+
+
+def test_a_source_checkout_writes_its_data():
+    from refrig import paths
+
+    assert paths.SOURCE_CHECKOUT
+    paths.check_writable(paths.PLANT_PARAMETERS_FILE, "--out")  # no error
+    paths.require_source_checkout("refrig data model")

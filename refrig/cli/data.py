@@ -97,9 +97,12 @@ def _add_beyond_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from refrig.paths import require_source_checkout
+
     action = getattr(args, "action", None)
     if action is None:
         raise ValueError(f"an action is required: {', '.join(ACTIONS)}")
+    require_source_checkout(f"refrig data {action}")  # it regenerates the checkout's data/
     return {"baselines": run_baselines, "model": run_model, "scenarios": run_scenarios,
             "variants": run_variants, "beyond": run_beyond, "noise": run_noise}[action](args)
 
