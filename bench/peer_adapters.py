@@ -33,6 +33,7 @@ import numpy as np
 
 from refrig.control.lti import zoh_discretize
 from refrig.control.ocp import CondensedQP, van_loan_gramian
+from refrig.extras import require
 
 IPOPT_TOL = 1e-10
 
@@ -114,7 +115,7 @@ def casadi_opti_solver(p: dict):
 
 
 def do_mpc_solver(p: dict):
-    import do_mpc
+    do_mpc = require("bench", "do_mpc", "the do-mpc peer of bench/peers.py")
 
     model = do_mpc.model.Model("discrete", "SX")
     x = model.set_variable("_x", "x", shape=(p["n"], 1))

@@ -19,4 +19,5 @@ def test_the_package_imports_without_gymnasium_and_refrig_gym_names_the_extra():
             "else:\n    print('imported')\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=ROOT, check=True)
-    assert "pip install refrig[gym]" in out.stdout, out.stdout + out.stderr
+    assert "refrig.gym needs the 'gym' extra: pip install 'refrig[gym]'" in out.stdout, (
+        out.stdout + out.stderr)

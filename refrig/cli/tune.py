@@ -59,6 +59,7 @@ from refrig.cli.run import (
     plant_file,
     start_or_report,
 )
+from refrig.extras import require
 from refrig.files import (
     CommandFiles,
     InputFileError,
@@ -154,10 +155,9 @@ def _executor(args):
 
         pool = LazyProcessPool(workers)
         return pool, pool.shutdown
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError as exc:
-        raise ValueError(f"--dask needs the distributed package: {exc}") from None
+    require("tune", "distributed", "refrig tune --dask")
+    from distributed import Client, LocalCluster
+
     if args.dask == _LOCAL:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=None)
@@ -178,7 +178,9 @@ def _executor(args):
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``refrig tune``; raises ValueError on bad input (exit code 2)."""
+    """Run ``refrig tune``; raises ValueError on bad input (exit code 2), and
+    :class:`refrig.extras.MissingExtraError` (a ValueError) without Optuna."""
+    require("tune", "optuna", "refrig tune")
     from refrig.benchmark.noise import parse_noise
     from refrig.benchmark.registry import controller_options
     from refrig.control.parameters import params_toml

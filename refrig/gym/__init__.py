@@ -6,7 +6,7 @@ scenario, noise level or plant variant is a keyword of ``gymnasium.make`` or of
 :class:`~refrig.gym.env.RefrigEnv`. Modules: :mod:`~refrig.gym.env` (the environment, its
 reward and the score of an episode), :mod:`~refrig.gym.registration` (the registered id).
 
-Gymnasium is an optional dependency (``pip install refrig[gym]``): ``import refrig`` works
+Gymnasium is an optional dependency (``pip install 'refrig[gym]'``): ``import refrig`` works
 without it, ``import refrig.gym`` says what to install.
 """
 

@@ -20,15 +20,12 @@ def require_gymnasium():
 
     Raises
     ------
-    ImportError
-        If Gymnasium is not installed: ``pip install refrig[gym]``.
+    refrig.extras.MissingExtraError
+        An ImportError, if Gymnasium is not installed: ``pip install 'refrig[gym]'``.
     """
-    try:
-        import gymnasium
-    except ImportError as exc:
-        raise ImportError("refrig.gym needs Gymnasium, which is not installed: "
-                          "pip install refrig[gym]") from exc
-    return gymnasium
+    from refrig.extras import require
+
+    return require("gym", "gymnasium", "refrig.gym")
 
 
 def register_envs() -> None:
