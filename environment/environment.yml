@@ -33,3 +33,5 @@ dependencies:
       - distributed==2026.11.0
       - hypothesis==6.170.15
       - gymnasium==1.4.0
+      - build==1.6.1
+      - check-wheel-contents==0.6.3
