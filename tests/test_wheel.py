@@ -21,7 +21,10 @@ BUILD_FILES = ("pyproject.toml", "setup.py", "MANIFEST.in", "README.md")
 
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> list[str]:
-    pytest.importorskip("setuptools")
+    # the build tools of this environment (no download): setuptools, and before 70.1 wheel
+    setuptools = pytest.importorskip("setuptools")
+    if tuple(int(v) for v in setuptools.__version__.split(".")[:2]) < (70, 1):
+        pytest.importorskip("wheel")
     tree = tmp_path_factory.mktemp("tree")
     for name in BUILD_FILES:
         shutil.copy2(paths.REPO_ROOT / name, tree / name)
