@@ -10,7 +10,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.refrig-installed
 NBVAL_DIR := .nbval
 
-.PHONY: book test lint venv clean data data-baselines data-model data-variants data-scenarios \
+.PHONY: book test lint venv clean data data-properties data-baselines data-model data-variants data-scenarios \
 	tuning-data tuning-data-13 data-beyond data-peers noise-tuning data-noise
 
 venv: $(STAMP)
@@ -49,14 +49,17 @@ test: $(STAMP)
 
 # The files of data/ that commands make, in dependency order (data/README.md lists every file of
 # data/ with its kind, its command and what it depends on):
-#   data-baselines -> data-model -> data-scenarios -> tuning-data (tuning-data-13) -> data-beyond
+#   data-properties -> data-baselines -> data-model -> data-scenarios -> tuning-data (tuning-data-13) -> data-beyond
 #   -> data-peers
 # `make data` runs the generated ones (baselines, model, plant variants, scenarios; each study target runs it
 # first), which take about two minutes and must give the committed files back byte for byte
 # (check with `git status`). The stored studies are their own targets, hours of runs:
 # tuning-data (about 80 min), data-beyond (hours) and data-peers (minutes; it needs the peer
 # tools of `pip install -e .[bench]`).
-data: data-baselines data-model data-variants data-scenarios
+data: data-properties data-baselines data-model data-variants data-scenarios
+
+data-properties: $(STAMP)
+	$(BIN)/refrig data properties
 
 data-baselines: $(STAMP)
 	$(BIN)/refrig data baselines

@@ -36,6 +36,8 @@ __all__ = [
     "PLANT_DIR",
     "PLANT_PARAMETERS_FILE",
     "PLANT_VARIANTS_DIR",
+    "PROPERTIES_DIR",
+    "PROPERTY_SAMPLES_FILE",
     "PUBLISHED_DIR",
     "REPO_ROOT",
     "RESULTS_DIR",
@@ -102,6 +104,10 @@ TRAINING_SCENARIOS_DIR: Path = GENERATED_SCENARIOS_DIR / "training"
 #: The plant variants of the noise-and-mismatch study, one parameter file per seed
 #: (``refrig data variants``; refrig.benchmark.uncertainty names the seeds).
 PLANT_VARIANTS_DIR: Path = GENERATED_DIR / "plants"
+#: The CoolProp values the R404A property fits are made of (``refrig data properties``), so that
+#: the plant is the same whatever CoolProp is installed.
+PROPERTIES_DIR: Path = GENERATED_DIR / "properties"
+PROPERTY_SAMPLES_FILE: Path = PROPERTIES_DIR / "r404a_samples.npz"
 #: The frozen baselines C1 and C2 (``refrig data baselines``).
 BASELINES_DIR: Path = GENERATED_DIR / "baselines"
 #: The identified model (``refrig data model``).
@@ -109,8 +115,8 @@ MODELS_DIR: Path = GENERATED_DIR / "models"
 IDENTIFIED_MODEL_FILE: Path = MODELS_DIR / "identified_4th_order.json"
 #: The folders whose files change what a closed-loop run computes (the run cache's key hashes
 #: them; a run's own scenario file is hashed with its spec).
-RUN_INPUT_DIRS: tuple[Path, ...] = (PLANT_DIR, BASELINES_DIR, MODELS_DIR, SCENARIOS_DIR,
-                                    VALIDATION_SCENARIOS_DIR)
+RUN_INPUT_DIRS: tuple[Path, ...] = (PLANT_DIR, PROPERTIES_DIR, BASELINES_DIR, MODELS_DIR,
+                                    SCENARIOS_DIR, VALIDATION_SCENARIOS_DIR)
 #: The stored tuning studies (journals, best parameter sets, trial tables, validation runs).
 TUNING_RESULTS_DIR: Path = RESULTS_DIR / "tuning"
 #: The stored beyond-the-paper study (runs, indices, segment errors, metadata).
@@ -121,7 +127,8 @@ NOISE_RESULTS_DIR: Path = RESULTS_DIR / "noise"
 #: The stored side-by-side timing of refrig and the peer MPC tools (``bench/peers.py --write``).
 PEERS_FILE: Path = RESULTS_DIR / "bench" / "peers.json"
 #: What a wheel carries (as ``refrig/_data/input`` and ``refrig/_data/generated``): every file
-#: a run reads (the plant's parameters, the paper's numbers, the named scenarios, the baselines,
+#: a run reads (the plant's parameters and property samples, the paper's numbers, the named
+#: scenarios, the baselines,
 #: the identified model, the validation and training scenarios, the plant variants); not the
 #: stored studies (``data/results``), which only the book and the studies read.
 PACKAGED_DATA_DIRS: tuple[Path, ...] = (INPUT_DIR, GENERATED_DIR)

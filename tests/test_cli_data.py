@@ -15,7 +15,8 @@ from refrig.paths import TRAINING_SCENARIOS_DIR, VALIDATION_SCENARIOS_DIR
 
 def test_an_action_is_required(capsys):
     assert main(["data"]) == 2
-    assert "baselines, model, scenarios, variants, beyond, noise" in capsys.readouterr().err
+    assert ("properties, baselines, model, scenarios, variants, beyond, noise"
+            in capsys.readouterr().err)
 
 
 def test_training_and_validation_scenarios_regenerate_byte_identical(tmp_path):

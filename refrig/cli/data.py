@@ -2,8 +2,14 @@
 
 ``data/README.md`` lists every file of ``data/`` with its kind (input, generated, result), the
 command that makes it and what it depends on. The generated files, in their dependency order
-(``make data`` runs the first four):
+(``make data`` runs the first five):
 
+``refrig data properties``
+    The CoolProp values the R404A property fits are made of
+    (:func:`refrig.plant.properties.sample_coolprop`) into
+    ``refrig.paths.PROPERTY_SAMPLES_FILE``, so that the plant is the same whatever CoolProp is
+    installed; depends on the fits' settings in :mod:`refrig.plant.properties` and on CoolProp
+    (the pinned version).
 ``refrig data baselines``
     C1 and C2 tuned on the plant and frozen (:func:`refrig.benchmark.baselines.freeze_baselines`)
     into ``refrig.paths.BASELINES_DIR``; depends on the plant's parameters.
@@ -46,6 +52,7 @@ import sys
 
 #: The actions, in dependency order, with their one-line help.
 ACTIONS = {
+    "properties": "sample CoolProp for the R404A property fits (data/generated/properties)",
     "baselines": "tune C1 and C2 on the plant and freeze them (data/generated/baselines)",
     "model": "identify the 4th-order model (as `refrig identify`; data/generated/models)",
     "scenarios": "write the validation (1001-1050) and training (2001-2012) scenarios",
@@ -103,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     if action is None:
         raise ValueError(f"an action is required: {', '.join(ACTIONS)}")
     require_source_checkout(f"refrig data {action}")  # it regenerates the checkout's data/
-    return {"baselines": run_baselines, "model": run_model, "scenarios": run_scenarios,
+    return {"properties": run_properties, "baselines": run_baselines, "model": run_model, "scenarios": run_scenarios,
             "variants": run_variants, "beyond": run_beyond, "noise": run_noise}[action](args)
 
 
@@ -132,6 +139,18 @@ def run_noise(args: argparse.Namespace) -> int:
     print(summary.round(3).to_string())
     print(f"wrote {noise_mismatch.RUNS_FILE}, {noise_mismatch.MECHANISMS_FILE}, "
           f"{noise_mismatch.META_FILE}")
+    return 0
+
+
+def run_properties(args: argparse.Namespace) -> int:
+    from refrig.files import CommandFiles, write_bytes_atomic
+    from refrig.paths import PROPERTIES_DIR, PROPERTY_SAMPLES_FILE
+    from refrig.plant.properties import coolprop_version, sample_coolprop, samples_bytes
+
+    PROPERTIES_DIR.mkdir(parents=True, exist_ok=True)
+    out = CommandFiles().output(PROPERTY_SAMPLES_FILE, "the samples file", streams=False)
+    write_bytes_atomic(samples_bytes(sample_coolprop()), out)
+    print(f"wrote the R404A samples of CoolProp {coolprop_version()} to {out}")
     return 0
 
 

@@ -13,8 +13,13 @@ the fitted domain is a rectangle that hugs the dome. Outside a fit's rectangle t
 valid: :meth:`R404A.coordinate_ranges` gives the rectangles, and
 :meth:`refrig.plant.model.Plant.check_state` names the quantity that leaves one.
 
-The fits are cached as ``.npz`` under ``$REFRIG_CACHE`` (default ``~/.cache/refrig``), keyed by
-the CoolProp version and the fit settings; they rebuild in a few seconds when missing. The file
+CoolProp's values at the fits' nodes are stored in ``data/generated/properties``
+(:data:`refrig.paths.PROPERTY_SAMPLES_FILE`, ``refrig data properties``, with the pinned
+CoolProp), so that the fits, and every result, are the same whatever CoolProp is installed (a
+newer CoolProp moves the saturation fits by about 1e-7 and J by about 1e-8); without that file
+the installed CoolProp is sampled. The fits are cached as ``.npz`` under ``$REFRIG_CACHE``
+(default ``~/.cache/refrig``), keyed by what they are made of (the samples' hash, or the CoolProp
+version) and the fit settings; they rebuild in a few seconds when missing. The file
 carries its format, the settings, the refrig version and a SHA-256 hash of its content, and is
 verified on every load: a file that is unreadable, incomplete or altered is rebuilt with one
 warning line (see ``_load_arrays``).
@@ -59,8 +64,14 @@ __all__ = [
     "cache_dir",
     "coolprop_version",
     "fit_cache_path",
+    "fit_samples",
     "glycol_properties",
     "r404a",
+    "read_samples",
+    "sample_coolprop",
+    "samples_bytes",
+    "samples_source",
+    "stored_samples",
 ]
 
 FLUID = "R404A"
@@ -180,7 +191,7 @@ def _settings() -> dict:
         "dh": (DH_VAP_LOW_J_KG, DH_VAP_HIGH_J_KG, DH_LIQ_HIGH_J_KG, DS_VAP_HIGH_J_KGK),
         "deg": (_DEG_SAT, _DEG_2D),
         "fit_version": _FIT_VERSION,
-        "coolprop": coolprop_version(),
+        "source": samples_source(),
     }
 
 
@@ -201,18 +212,32 @@ def cache_dir() -> Path:
     return path
 
 
-def _build_arrays() -> dict[str, np.ndarray]:
+#: Nodes of the samples: Chebyshev points in ln p for the saturation fits, and a grid of them
+#: per single-phase fit.
+_N_SAT = 80
+_N_2D = 34
+
+
+def sample_coolprop() -> dict[str, np.ndarray]:
+    """The CoolProp values the fits are made of (about half a minute).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        By fit name (as the fits): the saturation values at :data:`_N_SAT` nodes in ln p (K,
+        J/kg, kg/m3, ln of kg/m3, J/(kg K)), and the single-phase values on grids of
+        :data:`_N_2D` x :data:`_N_2D` nodes (ln p, normalised distance from saturation).
+        :data:`refrig.paths.PROPERTY_SAMPLES_FILE` stores them (``refrig data properties``).
+    """
     import CoolProp.CoolProp as CP
 
     AS = CP.AbstractState("HEOS", FLUID)
-    arrays: dict[str, np.ndarray] = {}
+    samples: dict[str, np.ndarray] = {}
     s_lo, s_hi = np.log(P_LOW_PA), np.log(P_HIGH_PA)
-    s_all = tuple(np.log(P_SATURATION_PA))
 
     # Saturation over the whole pressure range (one fit each, smooth in ln p).
-    s_nodes = _nodes(*s_all, 80)
-    sat = {k: [] for k in ("T_bub", "T_dew", "h_f", "h_g", "rho_f", "ln_rho_g", "s_g")}
-    for s in s_nodes:
+    sat = {k: [] for k in _SAT_KEYS}
+    for s in _nodes(*np.log(P_SATURATION_PA), _N_SAT):
         p = np.exp(s)
         AS.update(CP.PQ_INPUTS, p, 0.0)
         sat["T_bub"].append(AS.T())
@@ -223,9 +248,7 @@ def _build_arrays() -> dict[str, np.ndarray]:
         sat["h_g"].append(AS.hmass())
         sat["ln_rho_g"].append(np.log(AS.rhomass()))
         sat["s_g"].append(AS.smass())
-    for k, v in sat.items():
-        c = _fit1d(s_nodes, np.array(v), *s_all, _DEG_SAT)
-        arrays[f"sat_{k}"] = np.r_[c.a, c.b, c.coef]
+    samples.update({f"sat_{k}": np.array(v) for k, v in sat.items()})
 
     def hg(p):
         AS.update(CP.PQ_INPUTS, p, 1.0)
@@ -235,45 +258,73 @@ def _build_arrays() -> dict[str, np.ndarray]:
         AS.update(CP.PQ_INPUTS, p, 0.0)
         return AS.hmass()
 
-    n2 = 34
-    xi = _nodes(0.0, 1.0, n2)
-    regions = {
-        "vlo": (s_lo, DH_VAP_LOW_J_KG, +1),
-        "vhi": (s_hi, DH_VAP_HIGH_J_KG, +1),
-        "lhi": (s_hi, DH_LIQ_HIGH_J_KG, -1),
-    }
-    for name, (srange, dh, sign) in regions.items():
-        sn = _nodes(*srange, n2)
-        S, X = np.meshgrid(sn, xi, indexing="ij")
-        T = np.empty_like(S)
-        lnrho = np.empty_like(S)
-        ent = np.empty_like(S)
+    xi = _nodes(0.0, 1.0, _N_2D)
+    for name, (srange, dh, sign) in _REGIONS.items():
+        srange = {"lo": s_lo, "hi": s_hi}[srange]
+        sn = _nodes(*srange, _N_2D)
+        T = np.empty((_N_2D, _N_2D))
+        lnrho = np.empty_like(T)
+        ent = np.empty_like(T)
         for i, s in enumerate(sn):
             p = np.exp(s)
             h0 = hg(p)[0] if sign > 0 else hf(p)
             for j, x in enumerate(xi):
                 AS.update(CP.HmassP_INPUTS, h0 + sign * x * dh, p)
                 T[i, j], lnrho[i, j], ent[i, j] = AS.T(), np.log(AS.rhomass()), AS.smass()
-        box = (*srange, 0.0, 1.0)
-        for key, F in (("T", T), ("ln_rho", lnrho), ("s", ent)):
-            c = _fit2d(S, X, F, box, _DEG_2D)
-            arrays[f"{name}_{key}"] = np.r_[list(box), c.coef.ravel()]
+        samples.update({f"{name}_T": T, f"{name}_ln_rho": lnrho, f"{name}_s": ent})
 
     # Discharge: h(p, s) on the high side, with eta = (s - s_g(p)) / ds.
-    sn = _nodes(*s_hi, n2)
-    eta = _nodes(0.0, 1.0, n2)
-    S, E = np.meshgrid(sn, eta, indexing="ij")
-    H = np.empty_like(S)
+    sn = _nodes(*s_hi, _N_2D)
+    eta = _nodes(0.0, 1.0, _N_2D)
+    H = np.empty((_N_2D, _N_2D))
     for i, s in enumerate(sn):
         p = np.exp(s)
         h_g, s_g = hg(p)
         for j, e in enumerate(eta):
             AS.update(CP.PSmass_INPUTS, p, s_g + e * DS_VAP_HIGH_J_KGK)
             H[i, j] = (AS.hmass() - h_g) / DH_VAP_HIGH_J_KG
-    box = (*s_hi, 0.0, 1.0)
-    c = _fit2d(S, E, H, box, _DEG_2D)
+    samples["vhi_h_of_s"] = H
+    return samples
+
+
+#: The single-phase regions: pressure range ("lo" or "hi"), enthalpy span (J/kg) and side of
+#: the dome (+1 vapour, -1 liquid).
+_REGIONS = {
+    "vlo": ("lo", DH_VAP_LOW_J_KG, +1),
+    "vhi": ("hi", DH_VAP_HIGH_J_KG, +1),
+    "lhi": ("hi", DH_LIQ_HIGH_J_KG, -1),
+}
+
+
+def fit_samples(samples: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The fits (the arrays :class:`R404A` is made of) of :func:`sample_coolprop`'s values."""
+    arrays: dict[str, np.ndarray] = {}
+    s_all = tuple(np.log(P_SATURATION_PA))
+    s_nodes = _nodes(*s_all, _N_SAT)
+    for k in _SAT_KEYS:
+        c = _fit1d(s_nodes, samples[f"sat_{k}"], *s_all, _DEG_SAT)
+        arrays[f"sat_{k}"] = np.r_[c.a, c.b, c.coef]
+    ranges = {"lo": np.log(P_LOW_PA), "hi": np.log(P_HIGH_PA)}
+    xi = _nodes(0.0, 1.0, _N_2D)
+    for name, (srange, _, _) in _REGIONS.items():
+        srange = ranges[srange]
+        S, X = np.meshgrid(_nodes(*srange, _N_2D), xi, indexing="ij")
+        box = (*srange, 0.0, 1.0)
+        for key in ("T", "ln_rho", "s"):
+            c = _fit2d(S, X, samples[f"{name}_{key}"], box, _DEG_2D)
+            arrays[f"{name}_{key}"] = np.r_[list(box), c.coef.ravel()]
+    S, E = np.meshgrid(_nodes(*ranges["hi"], _N_2D), _nodes(0.0, 1.0, _N_2D), indexing="ij")
+    box = (*ranges["hi"], 0.0, 1.0)
+    c = _fit2d(S, E, samples["vhi_h_of_s"], box, _DEG_2D)
     arrays["vhi_h_of_s"] = np.r_[list(box), c.coef.ravel()]
     return arrays
+
+
+def _build_arrays() -> dict[str, np.ndarray]:
+    """The fits, made of the stored samples (:func:`stored_samples`) or, without them, of
+    CoolProp's values sampled now."""
+    stored = stored_samples()
+    return fit_samples(stored if stored is not None else sample_coolprop())
 
 
 #: Format of the fit cache file; bumped when its layout changes.
@@ -322,6 +373,14 @@ def _encode(arrays: dict[str, np.ndarray], settings: dict) -> bytes:
 
 def _read_fits(path: Path, settings: dict) -> dict[str, np.ndarray]:
     """The arrays of a fit cache file, verified; raises :class:`CacheDamaged` saying why."""
+    return _read_npz(path, settings, {k: (n,) for k, n in _EXPECTED_SIZES.items()},
+                     _CACHE_FORMAT)
+
+
+def _read_npz(path: Path, settings: dict, shapes: dict[str, tuple[int, ...]],
+              fmt: int) -> dict[str, np.ndarray]:
+    """The arrays of an ``.npz`` with a metadata entry (format, settings, content hash),
+    verified against ``settings``, the arrays' ``shapes`` and the format ``fmt``."""
     try:
         with np.load(path, allow_pickle=False) as data:
             files = set(data.files)
@@ -332,19 +391,97 @@ def _read_fits(path: Path, settings: dict) -> dict[str, np.ndarray]:
         meta = json.loads(str(arrays.pop(_META)))
     except (KeyError, ValueError) as exc:
         raise CacheDamaged("without its metadata (written by an older refrig)") from exc
-    if not isinstance(meta, dict) or meta.get("format") != _CACHE_FORMAT:
+    if not isinstance(meta, dict) or meta.get("format") != fmt:
         raise CacheDamaged("of another cache format")
     if json.loads(json.dumps(settings)) != meta.get("settings"):
         raise CacheDamaged("built with other settings")
-    if set(arrays) != set(_EXPECTED_SIZES):
+    if set(arrays) != set(shapes):
         raise CacheDamaged("incomplete (fits missing or extra)")
     for k, a in arrays.items():
-        if a.dtype != np.float64 or a.shape != (_EXPECTED_SIZES[k],) or \
-                not np.all(np.isfinite(a)):
+        if a.dtype != np.float64 or a.shape != shapes[k] or not np.all(np.isfinite(a)):
             raise CacheDamaged(f"wrong in {k} (shape, type or non-finite values)")
     if _content_hash(arrays) != meta.get("sha256"):
         raise CacheDamaged("altered (its content does not match its hash)")
     return arrays
+
+
+# --------------------------------------------------------------------------------------------
+# The stored samples: the fits' inputs, the same whatever CoolProp is installed
+# --------------------------------------------------------------------------------------------
+#: Format of the samples file; bumped when its layout changes.
+_SAMPLES_FORMAT = 1
+
+
+def _samples_settings() -> dict:
+    """What the samples depend on besides CoolProp (whose version the file records)."""
+    return {"fluid": FLUID, "P_LOW_PA": P_LOW_PA, "P_HIGH_PA": P_HIGH_PA,
+            "dh": (DH_VAP_LOW_J_KG, DH_VAP_HIGH_J_KG, DH_LIQ_HIGH_J_KG, DS_VAP_HIGH_J_KGK),
+            "nodes": (_N_SAT, _N_2D)}
+
+
+def _sample_shapes() -> dict[str, tuple[int, ...]]:
+    return {**{f"sat_{k}": (_N_SAT,) for k in _SAT_KEYS},
+            **{f"{r}_{q}": (_N_2D, _N_2D) for r in _REGIONS for q in ("T", "ln_rho", "s")},
+            "vhi_h_of_s": (_N_2D, _N_2D)}
+
+
+def samples_bytes(samples: dict[str, np.ndarray]) -> bytes:
+    """:func:`sample_coolprop`'s values as the stored file: an ``.npz`` (uncompressed, entry
+    dates fixed, so its bytes depend on the values only) with a metadata entry (the format, the
+    settings, CoolProp's version, the content's SHA-256)."""
+    import io
+    import zipfile
+
+    meta = {"format": _SAMPLES_FORMAT, "settings": _samples_settings(),
+            "coolprop": coolprop_version(), "sha256": _content_hash(samples)}
+    entries = {**samples, _META: np.array(json.dumps(meta, sort_keys=True))}
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as z:
+        for name in sorted(entries):
+            npy = io.BytesIO()
+            np.lib.format.write_array(npy, np.asarray(entries[name]), allow_pickle=False)
+            z.writestr(zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0)),
+                       npy.getvalue())
+    return buf.getvalue()
+
+
+def read_samples(path: str | Path) -> dict[str, np.ndarray]:
+    """The samples of a file :func:`samples_bytes` wrote, verified.
+
+    Raises
+    ------
+    CacheDamaged
+        If it is unreadable, of another format or settings, incomplete, or altered.
+    """
+    return _read_npz(Path(path), _samples_settings(), _sample_shapes(), _SAMPLES_FORMAT)
+
+
+def stored_samples() -> dict[str, np.ndarray] | None:
+    """The samples of :data:`refrig.paths.PROPERTY_SAMPLES_FILE` (in a wheel too), or None
+    when there is no such file or it does not verify (one warning line: the fits are then made
+    of CoolProp's values, sampled now)."""
+    from refrig.errors import CacheWarning, warn
+    from refrig.paths import PROPERTY_SAMPLES_FILE
+
+    if not PROPERTY_SAMPLES_FILE.is_file():
+        return None
+    try:
+        return read_samples(PROPERTY_SAMPLES_FILE)
+    except CacheDamaged as exc:
+        warn(f"the stored property samples {PROPERTY_SAMPLES_FILE} are {exc}; sampling CoolProp "
+             "instead (`refrig data properties` rewrites them)", CacheWarning)
+        return None
+
+
+def samples_source() -> str:
+    """What the fits are made of, for their cache key: the stored samples (their SHA-256) or,
+    without them, CoolProp (its version)."""
+    from refrig.files import file_sha256
+    from refrig.paths import PROPERTY_SAMPLES_FILE
+
+    if PROPERTY_SAMPLES_FILE.is_file():
+        return f"samples {file_sha256(PROPERTY_SAMPLES_FILE)}"
+    return f"CoolProp {coolprop_version()}"
 
 
 def fit_cache_path() -> Path:
@@ -373,8 +510,8 @@ def _load_arrays() -> dict[str, np.ndarray]:
         except CacheDamaged as exc:
             warn(f"property-fit cache {path} is {exc}; rebuilding it", CacheWarning)
     else:
-        warn(f"no property-fit cache {path} yet; building it from CoolProp (once, up to half "
-             "a minute)", CacheWarning)
+        warn(f"no property-fit cache {path} yet; building it from the stored samples, or "
+             "from CoolProp without them (once, up to half a minute)", CacheWarning)
     arrays = _build_arrays()
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
