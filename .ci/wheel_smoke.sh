@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The package as a user outside the repository gets it: build the sdist and, from it, the wheel;
 # check the wheel's contents (check-wheel-contents); install it into a fresh virtual environment
-# on the newest Python this machine has, with its dependencies from the registry (unpinned, but
-# CoolProp: see below); then, from an empty folder, run simulate, benchmark (J equal to the
+# on the newest Python this machine has, with its dependencies from the registry (unpinned: the
+# R404A property fits are made of the CoolProp values the wheel carries, so a newer CoolProp
+# changes nothing); then, from an empty folder, run simulate, benchmark (J equal to the
 # repository's to 1e-9), scenario check, a user's controller `mine:Ctl` (a file in that folder)
 # through `refrig evaluate` on pid2018 and the 50 validation scenarios, the one-line errors of a
 # missing extra and of a write into the installed data, and, with the `tune` extra installed, a
@@ -47,13 +48,8 @@ for minor in 3.13 3.12 3.11; do
 done
 [ -n "$newest" ] || fail "no python3.13, python3.12 or python3.11 on this machine"
 user_py="$work/venv/bin/python"
-# CoolProp at the repository's pin: the plant's R404A property fits are sampled from CoolProp at
-# run time, and CoolProp 8.1.0 moves rmpc's J by about 1e-8 against 8.0.0 (the other libraries,
-# unpinned, by about 1e-11), more than the 1e-9 checked below.
-grep -iE '^coolprop==' "$repo/environment/requirements.txt" > "$work/constraints.txt" \
-    || fail "no CoolProp pin in environment/requirements.txt"
-outside "$user_py" -m pip install -q --disable-pip-version-check -c "$work/constraints.txt" \
-    "$wheel" > "$work/pip.log" 2>&1 || { cat "$work/pip.log"; fail "pip install the wheel"; }
+outside "$user_py" -m pip install -q --disable-pip-version-check "$wheel" > "$work/pip.log" 2>&1 \
+    || { cat "$work/pip.log"; fail "pip install the wheel"; }
 say "installed the wheel: $(outside "$user_py" -c 'import platform, casadi, numpy, scipy, CoolProp
 print(f"Python {platform.python_version()}, numpy {numpy.__version__}, scipy {scipy.__version__}, "
       f"casadi {casadi.__version__}, CoolProp {CoolProp.__version__}")')"
@@ -139,8 +135,8 @@ set -e
 say "without the tune extra: $(cat "$work/tune.err")"
 say "in the installed package: $(cat "$work/data.err")"
 
-outside "$user_py" -m pip install -q --disable-pip-version-check -c "$work/constraints.txt" \
-    "$wheel[tune]" > "$work/pip.log" 2>&1 || { cat "$work/pip.log"; fail "pip install [tune]"; }
+outside "$user_py" -m pip install -q --disable-pip-version-check "$wheel[tune]" \
+    > "$work/pip.log" 2>&1 || { cat "$work/pip.log"; fail "pip install [tune]"; }
 say "installed the tune extra"
 user tune --controller rmpc --trials 2 --workers 2 --no-progress --out "$work/empty/tuned.toml"
 [ -s "$work/empty/tuned.toml" ] || fail "refrig tune wrote no parameters"
