@@ -34,7 +34,7 @@ def test_named_data_paths_exist_under_data():
     for name in ("SCENARIOS_DIR", "BASELINES_DIR", "PUBLISHED_DIR", "PLANT_PARAMETERS_FILE",
                  "IDENTIFIED_MODEL_FILE", "VALIDATION_SCENARIOS_DIR", "TRAINING_SCENARIOS_DIR",
                  "TUNING_RESULTS_DIR", "BEYOND_RESULTS_DIR", "PEERS_FILE", "MODELS_DIR",
-                 "PLANT_DIR", "GENERATED_SCENARIOS_DIR"):
+                 "PLANT_DIR", "GENERATED_SCENARIOS_DIR", "PROPERTY_SAMPLES_FILE"):
         path = getattr(paths, name)
         assert path.is_relative_to(DATA_DIR) and paths.existing(path) == path, name
 
@@ -44,15 +44,15 @@ def test_each_data_place_is_in_the_folder_of_its_kind():
 
     kinds = {paths.INPUT_DIR: ("SCENARIOS_DIR", "PUBLISHED_DIR", "PLANT_DIR"),
              paths.GENERATED_DIR: ("BASELINES_DIR", "MODELS_DIR", "VALIDATION_SCENARIOS_DIR",
-                                   "TRAINING_SCENARIOS_DIR"),
+                                   "TRAINING_SCENARIOS_DIR", "PROPERTY_SAMPLES_FILE"),
              paths.RESULTS_DIR: ("TUNING_RESULTS_DIR", "BEYOND_RESULTS_DIR", "PEERS_FILE")}
     for folder, names in kinds.items():
         for name in names:
             assert getattr(paths, name).is_relative_to(folder), name
     # the run cache's key covers the inputs a run reads, the validation set among them
     assert paths.VALIDATION_SCENARIOS_DIR in paths.RUN_INPUT_DIRS
-    assert {paths.PLANT_DIR, paths.BASELINES_DIR, paths.MODELS_DIR, paths.SCENARIOS_DIR} <= set(
-        paths.RUN_INPUT_DIRS)
+    assert {paths.PLANT_DIR, paths.PROPERTIES_DIR, paths.BASELINES_DIR, paths.MODELS_DIR,
+            paths.SCENARIOS_DIR} <= set(paths.RUN_INPUT_DIRS)
 
 
 def test_data_readme_names_every_file_and_folder():

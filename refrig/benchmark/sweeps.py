@@ -335,9 +335,9 @@ def code_version() -> str:
     """Hash of everything besides the spec that decides what a run computes.
 
     The source files ``refrig/**/*.py``, the files under
-    :data:`refrig.paths.RUN_INPUT_DIRS` (plant, baselines, models, named and validation
-    scenarios), the Python version, the versions of the numerical libraries and the cache
-    format. Computed once per process.
+    :data:`refrig.paths.RUN_INPUT_DIRS` (plant, property samples, baselines, models, named and
+    validation scenarios), the Python version, the versions of the numerical libraries and the
+    cache format. Computed once per process.
     """
     from importlib.metadata import PackageNotFoundError, version
 
