@@ -5,7 +5,7 @@ of the data files (nothing is copied in git): building a wheel (``pip wheel .``,
 build``, or a wheel from the sdist, which ``MANIFEST.in`` gives the same folders) copies the
 folders of :data:`refrig.paths.PACKAGED_DATA_DIRS` (``data/input``, ``data/generated``) into the
 package as ``refrig/_data/`` (:data:`refrig.paths.PACKAGED_DATA`), which an installed refrig
-reads through :mod:`importlib.resources`. An editable install copies nothing: it reads the
+reads through ``importlib.resources``. An editable install copies nothing: it reads the
 checkout's ``data/``.
 """
 

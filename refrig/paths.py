@@ -9,7 +9,7 @@ One rule decides where ``data/`` is (:data:`SOURCE_CHECKOUT`):
 * **in an installed package** (``pip install refrig-*.whl``, or from a git URL): the copy of the
   files a run reads (:data:`PACKAGED_DATA_DIRS`: ``data/input`` and ``data/generated``), which
   the build puts into the wheel as ``refrig/_data`` (``setup.py``), is read through
-  :mod:`importlib.resources`; nothing may be written there (:func:`check_writable`), and the
+  ``importlib.resources``; nothing may be written there (:func:`check_writable`), and the
   stored studies of ``data/results`` are not in it.
 """
 
@@ -75,7 +75,7 @@ SOURCE_CHECKOUT: bool = (REPO_ROOT / "pyproject.toml").is_file() and SOURCE_DATA
 PACKAGED_DATA: str = "_data"
 
 #: The ``data/`` folder read (and, in a source checkout, written): the repository's in a source
-#: checkout, else the package's resources (:mod:`importlib.resources`; a wheel installed by pip
+#: checkout, else the package's resources (``importlib.resources``; a wheel installed by pip
 #: is unpacked, so the resources are plain files). ``data/README.md`` lists every file with its
 #: kind and the command that makes it.
 DATA_DIR: Path = (SOURCE_DATA_DIR if SOURCE_CHECKOUT
@@ -104,9 +104,10 @@ TRAINING_SCENARIOS_DIR: Path = GENERATED_SCENARIOS_DIR / "training"
 #: The plant variants of the noise-and-mismatch study, one parameter file per seed
 #: (``refrig data variants``; refrig.benchmark.uncertainty names the seeds).
 PLANT_VARIANTS_DIR: Path = GENERATED_DIR / "plants"
-#: The CoolProp values the R404A property fits are made of (``refrig data properties``), so that
-#: the plant is the same whatever CoolProp is installed.
+#: The property samples (``refrig data properties``).
 PROPERTIES_DIR: Path = GENERATED_DIR / "properties"
+#: The CoolProp values the R404A property fits are made of, so that the plant is the same
+#: whatever CoolProp is installed (:func:`refrig.plant.properties.stored_samples` reads them).
 PROPERTY_SAMPLES_FILE: Path = PROPERTIES_DIR / "r404a_samples.npz"
 #: The frozen baselines C1 and C2 (``refrig data baselines``).
 BASELINES_DIR: Path = GENERATED_DIR / "baselines"

@@ -224,9 +224,9 @@ def sample_coolprop() -> dict[str, np.ndarray]:
     Returns
     -------
     dict of str to numpy.ndarray
-        By fit name (as the fits): the saturation values at :data:`_N_SAT` nodes in ln p (K,
-        J/kg, kg/m3, ln of kg/m3, J/(kg K)), and the single-phase values on grids of
-        :data:`_N_2D` x :data:`_N_2D` nodes (ln p, normalised distance from saturation).
+        By fit name (as the fits): the saturation values at ``_N_SAT`` Chebyshev nodes in ln p
+        (K, J/kg, kg/m3, ln of kg/m3, J/(kg K)), and the single-phase values on grids of
+        ``_N_2D`` x ``_N_2D`` nodes (ln p, normalised distance from saturation).
         :data:`refrig.paths.PROPERTY_SAMPLES_FILE` stores them (``refrig data properties``).
     """
     import CoolProp.CoolProp as CP
