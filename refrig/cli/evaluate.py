@@ -1,16 +1,21 @@
 """The ``refrig evaluate`` subcommand: a controller on the benchmark suite, against C1 and C2.
 
 ``refrig evaluate --controller NAME|module:Class [--params FILE] --scenarios SET ... [--noise
-LEVEL --noise-seeds N] [--plant-variants V] [--workers W] [--csv FILE] [--json FILE] [--plot
-FILE]`` runs the controller, C1 and C2 in every condition of the suite
+LEVEL --noise-seeds N] [--plant-variants V] [--workers W] [--dask [ADDRESS]] [--csv FILE]
+[--json FILE] [--plot FILE]`` runs the controller, C1 and C2 in every condition of the suite
 (:func:`refrig.benchmark.suite.suite_conditions`: each scenario clean, under the noise at the
 seeds 1..N, on the variants 1..V), prints the summary (per kind of condition and reference: the
 median J with its 95 % bootstrap interval, the 90th percentile, the worst, the count below 1)
 and writes the per-run table, the summary as JSON and a figure of the J distributions. Runs go
 through the run cache: an interrupted evaluation, run again, computes only what is missing.
 
+The runs go to a process pool of W workers, or to Dask (``--dask ADDRESS``, or ``--dask`` alone
+for a LocalCluster of W processes), as for ``refrig tune`` (:mod:`refrig.cli.executors`); the
+table is the same on each.
+
 A user's controller ``module:Class`` is imported from the current folder too (as ``python -m``
-would), and runs in the pool's workers under the name ``module.Class``.
+would), and runs in the pool's workers under the name ``module.Class`` (on a remote Dask
+scheduler, the workers must be able to import the module).
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ _PLANT_ERRORS = r"(ValidRegionError|PartialRunError|UnreachableStart):"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``refrig evaluate``."""
     from refrig.benchmark.suite import MAX_VARIANTS, SCENARIO_SETS
+    from refrig.cli.executors import add_executor_arguments
 
     parser.add_argument("--controller", required=True, metavar="NAME|module:Class",
                         help="a registered controller or a class of yours")
@@ -49,8 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plant-variants", type=int, default=0, metavar="V",
                         help=f"also run every scenario clean on the plant variants 1..V "
                              f"(at most {MAX_VARIANTS})")
-    parser.add_argument("--workers", type=int, default=2, metavar="W",
-                        help="parallel runs (default 2)")
+    add_executor_arguments(parser, default_workers=2)
     parser.add_argument("--cache-dir", default=None, metavar="DIR",
                         help="run cache (default: refrig's)")
     parser.add_argument("--csv", default=None, metavar="FILE.csv", help="write every run here")
@@ -80,7 +85,7 @@ def _controller(spec: str) -> tuple[str, object]:
 def run(args: argparse.Namespace) -> int:
     """Run ``refrig evaluate``; raises ValueError on bad input (exit code 2)."""
     from refrig.benchmark.suite import evaluate, expand_scenarios, suite_conditions
-    from refrig.benchmark.sweeps import LazyProcessPool
+    from refrig.cli.executors import executor_from_args
     from refrig.control.parameters import read_params
 
     if args.workers < 1:
@@ -99,12 +104,12 @@ def run(args: argparse.Namespace) -> int:
     name, options = _controller(args.controller)
     params = read_params(args.params, name, options) if args.params else {}
     conditions = suite_conditions(scenarios, args.noise, args.noise_seeds, args.plant_variants)
-    pool = LazyProcessPool(args.workers)
+    executor, close = executor_from_args(args)  # after the registration of module:Class
     try:
-        table, summary = evaluate(name, params, conditions, executor=pool,
+        table, summary = evaluate(name, params, conditions, executor=executor,
                                   cache_dir=cache_dir, progress=not args.no_progress)
     finally:
-        pool.shutdown()
+        close()
     faults = table[(table["controller"] == name) & table["error"].notna()
                    & ~table["error"].fillna("").str.match(_PLANT_ERRORS)]
     if not faults.empty:

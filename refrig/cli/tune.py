@@ -45,13 +45,13 @@ files (path and SHA-256) and the best trial's J in every condition (``per_condit
 from __future__ import annotations
 
 import argparse
-import os
 import shlex
 import sys
 import time
 from pathlib import Path
 
 from refrig.benchmark.sweeps import DEFAULT_PLANT
+from refrig.cli.executors import add_executor_arguments, executor_from_args
 from refrig.cli.run import (
     EXIT_UNREACHABLE,
     add_plant_params_argument,
@@ -70,19 +70,6 @@ from refrig.files import (
 from refrig.tuning.evaluation import AGGREGATES
 from refrig.tuning.storage import DEFAULT_BATCH_SIZE, OBJECTIVES, SAMPLERS
 
-#: ``--dask`` without an address.
-_LOCAL = "local"
-
-
-def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--workers", type=int, default=None, metavar="W",
-                        help="worker processes of the local pool or LocalCluster (default: "
-                             "the number of cores)")
-    parser.add_argument("--dask", nargs="?", const=_LOCAL, default=None, metavar="ADDRESS",
-                        help="run the runs on Dask: on the scheduler at ADDRESS "
-                             "(e.g. tcp://host:8786), or on a LocalCluster of W processes "
-                             "started here if no address is given")
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``refrig tune``."""
@@ -92,7 +79,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--trials", type=int, required=True, metavar="N",
                         help="number of trials the study ends with (a resumed study counts "
                              "the ones it has)")
-    _add_executor_arguments(parser)
+    add_executor_arguments(parser)
     parser.add_argument("--storage", default=None, metavar="FILE",
                         help="Optuna storage of the study: a journal file, or SQLite if it "
                              "ends in .db (default: the --out file with suffix .journal)")
@@ -144,39 +131,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def _executor(args):
-    """``(executor, close)`` for the options ``--workers`` and ``--dask``."""
-    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
-    if workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {workers}")
-    if args.dask is None:
-        from refrig.benchmark.sweeps import LazyProcessPool
-
-        pool = LazyProcessPool(workers)
-        return pool, pool.shutdown
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError as exc:
-        raise ValueError(f"--dask needs the distributed package: {exc}") from None
-    if args.dask == _LOCAL:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
-        client = Client(cluster)
-
-        def close():
-            client.close()
-            cluster.close()
-    else:
-        try:
-            client = Client(args.dask, timeout="20s")
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise ValueError(f"--dask {args.dask}: cannot reach the scheduler: {exc}") from None
-        close = client.close
-    print(f"Dask: {client.scheduler_info().get('address', args.dask)}, "
-          f"{len(client.scheduler_info().get('workers', {}))} workers", file=sys.stderr)
-    return client.get_executor(), close
-
-
 def run(args: argparse.Namespace) -> int:
     """Run ``refrig tune``; raises ValueError on bad input (exit code 2)."""
     from refrig.benchmark.noise import parse_noise
@@ -221,7 +175,7 @@ def run(args: argparse.Namespace) -> int:
     plant = plant_file(argparse.Namespace(plant_params=single, plant=args.plant))
     if plant is not None and _unreachable(plant, settings.scenarios, "tune"):
         return EXIT_UNREACHABLE
-    executor, close = _executor(args)
+    executor, close = executor_from_args(args)
     t0 = time.perf_counter()
     try:
         study = run_search(settings, args.trials, storage=storage, executor=executor,
@@ -322,7 +276,7 @@ def add_validate_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario-dir", default=None, metavar="DIR",
                         help="folder of the validation scenarios seed-XXXX.toml (default "
                              "data/generated/scenarios/validation)")
-    _add_executor_arguments(parser)
+    add_executor_arguments(parser)
     parser.add_argument("--plant", default=DEFAULT_PLANT, metavar="MODULE:CLASS",
                         help=f"plant simulator class of the validation runs (default: "
                              f"{DEFAULT_PLANT}; the guideline procedure needs the default)")
@@ -407,7 +361,7 @@ def run_validate(args: argparse.Namespace) -> int:
         scenarios = validation_scenarios(args.scenario_dir)
     except FileNotFoundError as exc:
         raise ValueError(f"--scenario-dir: {exc}") from None
-    executor, close = _executor(args)
+    executor, close = executor_from_args(args)
     try:
         if not guideline_file.exists():
             if args.plant != DEFAULT_PLANT or plant is not None:
@@ -458,7 +412,7 @@ def add_front_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", action="append", required=True, metavar="NAME|FILE",
                         help="a scenario to run the kept sets on (repeat it; never a "
                              "validation scenario)")
-    _add_executor_arguments(parser)
+    add_executor_arguments(parser)
     parser.add_argument("--plant", default=DEFAULT_PLANT, metavar="MODULE:CLASS",
                         help=f"plant simulator class (default: {DEFAULT_PLANT})")
     parser.add_argument("--cache-dir", default=None, metavar="DIR",
@@ -513,7 +467,7 @@ def run_front(args: argparse.Namespace) -> int:
     plant = plant_file(args)
     if plant is not None and _unreachable(plant, args.scenario, "tune-front"):
         return EXIT_UNREACHABLE
-    executor, close = _executor(args)
+    executor, close = executor_from_args(args)
     try:
         table = benchmark_front(trials, args.max_J, args.scenario, plant=args.plant,
                                 executor=executor, cache_dir=cache_dir, progress=True,
