@@ -495,9 +495,15 @@ def _init_worker(added: dict) -> None:
     controllers the parent registered at run time (a spawned process starts without them)."""
     import signal
 
+    import tqdm.std
+
     from refrig.benchmark.registry import restore_entries
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # tqdm's default lock is a multiprocessing semaphore made in the worker; a worker ended by
+    # _abort cannot release it, and the resource tracker then prints a warning of several
+    # lines after the one-line message. A worker's bars need no lock shared between processes.
+    tqdm.std.tqdm.set_lock(threading.RLock())
     restore_entries(added)
 
 
