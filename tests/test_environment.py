@@ -70,6 +70,7 @@ def test_core_dependencies_are_pinned():
     assert pins["jupyter-book"].startswith("1."), "the book is written for Jupyter Book 1"
 
 
+@pytest.mark.book_environment
 @pytest.mark.parametrize("name, pinned", sorted(requirements_pins().items()))
 def test_installed_version_is_the_pinned_one(name, pinned):
     try:

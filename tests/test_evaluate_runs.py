@@ -77,7 +77,7 @@ def test_cli_evaluate_interrupted_by_ctrl_c_resumes_from_the_cache(tmp_path):
     assert 4 <= len(done) < total  # it stopped between runs
 
     rerun = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True,
-                           timeout=300)
+                           timeout=300, check=False)
     assert rerun.returncode == 0, rerun.stderr
     after = _entries(cache)
     assert len(after) == total
@@ -87,7 +87,8 @@ def test_cli_evaluate_interrupted_by_ctrl_c_resumes_from_the_cache(tmp_path):
     fresh = subprocess.run([sys.executable, "-m", "refrig",
                             *_args(tmp_path / "fresh", "fresh.csv", "--workers", "1",
                                    seeds=seeds)],
-                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300,
+                           check=False)
     assert fresh.returncode == 0, fresh.stderr
     pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "out.csv"),
                                   pd.read_csv(tmp_path / "fresh.csv"))

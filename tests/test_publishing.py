@@ -11,6 +11,7 @@ import re
 import sys
 from pathlib import Path
 
+import pytest
 import yaml
 
 from refrig.paths import REPO_ROOT
@@ -114,6 +115,7 @@ def test_binder_installs_the_pinned_environment_and_refrig():
     assert "pip install --no-deps -e ." in (binder / "postBuild").read_text(encoding="utf-8")
 
 
+@pytest.mark.book_environment  # the book's build tools, pinned in environment/
 def test_math_is_served_from_the_built_site():
     extensions = _config()["sphinx"]["extra_extensions"]
     assert "sphinx-mathjax-offline" in extensions
@@ -133,6 +135,7 @@ def _page_scripts():
     return module
 
 
+@pytest.mark.book_environment  # the book's extension on the Sphinx that jupyter-book pins
 def test_page_scripts_keeps_each_inline_script_once():
     from sphinx.builders.html._assets import _JavaScript
 

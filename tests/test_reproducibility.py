@@ -1,5 +1,7 @@
 """Tests of refrig.report.reproducibility."""
 
+import pytest
+
 from refrig.report.reproducibility import chapter_wall_times, machine, pinned_packages
 
 
@@ -12,6 +14,7 @@ def test_pinned_packages_match_this_environment(tmp_path):
     assert df.loc["not-a-real-package-xyz", "installed"] == "not installed"
 
 
+@pytest.mark.book_environment
 def test_the_projects_pins_are_installed():
     # the test environment is built from environment/requirements.txt
     df = pinned_packages()
