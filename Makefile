@@ -1,6 +1,7 @@
 # Two entry points, each doing all the set-up it needs on a fresh clone:
 #   make book   build the book (HTML in _build/html), executing every chapter
-#   make test   lint, docstring examples, unit tests and every chapter executed through nbval
+#   make test   lint, docstring examples, unit tests and every chapter executed through nbval,
+#               then the unit tests again on the newest Python (3.13 or 3.12), unpinned
 # Both create .venv from environment/requirements.txt the first time (a stamp file skips
 # the installation on later runs until the requirements or pyproject.toml change).
 
@@ -10,7 +11,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.refrig-installed
 NBVAL_DIR := .nbval
 
-.PHONY: book test lint venv clean data data-baselines data-model data-variants data-scenarios \
+.PHONY: book test test-newest lint venv clean data data-baselines data-model data-variants data-scenarios \
 	tuning-data tuning-data-13 data-beyond data-peers noise-tuning data-noise
 
 venv: $(STAMP)
@@ -32,7 +33,9 @@ lint: $(STAMP)
 # The chapters are MyST Markdown notebooks; nbval collects only .ipynb, so jupytext converts every
 # chapter listed in _toc.yml into the git-ignored $(NBVAL_DIR)/ first. One pytest run then takes
 # the docstring examples of refrig/ (--doctest-modules), the unit tests and the notebooks
-# (--nbval-lax: a cell that raises fails the run). Lint, conversion
+# (--nbval-lax: a cell that raises fails the run). Then .ci/unit_newest.sh runs the unit tests
+# in a fresh virtual environment on the newest Python the machine has, with the dependencies
+# unpinned (about 10 min on two cores). Lint, conversion
 # and pytest all run even if an earlier one fails, so one run shows every failure; the exit code is
 # non-zero if any failed (pytest's "no tests collected" is exit code 5, a failure too).
 test: $(STAMP)
@@ -44,8 +47,14 @@ test: $(STAMP)
 	echo "== pytest"; \
 	$(BIN)/python -m pytest --doctest-modules refrig tests $(NBVAL_DIR) --nbval-lax \
 		--nbval-cell-timeout=600 || status=1; \
+	echo "== unit tests on the newest Python, unpinned (.ci/unit_newest.sh)"; \
+	bash .ci/unit_newest.sh || status=1; \
 	if [ $$status -ne 0 ]; then echo "make test: FAILED (see above)" >&2; fi; \
 	exit $$status
+
+# The unit tests alone on the newest Python (3.13, else 3.12), unpinned; part of `make test`.
+test-newest:
+	bash .ci/unit_newest.sh
 
 # The files of data/ that commands make, in dependency order (data/README.md lists every file of
 # data/ with its kind, its command and what it depends on):
