@@ -49,15 +49,18 @@ def _entries(cache: Path) -> dict[str, tuple[int, bytes]]:
     return {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in cache.glob("*.pkl")}
 
 
-def test_cli_evaluate_interrupted_by_ctrl_c_resumes_from_the_cache(tmp_path):
+@pytest.mark.parametrize("where", [("--workers", "1"), ("--workers", "2", "--dask")],
+                         ids=["pool", "dask"])
+def test_cli_evaluate_interrupted_by_ctrl_c_resumes_from_the_cache(tmp_path, where):
+    if "--dask" in where:
+        pytest.importorskip("distributed")
     (tmp_path / "mine_slow.py").write_text(HOLD)
     env = {**os.environ,
            "PYTHONPATH": os.pathsep.join([str(Path(refrig.__file__).parents[1]),
                                           os.environ.get("PYTHONPATH", "")])}
     seeds = 6  # 7 conditions x 3 controllers = 21 runs, at least 2.8 s of the controller's
     cache = tmp_path / "cache"
-    command = [sys.executable, "-m", "refrig", *_args(cache, "out.csv", "--workers", "1",
-                                                      seeds=seeds)]
+    command = [sys.executable, "-m", "refrig", *_args(cache, "out.csv", *where, seeds=seeds)]
     proc = subprocess.Popen(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
@@ -67,9 +70,9 @@ def test_cli_evaluate_interrupted_by_ctrl_c_resumes_from_the_cache(tmp_path):
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, (out, err)
-    assert err.strip().splitlines()[-1] == ("refrig evaluate: interrupted (Ctrl-C); nothing "
-                                            "written")
-    assert "Traceback" not in err
+    # one line (after Dask's line naming the scheduler): no traceback, no warning of a worker
+    assert [line for line in err.strip().splitlines() if not line.startswith("Dask: ")] == [
+        "refrig evaluate: interrupted (Ctrl-C); nothing written"]
     assert not (tmp_path / "out.csv").exists()
     assert not [p for p in cache.iterdir() if p.suffix != ".pkl"]  # no half-written entry
     done = _entries(cache)

@@ -15,6 +15,7 @@ module must be importable by the workers.
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import sys
 from concurrent.futures import Executor
@@ -105,23 +106,31 @@ def executor_from_args(args: argparse.Namespace):
                          f"{exc}") from None
     from refrig.benchmark.registry import added_entries
 
+    cluster = None
     if args.dask == LOCAL_CLUSTER:
+        # its workers log errors only (the runs cancelled by Ctrl-C are no warning of theirs);
+        # its scheduler's HTTP server takes a free port (the default 8787 may be another
+        # cluster's, and taking another then warns)
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+                               dashboard_address=":0", silence_logs=logging.ERROR)
         client = Client(cluster)
-
-        def close():
-            client.close()
-            cluster.close()
     else:
         try:
             client = Client(args.dask, timeout="20s")
         except (OSError, TimeoutError, ValueError) as exc:
             raise ValueError(f"--dask {args.dask}: cannot reach the scheduler: {exc}") from None
-        close = client.close
     print(f"Dask: {client.scheduler_info().get('address', args.dask)}, "
           f"{len(client.scheduler_info().get('workers', {}))} workers", file=sys.stderr)
     executor = client.get_executor()
+
+    def close():
+        # cancel what is left (after Ctrl-C) before closing: closing the client under
+        # waiting futures makes distributed log a traceback per future
+        executor.shutdown(wait=False)
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
     added = added_entries()
     if added:
         executor = RegisteringExecutor(executor, added, [os.getcwd()])
