@@ -47,8 +47,12 @@ echo "unit_newest: $("$python" -V) ($python), a fresh environment in $work"
 "$python" -m venv "$work/venv"
 # the test tools: pytest, hypothesis; Optuna, its CMA-ES sampler and Dask distributed (refrig
 # tune); PyYAML and jupytext (the tests that read the book's configuration and chapters)
-"$work/venv/bin/python" -m pip install --quiet -e "$repo[gym]" pytest hypothesis optuna cmaes \
-    distributed pyyaml jupytext
+if ! "$work/venv/bin/python" -m pip install -e "$repo[gym]" pytest hypothesis optuna cmaes \
+        distributed pyyaml jupytext > "$work/pip.log" 2>&1; then
+    cat "$work/pip.log" >&2
+    echo "unit_newest: the installation failed" >&2
+    exit 1
+fi
 echo "unit_newest: installed in ${SECONDS} s: $("$work/venv/bin/python" -m pip list \
     --format=freeze 2>/dev/null | grep -iE '^(numpy|scipy|pandas|casadi|coolprop|control|daqp|nfoursid|matplotlib|optuna|distributed|gymnasium)==' \
     | tr '\n' ' ')"
