@@ -10,6 +10,7 @@
 # here; every other test runs, the ones comparing with files that the pinned environment wrote
 # to the tolerance they state for other library versions.
 #
+# REFRIG_TEST_PYTHON=/path/to/python3.12 runs it on that Python instead.
 # No Python 3.12 or 3.13 (on PATH or under pyenv): a note and exit 0, except under CI=true,
 # where that is a failure (CI must not pass without the run).
 set -euo pipefail
@@ -31,7 +32,9 @@ newest_python() {
     return 1
 }
 
-if ! python="$(newest_python)"; then
+if [ -n "${REFRIG_TEST_PYTHON:-}" ]; then  # another Python of the matrix, e.g. 3.12
+    python="$REFRIG_TEST_PYTHON"
+elif ! python="$(newest_python)"; then
     if [ "${CI:-}" = "true" ]; then
         echo "unit_newest: no Python 3.13 or 3.12 on this machine" >&2
         exit 1
