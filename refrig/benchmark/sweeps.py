@@ -335,9 +335,9 @@ def code_version() -> str:
     """Hash of everything besides the spec that decides what a run computes.
 
     The source files ``refrig/**/*.py``, the files under
-    :data:`refrig.paths.RUN_INPUT_DIRS` (plant, baselines, models, named and validation
-    scenarios), the Python version, the versions of the numerical libraries and the cache
-    format. Computed once per process.
+    :data:`refrig.paths.RUN_INPUT_DIRS` (plant, property samples, baselines, models, named and
+    validation scenarios), the Python version, the versions of the numerical libraries and the
+    cache format. Computed once per process.
     """
     from importlib.metadata import PackageNotFoundError, version
 
@@ -495,9 +495,15 @@ def _init_worker(added: dict) -> None:
     controllers the parent registered at run time (a spawned process starts without them)."""
     import signal
 
+    import tqdm.std
+
     from refrig.benchmark.registry import restore_entries
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # tqdm's default lock is a multiprocessing semaphore made in the worker; a worker ended by
+    # _abort cannot release it, and the resource tracker then prints a warning of several
+    # lines after the one-line message. A worker's bars need no lock shared between processes.
+    tqdm.std.tqdm.set_lock(threading.RLock())
     restore_entries(added)
 
 
