@@ -4,7 +4,7 @@ re-checked at build time.
 
 Regenerate it (9 controllers on the 61 conditions of ``pid2018``, all but the nonlinear MPC on
 the 50 validation scenarios under noise, and the mechanism comparison, the nonlinear MPC's with
-and without its output biases also on the 50 variants; about an hour, most of it the nonlinear
+and without its output biases also on the 50 variants; about 40 minutes, most of it the nonlinear
 MPC; run it in the background)::
 
     refrig data noise --workers 2
