@@ -34,6 +34,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     # its CONTROLLERS, RUNS_FILE, META_FILE and RECHECK_* share their names with beyond's and
     # are reached as noise_mismatch.RUNS_FILE, ...
     "noise_mismatch": ("MECHANISMS", "MECHANISMS_FILE", "NO_VALIDATION", "VARIANTS_FILE",
+                       "VARIANT_MECHANISMS",
                        "controller_params", "j_table", "load_stored", "mechanism_conditions",
                        "mechanism_table",
                        "plot_input_activity", "plot_j_distributions", "recheck",
