@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from terminal import popen_like_a_terminal
 
 import refrig
 from refrig.cli.main import main
@@ -61,7 +62,7 @@ def test_cli_evaluate_interrupted_by_ctrl_c_resumes_from_the_cache(tmp_path, whe
     seeds = 6  # 7 conditions x 3 controllers = 21 runs, at least 2.8 s of the controller's
     cache = tmp_path / "cache"
     command = [sys.executable, "-m", "refrig", *_args(cache, "out.csv", *where, seeds=seeds)]
-    proc = subprocess.Popen(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE,
+    proc = popen_like_a_terminal(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while len(list(cache.glob("*.pkl"))) < 4 and proc.poll() is None:

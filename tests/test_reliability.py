@@ -20,6 +20,7 @@ from pathlib import Path
 
 import pytest
 from faulty import FAULT_T_S
+from terminal import popen_like_a_terminal
 
 from refrig.cli.main import COMMANDS, main
 
@@ -145,7 +146,7 @@ def test_sigint_to_a_running_command(tmp_path):
     marker = tmp_path / "started"
     env = {**os.environ, "REFRIG_TEST_MARKER": str(marker),
            "PYTHONPATH": os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")])}
-    proc = subprocess.Popen(
+    proc = popen_like_a_terminal(
         [sys.executable, "-m", "refrig", "simulate", "--scenario", SHORT, "--controller",
          "faulty:SlowWithMarker", *FAKE, "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
@@ -365,7 +366,7 @@ def test_ctrl_c_during_the_plant_compile(tmp_path):
     cache.mkdir()
     shutil.copy(props.fit_cache_path(), cache / props.fit_cache_path().name)
     out = tmp_path / "s.csv"
-    proc = subprocess.Popen(
+    proc = popen_like_a_terminal(
         [sys.executable, "-m", "refrig", "step-response", "--input", "n", "--step", "1",
          "--duration", "60", "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
