@@ -56,6 +56,10 @@ def test_summary_median_interval_and_counts():
     # seeded: the same interval every time
     again = summarize_suite(table, "x").set_index(["kind", "against"])
     assert again.loc[("clean", "C1"), "median_low"] == row["median_low"]
+    # one kind only: 'all' is the same runs, so the same interval
+    for ref in ("C1", "C2"):
+        assert s.loc[("all", ref), "median_low"] == s.loc[("clean", ref), "median_low"]
+        assert s.loc[("all", ref), "median_high"] == s.loc[("clean", ref), "median_high"]
 
 
 def test_cli_evaluates_a_user_controller_from_the_current_folder(tmp_path, monkeypatch, capsys):

@@ -107,7 +107,6 @@ def summarize_suite(table: pd.DataFrame, label: str, seed: int = 0,
     J with its 95 % bootstrap interval (percentile method, ``resamples`` resamples of the runs,
     seeded), the 90th percentile, the worst and the count below 1."""
     mine = table[table["controller"] == label]
-    rng = np.random.default_rng(seed)
     rows = []
     groups = [("all", mine)] + [(k, g) for k, g in mine.groupby("kind", sort=False)]
     for kind, g in groups:
@@ -117,7 +116,12 @@ def summarize_suite(table: pd.DataFrame, label: str, seed: int = 0,
             row = {"kind": kind, "against": ref.upper(), "runs": len(g),
                    "failed": int((~held["ok"]).sum()), "unreachable": int(g["unreachable"].sum())}
             if j.size:
-                boot = np.median(rng.choice(j, size=(resamples, j.size)), axis=1)
+                # the same resamples for every group of the same size, so that one set of runs
+                # gets one interval whichever rows were summarized before it, and the intervals
+                # against C1 and C2 resample the same runs
+                rng = np.random.default_rng(seed)
+                idx = rng.integers(0, j.size, size=(resamples, j.size))
+                boot = np.median(j[idx], axis=1)
                 lo, hi = np.percentile(boot, [2.5, 97.5])
                 row.update({"median": float(np.median(j)), "median_low": float(lo),
                             "median_high": float(hi), "p90": float(np.percentile(j, 90)),
