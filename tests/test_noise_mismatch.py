@@ -107,3 +107,11 @@ def test_mechanism_table_means_per_kind():
     on_variants = table.loc[nm.VARIANT_MECHANISMS[1]]
     assert on_variants["J vs C2, variants"] == pytest.approx(0.6)
     assert on_variants["variants ended early"] == 1
+
+
+def test_ended_at_reads_the_time_of_the_runs_that_ended_early():
+    rows = pd.DataFrame({"ok": [True, False, False], "error": [
+        "", "PartialRunError: plant left its valid region in the step from t = 844 s (...)",
+        "PartialRunError: plant left its valid region in the step from t = 13.5 s (...)"]})
+    assert nm.ended_at_s(rows).tolist() == [844.0, 13.5]
+    assert nm.ended_at_s(rows.iloc[:1]).empty

@@ -91,6 +91,7 @@ def _add_noise_arguments(p: argparse.ArgumentParser) -> None:
 
 def _add_beyond_arguments(p: argparse.ArgumentParser) -> None:
     from refrig.benchmark.scenario import VALIDATION_SEEDS
+    from refrig.cli.run import add_plant_params_argument
 
     p.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
     p.add_argument("--seeds", type=int, default=len(VALIDATION_SEEDS),
@@ -101,13 +102,10 @@ def _add_beyond_arguments(p: argparse.ArgumentParser) -> None:
                    help="controllers of the study run on the validation seeds (default: all; "
                         "C2 always)")
     p.add_argument("--cache-dir", default=None, help="run cache (default: refrig's)")
-    p.add_argument("--plant-params", default=None, metavar="FILE.toml",
-                   help="run the study on this plant file (e.g. from `refrig plant sample`; "
-                        "every run, the references' too, starts from its steady state); needs "
-                        "--out")
+    add_plant_params_argument(p)
     p.add_argument("--out", default=None, metavar="DIR",
                    help="folder the study is written to (default: data/results/beyond, the "
-                        "nominal plant's study)")
+                        "nominal plant's study; required with --plant-params)")
     p.add_argument("--sci-candidates", action="store_true",
                    help="instead: compare rmpc-sci's candidate settled-condition settings on "
                         "the training scenarios and store the table")

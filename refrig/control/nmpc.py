@@ -212,12 +212,14 @@ class NonlinearMPC:
             raise ValueError(f"sigma_dy must be both 0 (no bias states) or both positive, got "
                              f"{self.sigma_dy!r}")
         self._offset_free = bool(np.all(sigma_dy > 0))
-        self._Qd = np.diag(sigma_dy ** 2)
+        #: the estimated output biases: 2 in the offset-free form, none in the plain one
+        self._n_bias = 2 if self._offset_free else 0
         funcs = interval_functions(self.plant)
         self._G, self._Y = funcs["G"], funcs["Y"]
         self._Gmap = self._G.map(self.N)
         self._Ymap = self._Y.map(self.N)
-        self._Q = np.diag((self.ekf_q * X_SCALE) ** 2)
+        self._Q = np.diag(np.concatenate([(self.ekf_q * X_SCALE) ** 2,
+                                          sigma_dy[:self._n_bias] ** 2]))
         self._R = np.diag(np.asarray(self.ekf_r, dtype=float) ** 2)
         # residual weights of the node outputs: Ts per interval, plus 1 (end term) at the end
         w = np.full(self.N, self.Ts_s)
@@ -249,15 +251,13 @@ class NonlinearMPC:
         self._disturbances = np.asarray(scenario.disturbances(), dtype=float)
         ss = self.plant.steady_state(u0, self._disturbances[0])
         self._x_hat = ss.x.copy()
-        self._P = np.diag((1e-3 * X_SCALE) ** 2)
         self._dy_hat = np.zeros(2)
         if self._offset_free:
             y0 = np.asarray(y0, dtype=float).ravel()
             if y0.shape != (2,) or not np.all(np.isfinite(y0)):
                 raise ValueError(f"y0 must be 2 finite numbers, got {y0}")
             self._dy_hat = y0 - np.asarray(self._Y(self._x_hat))[:, 0]
-            self._Pd = np.zeros((N_STATES, 2))
-            self._Pdd = np.diag(np.asarray(self.ekf_r, dtype=float) ** 2)
+        self._P = self._initial_covariance()
         self._u_prev = u0.copy()
         self._d_prev = self._disturbances[0].copy()
         self._cold_guess()
@@ -270,50 +270,39 @@ class NonlinearMPC:
         self._Xbar = np.tile(self._x_hat[:, None], (1, self.N + 1))
         self._Ubar = np.tile(self._u_prev[:, None], (1, self.N))
 
-    def _ekf(self, y) -> None:
-        """Predict with the input held over the last sample, then correct with ``y``."""
-        if self._offset_free:
-            self._ekf_offset_free(y)
-            return
-        if not self._first:
-            x_pred, S = self._G(self._x_hat, self._u_prev, self._d_prev)
-            x_pred, A = np.asarray(x_pred).ravel(), np.asarray(S)[:, :N_STATES]
-            self._P = A @ self._P @ A.T + self._Q
-            self._x_hat = x_pred
-        self._first = False
-        YJ = np.asarray(self._Y(self._x_hat))
-        H = YJ[:, 1:]
-        innov = y - YJ[:, 0]
-        Sinn = H @ self._P @ H.T + self._R
-        K = np.linalg.solve(Sinn, H @ self._P).T
-        self._x_hat = self._x_hat + K @ innov
-        IKH = np.eye(N_STATES) - K @ H
-        self._P = IKH @ self._P @ IKH.T + K @ self._R @ K.T
+    def _initial_covariance(self, P=None) -> np.ndarray:
+        """The covariance of a (re)started estimate: the states' at 1e-3 of their scales; the
+        biases' (offset-free form) at the measurement noise, or kept from ``P`` on a restart,
+        their correlation with the states dropped."""
+        n, m = N_STATES, self._n_bias
+        out = np.zeros((n + m, n + m))
+        out[:n, :n] = np.diag((1e-3 * X_SCALE) ** 2)
+        if m:
+            out[n:, n:] = (np.diag(np.asarray(self.ekf_r, dtype=float) ** 2) if P is None
+                           else P[n:, n:])
+        return out
 
-    def _ekf_offset_free(self, y) -> None:
-        """The EKF on the states and the output biases ``d_y`` (``y = h(x) + d_y``)."""
-        n = N_STATES
-        P = np.block([[self._P, self._Pd], [self._Pd.T, self._Pdd]])
+    def _ekf(self, y) -> None:
+        """Predict with the input held over the last sample, then correct with ``y``: the EKF
+        on the states and, in the offset-free form, the output biases (``y = h(x) + d_y``)."""
+        n, m = N_STATES, self._n_bias
         if not self._first:
             x_pred, S = self._G(self._x_hat, self._u_prev, self._d_prev)
-            A = np.eye(n + 2)
+            A = np.eye(n + m)
             A[:n, :n] = np.asarray(S)[:, :n]
-            P = A @ P @ A.T
-            P[:n, :n] += self._Q
-            P[n:, n:] += self._Qd
+            self._P = A @ self._P @ A.T + self._Q
             self._x_hat = np.asarray(x_pred).ravel()
         self._first = False
         YJ = np.asarray(self._Y(self._x_hat))
-        H = np.hstack([YJ[:, 1:], np.eye(2)])
+        H = np.hstack([YJ[:, 1:], np.eye(2)[:, :m]])
         innov = y - YJ[:, 0] - self._dy_hat
-        Sinn = H @ P @ H.T + self._R
-        K = np.linalg.solve(Sinn, H @ P).T
+        Sinn = H @ self._P @ H.T + self._R
+        K = np.linalg.solve(Sinn, H @ self._P).T
         step = K @ innov
         self._x_hat = self._x_hat + step[:n]
-        self._dy_hat = self._dy_hat + step[n:]
-        IKH = np.eye(n + 2) - K @ H
-        P = IKH @ P @ IKH.T + K @ self._R @ K.T
-        self._P, self._Pd, self._Pdd = P[:n, :n], P[:n, n:], P[n:, n:]
+        self._dy_hat = self._dy_hat + step[n:] if m else self._dy_hat
+        IKH = np.eye(n + m) - K @ H
+        self._P = IKH @ self._P @ IKH.T + K @ self._R @ K.T
 
     def _rti(self, d, r) -> tuple[np.ndarray, float]:
         """One Gauss-Newton SQP iteration; returns the controls (2, N) and the solve time."""
@@ -400,9 +389,7 @@ class NonlinearMPC:
                     self._x_hat = self.plant.steady_state(u, d).x.copy()
                 except (RuntimeError, ValueError, ArithmeticError):
                     self._x_hat = self._Xbar[:, 0].copy()
-                self._P = np.diag((1e-3 * X_SCALE) ** 2)
-                if self._offset_free:
-                    self._Pd = np.zeros((N_STATES, 2))
+                self._P = self._initial_covariance(self._P)
             self._cold_guess()
         self._u_prev = u.copy()
         self._d_prev = d.copy()

@@ -31,6 +31,7 @@ __all__ = [
     "VARIANTS_FILE",
     "VARIANT_MECHANISMS",
     "controller_params",
+    "ended_at_s",
     "j_table",
     "load_stored",
     "mechanism_conditions",
@@ -122,6 +123,13 @@ def controller_params(label: str, controllers: Mapping = CONTROLLERS) -> tuple[s
     if path is None:
         return name, {}
     return name, read_params(REPO_ROOT / path, name, controller_options(name))
+
+
+def ended_at_s(rows: pd.DataFrame) -> pd.Series:
+    """When each run of ``rows`` that ended early stopped (s): the time its error names
+    (``plant left its valid region in the step from t = 844 s``); only the failed runs."""
+    failed = rows.loc[~rows["ok"].astype(bool), "error"].astype(str)
+    return failed.str.extract(r"step from t = ([0-9.]+) s")[0].astype(float)
 
 
 def mechanism_conditions(variants: bool = False) -> list[Condition]:
