@@ -10,7 +10,8 @@ a plant variant: its own steady start), :mod:`~refrig.benchmark.runner`
 :mod:`~refrig.benchmark.noise` (named measurement-noise levels, runs over noise seeds),
 :mod:`~refrig.benchmark.uncertainty` (the conditions of the noise-and-mismatch study, in three
 disjoint sets), :mod:`~refrig.benchmark.suite` (the benchmark suite for any controller,
-``refrig evaluate``).
+``refrig evaluate``), :mod:`~refrig.benchmark.energy` (compressor work, cooling and COP of
+a recorded run, by replay).
 """
 
 from refrig._exports import lazy_exports
@@ -47,6 +48,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                  "make_controller", "register_controller", "restore_entries"),
     "suite": ("BOOTSTRAP_RESAMPLES", "MAX_VARIANTS", "SCENARIO_SETS", "evaluate",
               "expand_scenarios", "suite_conditions", "summarize_suite"),
+    "energy": ("REPLAY_ATOL", "RunEnergy", "energy_table", "replay_energy"),
     "uncertainty": ("CONDITION_KINDS", "NOISE_SEEDS", "SCENARIO_SEEDS", "SETS", "VARIANT_SEEDS",
                     "Condition", "check_noise_pair", "check_variant_files", "condition_of_row",
                     "condition_product",
