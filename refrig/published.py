@@ -46,6 +46,7 @@ __all__ = [
     "PaperController",
     "PublishedJ",
     "Table2Row",
+    "published_entries",
     "table2",
 ]
 
@@ -172,3 +173,33 @@ def table2() -> pd.DataFrame:
         [{"key": r.key, "label": r.label, "vs_c1": r.vs_c1, "vs_c2": r.vs_c2, "source": r.source}
          for r in TABLE2]
     ).set_index("key")
+
+
+def published_entries() -> pd.DataFrame:
+    """Every combined index J published on the benchmark: the paper's two and :data:`OTHER_J`.
+
+    All of them were measured on the official benchmark (its MATLAB plant, its schedule, its
+    baselines), none on this project's re-creation.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per published J, columns ``method``, ``J``, ``against`` (the baseline it is
+        relative to) and ``source``; the paper's rows first.
+
+    Examples
+    --------
+    >>> from refrig.published import published_entries
+    >>> published_entries().iloc[0][["against", "J"]].tolist() == [
+    ...     "C1", TABLE2_BY_KEY["J"].vs_c1]
+    True
+    """
+    import pandas as pd
+
+    paper = TABLE2_BY_KEY["J"]
+    rows = [{"method": "RMPC with conditional integral (the paper)", "J": value,
+             "against": against, "source": SOURCE}
+            for against, value in (("C1", paper.vs_c1), ("C2", paper.vs_c2))]
+    rows += [{"method": r.method, "J": r.J, "against": r.against, "source": r.source}
+             for r in OTHER_J]
+    return pd.DataFrame(rows, columns=["method", "J", "against", "source"])

@@ -145,3 +145,15 @@ def test_no_file_spells_the_papers_numbers(folder):
             hits += [f"{path.relative_to(REPO_ROOT)}:{n}: {name}: {line.strip()}"
                      for name, p in pat.items() if p.search(line)]
     assert not hits, "read these from refrig.published instead:\n" + "\n".join(hits)
+
+
+def test_published_entries_hold_the_papers_j_and_every_other_entry():
+    table = published.published_entries()
+    assert list(table.columns) == ["method", "J", "against", "source"]
+    assert len(table) == 2 + len(published.OTHER_J)
+    paper = table.iloc[:2].set_index("against")["J"]
+    assert paper["C1"] == published.TABLE2_BY_KEY["J"].vs_c1
+    assert paper["C2"] == published.TABLE2_BY_KEY["J"].vs_c2
+    assert table.iloc[2:]["J"].tolist() == [r.J for r in published.OTHER_J]
+    # relative indices: a published J below 0 or a missing baseline would be a misread entry
+    assert (table["J"] > 0).all() and table["against"].notna().all()
