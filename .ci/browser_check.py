@@ -14,7 +14,15 @@ network switched off, after MathJax has typeset it. A page fails when
 - code, a table or an image is wider than the text column at 1400 px (the reader would scroll
   sideways);
 - JavaScript raises, logs an error to the console, or a resource fails to load;
-- the page asks for anything on the network (the book must read offline).
+- the page asks for anything on the network (the book must read offline);
+- an output shows a Python warning, an error or a traceback (a stderr stream, or text such as
+  ``RuntimeWarning:``, ``Traceback (most recent call last)``): the reader sees plumbing;
+- a machine path (``/root/``, ``/tmp/``, ``/home/``) is in the text or an output;
+- a table cell reads ``NaN`` (say what the missing value means instead);
+- a table or an image of the study has no numbered caption (the API reference's generated
+  tables and Sphinx's index pages are left out);
+- at 400 px (a phone), a table reaches past the viewport outside a box that scrolls, or a caption
+  reaches past it at all (the reader could not see its end).
 
 ``--self-test`` first proves the check can fail: it writes a small site with one good page and
 one page for each fault above, and exits non-zero unless the good page passes and every faulty
@@ -53,6 +61,12 @@ CHROMIUM_ARGS = [
 ASSET_DIRS = {"_static", "_sources", "_images", "_downloads", ".doctrees", "_panels_static"}
 
 RAW_TEX = re.compile(r"\\\(|\\\[|\$\$")
+WARNING_TEXT = re.compile(r"\b[A-Z][A-Za-z]*(?:Warning|Error):|Traceback \(most recent call last\)")
+MACHINE_PATH = re.compile(r"/(?:root|tmp|home)/")
+NARROW_PX = 400
+# Sphinx's own index pages and the API reference: their tables are listings and docstrings,
+# not the study's tables.
+GENERATED_PAGES = {"genindex.html", "py-modindex.html", "search.html", "api.html"}
 PRINTED_FIGURE = re.compile(r"<Figure size \d+x\d+ with \d+ Axes>")
 REDIRECT = re.compile(r'<meta http-equiv="refresh" content="\d+;\s*url=([^"]+)"', re.IGNORECASE)
 
@@ -99,14 +113,58 @@ async () => {
   const links = Array.from(document.querySelectorAll("a[href]")).map(a => a.href);
   const ids = Array.from(document.querySelectorAll("[id], a[name]"))
     .map(el => el.id || el.getAttribute("name"));
+  const stderr = Array.from(document.querySelectorAll(".output.stderr"))
+    .map(el => el.innerText.slice(0, 80).replace(/\s+/g, " "));
+  const nanCells = Array.from(document.querySelectorAll("article td, article th"))
+    .filter(el => /^\s*(nan|NaN|<NA>)\s*$/.test(el.innerText))
+    .map(el => (el.closest("table[id]") || {}).id || (el.closest("[id]") || {}).id || "");
+  // a table or image of the study carries a numbered caption: its own <caption>, or the caption
+  // of the figure it sits in; the API reference's generated tables (autodoc, autosummary) do not
+  const generated = el => el.closest("dl.py, dl.class, dl.function, .autosummary, .field-list");
+  const numbered = el => {
+    const own = el.tagName === "TABLE" && el.querySelector(":scope > caption .caption-number");
+    const fig = el.closest("figure, div.figure, table");
+    return !!(own || (fig && fig !== el && fig.querySelector(".caption-number"))
+              || (el.closest("figure") && el.closest("figure").querySelector(".caption-number")));
+  };
+  const uncaptioned = Array.from(document.querySelectorAll("article table, article img"))
+    .filter(el => el.offsetParent !== null && !generated(el) && !numbered(el))
+    .map(el => el.tagName.toLowerCase() + (el.closest("[id]") ? " in #" + el.closest("[id]").id : "")
+         + ": " + (el.innerText || el.getAttribute("alt") || el.getAttribute("src") || "")
+           .slice(0, 50).replace(/\s+/g, " "));
   const texErrors = Array.from(document.querySelectorAll("mjx-merror"))
     .map(el => el.getAttribute("data-mjx-error") || el.textContent);
   return {
-    text: texts.join(" "), outputText, wide, images, figures, links, ids, texErrors,
+    text: texts.join(" "), outputText, wide, images, figures, links, ids, texErrors, stderr,
+    nanCells, uncaptioned,
     mathjax: !!(window.MathJax && MathJax.startup),
     rendered: document.querySelectorAll("mjx-container").length,
     width: document.documentElement.scrollWidth, viewport: window.innerWidth,
   };
+}
+"""
+
+
+# Run at 400 px: tables that reach past the viewport outside a box that scrolls, and captions
+# that reach past it at all.
+NARROW_SCRIPT = r"""
+() => {
+  const vw = window.innerWidth;
+  const scrolls = el => {
+    for (let a = el.parentElement; a && a !== document.body; a = a.parentElement) {
+      const o = getComputedStyle(a).overflowX;
+      if ((o === "auto" || o === "scroll") && a.getBoundingClientRect().right <= vw + 1) return true;
+    }
+    return false;
+  };
+  // a table may be wider inside a box that scrolls; a caption must wrap to the viewport, or the
+  // reader sees it clipped at the edge of that box
+  const captions = new Set(["CAPTION", "FIGCAPTION"]);
+  return Array.from(document.querySelectorAll("article table, article caption, article figcaption"))
+    .filter(el => el.offsetParent !== null && el.getBoundingClientRect().right > vw + 1
+            && (captions.has(el.tagName) || !scrolls(el)))
+    .map(el => el.tagName.toLowerCase() + (el.closest("[id]") ? " in #" + el.closest("[id]").id : "")
+         + ": " + (el.innerText || "").slice(0, 50).replace(/\s+/g, " "));
 }
 """
 
@@ -153,6 +211,9 @@ def check_page(context, path: Path, timeout_ms: int, screenshot: Path | None) ->
         if screenshot is not None:
             screenshot.parent.mkdir(parents=True, exist_ok=True)
             page.screenshot(path=str(screenshot))  # the first screen, as a reader opens it
+        page.set_viewport_size({"width": NARROW_PX, "height": 900})
+        page.wait_for_timeout(50)  # let the layout follow the new width
+        narrow = page.evaluate(NARROW_SCRIPT)
     except PlaywrightError as exc:  # a page that cannot be opened or read fails, with the reason
         result.failures.append(f"could not open the page: {exc}")
         page.close()
@@ -173,6 +234,21 @@ def check_page(context, path: Path, timeout_ms: int, screenshot: Path | None) ->
         result.failures.append(f"figure printed as text instead of drawn: {match.group(0)}")
     for wide in data["wide"]:
         result.failures.append(f"scrolls sideways at 1400 px: {wide}")
+    for text in data["stderr"]:
+        result.failures.append(f"warning or error in an output: {text}")
+    for match in WARNING_TEXT.finditer(data["outputText"]):
+        result.failures.append(
+            f"warning or error in an output: ...{snippet(data['outputText'], match)}...")
+    for source in (data["text"], data["outputText"]):
+        for match in MACHINE_PATH.finditer(source):
+            result.failures.append(f"machine path in the page: ...{snippet(source, match)}...")
+    for where in dict.fromkeys(data["nanCells"]):
+        result.failures.append(f"NaN in a table: #{where}")
+    if path.name not in GENERATED_PAGES:
+        for what in data["uncaptioned"]:
+            result.failures.append(f"table or figure without a numbered caption: {what}")
+    for what in narrow:
+        result.failures.append(f"wider than the viewport at {NARROW_PX} px: {what}")
     result.links = data["links"]
     result.ids = set(data["ids"])
     return result
@@ -228,13 +304,18 @@ _PNG_1PX = ("iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mP8z8BQDwA
             "rkJggg==")
 _PAGE = """<!DOCTYPE html><html><head><meta charset="utf-8">
 <script>window.MathJax = {{options: {{processHtmlClass: "math", ignoreHtmlClass: "document"}}}};
-</script><script defer src="{mathjax}"></script></head>
+</script><style>caption {{ max-width: calc(100vw - 2.5rem); position: sticky; left: 0; }}</style><script defer src="{mathjax}"></script></head>
 <body><div class="document"><article>
 <h1 id="top">{name}</h1>
 <p>Inline <span class="math notranslate nohighlight">\\(A_v\\)</span> and a display</p>
 <div class="math notranslate nohighlight">\\[\\frac{{dM}}{{dt}} = \\dot m\\]</div>
-<figure id="fig-dot"><img src="dot.png" alt="a dot"><figcaption>A dot.</figcaption></figure>
-<figure id="tbl-one"><table><tr><td>1</td></tr></table><figcaption>A table.</figcaption></figure>
+<figure id="fig-dot"><img src="dot.png" alt="a dot">
+<figcaption><span class="caption-number">Fig. 1 </span>A dot.</figcaption></figure>
+<table id="tbl-one"><caption><span class="caption-number">Table 1 </span>A table.</caption>
+<tr><td>1</td></tr></table>
+<div style="overflow-x: auto"><table id="tbl-wide">
+<caption><span class="caption-number">Table 2 </span>Wider than a phone, in a box that scrolls.</caption>
+<tr><td style="font-family: monospace">{wide_cell}</td></tr></table></div>
 <p><a href="good.html#top">a link</a></p>
 {extra}
 </article></div></body></html>
@@ -253,6 +334,24 @@ _FAULTS = {
     "js_error": ("<script>undefinedFunction();</script>", "JavaScript error"),
     "too_wide": ('<pre style="white-space: pre">' + "x" * 400 + "</pre>", "scrolls sideways"),
     "network": ('<script src="http://127.0.0.1:9/x.js"></script>', "network request"),
+    "stderr_output": ('<div class="cell_output"><div class="output stderr"><pre>x.py:3: '
+                      'RuntimeWarning: bad</pre></div></div>', "warning or error in an output"),
+    "warning_text": ('<div class="cell_output"><div class="output text_plain"><pre>'
+                     'UserWarning: something</pre></div></div>', "warning or error in an output"),
+    "machine_path": ("<p>Stored in /home/user/x.csv.</p>", "machine path"),
+    "nan_cell": ('<table id="tbl-nan"><caption><span class="caption-number">Table 3 </span>'
+                 "Missing.</caption><tr><td>NaN</td></tr></table>", "NaN in a table"),
+    "uncaptioned_table": ("<table><tr><td>1</td></tr></table>",
+                          "table or figure without a numbered caption"),
+    "uncaptioned_image": ('<p><img src="dot.png" alt="bare"></p>',
+                          "table or figure without a numbered caption"),
+    "narrow_overflow": ('<table id="tbl-n"><caption><span class="caption-number">Table 4 </span>'
+                        'Wide, outside a box that scrolls.</caption><tr><td>' + "y" * 120
+                        + "</td></tr></table>", "wider than the viewport"),
+    "clipped_caption": ('<div style="overflow-x: auto"><table id="tbl-c"><caption style="max-width: none">'
+                        '<span class="caption-number">Table 5 </span>' + "z" * 120
+                        + "</caption><tr><td>1</td></tr></table></div>",
+                        "wider than the viewport"),
 }
 
 
@@ -271,7 +370,7 @@ def self_test(chromium: str, timeout_s: float) -> int:
         site = Path(tmp)
         (site / "dot.png").write_bytes(base64.b64decode(_PNG_1PX))
         for name, (extra, _) in _FAULTS.items():
-            page = _PAGE.format(mathjax=mathjax, name=name, extra=extra)
+            page = _PAGE.format(mathjax=mathjax, name=name, extra=extra, wide_cell="x" * 100)
             (site / f"{name}.html").write_text(page, encoding="utf-8")
         results = check_site(site, chromium, timeout_s)
         for name, (_, expected) in _FAULTS.items():

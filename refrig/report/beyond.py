@@ -234,6 +234,13 @@ def run_study(scenarios: Sequence[str | Path], controllers: Sequence[str] = CONT
             pd.DataFrame(seg_rows))
 
 
+def _nan_or(reduce, values) -> float:
+    """``reduce`` of the finite values, NaN (without numpy's all-NaN warning) if there are none:
+    the baselines' steps are not timed."""
+    v = np.asarray(values, dtype=float)
+    return float(reduce(v)) if np.isfinite(v).any() else float("nan")
+
+
 def distribution(runs: pd.DataFrame, scenarios: Sequence[str] | None = None) -> pd.DataFrame:
     """Per controller: the distribution of J against C2 over the given scenarios.
 
@@ -242,7 +249,8 @@ def distribution(runs: pd.DataFrame, scenarios: Sequence[str] | None = None) -> 
     pandas.DataFrame
         Indexed by controller: ``runs``, ``crashes`` (runs that did not complete),
         ``solver failures`` (summed), ``median J``, ``90th percentile J``, ``worst J``,
-        ``J < 1`` (count), ``median step (ms)``, ``worst step (ms)``.
+        ``J < 1`` (count), ``median step (ms)``, ``worst step (ms)`` (NaN for a controller
+        whose steps are not timed).
     """
     df = runs if scenarios is None else runs[runs["scenario"].isin(list(scenarios))]
     rows = {}
@@ -253,8 +261,8 @@ def distribution(runs: pd.DataFrame, scenarios: Sequence[str] | None = None) -> 
                    "median J": float(np.nanmedian(J)),
                    "90th percentile J": float(np.nanpercentile(J, 90)),
                    "worst J": float(np.nanmax(J)), "J < 1": int(np.sum(J < 1)),
-                   "median step (ms)": float(np.nanmedian(g["median_step_ms"])),
-                   "worst step (ms)": float(np.nanmax(g["max_step_ms"]))}
+                   "median step (ms)": _nan_or(np.nanmedian, g["median_step_ms"]),
+                   "worst step (ms)": _nan_or(np.nanmax, g["max_step_ms"])}
     return pd.DataFrame.from_dict(rows, orient="index")
 
 
