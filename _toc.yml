@@ -16,6 +16,9 @@ parts:
       - file: book/optimized_tuning
       - file: book/beyond
       - file: book/noise_mismatch
+      - file: book/conclusions
+  - caption: Using refrig
+    chapters:
       - file: book/own_controller
   - caption: Appendix
     chapters:

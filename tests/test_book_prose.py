@@ -45,8 +45,8 @@ def _chapters() -> list[str]:
 # prose is converted; test_every_chapter_is_converted keeps it equal to _chapters().
 CONVERTED = ("book/intro", "book/plant", "book/benchmark", "book/identification", "book/mpc",
              "book/conditional_integral", "book/results", "book/tuning", "book/optimized_tuning",
-             "book/beyond", "book/noise_mismatch", "book/own_controller", "book/z_performance",
-             "book/z_reproducibility")
+             "book/beyond", "book/noise_mismatch", "book/conclusions", "book/own_controller",
+             "book/z_performance", "book/z_reproducibility")
 
 GLUE_USE = re.compile(r"\{glue:(?:text|md|any|)\}`([A-Za-z_][A-Za-z0-9_]*)(?::[^`]*)?`"
                       r"|```\{glue:(?:figure|md|any|)\}\s+([A-Za-z_][A-Za-z0-9_]*)")

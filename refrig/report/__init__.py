@@ -10,7 +10,8 @@ grids), :mod:`~refrig.report.tuning_figures` (the search history), :mod:`~refrig
 :mod:`~refrig.report.performance` (speed figures, the stored peer comparison),
 :mod:`~refrig.report.reproducibility` (versions, machine, timings), :mod:`~refrig.report.beyond`
 (the study of "Beyond the paper": its runs, its stored tables and their re-check),
-:mod:`~refrig.report.noise_mismatch` (the study of "Noise and model mismatch").
+:mod:`~refrig.report.noise_mismatch` (the study of "Noise and model mismatch"),
+:mod:`~refrig.report.conclusions` (the closing chapter's table, from the stored studies).
 No module here has a command line: every regeneration is a ``refrig`` command (``refrig data``).
 """
 
@@ -48,6 +49,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                     "scenario_speed", "staircase"),
     "reproducibility": ("chapter_wall_times", "machine", "pinned_packages"),
     # the study's file names and constants stay beyond.RUNS_FILE, ...: not package-level names
+    "conclusions": ("HEADLINE", "HEADLINE_COLUMNS", "QUESTIONS", "headline_table"),
     "beyond": ("CONTROLLERS", "LINEAR_CONTROLLERS", "SCI_CANDIDATES", "choose_sci_candidate",
                "compare_runs", "compare_sci_candidates", "convert_wide_runs", "distribution",
                "index_medians_by_outcome", "load_stored", "long_indices", "reachable_segments",

@@ -1,0 +1,118 @@
+"""The study's answers: one table of every headline controller in every setting, from the stored studies.
+
+The closing chapter asks four questions of the study (does the paper's controller beat the
+baselines on an open plant; what it needs to generalize; what goes beyond it; what survives
+noise and mismatch) and answers them from the numbers the earlier chapters computed and stored.
+:func:`headline_table` gathers those numbers in one place, each from the study that made it:
+
+- clean ``pid2018`` and, under the sensor noise, ``pid2018`` (five seeds), the 50 validation
+  scenarios (one seed each) and the 50 plant variants: the noise-and-mismatch study
+  (:mod:`refrig.report.noise_mismatch`, ``data/results/noise/``), its test set;
+- the 50 validation scenarios clean: the tuning study's validation runs for the paper's, the
+  tuned ``rmpc``'s and the tuned ``rmpc-sci``'s parameters (``data/results/tuning/``) and the
+  beyond study for C1 and the controllers with their defaults (``data/results/beyond/``).
+
+Nothing is recomputed here: each chapter that made a number re-checks its stored study at build
+time, and the closing chapter re-checks that this table agrees with a fresh run of ``pid2018``.
+A setting a controller was not run in is left empty (NaN), never filled.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from refrig.paths import BEYOND_RESULTS_DIR, NOISE_RESULTS_DIR, TUNING_RESULTS_DIR
+
+__all__ = ["HEADLINE", "HEADLINE_COLUMNS", "QUESTIONS", "headline_table"]
+
+#: The study's questions, in the order the closing chapter answers them.
+QUESTIONS = (
+    "Does the paper's controller beat the baselines on an open re-creation of the plant?",
+    "What does it need to keep its lead on schedules it was not tuned on?",
+    "What do the controllers a control engineer would put beside it add?",
+    "What survives sensor noise and a plant that differs from the model?",
+)
+
+#: The headline controllers: ``{label: (label in the noise study, clean validation source)}``;
+#: the source is ``("tuning", file, params)`` or ``("beyond", controller)``, or None.
+HEADLINE: dict[str, tuple[str, tuple | None]] = {
+    "C1": ("c1", ("beyond", "c1")),
+    "rmpc, the paper's parameters": ("rmpc", ("tuning", "validation.csv", "paper")),
+    "rmpc, tuned": ("rmpc tuned", ("tuning", "validation.csv", "tuned")),
+    "rmpc-sci, tuned": ("rmpc-sci tuned", ("tuning", "validation_sci.csv", "tuned")),
+    "ofmpc": ("ofmpc", ("beyond", "ofmpc")),
+    "ofmpc-adaptive": ("ofmpc-adaptive", None),
+    "nmpc-of": ("nmpc-of", None),
+}
+
+#: The columns of :func:`headline_table`: J against C2 unless said otherwise.
+HEADLINE_COLUMNS = (
+    "pid2018 clean", "pid2018 clean vs C1", "validation clean: median", "validation clean: < 1",
+    "pid2018 noise: mean", "pid2018 noise vs C1: mean", "validation noise: median",
+    "validation noise: < 1", "variants: median", "variants: < 1",
+)
+
+
+def _median_and_count(values: pd.Series) -> tuple[float, float]:
+    """Median and count below 1 of the finite values; NaN, NaN if there are none."""
+    v = values.astype(float).to_numpy()
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return float("nan"), float("nan")
+    return float(np.median(v)), float(np.sum(v < 1))
+
+
+def _clean_validation(source: tuple | None, tuning_dir: Path, beyond_dir: Path,
+                      validation: Sequence[str]) -> tuple[float, float]:
+    if source is None:
+        return float("nan"), float("nan")
+    if source[0] == "tuning":
+        table = pd.read_csv(tuning_dir / source[1])
+        rows = table[table["params"] == source[2]]
+    else:
+        runs = pd.read_csv(beyond_dir / "beyond_runs.csv")
+        rows = runs[(runs["controller"] == source[1]) & runs["scenario"].isin(validation)]
+        rows = rows.rename(columns={"J_vs_C2": "J_c2"})
+    return _median_and_count(rows["J_c2"])
+
+
+def headline_table(noise_dir: str | Path = NOISE_RESULTS_DIR,
+                   tuning_dir: str | Path = TUNING_RESULTS_DIR,
+                   beyond_dir: str | Path = BEYOND_RESULTS_DIR) -> pd.DataFrame:
+    """Every headline controller (:data:`HEADLINE`) in every setting (:data:`HEADLINE_COLUMNS`).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Indexed by the labels of :data:`HEADLINE`; J against C2 unless a column says C1; the
+        counts are of the 50 scenarios or variants (a variant that cannot hold the scenario
+        is left out, a run that ended early counts as not below 1). NaN where the controller
+        was not run in that setting.
+    """
+    noise_dir, tuning_dir, beyond_dir = Path(noise_dir), Path(tuning_dir), Path(beyond_dir)
+    runs = pd.read_csv(noise_dir / "noise_test_runs.csv")
+    validation = sorted(s for s in runs["scenario"].unique() if s != "pid2018")
+    rows = {}
+    for label, (name, source) in HEADLINE.items():
+        g = runs[runs["controller"] == name]
+        pid = g[g["scenario"] == "pid2018"]
+        clean = pid[pid["kind"] == "clean"]
+        noise = pid[pid["kind"] == "sensor"]
+        val_noise = g[(g["kind"] == "sensor") & (g["scenario"] != "pid2018")]
+        variants = pid[(pid["kind"] == "variant") & ~pid["unreachable"].astype(bool)]
+        # a run that ended early has no J: it is not below 1, and it is not in the median
+        row = {"pid2018 clean": float(clean["J_c2"].iloc[0]) if len(clean) else np.nan,
+               "pid2018 clean vs C1": float(clean["J_c1"].iloc[0]) if len(clean) else np.nan,
+               "pid2018 noise: mean": float(noise["J_c2"].mean()) if len(noise) else np.nan,
+               "pid2018 noise vs C1: mean": float(noise["J_c1"].mean()) if len(noise) else np.nan}
+        row["validation clean: median"], row["validation clean: < 1"] = _clean_validation(
+            source, tuning_dir, beyond_dir, validation)
+        row["validation noise: median"], row["validation noise: < 1"] = (
+            _median_and_count(val_noise["J_c2"]) if len(val_noise) else (np.nan, np.nan))
+        row["variants: median"], row["variants: < 1"] = _median_and_count(variants["J_c2"])
+        rows[label] = row
+    return pd.DataFrame.from_dict(rows, orient="index")[list(HEADLINE_COLUMNS)]

@@ -1,0 +1,64 @@
+"""The closing chapter's table (refrig.report.conclusions) against the studies it reads.
+
+Two stored studies ran the paper's ``rmpc`` on the 50 validation scenarios independently (the
+tuning study and the beyond study): the table's number must be both. The noise study's numbers
+must be those of its own summary. A setting a controller was not run in stays empty.
+"""
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from refrig.report import beyond, noise_mismatch
+from refrig.report.conclusions import HEADLINE, HEADLINE_COLUMNS, headline_table
+
+
+@pytest.fixture(scope="module")
+def table():
+    return headline_table()
+
+
+def test_every_headline_controller_and_setting_is_there(table):
+    assert list(table.index) == list(HEADLINE)
+    assert list(table.columns) == list(HEADLINE_COLUMNS)
+    # counts are of 50 scenarios or variants
+    for col in ("validation clean: < 1", "validation noise: < 1", "variants: < 1"):
+        counts = table[col].dropna()
+        assert ((counts >= 0) & (counts <= 50)).all()
+
+
+def test_two_independent_studies_give_the_papers_validation_median(table):
+    runs, _, _, meta = beyond.load_stored()
+    dist = beyond.distribution(runs, [f"seed-{s}" for s in meta["validation_seeds"]])
+    row = table.loc["rmpc, the paper's parameters"]
+    # the tuning study and the beyond study ran the same runs: same J to the CSV's digits
+    assert row["validation clean: median"] == pytest.approx(dist.loc["rmpc", "median J"],
+                                                            rel=1e-9)
+    assert row["validation clean: < 1"] == dist.loc["rmpc", "J < 1"]
+
+
+def test_the_noise_numbers_are_the_noise_studys(table):
+    stored = noise_mismatch.load_stored()["runs"]
+    pid = stored[(stored["scenario"] == "pid2018") & (stored["kind"] == "sensor")]
+    for label, (name, _) in HEADLINE.items():
+        mean = pid.loc[pid["controller"] == name, "J_c2"].mean()
+        assert table.loc[label, "pid2018 noise: mean"] == pytest.approx(mean, rel=1e-12)
+
+
+def test_a_setting_not_run_is_empty_and_an_early_end_is_not_below_one(tmp_path, table):
+    stored = pd.read_csv(noise_mismatch.RUNS_FILE)
+    # nmpc-of was not run on the validation scenarios
+    assert math.isnan(table.loc["nmpc-of", "validation noise: median"])
+    # a copy of the study where one ofmpc-adaptive variant run ended early (no J)
+    pick = stored.index[(stored["controller"] == "ofmpc-adaptive")
+                        & (stored["kind"] == "variant")][0]
+    edited = stored.copy()
+    edited.loc[pick, ["J_c2", "J_c1"]] = np.nan
+    edited.loc[pick, "ok"] = False
+    edited.to_csv(tmp_path / "noise_test_runs.csv", index=False)
+    fewer = headline_table(noise_dir=tmp_path)
+    before = table.loc["ofmpc-adaptive", "variants: < 1"]
+    was_below = stored.loc[pick, "J_c2"] < 1
+    assert fewer.loc["ofmpc-adaptive", "variants: < 1"] == before - was_below
