@@ -22,7 +22,7 @@ Diehl et al. 2005) of direct multiple shooting with a Gauss-Newton Hessian:
 2. the dynamics are linearized on every shooting interval around the previous solution shifted
    by one sample (the first node at the estimate); the interval maps and their sensitivities
    ``∂x_{j+1}/∂(x_j, u_j)`` come from the plant's right-hand side and its Jacobian, compiled
-   once per process (CasADi JIT), propagated through the RK4 steps;
+   once and cached on disk (:func:`compiled_sensitivities`), propagated through the RK4 steps;
 3. the linearized problem is condensed (the shooting gaps enter as constants) into a bounded
    linear least-squares problem in the control moves, solved exactly by the bounded-variable
    least-squares method (``scipy.optimize.lsq_linear``, BVLS), with a Levenberg-Marquardt
@@ -49,7 +49,8 @@ unchanged.
 
 from __future__ import annotations
 
-import os
+import hashlib
+import inspect
 import time
 import warnings
 from dataclasses import dataclass
@@ -58,38 +59,70 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import lsq_linear
 
+import refrig.plant.compiled as _artefacts
 from refrig.control._common import StepRecord, diag_weight, run_summary
 from refrig.control.options import NMPC_OPTIONS
 from refrig.plant.equations import N_STATES, X_SCALE
 from refrig.plant.model import Plant, default_plant
-from refrig.plant.properties import cache_dir
 from refrig.plant.signals import U_MAX, U_MIN
 
 #: The defaults of the options a parameter file may set (:data:`refrig.control.options.NMPC_OPTIONS`).
 _D = NMPC_OPTIONS.defaults()
 
-#: Compiled interval maps per plant object (one build, ~1 min of C compilation, per process).
+#: Interval maps per plant object (their compiled parts cached on disk: one build per machine).
 _FUNCTIONS: dict[int, tuple[Plant, dict]] = {}
 
 
-def _compiled(build, x, u, d, name: str) -> ca.Function:
-    """``build(x, u, d)`` as a CasADi function compiled to C by CasADi's JIT (in refrig's
-    cache folder, so that no file lands beside the user's), or interpreted if that fails."""
-    cwd = os.getcwd()
+#: nmpc's compiled functions (:mod:`refrig.plant.compiled`): one library, optimised as
+#: CasADi's JIT compiled them before they were cached (``-O1``).
+NMPC_ARTEFACTS = _artefacts.Kind("nmpc", {"functions": "-O1"}, "compiled nmpc functions",
+                                 "refrig.control.nmpc")
+
+
+def _sensitivity_functions(plant: Plant) -> dict[str, ca.Function]:
+    """The plant's right-hand side and outputs with their Jacobians, symbolic (the plant's
+    equations are built for them: seconds)."""
+    n = N_STATES
+    xs, us, ds = ca.SX.sym("x", n), ca.SX.sym("u", 2), ca.SX.sym("d", 4)
+    fe = plant.casadi_rhs(xs, us, ds)
+    ye = plant.casadi_outputs(xs)
+    return {
+        "nmpc_f_jac": ca.Function("nmpc_f_jac", [xs, us, ds],
+                                  [ca.horzcat(fe, ca.jacobian(fe, ca.vertcat(xs, us)))]),
+        "nmpc_y_jac": ca.Function("nmpc_y_jac", [xs, us, ds],
+                                  [ca.horzcat(ye, ca.jacobian(ye, xs))]),
+    }
+
+
+def sensitivity_key_parts(plant: Plant) -> dict:
+    """What nmpc's compiled functions depend on: the plant's equations (the parts of the
+    plant's own compiled key: sources, parameters, property fits, integrator) and the code
+    that writes the functions. (The generated C code is not hashed: writing it needs the
+    plant's symbolic equations, seconds that a process with the artefact cached never
+    spends.)"""
+    source = inspect.getsource(_sensitivity_functions)
+    return {"plant": plant._key_parts(),
+            "functions": hashlib.sha256(source.encode()).hexdigest()}
+
+
+def compiled_sensitivities(plant: Plant) -> dict[str, ca.Function]:
+    """:func:`_sensitivity_functions` compiled to C, from refrig's cache of compiled code
+    (built once, checked at every load: :mod:`refrig.plant.compiled`), or interpreted if no
+    compiler works or the cache cannot be used (one warning line)."""
+    parts = sensitivity_key_parts(plant)
+    key = _artefacts.artefact_key(parts, NMPC_ARTEFACTS)
+    names = ("nmpc_f_jac", "nmpc_y_jac")
+    loaded = _artefacts.load(key, names, NMPC_ARTEFACTS)
+    if loaded is not None:
+        return loaded[0]
+    funcs = _sensitivity_functions(plant)
     try:
-        folder = cache_dir() / "jit"
-        folder.mkdir(parents=True, exist_ok=True)
-        os.chdir(folder)
-        try:
-            return ca.Function(name, [x, u, d], [build(x, u, d)],
-                               {"jit": True, "compiler": "shell",
-                                "jit_options": {"flags": ["-O1"], "verbose": False}})
-        finally:
-            os.chdir(cwd)
-    except (RuntimeError, OSError) as err:  # no working C compiler, or no writable cache
-        warnings.warn(f"refrig.control.nmpc: JIT compilation failed, using the interpreter "
+        return _artefacts.build(key, {"functions": [funcs[n] for n in names]}, {}, parts,
+                                kind=NMPC_ARTEFACTS)[0]
+    except (RuntimeError, OSError) as err:  # no working C compiler, or no usable cache
+        warnings.warn(f"refrig.control.nmpc: compilation failed, using the interpreter "
                       f"({err})", RuntimeWarning, stacklevel=3)
-        return ca.Function(name, [x, u, d], [build(x, u, d)])
+        return funcs
 
 
 def interval_functions(plant: Plant) -> dict:
@@ -106,20 +139,8 @@ def interval_functions(plant: Plant) -> dict:
     if key in _FUNCTIONS and _FUNCTIONS[key][0] is plant:
         return _FUNCTIONS[key][1]
     n = N_STATES
-    f = plant.casadi_rhs
-    y = plant.casadi_outputs
-    xs, us, ds = ca.SX.sym("x", n), ca.SX.sym("u", 2), ca.SX.sym("d", 4)
-
-    def f_and_jacobian(x, u, d):
-        fe = f(x, u, d)
-        return ca.horzcat(fe, ca.jacobian(fe, ca.vertcat(x, u)))
-
-    def y_and_jacobian(x, u, d):
-        ye = y(x)
-        return ca.horzcat(ye, ca.jacobian(ye, x))
-
-    fj = _compiled(f_and_jacobian, xs, us, ds, "nmpc_f_jac")
-    yj = _compiled(y_and_jacobian, xs, us, ds, "nmpc_y_jac")
+    compiled = compiled_sensitivities(plant)
+    fj, yj = compiled["nmpc_f_jac"], compiled["nmpc_y_jac"]
     x, u, d = ca.MX.sym("x", n), ca.MX.sym("u", 2), ca.MX.sym("d", 4)
     E = ca.DM(np.hstack([np.zeros((2, n)), np.eye(2)]))
     S = ca.MX(ca.DM(np.hstack([np.eye(n), np.zeros((n, 2))])))

@@ -1,30 +1,44 @@
-"""Compiled plant functions, cached on disk.
+"""Compiled CasADi functions, cached on disk (the plant's, and nmpc's interval functions).
 
 Building the plant's symbolic equations takes about a second and compiling them to C several
 more; a process that finds them compiled already loads a shared library instead, in a few
-milliseconds. One *artefact* is a folder ``<cache>/plant/<key>/`` (``<cache>`` is
-``$REFRIG_CACHE`` or ``~/.cache/refrig``) holding:
+milliseconds. Each family of compiled functions is a :class:`Kind` (the plant's is
+:data:`PLANT`; a controller that compiles its own functions declares its own). One *artefact*
+is a folder ``<cache>/<kind>/<key>/`` (``<cache>`` is ``$REFRIG_CACHE`` or ``~/.cache/refrig``)
+holding:
 
-* ``plant-<hash>.so``: the C code that CasADi generates for the plant's numerical functions
-  (one sample of the integrator, the right-hand side and its Jacobians, outputs, charge, cycle
-  variables, validity), compiled by the system C compiler with :data:`CFLAGS`;
+* ``<library>-<hash>.so``: the C code that CasADi generates for the functions of one library
+  of the kind (for the plant: one sample of the integrator, the right-hand side and its
+  Jacobians, outputs, charge, cycle variables, validity), compiled by the system C compiler
+  with :data:`CFLAGS` and the library's optimisation level;
 * ``manifest.json``: what the key was made from, the versions of what made it (refrig,
-  CasADi, the compiler), the SHA-256 of the library, the names of the functions, and the
-  extra data the caller stored with them. It is written last: an artefact without it is
-  incomplete.
+  CasADi, the compiler), the SHA-256 of each library and of its C code, the names of the
+  functions, the extra data the caller stored with them, and the SHA-256 of all of that
+  (``manifest_sha256``), so that an edited manifest is found out like a damaged library. It
+  is written last: an artefact without it is incomplete.
 
-The key is the SHA-256 of everything the compiled code depends on (the caller passes the
-model's sources, parameters and property fits; this module adds its format, the CasADi
+The key is the SHA-256 of everything the compiled code depends on (the caller passes its
+sources, parameters and property fits; this module adds its format, the kind, the CasADi
 version and the compiler flags), so a change of any of them makes a new artefact and never
 reuses a stale one.
 
-Safety: the code is generated and compiled in a temporary folder beside the artefacts, removed
-on every exit (an error, a ``KeyboardInterrupt``: it is never swallowed), and moved into place
-by one atomic rename, so a reader sees either no artefact or a complete one. Two processes
-that build the same artefact at once both end with a good one (the second rename finds the
-first one's artefact, checks it and uses it). On loading, the manifest, the versions, the
-library's hash and its functions are checked; an artefact that is missing, unreadable,
-incomplete or wrong is (re)built, with one warning line saying why.
+Safety: the code is generated and compiled in a temporary folder beside the artefacts
+(``.build-<key>-<pid>-*``), removed on every exit (an error, a ``KeyboardInterrupt``, a
+``SystemExit``: the compilers are stopped first, and the exception goes through), and moved
+into place by one atomic rename, so a reader sees either no artefact or a complete one. A
+temporary folder that a killed process left is removed by the next build once its process is
+gone. Two processes that build the same artefact at once both end with a good one (the second
+rename finds the first one's artefact, checks it and uses it). The compilers run as child
+processes (never through C's ``system()``, which would hold off Ctrl-C until they finish).
+
+On loading, the manifest and its hash, the versions, the libraries' hashes and their functions
+are checked; an artefact that is missing, unreadable, incomplete or wrong is (re)built, with
+one warning line saying why. Compiled code is loaded only from a cache that no one else can
+change: every folder from ``<cache>`` down to the artefact, and every file of it, must be owned
+by this user and not writable by group or others (:func:`check_private`); the folders this
+module creates are private (mode 700). An artefact that fails this check is rebuilt, and a
+cache folder that fails it is not used (:func:`build` raises :class:`UnsafeCache`, and the
+caller falls back to CasADi's interpreter).
 
 ``-fno-math-errno`` lets the compiler use the processor's square root instead of a library
 call that sets ``errno``; it changes no result (IEEE square roots are exact), and the flags
@@ -38,9 +52,11 @@ import hashlib
 import json
 import os
 import shutil
+import stat
 import subprocess
 import tempfile
 import warnings
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import casadi as ca
@@ -48,30 +64,64 @@ import casadi as ca
 from refrig.errors import CacheWarning
 from refrig.files import file_sha256
 
-__all__ = ["CFLAGS", "FORMAT", "MANIFEST", "OPT", "artefact_key", "build", "cache_root", "load"]
+__all__ = ["CFLAGS", "FORMAT", "MANIFEST", "OPT", "PLANT", "Kind", "UnsafeCache",
+           "artefact_key", "build", "cache_root", "check_private", "load", "private_folder",
+           "sweep_stale_builds"]
 
-#: Version of the artefact layout; a change makes every old artefact unused.
-FORMAT = 1
+#: Version of the artefact layout; a change makes every old artefact unused (2: the manifest
+#: carries its own hash, the build folders the builder's process id).
+FORMAT = 2
 #: Flags of the C compiler for every library (see the module docstring for why these).
 CFLAGS = ("-fno-math-errno", "-fPIC", "-shared")
-#: Optimisation level per library: "fast" holds what a simulation calls at every sample,
-#: "jacobians" what Newton's method and the linearization call (their code is four times the
-#: size of the right-hand side's, and optimising it would take most of a minute for little).
-OPT = {"fast": "-O1", "jacobians": "-O0"}
 MANIFEST = "manifest.json"
 
 
-def cache_root() -> Path:
-    """Folder of the compiled plant artefacts: ``<cache>/plant``."""
+@dataclass(frozen=True)
+class Kind:
+    """One family of compiled functions: where its artefacts live and how they are compiled.
+
+    Parameters
+    ----------
+    folder : str
+        Subfolder of the cache (``<cache>/<folder>/<key>``).
+    opt : dict
+        Optimisation flag of the C compiler per library (library name -> e.g. ``"-O1"``); the
+        functions are grouped into these libraries, compiled side by side.
+    label : str
+        What the warnings call an artefact ("compiled plant").
+    owner : str
+        Who the warnings come from (a module name).
+    """
+
+    folder: str
+    opt: dict = field(hash=False)
+    label: str
+    owner: str
+
+
+#: The plant's functions: "fast" holds what a simulation calls at every sample, "jacobians"
+#: what Newton's method and the linearization call (their code is four times the size of the
+#: right-hand side's, and optimising it would take most of a minute for little).
+PLANT = Kind("plant", {"fast": "-O1", "jacobians": "-O0"}, "compiled plant", "refrig.plant")
+#: Optimisation level per library of the plant (:data:`PLANT`).
+OPT = PLANT.opt
+
+
+class UnsafeCache(OSError):
+    """A cache folder that someone else could change: no compiled code is loaded from it."""
+
+
+def cache_root(kind: Kind = PLANT) -> Path:
+    """Folder of the artefacts of ``kind``: ``<cache>/<kind.folder>`` (``<cache>/plant``)."""
     from refrig.plant.properties import cache_dir
 
-    return cache_dir() / "plant"
+    return cache_dir() / kind.folder
 
 
-def artefact_key(parts: dict) -> str:
+def artefact_key(parts: dict, kind: Kind = PLANT) -> str:
     """SHA-256 (hex) of ``parts`` (JSON-serializable) together with this module's settings."""
-    full = {"parts": parts, "format": FORMAT, "casadi": ca.__version__, "cflags": CFLAGS,
-            "opt": OPT}
+    full = {"parts": parts, "format": FORMAT, "kind": kind.folder, "casadi": ca.__version__,
+            "cflags": CFLAGS, "opt": kind.opt}
     return hashlib.sha256(json.dumps(full, sort_keys=True).encode()).hexdigest()
 
 
@@ -85,33 +135,151 @@ def _compiler() -> str | None:
     return os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
 
 
+# --- who may change the cache --------------------------------------------------------------
+
+def _not_private(path: Path) -> str | None:
+    """Why ``path`` could be changed by someone else (None if it cannot)."""
+    try:
+        st = os.lstat(path)
+    except OSError as err:
+        return f"{path} cannot be examined ({err.strerror or type(err).__name__})"
+    if stat.S_ISLNK(st.st_mode):
+        return f"{path} is a symbolic link"
+    if st.st_uid != os.getuid():
+        return f"{path} is owned by user id {st.st_uid}, not by this user ({os.getuid()})"
+    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        who = "group and others" if st.st_mode & stat.S_IWGRP and st.st_mode & stat.S_IWOTH \
+            else "its group" if st.st_mode & stat.S_IWGRP else "others"
+        return (f"{path} is writable by {who} (mode {stat.S_IMODE(st.st_mode):o}; "
+                f"chmod go-w it)")
+    return None
+
+
+def check_private(path: Path, kind: Kind = PLANT) -> None:
+    """Raise :class:`UnsafeCache` unless every folder from the cache down to ``path`` (a
+    folder or file under :func:`cache_root`) is owned by this user and not writable by group
+    or others.
+
+    The folders above the cache are not checked: whoever can change them can only put there
+    folders that this user does not own, which this check refuses.
+    """
+    from refrig.plant.properties import cache_dir
+
+    top, path = cache_dir(), Path(path)
+    try:
+        rel = path.relative_to(top).parts
+    except ValueError:
+        raise UnsafeCache(f"{path} is not in the cache folder {top}") from None
+    # the cache folder itself may be a symbolic link (REFRIG_CACHE pointing elsewhere): its
+    # target is checked; below it, a symbolic link is refused
+    chain = [top.resolve(), *(top.joinpath(*rel[:i]) for i in range(1, len(rel) + 1))]
+    reasons = [_not_private(p) for p in chain]
+    for reason in reasons:
+        if reason is not None:
+            raise UnsafeCache(f"compiled code is not loaded from a folder that others can "
+                              f"change: {reason}")
+
+
+def private_folder(path: Path) -> Path:
+    """``path`` as a folder, its missing parts created private (mode 700, whatever the umask)."""
+    path = Path(path)
+    missing = []
+    for p in (path, *path.parents):
+        if p.exists():
+            break
+        missing.append(p)
+    for p in reversed(missing):
+        try:
+            p.mkdir(mode=0o700)
+        except FileExistsError:  # another process made it at the same time
+            continue
+        os.chmod(p, 0o700)
+    if not path.is_dir():
+        raise NotADirectoryError(f"{path} is not a folder")
+    return path
+
+
+# --- stale build folders -------------------------------------------------------------------
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process
+        return True
+    return True
+
+
+def sweep_stale_builds(root: Path) -> list[Path]:
+    """Remove the build and set-aside folders (``.build-<key>-<pid>-*``, ``.bad-*``) under
+    ``root`` whose process is gone (killed before it could clean up); returns them."""
+    removed = []
+    for p in [*Path(root).glob(".build-*"), *Path(root).glob(".bad-*")]:
+        fields = p.name.split("-")  # the random part of a temporary name has no "-"
+        pid = fields[2] if len(fields) == 4 else ""
+        if not pid.isdigit() or not p.is_dir():
+            continue
+        if int(pid) != os.getpid() and not _alive(int(pid)):
+            shutil.rmtree(p, ignore_errors=True)
+            removed.append(p)
+    return removed
+
+
+# --- loading -------------------------------------------------------------------------------
+
 class _Bad(Exception):
     """An artefact that cannot be used (the message says why)."""
 
 
-def _load_dir(folder: Path, key: str, names: tuple[str, ...]) -> tuple[dict, dict]:
+def _manifest_sha256(manifest: dict) -> str:
+    """SHA-256 of everything a manifest carries except this hash itself."""
+    body = {k: v for k, v in manifest.items() if k != "manifest_sha256"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
+def _write_manifest(folder: Path, manifest: dict) -> None:
+    manifest = {**manifest, "manifest_sha256": _manifest_sha256(manifest)}
+    (folder / MANIFEST).write_text(json.dumps(manifest, indent=1))
+    os.chmod(folder / MANIFEST, 0o444)
+
+
+def _load_dir(folder: Path, key: str, names: tuple[str, ...], kind: Kind) -> tuple[dict, dict]:
     """Check the artefact in ``folder`` and load its functions; raise _Bad saying why not."""
     try:
-        manifest = json.loads((folder / MANIFEST).read_text())
+        check_private(folder / MANIFEST, kind)
+        text = (folder / MANIFEST).read_text()
     except FileNotFoundError:
         raise _Bad("incomplete (no manifest)") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+    except UnsafeCache as err:
+        raise _Bad(f"not private ({err})") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise _Bad(f"unreadable ({type(err).__name__})") from None
+    try:
+        manifest = json.loads(text)
+    except json.JSONDecodeError as err:
         raise _Bad(f"unreadable ({type(err).__name__})") from None
     if not isinstance(manifest, dict):
         raise _Bad("unreadable (the manifest is not a table)")
+    if manifest.get("manifest_sha256") != _manifest_sha256(manifest):
+        raise _Bad("wrong (the manifest does not match its own hash: it was changed)")
     expected = {"format": FORMAT, "key": key, "refrig_version": _refrig_version(),
                 "casadi_version": ca.__version__}
-    for field, value in expected.items():
-        if manifest.get(field) != value:
-            raise _Bad(f"wrong ({field} is {manifest.get(field)!r}, expected {value!r})")
+    for name, value in expected.items():
+        if manifest.get(name) != value:
+            raise _Bad(f"wrong ({name} is {manifest.get(name)!r}, expected {value!r})")
     libraries = manifest.get("libraries")
-    if not isinstance(libraries, dict) or set(libraries) != set(OPT):
+    if not isinstance(libraries, dict) or set(libraries) != set(kind.opt):
         raise _Bad("incomplete (the manifest lists no libraries)")
     where = {}
     for lib_entry in libraries.values():
         lib = folder / str(lib_entry.get("file", ""))
         if not lib.is_file() or lib.parent != folder:
             raise _Bad(f"incomplete (no library {lib.name})")
+        try:
+            check_private(lib, kind)
+        except UnsafeCache as err:
+            raise _Bad(f"not private ({err})") from None
         if file_sha256(lib) != lib_entry.get("sha256"):
             raise _Bad(f"wrong (the content hash of {lib.name} does not match the manifest)")
         for name in lib_entry.get("functions", ()):
@@ -127,71 +295,97 @@ def _load_dir(folder: Path, key: str, names: tuple[str, ...]) -> tuple[dict, dic
     return funcs, manifest.get("extra", {})
 
 
-def load(key: str, names: tuple[str, ...]) -> tuple[dict, dict] | None:
+def load(key: str, names: tuple[str, ...], kind: Kind = PLANT) -> tuple[dict, dict] | None:
     """The functions ``names`` and the stored extra data of artefact ``key``, or None.
 
-    None, with one warning line saying why, when the artefact does not exist or cannot be used;
-    the caller then builds it with :func:`build`.
+    None, with one warning line saying why, when the artefact does not exist or cannot be used
+    (the caller then builds it with :func:`build`); None without a warning when the cache
+    folder itself could be changed by others (:func:`build` then says so).
     """
-    folder = cache_root() / key
+    root = cache_root(kind)
+    folder = root / key
+    try:
+        if root.exists():
+            check_private(root, kind)
+    except UnsafeCache:
+        return None
     if not folder.exists():
-        warnings.warn(f"refrig.plant: no compiled plant in {folder} yet; compiling it (once, "
+        warnings.warn(f"{kind.owner}: no {kind.label} in {folder} yet; compiling it (once, "
                       "up to a minute)", CacheWarning, stacklevel=3)
         return None
     try:
-        return _load_dir(folder, key, names)
+        return _load_dir(folder, key, names, kind)
     except _Bad as bad:
-        warnings.warn(f"refrig.plant: the compiled plant in {folder} is {bad}; rebuilding it",
+        warnings.warn(f"{kind.owner}: the {kind.label} in {folder} is {bad}; rebuilding it",
                       CacheWarning, stacklevel=3)
         return None
 
 
-def build(key: str, groups: dict[str, list[ca.Function]], extra: dict, parts: dict,
-          finish=None) -> tuple[dict, dict]:
-    """Generate C code for the functions, compile it and install it as artefact ``key``.
+# --- building ------------------------------------------------------------------------------
 
-    ``groups`` maps each library of :data:`OPT` to its functions; ``extra`` (JSON) is stored
-    in the manifest, and so is what ``finish(functions)`` returns (a dict computed with the
-    compiled functions before the artefact is installed, e.g. results worth keeping with
-    them). Returns the loaded functions and the extra data as :func:`load` does. Raises RuntimeError or OSError if no compiler works or
-    the cache cannot be written (the caller falls back to the interpreter); a KeyboardInterrupt
-    goes through, after the compilers are stopped and the temporary folder is removed.
-    """
-    cc = _compiler()
-    if cc is None:
-        raise RuntimeError("no C compiler found (set CC, or install gcc)")
-    if set(groups) != set(OPT):
-        raise ValueError(f"groups must be {sorted(OPT)}, got {sorted(groups)}")
-    root = cache_root()
-    root.mkdir(parents=True, exist_ok=True)
-    names = tuple(f.name() for fs in groups.values() for f in fs)
-    final = root / key
-    tmp = Path(tempfile.mkdtemp(prefix=f".build-{key[:12]}-", dir=root))
+def _compile(cc: str, tmp: Path, groups: dict, kind: Kind) -> None:
+    """Generate the C code of every library in ``tmp`` and compile it there, the libraries
+    side by side (the machine has at least two cores). The compilers are stopped (and waited
+    for) if this is left by any exception, a KeyboardInterrupt or SystemExit included."""
+    for lib, fs in groups.items():
+        gen = ca.CodeGenerator(f"{lib}.c", {"with_header": False})
+        for f in fs:
+            gen.add(f)
+        gen.generate(str(tmp) + os.sep)
     procs = []
     try:
-        art = tmp / "artefact"
-        art.mkdir()
-        for lib, fs in groups.items():
-            gen = ca.CodeGenerator(f"{lib}.c", {"with_header": False})
-            for f in fs:
-                gen.add(f)
-            gen.generate(str(tmp) + os.sep)
-        # the libraries compile side by side (the machine has at least two cores)
         for lib in groups:
-            cmd = [cc, OPT[lib], *CFLAGS, str(tmp / f"{lib}.c"), "-o", str(tmp / f"{lib}.so"),
-                   "-lm"]
+            cmd = [cc, kind.opt[lib], *CFLAGS, str(tmp / f"{lib}.c"), "-o",
+                   str(tmp / f"{lib}.so"), "-lm"]
             procs.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL,
                                           stderr=subprocess.PIPE, text=True))
         for proc in procs:
             err = proc.communicate()[1]
             if proc.returncode != 0:
                 raise RuntimeError(f"{cc} failed: {err.strip().splitlines()[-1:]}")
+    finally:
+        for proc in procs:
+            if proc.poll() is None:  # interrupted: stop the compiler before removing its files
+                proc.kill()
+                proc.wait()
+
+
+def build(key: str, groups: dict[str, list[ca.Function]], extra: dict, parts: dict,
+          finish=None, kind: Kind = PLANT) -> tuple[dict, dict]:
+    """Generate C code for the functions, compile it and install it as artefact ``key``.
+
+    ``groups`` maps each library of ``kind.opt`` to its functions; ``extra`` (JSON) is stored
+    in the manifest, and so is what ``finish(functions)`` returns (a dict computed with the
+    compiled functions before the artefact is installed, e.g. results worth keeping with
+    them). Returns the loaded functions and the extra data as :func:`load` does. Raises
+    RuntimeError or OSError if no compiler works or the cache cannot be written
+    (:class:`UnsafeCache` if others could change it; the caller falls back to the
+    interpreter); any other exception (a KeyboardInterrupt, a SystemExit) goes through, after
+    the compilers are stopped and the temporary folder is removed.
+    """
+    cc = _compiler()
+    if cc is None:
+        raise RuntimeError("no C compiler found (set CC, or install gcc)")
+    if set(groups) != set(kind.opt):
+        raise ValueError(f"groups must be {sorted(kind.opt)}, got {sorted(groups)}")
+    root = private_folder(cache_root(kind))
+    check_private(root, kind)
+    sweep_stale_builds(root)
+    names = tuple(f.name() for fs in groups.values() for f in fs)
+    final = root / key
+    tmp = Path(tempfile.mkdtemp(prefix=f".build-{key[:12]}-{os.getpid()}-", dir=root))
+    try:
+        art = tmp / "artefact"
+        art.mkdir(mode=0o700)
+        _compile(cc, tmp, groups, kind)
         libraries = {}
         for lib, fs in groups.items():
             digest = file_sha256(tmp / f"{lib}.so")
             file = f"{lib}-{digest[:16]}.so"
             shutil.move(str(tmp / f"{lib}.so"), art / file)
-            libraries[lib] = {"file": file, "sha256": digest, "opt": OPT[lib],
+            os.chmod(art / file, 0o555)
+            libraries[lib] = {"file": file, "sha256": digest, "opt": kind.opt[lib],
+                              "c_sha256": file_sha256(tmp / f"{lib}.c"),
                               "functions": [f.name() for f in fs]}
         version = subprocess.run([cc, "--version"], capture_output=True, text=True,
                                  check=False).stdout
@@ -201,30 +395,28 @@ def build(key: str, groups: dict[str, list[ca.Function]], extra: dict, parts: di
             "compiler": version.splitlines()[0] if version else cc,
             "cflags": list(CFLAGS), "libraries": libraries, "extra": extra, "key_parts": parts,
         }
-        (art / MANIFEST).write_text(json.dumps(manifest, indent=1))
+        _write_manifest(art, manifest)
         if finish is not None:
-            funcs, _ = _load_dir(art, key, names)
+            funcs, _ = _load_dir(art, key, names, kind)
             manifest["extra"] = {**extra, **finish(funcs)}
-            (art / MANIFEST).write_text(json.dumps(manifest, indent=1))
+            os.chmod(art / MANIFEST, 0o644)
+            _write_manifest(art, manifest)
         try:
             os.rename(art, final)
         except OSError:
             # another process installed it first (or a bad one is in the way): use a good one,
             # replace a bad one
             try:
-                return _load_dir(final, key, names)
+                return _load_dir(final, key, names, kind)
             except _Bad:
-                aside = Path(tempfile.mkdtemp(prefix=f".bad-{key[:12]}-", dir=root))
+                aside = Path(tempfile.mkdtemp(prefix=f".bad-{key[:12]}-{os.getpid()}-",
+                                              dir=root))
                 try:
                     os.rename(final, aside / "old")
                 except OSError:
                     pass
                 os.rename(art, final)
                 shutil.rmtree(aside, ignore_errors=True)
-        return _load_dir(final, key, names)
+        return _load_dir(final, key, names, kind)
     finally:
-        for proc in procs:
-            if proc.poll() is None:  # interrupted: stop the compiler before removing its files
-                proc.kill()
-                proc.wait()
         shutil.rmtree(tmp, ignore_errors=True)

@@ -514,7 +514,9 @@ def _load_arrays() -> dict[str, np.ndarray]:
              "from CoolProp without them (once, up to half a minute)", CacheWarning)
     arrays = _build_arrays()
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
+        from refrig.plant.compiled import private_folder
+
+        private_folder(path.parent)
         write_bytes_atomic(_encode(arrays, settings), path)
     except (OSError, ValueError) as exc:
         warn(f"cannot write the property-fit cache {path} ({exc}); using the fits without "
