@@ -52,6 +52,7 @@ import hashlib
 import json
 import os
 import shutil
+import signal
 import stat
 import subprocess
 import tempfile
@@ -337,17 +338,24 @@ def _compile(cc: str, tmp: Path, groups: dict, kind: Kind) -> None:
         for lib in groups:
             cmd = [cc, kind.opt[lib], *CFLAGS, str(tmp / f"{lib}.c"), "-o",
                    str(tmp / f"{lib}.so"), "-lm"]
+            # in a process group of its own, so that stopping it stops the compiler proper
+            # (cc1) that the driver started, too
             procs.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL,
-                                          stderr=subprocess.PIPE, text=True))
+                                          stderr=subprocess.PIPE, text=True,
+                                          start_new_session=True))
         for proc in procs:
             err = proc.communicate()[1]
             if proc.returncode != 0:
                 raise RuntimeError(f"{cc} failed: {err.strip().splitlines()[-1:]}")
     finally:
-        for proc in procs:
-            if proc.poll() is None:  # interrupted: stop the compiler before removing its files
-                proc.kill()
-                proc.wait()
+        for proc in procs:  # interrupted: stop the compilers before removing their files
+            if proc.returncode is not None:  # reaped: its group id may be someone else's now
+                continue
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):  # the group is gone already
+                pass
+            proc.wait()
 
 
 def build(key: str, groups: dict[str, list[ca.Function]], extra: dict, parts: dict,
