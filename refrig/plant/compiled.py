@@ -301,13 +301,15 @@ def load(key: str, names: tuple[str, ...], kind: Kind = PLANT) -> tuple[dict, di
 
     None, with one warning line saying why, when the artefact does not exist or cannot be used
     (the caller then builds it with :func:`build`); None without a warning when the cache
-    folder itself could be changed by others (:func:`build` then says so).
+    folder itself could be changed by others (:func:`build` then says so). Removes the build
+    folders that killed processes left (:func:`sweep_stale_builds`).
     """
     root = cache_root(kind)
     folder = root / key
     try:
         if root.exists():
             check_private(root, kind)
+            sweep_stale_builds(root)
     except UnsafeCache:
         return None
     if not folder.exists():

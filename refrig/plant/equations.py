@@ -45,7 +45,7 @@ import numpy as np
 
 from refrig.files import read_input_text
 from refrig.paths import PLANT_PARAMETERS_FILE
-from refrig.plant.properties import air_properties, glycol_properties, r404a
+from refrig.plant.properties import r404a, secondary_properties
 from refrig.plant.signals import D0, U_MAX, U_MIN, ZERO_CELSIUS_K
 
 __all__ = ["N_STATES", "STATE_NAMES", "VARIATION_MAX", "X_SCALE", "Equations",
@@ -207,8 +207,7 @@ class Equations:
     def __init__(self, P: PlantParameters):
         self.P = P
         self.R = r404a()
-        g = glycol_properties()
-        a = air_properties()
+        g, a = secondary_properties()
         self.cp_glycol = g["cp_J_kgK"]
         self.rho_glycol = g["rho_kg_m3"]
         self.T_freeze_glycol_C = g["T_freeze_C"]

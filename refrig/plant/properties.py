@@ -36,6 +36,8 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -71,6 +73,7 @@ __all__ = [
     "sample_coolprop",
     "samples_bytes",
     "samples_source",
+    "secondary_properties",
     "stored_samples",
 ]
 
@@ -661,24 +664,55 @@ AIR = "Air"
 P_AIR_PA = 101325.0
 
 
+#: A child process that evaluates CoolProp's PropsSI for the calls it reads (JSON) and prints the
+#: values as hexadecimal floats (exact).
+_PROPS_CHILD = ("import json, sys\nimport CoolProp.CoolProp as CP\n"
+                "print(json.dumps([CP.PropsSI(*c).hex() for c in json.loads(sys.stdin.read())]))")
+
+
+def _props_si(calls: list[tuple]) -> list[float]:
+    """CoolProp's ``PropsSI(*call)`` for every call.
+
+    Importing CoolProp takes seconds in one call into its C++ library, during which Python
+    cannot act on Ctrl-C. Unless CoolProp is imported already, the values are computed in a
+    child process, which this one waits for interruptibly (and stops on any exception): a
+    Ctrl-C while the plant's equations are first built takes effect at once. The values come
+    back as hexadecimal floats: the same numbers as in this process.
+    """
+    if "CoolProp.CoolProp" in sys.modules:
+        import CoolProp.CoolProp as CP
+
+        return [CP.PropsSI(*c) for c in calls]
+    proc = subprocess.Popen([sys.executable, "-c", _PROPS_CHILD], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        out, err = proc.communicate(json.dumps(calls))
+    finally:
+        if proc.returncode is None:
+            proc.kill()
+            proc.wait()
+    if proc.returncode != 0:
+        raise RuntimeError(f"CoolProp failed in a child process: {err.strip().splitlines()[-1:]}")
+    return [float.fromhex(v) for v in json.loads(out)]
+
+
+def secondary_properties(T_glycol_C: float = -21.0, p_glycol_Pa: float = 2e5,
+                         T_air_C: float = 30.0) -> tuple[dict[str, float], dict[str, float]]:
+    """:func:`glycol_properties` and :func:`air_properties` together (one CoolProp session)."""
+    Tg, Ta = T_glycol_C + ZERO_CELSIUS_K, T_air_C + ZERO_CELSIUS_K
+    cp_g, rho_g, T_fr, cp_a, rho_a = _props_si([
+        ("C", "T", Tg, "P", p_glycol_Pa, GLYCOL), ("D", "T", Tg, "P", p_glycol_Pa, GLYCOL),
+        ("T_freeze", "T", Tg, "P", p_glycol_Pa, GLYCOL),
+        ("C", "T", Ta, "P", P_AIR_PA, AIR), ("D", "T", Ta, "P", P_AIR_PA, AIR)])
+    return ({"cp_J_kgK": cp_g, "rho_kg_m3": rho_g, "T_freeze_C": T_fr - ZERO_CELSIUS_K},
+            {"cp_J_kgK": cp_a, "rho_kg_m3": rho_a})
+
+
 def glycol_properties(T_C: float = -21.0, p_Pa: float = 2e5) -> dict[str, float]:
     """Specific heat (J/(kg K)), density (kg/m3) and freezing point (°C) of the glycol."""
-    import CoolProp.CoolProp as CP
-
-    T = T_C + ZERO_CELSIUS_K
-    return {
-        "cp_J_kgK": CP.PropsSI("C", "T", T, "P", p_Pa, GLYCOL),
-        "rho_kg_m3": CP.PropsSI("D", "T", T, "P", p_Pa, GLYCOL),
-        "T_freeze_C": CP.PropsSI("T_freeze", "T", T, "P", p_Pa, GLYCOL) - ZERO_CELSIUS_K,
-    }
+    return secondary_properties(T_glycol_C=T_C, p_glycol_Pa=p_Pa)[0]
 
 
 def air_properties(T_C: float = 30.0) -> dict[str, float]:
     """Specific heat (J/(kg K)) and density (kg/m3) of dry air at 1.01325 bar."""
-    import CoolProp.CoolProp as CP
-
-    T = T_C + ZERO_CELSIUS_K
-    return {
-        "cp_J_kgK": CP.PropsSI("C", "T", T, "P", P_AIR_PA, AIR),
-        "rho_kg_m3": CP.PropsSI("D", "T", T, "P", P_AIR_PA, AIR),
-    }
+    return secondary_properties(T_air_C=T_C)[1]
