@@ -1,0 +1,132 @@
+"""nmpc's compiled functions come from refrig's cache of compiled code (refrig.plant.compiled):
+built once, loaded by a later process without building the plant's equations, keyed by what
+they are made of; a cold start is interruptible at any time."""
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from terminal import popen_like_a_terminal
+
+from refrig.control import nmpc
+from refrig.plant import compiled
+from refrig.plant.model import default_plant
+from refrig.plant.properties import cache_dir
+from refrig.plant.signals import D0, U0
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _key(plant) -> str:
+    return compiled.artefact_key(nmpc.sensitivity_key_parts(plant), nmpc.NMPC_ARTEFACTS)
+
+
+def test_the_key_changes_with_the_plant_and_with_the_code_of_the_functions(monkeypatch):
+    plant = default_plant()
+    key = _key(plant)
+    assert _key(plant) == key  # the same in every process: made of files and numbers only
+    parts = plant._key_parts()
+    for change in ({"Ts_s": 0.5}, {"substeps": 24},
+                   {"parameters": {**parts["parameters"], "charge_kg": 1.0}}):
+        monkeypatch.setattr(plant, "_key_parts", lambda change=change: {**parts, **change})
+        assert _key(plant) != key
+    monkeypatch.undo()
+    original = nmpc._sensitivity_functions
+
+    def other_functions(plant):  # other code writing the functions
+        return original(plant)
+
+    monkeypatch.setattr(nmpc, "_sensitivity_functions", other_functions)
+    assert _key(plant) != key
+
+
+def test_the_compiled_functions_equal_the_interpreted_ones_bit_for_bit():
+    plant = default_plant()
+    cached = nmpc.compiled_sensitivities(plant)
+    assert all(f.class_name() == "External" for f in cached.values())
+    symbolic = nmpc._sensitivity_functions(plant)
+    x = plant.steady_state().x
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        u = U0 + rng.uniform(-3.0, 3.0, 2)
+        for name, f in cached.items():
+            np.testing.assert_array_equal(np.asarray(f(x, u, D0)),
+                                          np.asarray(symbolic[name](x, u, D0)))
+
+
+def test_a_new_process_takes_nmpc_from_the_cache(tmp_path):
+    """With the plant and nmpc compiled, a new process makes nmpc without compiling anything
+    and without building the plant's equations (which compiling needs)."""
+    plant = default_plant()
+    nmpc.compiled_sensitivities(plant)  # built here if it is not yet
+    for npz in cache_dir().glob("r404a-fits-*.npz"):
+        shutil.copy(npz, tmp_path / npz.name)
+    shutil.copytree(compiled.cache_root() / plant.compiled_key,
+                    tmp_path / "plant" / plant.compiled_key)
+    key = _key(plant)
+    shutil.copytree(compiled.cache_root(nmpc.NMPC_ARTEFACTS) / key, tmp_path / "nmpc" / key)
+    code = ("import sys, time, warnings; warnings.simplefilter('error')\n"
+            "t0 = time.perf_counter()\n"
+            "from refrig.control.nmpc import NonlinearMPC\n"
+            "c = NonlinearMPC()\n"
+            "print(c.plant._symbolic is None, 'CoolProp' in sys.modules, "
+            "time.perf_counter() - t0)")
+    env = {**os.environ, "REFRIG_CACHE": str(tmp_path), "PYTHONPATH": str(REPO)}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         timeout=120, check=False)
+    assert out.returncode == 0, out.stderr
+    no_symbolic, coolprop, _seconds = out.stdout.split()
+    assert (no_symbolic, coolprop) == ("True", "False")
+
+
+@pytest.mark.parametrize("after_s", [3.0, 6.0, 10.0, 15.0])
+def test_ctrl_c_during_a_cold_start_stops_at_once_and_leaves_nothing(tmp_path, after_s):
+    """Ctrl-C at any time of a first ``refrig simulate --controller nmpc`` (nothing compiled;
+    the property fits are there): exit 130 with the one line, no output, no build folder, no
+    compiler or other child left."""
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    for npz in cache_dir().glob("r404a-fits-*.npz"):
+        shutil.copy(npz, cache / npz.name)
+    env = {**os.environ, "REFRIG_CACHE": str(cache), "PYTHONPATH": str(REPO)}
+    out = tmp_path / "x.csv"
+    proc = popen_like_a_terminal([sys.executable, "-m", "refrig", "simulate", "--controller",
+                                  "nmpc", "--scenario", "pid2018", "--out", str(out)],
+                                 env=env, stderr=subprocess.PIPE, text=True)
+    time.sleep(after_s)
+    assert proc.poll() is None, proc.stderr.read()  # still starting: a cold start is slower
+    proc.send_signal(signal.SIGINT)
+    sent = time.monotonic()
+    err = proc.communicate(timeout=60)[1]
+    took = time.monotonic() - sent
+    assert proc.returncode == 130, err
+    lines = err.strip().splitlines()
+    # the warnings that it was compiling, one line each, then the one line of the interruption
+    assert lines[-1] == "refrig simulate: interrupted (Ctrl-C); nothing written", err
+    assert all(line.startswith("refrig: warning: ") for line in lines[:-1]), err
+    # a second is the aim (measured: 0.3 to 0.8 s on a loaded machine); 5 s leaves room for load
+    assert took < 5.0, took
+    assert not out.exists()
+    assert [p for p in cache.rglob(".*") if p.name.startswith((".build-", ".bad-"))] == []
+    assert _children_of(cache) == []
+
+
+def _children_of(cache: Path) -> list[str]:
+    """Command lines of the processes started with ``REFRIG_CACHE=cache``."""
+    marker = f"REFRIG_CACHE={cache}\0".encode()
+    found = []
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            if marker in (proc / "environ").read_bytes():
+                found.append((proc / "cmdline").read_bytes().replace(b"\0", b" ").decode())
+        except OSError:
+            continue
+    return found
