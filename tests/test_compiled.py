@@ -81,8 +81,10 @@ def _garble_manifest(folder):
 
 
 def _old_version(folder):
+    """A whole artefact of another version (its manifest's own hash made anew)."""
     m = json.loads((folder / "manifest.json").read_text())
     m["refrig_version"] = "0.0.0"
+    m["manifest_sha256"] = compiled._manifest_sha256(m)
     (folder / "manifest.json").write_text(json.dumps(m))
 
 

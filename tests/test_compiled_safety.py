@@ -51,10 +51,6 @@ def _refused(key, reason):
     assert reason in message and "\n" not in message, message
 
 
-def _writable(path: Path) -> None:
-    os.chmod(path, stat.S_IMODE(os.stat(path).st_mode) | stat.S_IWUSR)
-
-
 # --- the manifest is covered by its hash ---------------------------------------------------
 
 def test_an_edited_manifest_is_refused_and_rebuilt(cache):
@@ -64,7 +60,6 @@ def test_an_edited_manifest_is_refused_and_rebuilt(cache):
     manifest = folder / "manifest.json"
     data = json.loads(manifest.read_text())
     data["extra"]["nominal"]["x"] = [(0.1171).hex()]
-    _writable(manifest)
     manifest.write_text(json.dumps(data, indent=1))
     _refused(key, "changed")
     _, extra = compiled.build(key, tiny_groups(), {"nominal": {"x": [(0.1208).hex()]}}, {})
@@ -85,10 +80,8 @@ def test_a_planted_library_with_its_hash_in_the_manifest_is_refused(cache, monke
     manifest = json.loads((folder / "manifest.json").read_text())
     lib = manifest["libraries"]["fast"]
     evil = next(other.glob("fast-*.so"))
-    _writable(folder / lib["file"])
     (folder / lib["file"]).write_bytes(evil.read_bytes())
     lib["sha256"] = file_sha256(folder / lib["file"])
-    _writable(folder / "manifest.json")
     (folder / "manifest.json").write_text(json.dumps(manifest, indent=1))
 
     def no_loading(*args):
@@ -101,7 +94,6 @@ def test_a_planted_library_with_its_hash_in_the_manifest_is_refused(cache, monke
 def test_changed_library_bytes_are_refused(cache):
     key, folder = _built(cache, "bytes")
     lib = next(folder.glob("fast-*.so"))
-    _writable(lib)
     data = bytearray(lib.read_bytes())
     data[len(data) // 3] ^= 0x01
     lib.write_bytes(bytes(data))

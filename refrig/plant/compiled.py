@@ -242,14 +242,15 @@ def _manifest_sha256(manifest: dict) -> str:
 def _write_manifest(folder: Path, manifest: dict) -> None:
     manifest = {**manifest, "manifest_sha256": _manifest_sha256(manifest)}
     (folder / MANIFEST).write_text(json.dumps(manifest, indent=1))
-    os.chmod(folder / MANIFEST, 0o444)
+    os.chmod(folder / MANIFEST, 0o644)  # whatever the umask: writable by this user only
 
 
 def _load_dir(folder: Path, key: str, names: tuple[str, ...], kind: Kind) -> tuple[dict, dict]:
     """Check the artefact in ``folder`` and load its functions; raise _Bad saying why not."""
     try:
-        check_private(folder / MANIFEST, kind)
+        check_private(folder, kind)
         text = (folder / MANIFEST).read_text()
+        check_private(folder / MANIFEST, kind)
     except FileNotFoundError:
         raise _Bad("incomplete (no manifest)") from None
     except UnsafeCache as err:
@@ -393,7 +394,7 @@ def build(key: str, groups: dict[str, list[ca.Function]], extra: dict, parts: di
             digest = file_sha256(tmp / f"{lib}.so")
             file = f"{lib}-{digest[:16]}.so"
             shutil.move(str(tmp / f"{lib}.so"), art / file)
-            os.chmod(art / file, 0o555)
+            os.chmod(art / file, 0o755)
             libraries[lib] = {"file": file, "sha256": digest, "opt": kind.opt[lib],
                               "c_sha256": file_sha256(tmp / f"{lib}.c"),
                               "functions": [f.name() for f in fs]}
@@ -409,7 +410,6 @@ def build(key: str, groups: dict[str, list[ca.Function]], extra: dict, parts: di
         if finish is not None:
             funcs, _ = _load_dir(art, key, names, kind)
             manifest["extra"] = {**extra, **finish(funcs)}
-            os.chmod(art / MANIFEST, 0o644)
             _write_manifest(art, manifest)
         try:
             os.rename(art, final)
