@@ -192,10 +192,11 @@ def test_build_folders_of_dead_processes_are_swept(cache):
 
 
 #: A build whose compiler (a driver that starts a child, as gcc starts cc1) takes a minute;
-#: SIGTERM is handled as the command line does, by raising SystemExit(143).
+#: with an argument, SIGTERM is handled as the command line does, by raising SystemExit(143).
 _SLOW_BUILD = """
 import signal, sys
-signal.signal(signal.SIGTERM, lambda *a: sys.exit(143))
+if len(sys.argv) > 1:
+    signal.signal(signal.SIGTERM, lambda *a: sys.exit(143))
 import casadi as ca, refrig.plant.compiled as c
 s, x = ca.SX.sym("s"), ca.SX.sym("x", 3)
 groups = {"fast": [ca.Function("twice", [s], [2.0 * s])],
@@ -221,16 +222,19 @@ def _processes_with(marker: str) -> list[str]:
     return found
 
 
-@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+@pytest.mark.parametrize("sig, code, handler", [(signal.SIGINT, 130, []),
+                                               (signal.SIGTERM, 143, []),
+                                               (signal.SIGTERM, 143, ["handled"])])
 def test_a_signal_during_the_compile_stops_the_compiler_and_removes_the_build(tmp_path, sig,
-                                                                              code):
+                                                                              code, handler):
+    """Ctrl-C, and SIGTERM (whether the program handles it or not), during the compile."""
     cc = tmp_path / "slowcc"
     cc.write_text("#!/bin/sh\nsleep 60\n")
     cc.chmod(0o755)
     cache = tmp_path / "cache"
     env = {**os.environ, "REFRIG_CACHE": str(cache), "CC": str(cc),
            "PYTHONPATH": str(REPO)}
-    proc = popen_like_a_terminal([sys.executable, "-c", _SLOW_BUILD], env=env,
+    proc = popen_like_a_terminal([sys.executable, "-c", _SLOW_BUILD, *handler], env=env,
                                  stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
     while not [c for c in _processes_with(str(cache)) if c.startswith("sleep")]:

@@ -56,7 +56,9 @@ import signal
 import stat
 import subprocess
 import tempfile
+import threading
 import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -361,6 +363,27 @@ def _compile(cc: str, tmp: Path, groups: dict, kind: Kind) -> None:
             proc.wait()
 
 
+@contextmanager
+def _sigterm_as_exit():
+    """SIGTERM raises ``SystemExit(143)`` while a build runs, if nothing else handles it (a
+    command line that handles it already keeps its own handler): the build is then cleaned up
+    as after Ctrl-C, instead of the process dying with its compilers and temporary folder
+    left behind. Only in the main thread (where Python runs signal handlers)."""
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL):
+        yield
+        return
+
+    def terminate(signum, frame):
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def build(key: str, groups: dict[str, list[ca.Function]], extra: dict, parts: dict,
           finish=None, kind: Kind = PLANT) -> tuple[dict, dict]:
     """Generate C code for the functions, compile it and install it as artefact ``key``.
@@ -372,7 +395,8 @@ def build(key: str, groups: dict[str, list[ca.Function]], extra: dict, parts: di
     RuntimeError or OSError if no compiler works or the cache cannot be written
     (:class:`UnsafeCache` if others could change it; the caller falls back to the
     interpreter); any other exception (a KeyboardInterrupt, a SystemExit) goes through, after
-    the compilers are stopped and the temporary folder is removed.
+    the compilers are stopped and the temporary folder is removed. SIGTERM is one of them
+    (``SystemExit(143)``) while the build runs, unless the program handles it already.
     """
     cc = _compiler()
     if cc is None:
@@ -382,6 +406,13 @@ def build(key: str, groups: dict[str, list[ca.Function]], extra: dict, parts: di
     root = private_folder(cache_root(kind))
     check_private(root, kind)
     sweep_stale_builds(root)
+    with _sigterm_as_exit():
+        return _build_in(root, key, groups, extra, parts, finish, kind, cc)
+
+
+def _build_in(root: Path, key: str, groups: dict, extra: dict, parts: dict, finish, kind: Kind,
+              cc: str) -> tuple[dict, dict]:
+    """:func:`build`'s work in the private folder ``root``, with the C compiler ``cc``."""
     names = tuple(f.name() for fs in groups.values() for f in fs)
     final = root / key
     tmp = Path(tempfile.mkdtemp(prefix=f".build-{key[:12]}-{os.getpid()}-", dir=root))
