@@ -2,7 +2,6 @@
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 import warnings
@@ -11,11 +10,11 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
+from cache_copies import copy_cache, run_python
 
 from refrig.errors import CacheWarning
 from refrig.plant import compiled
 from refrig.plant.model import Plant, default_plant
-from refrig.plant.properties import cache_dir
 from refrig.plant.signals import D0, U0
 
 REPO = Path(__file__).resolve().parent.parent
@@ -167,18 +166,13 @@ def test_a_new_process_takes_the_plant_from_the_cache(tmp_path):
     plant = default_plant()
     assert plant.compiled_key is not None
     # a private copy of the cache (property fits and this plant's artefact)
-    for npz in cache_dir().glob("r404a-fits-*.npz"):
-        shutil.copy(npz, tmp_path / npz.name)
-    shutil.copytree(compiled.cache_root() / plant.compiled_key,
-                    tmp_path / "plant" / plant.compiled_key)
+    copy_cache(tmp_path, plant)
     code = ("import sys, warnings; warnings.simplefilter('error')\n"
             "from refrig.plant.model import Plant\n"
             "p = Plant(); y = p.steady_state().y\n"
             "print(p.compiled_key, p._symbolic is None, p._eq is None, "
             "'CoolProp' in sys.modules, y[0], y[1])")
-    env = {**os.environ, "REFRIG_CACHE": str(tmp_path), "PYTHONPATH": str(REPO)}
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         timeout=120, check=False)
+    out = run_python(code, tmp_path)
     assert out.returncode == 0, out.stderr
     key, no_symbolic, no_eq, coolprop, y1, y2 = out.stdout.split()
     assert key == plant.compiled_key

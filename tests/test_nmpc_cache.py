@@ -3,7 +3,6 @@ built once, loaded by a later process without building the plant's equations, ke
 they are made of; a cold start is interruptible at any time."""
 
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -12,15 +11,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cache_copies import REPO, copy_cache, run_python
 from terminal import popen_like_a_terminal
 
 from refrig.control import nmpc
 from refrig.plant import compiled
 from refrig.plant.model import default_plant
-from refrig.plant.properties import cache_dir
 from refrig.plant.signals import D0, U0
-
-REPO = Path(__file__).resolve().parent.parent
 
 
 def _key(plant) -> str:
@@ -65,35 +62,25 @@ def test_a_new_process_takes_nmpc_from_the_cache(tmp_path):
     and without building the plant's equations (which compiling needs)."""
     plant = default_plant()
     nmpc.compiled_sensitivities(plant)  # built here if it is not yet
-    for npz in cache_dir().glob("r404a-fits-*.npz"):
-        shutil.copy(npz, tmp_path / npz.name)
-    shutil.copytree(compiled.cache_root() / plant.compiled_key,
-                    tmp_path / "plant" / plant.compiled_key)
-    key = _key(plant)
-    shutil.copytree(compiled.cache_root(nmpc.NMPC_ARTEFACTS) / key, tmp_path / "nmpc" / key)
-    code = ("import sys, time, warnings; warnings.simplefilter('error')\n"
-            "t0 = time.perf_counter()\n"
+    copy_cache(tmp_path, plant, {nmpc.NMPC_ARTEFACTS: _key(plant)})
+    code = ("import sys, warnings; warnings.simplefilter('error')\n"
             "from refrig.control.nmpc import NonlinearMPC\n"
             "c = NonlinearMPC()\n"
-            "print(c.plant._symbolic is None, 'CoolProp' in sys.modules, "
-            "time.perf_counter() - t0)")
-    env = {**os.environ, "REFRIG_CACHE": str(tmp_path), "PYTHONPATH": str(REPO)}
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         timeout=120, check=False)
+            "print(c.plant._symbolic is None, 'CoolProp' in sys.modules)")
+    out = run_python(code, tmp_path)
     assert out.returncode == 0, out.stderr
-    no_symbolic, coolprop, _seconds = out.stdout.split()
+    no_symbolic, coolprop = out.stdout.split()
     assert (no_symbolic, coolprop) == ("True", "False")
 
 
 @pytest.mark.parametrize("after_s", [3.0, 6.0, 10.0, 15.0])
-def test_ctrl_c_during_a_cold_start_stops_at_once_and_leaves_nothing(tmp_path, after_s):
-    """Ctrl-C at any time of a first ``refrig simulate --controller nmpc`` (nothing compiled;
-    the property fits are there): exit 130 with the one line, no output, no build folder, no
-    compiler or other child left."""
-    cache = tmp_path / "cache"
-    cache.mkdir()
-    for npz in cache_dir().glob("r404a-fits-*.npz"):
-        shutil.copy(npz, cache / npz.name)
+@pytest.mark.parametrize("cached", ["fits", "fits and plant"])
+def test_ctrl_c_during_a_cold_start_stops_at_once_and_leaves_nothing(tmp_path, after_s, cached):
+    """Ctrl-C at any time of a first ``refrig simulate --controller nmpc`` (nothing compiled,
+    or the plant compiled already, so that the signal comes while nmpc's functions are built
+    and compiled; the property fits are there): exit 130 with the one line, no output, no
+    build folder, no compiler or other child left."""
+    cache = copy_cache(tmp_path / "cache", default_plant() if cached == "fits and plant" else None)
     env = {**os.environ, "REFRIG_CACHE": str(cache), "PYTHONPATH": str(REPO)}
     out = tmp_path / "x.csv"
     proc = popen_like_a_terminal([sys.executable, "-m", "refrig", "simulate", "--controller",
@@ -110,8 +97,8 @@ def test_ctrl_c_during_a_cold_start_stops_at_once_and_leaves_nothing(tmp_path, a
     # the warnings that it was compiling, one line each, then the one line of the interruption
     assert lines[-1] == "refrig simulate: interrupted (Ctrl-C); nothing written", err
     assert all(line.startswith("refrig: warning: ") for line in lines[:-1]), err
-    # a second is the aim (measured: 0.3 to 0.8 s on a loaded machine); 5 s leaves room for load
-    assert took < 5.0, took
+    # a second is the aim (measured: 0.3 to 0.8 s on a loaded machine); 3 s leaves room for load
+    assert took < 3.0, took
     assert not out.exists()
     assert [p for p in cache.rglob(".*") if p.name.startswith((".build-", ".bad-"))] == []
     assert _children_of(cache) == []
