@@ -13,13 +13,13 @@ from pathlib import Path
 
 import casadi as ca
 import pytest
+from cache_copies import REPO, copy_cache
 from terminal import popen_like_a_terminal
 
 from refrig.errors import CacheWarning
 from refrig.files import file_sha256
 from refrig.plant import compiled
 
-REPO = Path(__file__).resolve().parent.parent
 NAMES = ("twice", "norm2")
 
 
@@ -248,3 +248,30 @@ def test_a_signal_during_the_compile_stops_the_compiler_and_removes_the_build(tm
     assert took < 5.0, took  # at once: the wait for the compiler is interruptible
     assert list((cache / "plant").iterdir()) == []  # no .build-* folder
     assert _processes_with(str(cache)) == []  # no compiler driver, no child of it
+
+
+def test_ctrl_c_to_the_process_group_of_tune_from_an_empty_cache_leaves_no_build(tmp_path):
+    """The pool's workers ignore Ctrl-C and are ended by their parent (SIGTERM) while each
+    compiles the plant: their builds are cleaned up as after Ctrl-C, compilers included."""
+    cache = copy_cache(tmp_path / "cache")
+    env = {**os.environ, "REFRIG_CACHE": str(cache), "PYTHONPATH": str(REPO)}
+    proc = popen_like_a_terminal(
+        [sys.executable, "-m", "refrig", "tune", "--trials", "2", "--workers", "2",
+         "--cache-dir", str(tmp_path / "runs"), "--out", str(tmp_path / "tuned.toml"),
+         "--no-progress"], cwd=tmp_path, env=env, stderr=subprocess.PIPE, text=True,
+        start_new_session=True)  # a job of its own, which the "terminal" signals as a whole
+    deadline = time.monotonic() + 120
+    while len(list(cache.glob("plant/.build-*"))) < 2:
+        assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
+        time.sleep(0.1)
+    time.sleep(1.0)  # the workers' compilers run
+    os.killpg(proc.pid, signal.SIGINT)
+    err = proc.communicate(timeout=60)[1]
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "refrig tune: interrupted (Ctrl-C); nothing written"
+    deadline = time.monotonic() + 10  # the workers end just after their parent
+    while (list(cache.glob("plant/.build-*")) or _processes_with(str(cache))) \
+            and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert list(cache.glob("plant/.build-*")) == []
+    assert _processes_with(str(cache)) == []
