@@ -128,6 +128,14 @@ def test_a_cache_folder_others_can_change_is_not_used(cache):
     with pytest.raises(compiled.UnsafeCache, match=r"writable by group and others \(mode 777"):
         compiled.build(compiled.artefact_key({"test": "new"}), tiny_groups(), {}, {})
     assert sorted(p.name for p in cache.iterdir()) == [key]
+    # a new cache that others can change: no warning that it is compiling, nothing made in it
+    other_kind = compiled.Kind("other", {"fast": "-O1", "jacobians": "-O0"}, "test", "test")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert compiled.load(key, NAMES, other_kind) is None
+    with pytest.raises(compiled.UnsafeCache):
+        compiled.build(key, tiny_groups(), {}, {}, kind=other_kind)
+    assert not (cache.parent / "other").exists()
 
 
 @pytest.mark.skipif(os.getuid() != 0, reason="giving a file to another user needs root")

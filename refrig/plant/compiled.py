@@ -310,11 +310,11 @@ def load(key: str, names: tuple[str, ...], kind: Kind = PLANT) -> tuple[dict, di
     root = cache_root(kind)
     folder = root / key
     try:
-        if root.exists():
-            check_private(root, kind)
-            sweep_stale_builds(root)
+        check_private(root if root.exists() else root.parent, kind)
     except UnsafeCache:
         return None
+    if root.exists():
+        sweep_stale_builds(root)
     if not folder.exists():
         warnings.warn(f"{kind.owner}: no {kind.label} in {folder} yet; compiling it (once, "
                       "up to a minute)", CacheWarning, stacklevel=3)
@@ -403,8 +403,10 @@ def build(key: str, groups: dict[str, list[ca.Function]], extra: dict, parts: di
         raise RuntimeError("no C compiler found (set CC, or install gcc)")
     if set(groups) != set(kind.opt):
         raise ValueError(f"groups must be {sorted(kind.opt)}, got {sorted(groups)}")
-    root = private_folder(cache_root(kind))
-    check_private(root, kind)
+    root = cache_root(kind)
+    if root.parent.exists():  # nothing is made in a cache that others can change
+        check_private(root.parent, kind)
+    check_private(private_folder(root), kind)
     sweep_stale_builds(root)
     with _sigterm_as_exit():
         return _build_in(root, key, groups, extra, parts, finish, kind, cc)
