@@ -69,6 +69,25 @@ def test_an_edited_manifest_is_refused_and_rebuilt(cache):
         assert compiled.load(key, NAMES)[1] == extra
 
 
+def test_the_plants_manifest_with_an_edited_nominal_steady_state_is_refused(tmp_path,
+                                                                           monkeypatch):
+    """The plant's own artefact: its stored nominal steady state, edited (the charge that
+    follows from it moves by 3 %), is found out instead of starting every run from it."""
+    from refrig.plant import model
+
+    plant = model.default_plant()
+    cache = copy_cache(tmp_path / "cache", plant)
+    monkeypatch.setenv("REFRIG_CACHE", str(cache))
+    manifest = cache / "plant" / plant.compiled_key / "manifest.json"
+    data = json.loads(manifest.read_text())
+    x = data["extra"]["nominal_steady_state"]["x"]
+    x[0] = (0.97 * float.fromhex(x[0])).hex()
+    manifest.write_text(json.dumps(data, indent=1))
+    with pytest.warns(CacheWarning, match="changed") as record:
+        assert compiled.load(plant.compiled_key, model._NUMERIC) is None
+    assert len(record) == 1
+
+
 def test_a_planted_library_with_its_hash_in_the_manifest_is_refused(cache, monkeypatch):
     """A library of other code put in place, with the manifest's entry for it updated to its
     hash: the manifest no longer matches its own hash, and no library is loaded."""
