@@ -59,3 +59,25 @@ def test_step_table_ends_at_the_new_steady_states():
     # a response too short to settle is refused
     with pytest.raises(ValueError, match="has not settled"):
         step_table(plant, ss, {"av": [5.0]}, duration_s=80.0)
+
+
+@pytest.mark.parametrize("stacked", [False, True])
+def test_plot_runs_draws_every_run_with_references_and_limits(stacked):
+    from refrig.plant.signals import U_MAX, U_MIN
+    from refrig.report.benchmark_figures import plot_runs
+
+    t = np.arange(5.0)
+    run = pd.DataFrame({"t": t, "r1": 1.0, "r2": 2.0, "y1": t, "y2": 2 * t, "u1": 50.0,
+                        "u2": 40.0})
+    fig = plot_runs({"a": run, "b": run.assign(y1=-t)}, stacked=stacked)
+    axes = fig.axes
+    assert len(axes) == 4
+    # stacked: one column (every panel spans the width); grid: two columns
+    lefts = {round(ax.get_position().x0, 3) for ax in axes}
+    assert len(lefts) == (1 if stacked else 2)
+    outputs = [ax for ax in axes if ax.get_ylabel() and len(ax.get_lines()) >= 3]
+    assert len(outputs) >= 2  # reference + both runs on each output panel
+    limits = sorted(line.get_ydata()[0] for ax in axes for line in ax.get_lines()
+                    if line.get_linestyle() == "--")
+    assert limits == sorted([U_MIN[0], U_MAX[0], U_MIN[1], U_MAX[1]])
+    plt.close(fig)

@@ -46,18 +46,27 @@ def plot_scenario(scenario, fig=None):
     return fig
 
 
-def plot_runs(runs: dict, fig=None):
+def plot_runs(runs: dict, fig=None, stacked: bool = False):
     """Outputs with their references (top) and inputs with their limits (bottom) of runs.
 
     Parameters
     ----------
     runs : dict
         Label -> recorded run (a :class:`pandas.DataFrame` with the runner's columns).
+    fig : matplotlib.figure.Figure, optional
+        The figure to draw in (a new one if omitted).
+    stacked : bool
+        One column of four panels (y1, y2, u1, u2) instead of a 2×2 grid: on a narrow screen
+        each panel keeps the page's width, so its labels stay readable.
     """
     import matplotlib.pyplot as plt
 
-    fig = fig or plt.figure(figsize=(9, 7))
-    axes = fig.subplots(2, 2, sharex=True)
+    fig = fig or plt.figure(figsize=(8, 10) if stacked else (9, 7))
+    if stacked:
+        column = fig.subplots(4, 1, sharex=True)
+        axes = np.array([[column[0], column[1]], [column[2], column[3]]])
+    else:
+        axes = fig.subplots(2, 2, sharex=True)
     first = next(iter(runs.values()))
     for i in range(2):
         ax = axes[0, i]
@@ -71,8 +80,9 @@ def plot_runs(runs: dict, fig=None):
         for limit in (U_MIN[i], U_MAX[i]):
             ax.axhline(limit, color="grey", ls="--", lw=0.8)
         ax.set_ylabel(INPUT_LABELS[i])
-        ax.set_xlabel("t (s)")
-    axes[0, 0].legend(fontsize=8)
+        if not stacked or i == 1:
+            ax.set_xlabel("t (s)")
+    axes[0, 0].legend(fontsize=8, ncol=3 if stacked else 1)
     fig.tight_layout()
     return fig
 
