@@ -93,3 +93,29 @@ def test_saturation_lines_and_segment():
     assert saturated_in_segment(runs, 4.0, 6.0) == {"c2": True, "rmpc": False}
     assert saturated_in_segment(runs, 5.0, 7.0) == {"c2": False, "rmpc": False}  # end excluded
     assert saturated_in_segment(runs, 5.0, 7.5) == {"c2": True, "rmpc": False}
+
+
+def test_step_response_of_a_first_order_answer_settles_at_its_closed_form_time():
+    # y = r (1 - exp(-(t - t0) / tau)): inside a band b after tau ln(r / b), no overshoot
+    from refrig.report.results import step_response
+
+    tau, r, b, t0 = 5.0, 2.0, 0.1, 10.0
+    t = np.arange(0.0, 100.0, 0.5)
+    y = np.where(t >= t0, r * (1 - np.exp(-(t - t0) / tau)), 0.0)
+    run = pd.DataFrame({"t": t, "r1": 0.0, "r2": np.where(t >= t0, r, 0.0), "y1": 0.0, "y2": y})
+    out = step_response(run, t0, band=b, window_s=80.0)
+    assert out["step"] == r
+    expected = tau * np.log(r / b)  # 14.98 s
+    assert expected <= out["settle_s"] <= expected + 0.5  # the first sample inside the band
+    assert np.isnan(out["y_min"])  # never reaches the reference exactly: no swing around it
+
+
+def test_step_response_refuses_what_it_cannot_measure():
+    from refrig.report.results import step_response
+
+    run = pd.DataFrame({"t": [0.0, 1.0], "r2": [0.0, 1.0], "y2": [0.0, 0.0]})
+    with pytest.raises(ValueError, match="output must be 1 or 2"):
+        step_response(run, 1.0, output=3)
+    with pytest.raises(ValueError, match="needs a sample before it"):
+        step_response(run, 0.0)
+    assert np.isnan(step_response(run, 1.0)["settle_s"])  # never inside the band

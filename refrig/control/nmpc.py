@@ -106,7 +106,7 @@ def sensitivity_key_parts(plant: Plant) -> dict:
 
 
 def compiled_sensitivities(plant: Plant) -> dict[str, ca.Function]:
-    """:func:`_sensitivity_functions` compiled to C, from refrig's cache of compiled code
+    """``_sensitivity_functions`` compiled to C, from refrig's cache of compiled code
     (built once, checked at every load: :mod:`refrig.plant.compiled`), or interpreted if no
     compiler works or the cache cannot be used (one warning line)."""
     parts = sensitivity_key_parts(plant)

@@ -15,6 +15,7 @@ __all__ = [
     "saturation_episodes",
     "saturation_lines",
     "saturation_summary",
+    "step_response",
     "table2_beside",
     "table2_side_by_side",
 ]
@@ -202,3 +203,67 @@ def saturated_in_segment(runs: Mapping[str, pd.DataFrame], t_start_s: float, t_e
     return {name: any(e.input == "u2" and e.start_s < t_end_s and e.end_s >= t_start_s
                       for e in saturation_episodes(run))
             for name, run in runs.items()}
+
+
+def step_response(run: pd.DataFrame, t0_s: float, output: int = 2, band: float = 0.1,
+                  window_s: float = 60.0) -> dict:
+    """How an output answers a step of its reference at ``t0_s``: the step, the swing, the settling.
+
+    Parameters
+    ----------
+    run : pandas.DataFrame
+        A recorded run (columns ``t``, ``r1``, ``r2``, ``y1``, ``y2``).
+    t0_s : float
+        Time of the step (s): the first sample with the new reference.
+    output : int
+        1 or 2 (°C or K).
+    band : float
+        Half-width of the band around the reference that counts as settled (°C or K).
+    window_s : float
+        Length of the window after the step that is examined (s).
+
+    Returns
+    -------
+    dict
+        ``step`` (the reference's change), ``y_min`` and ``y_max`` (the output's range from the
+        first sample it reaches the new reference to the end of the window: its swing around
+        it; NaN if it never reaches it), ``settle_s`` (time after the step from which it stays
+        within ``band`` of the reference to the end of the window; NaN if it never does).
+
+    Raises
+    ------
+    ValueError
+        If ``output`` is not 1 or 2, or no sample is at ``t0_s`` or before it.
+
+    Examples
+    --------
+    >>> t = np.arange(10.0)
+    >>> run = pd.DataFrame({"t": t, "r2": np.where(t >= 2, 1.0, 0.0),
+    ...                     "y2": [0, 0, 0.5, 1.2, 0.9, 1.05, 1.0, 1.0, 1.0, 1.0]})
+    >>> step_response(run, 2.0, band=0.1)
+    {'step': 1.0, 'y_min': 0.9, 'y_max': 1.2, 'settle_s': 2.0}
+    """
+    if output not in (1, 2):
+        raise ValueError(f"output must be 1 or 2, got {output!r}")
+    t = run["t"].to_numpy(float)
+    r = run[f"r{output}"].to_numpy(float)
+    y = run[f"y{output}"].to_numpy(float)
+    k0 = int(np.searchsorted(t, t0_s))
+    if k0 == 0 or k0 >= len(t):
+        raise ValueError(f"t0_s = {t0_s:g} s: the run needs a sample before it and one at it")
+    step = float(r[k0] - r[k0 - 1])
+    inside = (t >= t0_s) & (t < t0_s + window_s)
+    tw, rw, yw = t[inside], r[inside], y[inside]
+    reached = np.nonzero(np.sign(step) * (yw - rw) >= 0)[0]
+    swing = yw[reached[0]:] if reached.size else np.array([])
+    outside = np.nonzero(np.abs(yw - rw) > band)[0]
+    if outside.size == 0:
+        settle = 0.0
+    elif outside[-1] + 1 < len(tw):
+        settle = float(tw[outside[-1] + 1] - t0_s)
+    else:
+        settle = float("nan")
+    return {"step": step,
+            "y_min": float(swing.min()) if swing.size else float("nan"),
+            "y_max": float(swing.max()) if swing.size else float("nan"),
+            "settle_s": settle}
