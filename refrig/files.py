@@ -55,13 +55,13 @@ Examples
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import os
 import shutil
 import stat
 import sys
 import tempfile
+import tomllib
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
@@ -71,17 +71,22 @@ from refrig.paths import check_writable as _check_not_installed_data
 
 __all__ = [
     "MAX_INPUT_BYTES",
+    "MAX_TOML_DEPTH",
+    "TOML_INT_RANGE",
     "CommandFiles",
     "InputFileError",
+    "TOMLFileError",
     "check_input_file",
     "check_writable_dir",
     "check_writable_file",
     "dumps_toml",
     "file_sha256",
     "is_stream",
+    "loads_toml",
     "module_file",
     "read_input_bytes",
     "read_input_text",
+    "toml_string",
     "write_atomic",
     "write_bytes_atomic",
     "write_text_atomic",
@@ -552,10 +557,148 @@ def write_bytes_atomic(data: bytes, path: str | Path) -> Path:
     return write_atomic(path, lambda tmp: tmp.write_bytes(data))
 
 
+#: Deepest nesting of arrays and tables :func:`loads_toml` accepts. refrig's files nest at most
+#: three levels (``[[events]]`` in a file, a list in a table); 64 leaves room for any hand-written
+#: file while a nesting that would exhaust Python's recursion is refused in words.
+MAX_TOML_DEPTH = 64
+#: The integers TOML holds losslessly (the specification: 64-bit signed); a larger one, which
+#: no float can hold either, is refused instead of overflowing later.
+TOML_INT_RANGE = (-(2**63), 2**63 - 1)
+
+
+class TOMLFileError(tomllib.TOMLDecodeError):
+    """Text that is not TOML refrig reads: invalid, nested deeper than :data:`MAX_TOML_DEPTH`
+    or holding an integer outside :data:`TOML_INT_RANGE` (a ``tomllib.TOMLDecodeError``, so
+    that every reader's message for invalid TOML covers it)."""
+
+    def __init__(self, message: str):
+        ValueError.__init__(self, message)  # the base's (msg, doc, pos) form is for the parser
+
+
+def loads_toml(text: str) -> dict:
+    """Parse TOML text as ``tomllib.loads`` does, refusing what would crash a reader later.
+
+    Raises
+    ------
+    tomllib.TOMLDecodeError
+        Invalid TOML, or (:class:`TOMLFileError`) nesting deeper than :data:`MAX_TOML_DEPTH`
+        (the parser recurses once per level) or an integer outside :data:`TOML_INT_RANGE`
+        (``10^400`` would raise ``OverflowError`` when used as a number).
+
+    Examples
+    --------
+    >>> loads_toml("a = [1, [2]]")
+    {'a': [1, [2]]}
+    >>> loads_toml("a = 1" + "0" * 400)
+    Traceback (most recent call last):
+    ...
+    refrig.files.TOMLFileError: a = 1000...000 (401 digits): outside the integers TOML holds (-2^63 to 2^63 - 1)
+    """
+    depth = _toml_depth(text)
+    if depth > MAX_TOML_DEPTH:
+        raise TOMLFileError(f"nested {depth} levels deep, more than the {MAX_TOML_DEPTH} "
+                            "levels refrig reads")
+    try:
+        data = tomllib.loads(text)
+    except RecursionError:  # a nesting of inline tables the bracket count did not see
+        raise TOMLFileError(f"nested more than the {MAX_TOML_DEPTH} levels refrig reads"
+                            ) from None
+    except tomllib.TOMLDecodeError:
+        raise
+    except ValueError as exc:  # an integer beyond Python's digit limit
+        raise TOMLFileError(str(exc)) from None
+    stack: list[tuple[str, object]] = [("", data)]
+    while stack:
+        key, value = stack.pop()
+        if isinstance(value, dict):
+            stack.extend((f"{key}.{k}" if key else str(k), v) for k, v in value.items())
+        elif isinstance(value, list):
+            stack.extend((f"{key}[{i}]", v) for i, v in enumerate(value))
+        elif (isinstance(value, int) and not isinstance(value, bool)
+              and not TOML_INT_RANGE[0] <= value <= TOML_INT_RANGE[1]):
+            digits = str(abs(value))
+            shown = digits if len(digits) <= 12 else f"{digits[:4]}...{digits[-3:]}"
+            raise TOMLFileError(f"{key} = {'-' if value < 0 else ''}{shown} ({len(digits)} "
+                                "digits): outside the integers TOML holds (-2^63 to 2^63 - 1)")
+    return data
+
+
+def _toml_depth(text: str) -> int:
+    """An upper bound of the nesting of ``[``/``{`` in ``text`` outside strings and comments
+    (a cheap scan before the recursive parser)."""
+    depth = deepest = 0
+    quote, i, n = "", 0, len(text)
+    while i < n:
+        c = text[i]
+        if quote:
+            if c == "\\" and quote == '"':
+                i += 1
+            elif c == quote:
+                quote = ""
+        elif c in "\"'":
+            quote = c
+        elif c == "#":
+            end = text.find("\n", i)
+            i = n if end < 0 else end
+        elif c in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif c in "]}":
+            depth = max(depth - 1, 0)
+        i += 1
+    return deepest
+
+
+#: Escapes of TOML basic strings (the specification's short forms).
+_TOML_ESCAPES = {"\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r",
+                 '"': '\\"', "\\": "\\\\"}
+
+
+def toml_string(text: str) -> str:
+    """``text`` as a TOML basic string: quoted, escaped as the specification asks.
+
+    A basic string may hold any Unicode scalar value except ``"``, ``\\`` and the control
+    characters U+0000 to U+001F and U+007F (tab is escaped too, for clarity); those are written
+    as escapes. A lone surrogate (U+D800 to U+DFFF, e.g. a file name of bytes that are not
+    UTF-8) is no Unicode scalar value, so no TOML file can hold it.
+
+    Raises
+    ------
+    ValueError
+        If ``text`` holds a surrogate.
+
+    Examples
+    --------
+    >>> print(toml_string('a "b"\\x7f'))
+    "a \\"b\\"\\u007F"
+    """
+    out = []
+    for c in text:
+        code = ord(c)
+        if c in _TOML_ESCAPES:
+            out.append(_TOML_ESCAPES[c])
+        elif code < 0x20 or code == 0x7F:
+            out.append(f"\\u{code:04X}")
+        elif 0xD800 <= code <= 0xDFFF:
+            raise ValueError(f"cannot write {text!r} to TOML: U+{code:04X} is a lone surrogate "
+                             "(not a character; text that was not UTF-8?)")
+        else:
+            out.append(c)
+    return '"' + "".join(out) + '"'
+
+
+def _toml_key(key: str) -> str:
+    """A key as written: bare if it is made of ``A-Za-z0-9_-``, else quoted."""
+    bare = key and all(c.isascii() and (c.isalnum() or c in "_-") for c in key)
+    return key if bare else toml_string(key)
+
+
 def _toml_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, (int, np.integer)):
+        if not TOML_INT_RANGE[0] <= int(v) <= TOML_INT_RANGE[1]:
+            raise ValueError(f"cannot write {int(v)} to TOML: outside -2^63 to 2^63 - 1")
         return str(int(v))
     if isinstance(v, (float, np.floating)):
         v = float(v)
@@ -565,7 +708,7 @@ def _toml_value(v) -> str:
             return "inf" if v > 0 else "-inf"
         return repr(v)  # shortest round-trip form; valid TOML (e.g. 1e-05, 0.1)
     if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)  # JSON string escapes are valid TOML
+        return toml_string(v)
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
@@ -580,13 +723,13 @@ def dumps_toml(data: dict, _prefix: str = "") -> str:
         elif isinstance(value, list) and value and all(isinstance(x, dict) for x in value):
             arrays.append((key, value))
         else:
-            lines.append(f"{key} = {_toml_value(value)}")
+            lines.append(f"{_toml_key(key)} = {_toml_value(value)}")
     out = "\n".join(lines) + ("\n" if lines else "")
     for key, value in tables:
-        name = f"{_prefix}{key}"
+        name = f"{_prefix}{_toml_key(key)}"
         out += f"\n[{name}]\n" + dumps_toml(value, name + ".")
     for key, items in arrays:
-        name = f"{_prefix}{key}"
+        name = f"{_prefix}{_toml_key(key)}"
         for item in items:
             out += f"\n[[{name}]]\n" + dumps_toml(item, name + ".")
     return out

@@ -435,7 +435,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         If the file does not exist, is not valid TOML, or fails a check; the message names the
         file, the entry and the allowed range.
     """
-    from refrig.files import InputFileError, read_input_bytes
+    from refrig.files import InputFileError, loads_toml, read_input_bytes
 
     path = scenario_path(name_or_path)
     source = str(path)
@@ -451,7 +451,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     except OSError as exc:
         raise ScenarioError(source, "file", f"cannot be read: {exc.strerror or exc}") from exc
     try:
-        data = tomllib.loads(raw.decode())
+        data = loads_toml(raw.decode())
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(source, "file", f"not valid TOML: {exc}") from exc
     except UnicodeDecodeError as exc:

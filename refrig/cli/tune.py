@@ -64,6 +64,7 @@ from refrig.files import (
     CommandFiles,
     InputFileError,
     is_stream,
+    loads_toml,
     read_input_bytes,
     read_input_text,
     write_text_atomic,
@@ -305,7 +306,7 @@ def tuned_controller(path: str | Path) -> str:
     from refrig.tuning.space import spaces
 
     try:
-        name = tomllib.loads(read_input_text(path, f"--tuned {path}")).get("controller", "rmpc")
+        name = loads_toml(read_input_text(path, f"--tuned {path}")).get("controller", "rmpc")
     except FileNotFoundError:
         raise ParamsFileError(f"--tuned {path}: no such file") from None
     except InputFileError as exc:

@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from refrig.control.options import OptionError, Options
-from refrig.files import InputFileError, dumps_toml, read_input_text
+from refrig.files import InputFileError, dumps_toml, loads_toml, read_input_text
 
 __all__ = ["ParamsFileError", "check_params", "params_toml", "read_params", "read_provenance"]
 
@@ -99,7 +99,7 @@ def read_params(path: str | Path, controller: str, options: Options) -> dict:
     """
     path = Path(path)
     try:
-        data = tomllib.loads(read_input_text(path, f"--params {path}"))
+        data = loads_toml(read_input_text(path, f"--params {path}"))
     except FileNotFoundError:
         raise ParamsFileError(f"--params {path}: no such file") from None
     except InputFileError as exc:
@@ -126,7 +126,7 @@ def read_params(path: str | Path, controller: str, options: Options) -> dict:
 
 def read_provenance(path: str | Path) -> dict:
     """The free-form ``[provenance]`` table of a parameter file (empty if it has none)."""
-    data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    data = loads_toml(read_input_text(path))
     return dict(data.get("provenance", {}))
 
 

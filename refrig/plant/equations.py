@@ -43,7 +43,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from refrig.files import read_input_text
+from refrig.files import loads_toml, read_input_text
 from refrig.paths import PLANT_PARAMETERS_FILE
 from refrig.plant.properties import air_properties, glycol_properties, r404a
 from refrig.plant.signals import D0, U_MAX, U_MIN, ZERO_CELSIUS_K
@@ -128,7 +128,7 @@ class PlantParameters:
         """
         path = Path(path)
         try:
-            data = tomllib.loads(read_input_text(path))
+            data = loads_toml(read_input_text(path))
         except tomllib.TOMLDecodeError as err:
             raise ValueError(f"{path}: not a valid TOML file ({err})") from None
         values, reasons, variations, why = {}, {}, {}, {}
@@ -141,7 +141,12 @@ class PlantParameters:
                 if unknown:
                     raise ValueError(f"{where}: unknown fields {unknown} (allowed: "
                                      f"{sorted(_ENTRY_KEYS)})")
-                values[prefix + key] = float(entry["value"])
+                value = entry["value"]
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise ValueError(  # noqa: TRY004 - bad input: one line, exit 2
+                        f"{where}: value = {value!r} must be a number (in the "
+                        "unit of the key's name)")
+                values[prefix + key] = float(value)
                 reasons[prefix + key] = entry.get("reason", "")
                 if "variation" in entry or "variation_reason" in entry:
                     variations[prefix + key] = _variation(where, entry)

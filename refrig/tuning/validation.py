@@ -203,14 +203,13 @@ def recheck_stored(params_file: str | Path, executor: Executor | None = None,
     SearchError
         If a run fails or a J differs from the stored one by more than ``tol``.
     """
-    import tomllib
-
     from refrig.benchmark.registry import controller_options
     from refrig.control.parameters import read_params
+    from refrig.files import loads_toml, read_input_text
     from refrig.paths import REPO_ROOT
 
     path = Path(params_file)
-    data = tomllib.loads(path.read_text(encoding="utf-8"))
+    data = loads_toml(read_input_text(path))
     controller = data.get("controller", "rmpc")
     prov = data.get("provenance", {})
     params = read_params(path, controller, controller_options(controller))
