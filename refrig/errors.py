@@ -31,6 +31,7 @@ __all__ = [
     "describe",
     "one_line",
     "qualified",
+    "user_attribute",
     "warn",
 ]
 
@@ -133,17 +134,35 @@ def call_user(role: str, name: str, obj: Any, method: str, *args: Any, t_s: floa
     Raises
     ------
     UserCodeError
-        For any :class:`Exception` the call raises (``KeyboardInterrupt`` and ``SystemExit``
-        propagate), chained to it so that ``--debug`` shows the traceback.
+        For any exception the call raises, ``SystemExit``, ``GeneratorExit`` and a bare
+        ``BaseException`` included (user code does not end refrig's process), chained to it so
+        that ``--debug`` shows the traceback. Only ``KeyboardInterrupt`` (Ctrl-C) propagates.
     """
     try:
         return getattr(obj, method)(*args)
     except passthrough:
         raise
-    except UserCodeError:
+    except (UserCodeError, KeyboardInterrupt):
         raise
-    except Exception as exc:
+    except BaseException as exc:
         raise UserCodeError(role, name, qualified(obj, method), t_s, describe(exc)) from exc
+
+
+def user_attribute(role: str, name: str, obj: Any, attribute: str, default: Any = None) -> Any:
+    """``getattr(obj, attribute, default)`` with a fault of the user's property attributed, as
+    :func:`call_user` attributes a method's (a ``name`` property that raises).
+
+    Raises
+    ------
+    UserCodeError
+        If reading the attribute raises anything but ``AttributeError`` or ``KeyboardInterrupt``.
+    """
+    try:
+        return getattr(obj, attribute, default)
+    except (UserCodeError, KeyboardInterrupt):
+        raise
+    except BaseException as exc:
+        raise UserCodeError(role, name, qualified(obj, attribute), None, describe(exc)) from exc
 
 
 def call_factory(role: str, name: str, factory: Callable[..., Any], *,
@@ -156,9 +175,9 @@ def call_factory(role: str, name: str, factory: Callable[..., Any], *,
         return factory(**kwargs)
     except passthrough:
         raise
-    except UserCodeError:
+    except (UserCodeError, KeyboardInterrupt):
         raise
-    except Exception as exc:
+    except BaseException as exc:
         module = getattr(factory, "__module__", None)
         qual = getattr(factory, "__qualname__", repr(factory))
         where = qual if module in (None, "builtins", "__main__") else f"{module}.{qual}"

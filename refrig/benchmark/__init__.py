@@ -19,7 +19,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "scenario": ("DEFAULT_RITAE_WINDOW_S", "EVENT_KINDS", "INITIAL_SIGNALS", "MAX_SAMPLES",
                  "RANDOM_BANDS", "RANDOM_DURATION_S", "RANDOM_LAST_SEGMENT_S", "RANDOM_MIN_GAP_S",
                  "SATURATION_SHORTFALL_K", "STEP_SIZES", "TRAINING_SEEDS", "VALIDATION_SEEDS", "Event",
-                 "RitaeWindow", "Scenario", "ScenarioError", "available_scenarios",
+                 "ReadOnlyDict", "RitaeWindow", "Scenario", "ScenarioError", "available_scenarios",
                  "load_scenario", "random_command", "random_scenario", "scenario_dir", "scenario_path",
                  "training_scenarios", "validation_dir", "validation_header", "validation_path",
                  "validation_scenarios", "write_scenario", "write_training_set",

@@ -29,7 +29,7 @@ from refrig.control.options import (
     Options,
 )
 from refrig.control.protocol import Controller, ControllerError, import_object
-from refrig.errors import call_factory
+from refrig.errors import call_factory, user_attribute
 
 __all__ = [
     "ControllerEntry",
@@ -188,7 +188,7 @@ def make_controller(name_or_spec: str, **kwargs) -> Controller:
             f"{name_or_spec!r} made a {type(controller).__name__} without "
             f"{' and '.join(missing)} (see refrig.control.protocol.Controller)"
         )
-    if not isinstance(getattr(controller, "name", None), str):
+    if not isinstance(user_attribute("controller", name_or_spec, controller, "name"), str):
         try:
             controller.name = name_or_spec
         except AttributeError as exc:

@@ -26,7 +26,14 @@ from tqdm.auto import tqdm
 
 from refrig.benchmark.scenario import Scenario, ScenarioError
 from refrig.control.protocol import Controller, ControllerError, import_object
-from refrig.errors import UserCodeError, ValidRegionError, call_factory, call_user, qualified
+from refrig.errors import (
+    UserCodeError,
+    ValidRegionError,
+    call_factory,
+    call_user,
+    qualified,
+    user_attribute,
+)
 from refrig.files import write_atomic
 from refrig.plant.signals import DISTURBANCES, U_MAX, U_MIN
 
@@ -427,7 +434,9 @@ def run_closed_loop(
     True
     """
     loop = PlantLoop(scenario, plant, noise_std, seed,
-                     controller_name=getattr(controller, "name", type(controller).__name__))
+                     controller_name=user_attribute("controller", type(controller).__name__,
+                                                    controller, "name",
+                                                    type(controller).__name__))
     name, R = loop.controller_name, loop.R
     y_true = loop.reset()
     call_user("controller", name, controller, "reset", y_true.copy(), loop.scenario.u0.copy(),

@@ -38,6 +38,7 @@ __all__ = [
     "STEP_SIZES",
     "VALIDATION_SEEDS",
     "Event",
+    "ReadOnlyDict",
     "RitaeWindow",
     "Scenario",
     "ScenarioError",
@@ -112,6 +113,38 @@ class RitaeWindow:
     t_c_s: float
 
 
+class ReadOnlyDict(dict):
+    """A ``dict`` that refuses every change (``TypeError``): a scenario's ``initial``.
+
+    A scenario is handed to every controller's ``reset``; one that wrote into it would move the
+    start of every run after it (the reference runs included), so the table cannot be changed.
+    It is a ``dict`` all the same for every reader (``json``, ``dict(...)``, comparisons) and
+    pickles as one (for the worker processes).
+
+    Examples
+    --------
+    >>> d = ReadOnlyDict(a=1.0)
+    >>> d["a"] = 2.0
+    Traceback (most recent call last):
+    ...
+    TypeError: a scenario's initial values are read-only (make a copy: dict(scenario.initial))
+    """
+
+    def _refuse(self, *args, **kwargs):
+        raise TypeError("a scenario's initial values are read-only (make a copy: "
+                        "dict(scenario.initial))")
+
+    __setitem__ = __delitem__ = __ior__ = _refuse
+    clear = pop = popitem = setdefault = update = _refuse
+
+    def __reduce__(self):
+        return (type(self), (dict(self),))
+
+    def copy(self) -> dict:
+        """A changeable copy (a plain ``dict``)."""
+        return dict(self)
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A checked test scenario.
@@ -158,9 +191,10 @@ class Scenario:
     source: str = field(default="<mapping>", compare=False)
 
     def __post_init__(self):
-        # A private copy, so that changing the caller's dict cannot desynchronise the cached
-        # sampled arrays.
-        object.__setattr__(self, "initial", {k: float(v) for k, v in self.initial.items()})
+        # A private, read-only copy, so that neither the caller's dict nor a controller given
+        # the scenario can change it (and desynchronise the cached sampled arrays).
+        object.__setattr__(self, "initial",
+                           ReadOnlyDict({k: float(v) for k, v in self.initial.items()}))
         object.__setattr__(self, "events", tuple(self.events))
         object.__setattr__(self, "ritae", tuple(self.ritae))
         object.__setattr__(self, "saturation_segments_s",

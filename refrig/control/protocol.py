@@ -65,7 +65,8 @@ def import_object(spec: str, role: str = "controller") -> Callable:
     ControllerError
         If the form is wrong, the module cannot be found or has no such callable.
     UserCodeError
-        If importing the module raises anything else (its own code failed).
+        If importing the module raises anything else (its own code failed; ``SystemExit``
+        included, so that ``sys.exit`` at import is a fault, not a silent exit).
     """
     module_name, _, attribute = spec.partition(":")
     if not module_name or not attribute:
@@ -74,7 +75,9 @@ def import_object(spec: str, role: str = "controller") -> Callable:
         module = importlib.import_module(module_name)
     except ImportError as exc:
         raise ControllerError(f"cannot import module {module_name!r} of {spec!r}: {exc}") from exc
-    except Exception as exc:
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:
         raise UserCodeError(role, spec, f"import of module {module_name}", None,
                             describe(exc)) from exc
     obj = module
