@@ -9,6 +9,7 @@ import pytest
 
 from refrig.benchmark.scenario import load_scenario, validation_path
 from refrig.cli.main import main
+from refrig.cli.scenario import EXIT_RULE_FAILS
 
 
 def test_check_pid2018_passes(capsys):
@@ -20,7 +21,7 @@ def test_check_pid2018_passes(capsys):
 
 
 def test_check_capacity_stress_fails_naming_the_segments(capsys):
-    assert main(["scenario", "check", "capacity-stress"]) == 1
+    assert main(["scenario", "check", "capacity-stress"]) == EXIT_RULE_FAILS == 4
     out = capsys.readouterr().out
     assert "capacity-stress: the margin rule fails in 7 place(s):" in out
     for seg in ("[100, 300)", "[300, 540)", "[540, 700)", "[840, 1000)", "[1000, 1140)",

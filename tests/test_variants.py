@@ -348,7 +348,7 @@ def test_scenario_check_on_a_variant(tmp_path, capsys, weak_file):
     code = main(["scenario", "check", str(short), "--plant-params", str(weak)])
     out = capsys.readouterr().out
     assert f"plant {weak}" in out
-    assert code == 1 and "the margin rule fails" in out
+    assert code == 4 and "the margin rule fails" in out  # refrig.cli.scenario.EXIT_RULE_FAILS
 
 
 def test_a_run_spec_on_a_plant_file(tmp_path, variant_file):

@@ -42,6 +42,7 @@ __all__ = [
     "PartialRunError",
     "PlantLoop",
     "RunResult",
+    "check_runnable",
     "make_plant",
     "new_simulator",
     "real_pair",
@@ -183,6 +184,26 @@ def _noise(n_rows: int, noise_std, seed) -> np.ndarray:
     # Drawn all at once, before the run: the noise sequence depends on the seed only, not on
     # the controller or on when a run stops.
     return rng.standard_normal((n_rows, 2)) * sigma
+
+
+def check_runnable(scenario: Scenario, plant=None) -> None:
+    """Check what a run checks before its first step, without running it.
+
+    The plant's sampling period must be the scenario's; on the project's plant (``plant``
+    None) the scenario's ``[initial]`` point must also have a valid steady state (a plant of a
+    parameter file starts from its own steady state instead:
+    :meth:`refrig.benchmark.mismatch.PlantFile.start`).
+
+    Raises
+    ------
+    ValueError
+        If the sampling periods differ.
+    ScenarioError
+        If the project's plant has no valid steady state at ``[initial]``.
+    """
+    loop = PlantLoop(scenario, new_simulator() if plant is None else plant)
+    if plant is None:
+        loop.reset()
 
 
 class PlantLoop:

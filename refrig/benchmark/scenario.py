@@ -473,7 +473,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
 
     path = scenario_path(name_or_path)
     source = str(path)
-    if not path.is_file():
+    if not path.exists():  # a folder or a FIFO is refused below, in its own words
         known = ", ".join(available_scenarios()) or "none"
         raise ScenarioError(
             source, "file", f"no such scenario file (named scenarios: {known})"

@@ -24,7 +24,8 @@ One error path serves every command (:func:`run_command`), so a new command gets
 * Ctrl-C (``KeyboardInterrupt``) is reported as one line, exit code 130;
 * a stream output whose reader stopped reading (``--out /dev/stdout | head``) is one line,
   exit code 141 (128 + SIGPIPE);
-* any other exception is a bug in refrig: one line, exit code 1;
+* any other exception is a bug in refrig: one line, exit code 1 (and 1 only: a command's own
+  answer has its own code, e.g. 4 when ``refrig scenario check`` finds the margin rule broken);
 * usage errors found by argparse also exit with 2;
 * a plant of ``--plant-params`` that cannot hold the scenario's initial references is reported
   by the command itself as one line, exit code 3 (``refrig.cli.run.EXIT_UNREACHABLE``);
@@ -156,12 +157,21 @@ def build_parser(commands: Sequence[Command]) -> argparse.ArgumentParser:
                 command.name, help=command.help, description=command.help
             )
             command.add_arguments(sub)
-            # also accepted after the command's name; SUPPRESS keeps the value given before it
-            if "--debug" not in sub._option_string_actions:  # unless the command has its own
-                sub.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                                 help="show the traceback of an error (for reporting a bug)")
+            _accept_debug(sub)
             sub.set_defaults(_command=command)
     return parser
+
+
+def _accept_debug(parser: argparse.ArgumentParser) -> None:
+    """Let ``--debug`` come after a command's name, and after an action's name too
+    (``refrig scenario check X --debug``); SUPPRESS keeps the value given before it."""
+    if "--debug" not in parser._option_string_actions:  # unless the command has its own
+        parser.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                            help="show the traceback of an error (for reporting a bug)")
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in dict.fromkeys(action.choices.values()):
+                _accept_debug(sub)
 
 
 def main(argv: Sequence[str] | None = None, commands: Sequence[Command] | None = None) -> int:

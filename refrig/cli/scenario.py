@@ -8,8 +8,9 @@ with ``--saturation-episode``, one r2 step up that no steady state with N <= 50 
 ``refrig scenario check NAME_OR_FILE [--plant-params FILE]`` applies the margin rule
 (:func:`refrig.benchmark.margin.check_margin`) to a named scenario (``pid2018``,
 ``capacity-stress``) or a scenario file, prints the table of the segments (the steady-state
-inputs and their margins, or why there is none) and exits with 1 when the rule fails, naming the
-failing segments; with ``--plant-params`` on the plant of that parameter file (a variant).
+inputs and their margins, or why there is none) and exits with :data:`EXIT_RULE_FAILS` (4) when
+the rule fails, naming the failing segments (its own code: 1 is an internal error, 2 bad input,
+3 a plant that cannot hold the start); with ``--plant-params`` on the plant of that parameter file (a variant).
 
 ``refrig scenario validation [--out-dir DIR]`` writes the validation scenarios, seeds
 1001 to 1050, into ``data/generated/scenarios/validation`` (or ``DIR``).
@@ -26,8 +27,9 @@ from pathlib import Path
 from refrig.cli.run import add_plant_params_argument, declare_inputs, plant_file
 from refrig.files import CommandFiles
 
-#: Exit code of ``check`` when the scenario breaks the margin rule.
-EXIT_RULE_FAILS = 1
+#: Exit code of ``check`` when the scenario breaks the margin rule: an answer, not an error, so
+#: not 1 (an internal error), 2 (bad input) or 3 (an unreachable start).
+EXIT_RULE_FAILS = 4
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -39,8 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     rnd.add_argument("--saturation-episode", action="store_true",
                      help="include one r2 step that leaves no steady state with N <= 50 Hz")
     chk = sub.add_parser("check", help="check a scenario against the margin rule",
-                         description="Check a scenario against the margin rule; exit 1 if it "
-                                     "fails.")
+                         description="Check a scenario against the margin rule; exit 4 if it "
+                                     "fails (1 is an internal error, 2 bad input).")
     chk.add_argument("scenario", metavar="NAME_OR_FILE",
                      help="a scenario name in data/input/scenarios or a scenario file")
     add_plant_params_argument(chk)
@@ -83,12 +85,15 @@ def run_check(args: argparse.Namespace) -> int:
     import pandas as pd
 
     from refrig.benchmark.margin import check_margin
+    from refrig.benchmark.runner import check_runnable
     from refrig.benchmark.scenario import load_scenario
 
     files = CommandFiles()  # no outputs: the inputs are checked (a FIFO would block)
     declare_inputs(files, args)
     scenario = load_scenario(args.scenario)
     plant = plant_file(args)
+    # what a run checks before its first step (the sampling period, the start), as simulate
+    check_runnable(scenario, None if plant is None else plant.simulator())
     report = check_margin(scenario, None if plant is None else plant.plant)
     table = report.table.drop(columns=["note"])
     with pd.option_context("display.width", 200, "display.max_columns", None):
