@@ -30,6 +30,7 @@ __all__ = [
     "call_user",
     "describe",
     "one_line",
+    "printable",
     "qualified",
     "user_attribute",
     "warn",
@@ -63,9 +64,25 @@ def warn(message: str, category: type[Warning] = RefrigWarning) -> None:
 
 
 def one_line(text: str, limit: int = MAX_MESSAGE_CHARS) -> str:
-    """``text`` on one line (whitespace runs collapsed), cut to ``limit`` characters."""
-    flat = " ".join(str(text).split())
+    """``text`` on one line (whitespace runs collapsed, other non-printable characters escaped:
+    :func:`printable`), cut to ``limit`` characters."""
+    flat = printable(" ".join(str(text).split()))
     return flat if len(flat) <= limit else flat[: limit - 3] + "..."
+
+
+def printable(text: str) -> str:
+    """``text`` with every non-printable character written as its Python escape (``\\x1b``,
+    ``\\x7f``, ``\\udc80``), so that a name from a file (a scenario's) printed to a terminal
+    cannot carry terminal escapes, and one that is not UTF-8 prints at all.
+
+    Examples
+    --------
+    >>> printable("pid2018 \\x1b[2J°C")
+    'pid2018 \\\\x1b[2J°C'
+    """
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 def describe(exc: BaseException) -> str:

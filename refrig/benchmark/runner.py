@@ -31,6 +31,7 @@ from refrig.errors import (
     ValidRegionError,
     call_factory,
     call_user,
+    printable,
     qualified,
     user_attribute,
 )
@@ -462,7 +463,7 @@ def run_closed_loop(
     y_true = loop.reset()
     call_user("controller", name, controller, "reset", y_true.copy(), loop.scenario.u0.copy(),
               loop.scenario, t_s=0.0)
-    bar = tqdm(total=loop.n_rows, desc=f"{name} on {scenario.name}", disable=not progress,
+    bar = tqdm(total=loop.n_rows, desc=printable(f"{name} on {scenario.name}"), disable=not progress,
                unit="sample", leave=False)
     try:
         for k in range(loop.n_rows):

@@ -47,6 +47,7 @@ from pathlib import Path
 
 from refrig.benchmark.noise import NOISE_LEVELS
 from refrig.benchmark.sweeps import DEFAULT_PLANT
+from refrig.errors import printable
 from refrig.files import CommandFiles, check_writable_dir, write_text_atomic
 
 #: Exit code when the plant of ``--plant-params`` cannot hold the scenario's initial references
@@ -265,7 +266,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     on = "" if plant is None else (f" (plant {plant.path}, from Av = {scenario.u0[0]:.3f} %, "
                                    f"N = {scenario.u0[1]:.3f} Hz)")
     print(
-        f"{meta['controller']} on {scenario.name}{on}: {meta['samples']} samples in "
+        f"{meta['controller']} on {printable(scenario.name)}{on}: {meta['samples']} samples in "
         f"{meta['wall_s']:.2f} s ({meta['speed_factor']:.0f}x real time) -> {args.out}"
     )
     return 0
@@ -436,7 +437,7 @@ def format_table(report: dict) -> str:
     refs = report["against"]
     keys = list(report["relative"][refs[0]])
     head = f"{'index':<12}" + "".join(f"{'vs ' + r:>14}" for r in refs)
-    title = f"{report['controller']} on {report['scenario']['name']}"
+    title = printable(f"{report['controller']} on {report['scenario']['name']}")
     if report.get("plant_params"):
         title += f" (plant {report['plant_params']['path']})"
     lines = [title, head, "-" * len(head)]
@@ -466,7 +467,7 @@ def format_noise_table(report: dict) -> str:
     seed_text = (f"seed {seeds[0]}" if len(seeds) == 1 else
                  f"seeds {seeds[0]}..{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1))
                  else "seeds " + ",".join(map(str, seeds)))
-    lines = [(f"{report['controller']} on {report['scenario']['name']} under measurement noise "
+    lines = [(f"{report['controller']} on {printable(report['scenario']['name'])} under measurement noise "
               f"σ = ({sigma}){level}, {seed_text}, the same noise for every controller"),
              ("indices on the true outputs (y1_true, y2_true), the headline; on the measured "
               "outputs (y1, y2) beside")]

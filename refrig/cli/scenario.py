@@ -25,6 +25,7 @@ import argparse
 from pathlib import Path
 
 from refrig.cli.run import add_plant_params_argument, declare_inputs, plant_file
+from refrig.errors import printable
 from refrig.files import CommandFiles
 
 #: Exit code of ``check`` when the scenario breaks the margin rule: an answer, not an error, so
@@ -95,9 +96,10 @@ def run_check(args: argparse.Namespace) -> int:
     # what a run checks before its first step (the sampling period, the start), as simulate
     check_runnable(scenario, None if plant is None else plant.simulator())
     report = check_margin(scenario, None if plant is None else plant.plant)
+    name = printable(scenario.name)  # a name from a file: no terminal escapes
     table = report.table.drop(columns=["note"])
     with pd.option_context("display.width", 200, "display.max_columns", None):
-        print(f"scenario {scenario.name} ({scenario.source}); margin rule: "
+        print(f"scenario {name} ({printable(scenario.source)}); margin rule: "
               f"{report.rule.describe()} in every segment not declared a saturation segment"
               + ("" if plant is None else f"; plant {plant.path}"))
         times = {c: "{:g}".format for c in ("from (s)", "to (s)")}
@@ -106,9 +108,9 @@ def run_check(args: argparse.Namespace) -> int:
         if s.saturation and s.ok:
             print(f"saturation segment {s.label}: {s.reason}")
     if report.ok:
-        print(f"{scenario.name}: the margin rule holds in all {len(report.segments)} segments")
+        print(f"{name}: the margin rule holds in all {len(report.segments)} segments")
         return 0
-    print(f"{scenario.name}: the margin rule fails in {len(report.failures)} place(s):")
+    print(f"{name}: the margin rule fails in {len(report.failures)} place(s):")
     for line in report.failures:
         print(f"  {line}")
     return EXIT_RULE_FAILS
