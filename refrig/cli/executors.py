@@ -98,6 +98,12 @@ def executor_from_args(args: argparse.Namespace, command: str = "refrig"):
     if args.dask is None:
         from refrig.benchmark.sweeps import LazyProcessPool
 
+        cores = os.cpu_count() or 1
+        if workers > cores:  # the pool runs at most one worker per core: say so
+            from refrig.errors import warn
+
+            warn(f"--workers {workers}: this machine has {cores} core(s); the local pool runs "
+                 f"{cores} worker process(es) (more would only share the cores)")
         pool = LazyProcessPool(workers)
         return pool, pool.shutdown
     from refrig.extras import require
