@@ -449,14 +449,25 @@ class CommandFiles:
         Raises
         ------
         ValueError
-            If it exists and is not a folder (a declared file included).
+            If it exists and is not a folder (a declared file included), or it (or, when it
+            does not exist yet, the nearest folder above it, where it will be made) cannot be
+            written: found before the work, not at the first entry written after a run.
         """
         if path is None:
             return None
         path = Path(path)
         if path.exists() and not path.is_dir():
             raise ValueError(f"{option} {path}: is not a folder")
-        return path.absolute()
+        absolute = path.absolute()
+        existing = absolute
+        while not existing.is_dir():
+            if existing.exists() or existing.is_symlink():  # a file (or dead link) on the way
+                raise ValueError(f"{option} {path}: {existing} is not a folder")
+            existing = existing.parent
+        if not (_writable(existing) and os.access(existing, os.X_OK)):
+            what = "folder" if existing == absolute else f"folder {existing}, where it is made,"
+            raise ValueError(f"{option} {path}: {what} is not writable")
+        return absolute
 
     @staticmethod
     def _destroys(out_option, out, in_option, source) -> ValueError:

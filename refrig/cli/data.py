@@ -137,12 +137,15 @@ def run_noise(args: argparse.Namespace) -> int:
 
     if args.workers < 1:
         raise ValueError(f"--workers = {args.workers}: must be >= 1")
+    from refrig.files import CommandFiles
+
+    cache_dir = CommandFiles().folder(args.cache_dir, "--cache-dir")  # before the runs
     stale = check_variant_files()
     if stale:
         raise ValueError(f"the plant variants are not those of their seeds ({stale[0]}); "
                          "run `refrig data variants` first")
     given = " ".join(sys.argv[sys.argv.index("noise") + 1:]) if "noise" in sys.argv else ""
-    summary = noise_mismatch.run_and_store(args.workers, args.controllers, args.cache_dir,
+    summary = noise_mismatch.run_and_store(args.workers, args.controllers, cache_dir,
                                            command=f"refrig data noise {given}".strip())
     print(summary.round(3).to_string())
     print(f"wrote {noise_mismatch.RUNS_FILE}, {noise_mismatch.MECHANISMS_FILE}, "
@@ -190,15 +193,17 @@ def run_scenarios(args: argparse.Namespace) -> int:
 
 
 def run_beyond(args: argparse.Namespace) -> int:
+    from refrig.files import CommandFiles
     from refrig.report import beyond
 
     if args.workers < 1:
         raise ValueError(f"--workers = {args.workers}: must be >= 1")
+    cache_dir = CommandFiles().folder(args.cache_dir, "--cache-dir")  # before the runs
     if args.sci_candidates:
         if args.plant_params is not None or args.out is not None:
             raise ValueError("--sci-candidates compares on the nominal training scenarios and "
                              "writes its own table: it takes neither --plant-params nor --out")
-        table = beyond.store_sci_candidates(args.workers, args.cache_dir)
+        table = beyond.store_sci_candidates(args.workers, cache_dir)
         print(beyond.sci_candidate_summary(table).round(4).to_string())
         print(f"chosen by the rule: {beyond.choose_sci_candidate(table)} -> "
               f"{beyond.SCI_CANDIDATES_FILE}")
@@ -210,7 +215,7 @@ def run_beyond(args: argparse.Namespace) -> int:
                          f"study in {beyond.RESULTS_DIR} is the nominal plant's)")
     folder = beyond.RESULTS_DIR if args.out is None else Path(args.out)
     dist = beyond.run_and_store(args.seeds, args.nmpc_seeds, chosen, args.workers,
-                                args.cache_dir, command=_beyond_command(), folder=folder,
+                                cache_dir, command=_beyond_command(), folder=folder,
                                 plant_params=args.plant_params)
     print(dist.round(3).to_string())
     names = (beyond.RUNS_FILE, beyond.INDICES_FILE, beyond.SEGMENTS_FILE, beyond.META_FILE)

@@ -57,14 +57,14 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.is_dir():
         raise ValueError(f"--out {out} is a directory, not a file")
-    if out.parent.is_dir():  # (a missing folder is made when the model is written)
-        from refrig.files import CommandFiles
-        from refrig.paths import PLANT_PARAMETERS_FILE
+    from refrig.files import CommandFiles
+    from refrig.paths import PLANT_PARAMETERS_FILE
 
-        files = CommandFiles()
-        files.input(PLANT_PARAMETERS_FILE, "the plant's parameter file")
-        out = files.output(out, "--out")
-    out = out.absolute()
+    # as every command: the folder must exist and be writable (no folder is made silently),
+    # checked before the experiments
+    files = CommandFiles()
+    files.input(PLANT_PARAMETERS_FILE, "the plant's parameter file")
+    out = files.output(out, "--out")
 
     from refrig import identification as ide
     from refrig.plant.model import PlantSimulator
@@ -72,7 +72,6 @@ def run(args: argparse.Namespace) -> int:
     id_exp = ide.default_identification_experiments(args.av_step, args.n_step, args.duration)
     val_exp = ide.default_validation_experiments(0.6 * args.av_step, 0.75 * args.n_step)
     res = ide.identify(PlantSimulator(), id_exp, val_exp, progress=not args.no_progress)
-    out.parent.mkdir(parents=True, exist_ok=True)
     ide.save_result(res, out)
 
     meta = res.model.meta
