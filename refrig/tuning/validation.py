@@ -46,8 +46,11 @@ __all__ = [
 def check_training_scenarios(scenarios: Sequence[str]) -> None:
     """Refuse a validation scenario as a training scenario.
 
-    A scenario is a validation scenario if its file is in ``data/generated/scenarios/validation/`` or its
-    name is ``seed-XXXX`` with XXXX in :data:`~refrig.benchmark.scenario.VALIDATION_SEEDS`.
+    A scenario is a validation scenario if its file is in ``data/generated/scenarios/validation/`` (a
+    link to one included), its name is ``seed-XXXX`` with XXXX in
+    :data:`~refrig.benchmark.scenario.VALIDATION_SEEDS`, or its schedule (everything but its
+    name and description) is one of the validation scenarios': a renamed or edited copy is
+    refused too. A scenario that does not load is left to the loader's message.
 
     Raises
     ------
@@ -58,14 +61,43 @@ def check_training_scenarios(scenarios: Sequence[str]) -> None:
     from refrig.paths import VALIDATION_SCENARIOS_DIR
 
     folder = VALIDATION_SCENARIOS_DIR.resolve()
+    schedules = None
     for s in scenarios:
         p = Path(s)
         m = re.fullmatch(r"seed-0*(\d+)", p.stem)
         in_folder = p.suffix == ".toml" and p.resolve().parent == folder
-        if in_folder or (m and int(m.group(1)) in VALIDATION_SEEDS):
+        copy_of = None
+        if not in_folder:
+            schedules = _validation_schedules(folder) if schedules is None else schedules
+            copy_of = schedules.get(_schedule_of(s))
+        if in_folder or (m and int(m.group(1)) in VALIDATION_SEEDS) or copy_of:
             raise SearchError(f"--scenario {s}: a validation scenario (seeds "
-                              f"{VALIDATION_SEEDS[0]}-{VALIDATION_SEEDS[-1]}) cannot "
-                              "be used by a search")
+                              f"{VALIDATION_SEEDS[0]}-{VALIDATION_SEEDS[-1]}"
+                              + (f"; the schedule of {copy_of}" if copy_of else "")
+                              + ") cannot be used by a search")
+
+
+def _schedule_of(scenario: str | Path) -> str | None:
+    """What makes a scenario's runs (its mapping without name and description), as canonical
+    JSON; None if it does not load."""
+    import json
+
+    from refrig.benchmark.scenario import ScenarioError, load_scenario
+
+    try:
+        mapping = load_scenario(scenario).to_mapping()
+    except (ScenarioError, OSError):
+        return None
+    mapping.pop("name")
+    mapping.pop("description")
+    return json.dumps(mapping, sort_keys=True)
+
+
+def _validation_schedules(folder: Path) -> dict[str | None, str]:
+    """``{schedule: file name}`` of the validation scenarios in ``folder``."""
+    found = {_schedule_of(p): p.name for p in sorted(folder.glob("seed-*.toml"))}
+    found.pop(None, None)
+    return found
 
 
 def evaluate_on(param_sets: Mapping[str, Mapping], scenarios: Sequence[str | Path],
