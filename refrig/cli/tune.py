@@ -59,6 +59,7 @@ from refrig.cli.run import (
     plant_file,
     start_or_report,
 )
+from refrig.errors import printable
 from refrig.extras import require
 from refrig.files import (
     CommandFiles,
@@ -67,6 +68,7 @@ from refrig.files import (
     loads_toml,
     read_input_bytes,
     read_input_text,
+    toml_string,
     write_text_atomic,
 )
 from refrig.tuning.evaluation import AGGREGATES
@@ -176,6 +178,7 @@ def run(args: argparse.Namespace) -> int:
                               aggregate=args.aggregate, space=args.space,
                               plant_params=single, noise=noise, noise_seeds=seeds,
                               plant_files=tuple(files) if len(files) > 1 else ())
+    _check_provenance_text(settings, storage)
     plant = plant_file(argparse.Namespace(plant_params=single, plant=args.plant))
     if plant is not None and _unreachable(plant, settings.scenarios, "tune"):
         return EXIT_UNREACHABLE
@@ -230,6 +233,24 @@ def run(args: argparse.Namespace) -> int:
           f"(J_c2 {best.user_attrs['J_c2']:.6f}, J_c1 {best.user_attrs['J_c1']:.6f}) -> "
           f"{args.out}")
     return 0
+
+
+def _check_provenance_text(settings, storage: Path) -> None:
+    """Refuse at once, not after the search, what the provenance of ``--out`` cannot hold: the
+    names given on the command line are written into its TOML (a file name whose bytes are not
+    UTF-8 is no text TOML can hold; :func:`refrig.files.toml_string`)."""
+    given = [("--scenario", s) for s in settings.scenarios]
+    given += [("--plant-params", str(f)) for f in (settings.plant_params, *settings.plant_files)
+              if f is not None]
+    given += [("--plant", settings.plant), ("--storage", storage.name)]
+    given += [("the command line", a) for a in sys.argv[2:]]
+    for option, text in given:
+        try:
+            toml_string(text)
+        except ValueError as exc:
+            raise ValueError(f"{option} {printable(text)}: cannot be written into the parameter "
+                             f"file's provenance ({str(exc).partition(': ')[2]}); rename it"
+                             ) from None
 
 
 def _unreachable(plant, scenarios, command: str) -> bool:
