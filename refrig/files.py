@@ -87,6 +87,7 @@ __all__ = [
     "read_input_bytes",
     "read_input_text",
     "toml_string",
+    "write_all_atomic",
     "write_atomic",
     "write_bytes_atomic",
     "write_text_atomic",
@@ -513,42 +514,118 @@ def write_atomic(path: str | Path, write: Callable[[Path], object]) -> Path:
         (:func:`refrig.paths.check_writable`).
     """
     path = Path(path)
-    if is_stream(path):
-        _write_stream(path, write)
-        return path
-    target = _target(path)
-    _check_not_installed_data(target, "writing")
-    if target.exists():
-        if not _writable(target):
-            raise ValueError(f"{path}: the file is not writable (read-only); refusing to "
-                             "replace it")
-        mode = target.stat().st_mode & 0o7777
-    else:
-        mode = 0o666 & ~_umask()
-    folder = target.parent if str(target.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=f".tmp{target.suffix}",
-                               dir=folder)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.chmod(tmp, mode)
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    _commit(_stage(path, write))
     return path
 
 
-def _write_stream(path: Path, write: Callable[[Path], object]) -> None:
-    """``write`` into a private temporary file, then its bytes into the stream ``path``."""
-    folder = tempfile.mkdtemp(prefix=".refrig-stream-")
+def write_all_atomic(items: Iterable[tuple[str | Path, Callable[[Path], object]]]
+                     ) -> list[Path]:
+    """Write several files as one transaction: all of them, or none.
+
+    Every content is first written in full to its temporary (next to its destination, so that
+    a full disk is found there; a stream's in a private folder); a failure in that phase (an
+    error of a writer, a full disk, Ctrl-C) removes every temporary and writes nothing. Then
+    each is renamed into place (or copied into its stream), which needs no space and takes
+    microseconds; should that phase fail all the same, the error says exactly which files
+    were written and which were not.
+
+    Parameters
+    ----------
+    items : iterable of (path, write)
+        As :func:`write_atomic` takes them.
+
+    Returns
+    -------
+    list of Path
+        The paths, in order.
+
+    Raises
+    ------
+    ValueError
+        As :func:`write_atomic`; or, when the move into place failed part way, naming the
+        files written and those not written (chained to the cause).
+    """
+    staged: list[_Staged] = []
     try:
-        tmp = Path(folder) / f"out{path.suffix}"
-        write(tmp)
-        with open(tmp, "rb") as src, open(path, "wb") as dst:
-            shutil.copyfileobj(src, dst)
+        for path, write in items:
+            staged.append(_stage(Path(path), write))
+    except BaseException:
+        for item in staged:
+            item.discard()
+        raise
+    done: list[Path] = []
+    try:
+        for item in staged:
+            _commit(item)
+            done.append(item.path)
+    except BaseException as exc:
+        for item in staged[len(done):]:
+            item.discard()
+        if not done:
+            raise
+        rest = [str(item.path) for item in staged[len(done):]]
+        raise ValueError(f"writing the outputs stopped part way ({type(exc).__name__}: {exc}): "
+                         f"written {', '.join(map(str, done))}; not written {', '.join(rest)}"
+                         ) from exc
+    return done
+
+
+class _Staged:
+    """A content written in full to a temporary, waiting to be moved to its destination."""
+
+    def __init__(self, path: Path, tmp: Path, target: Path | None, mode: int,
+                 folder: Path | None = None):
+        self.path, self.tmp, self.target, self.mode, self.folder = path, tmp, target, mode, folder
+
+    def discard(self) -> None:
+        if self.folder is not None:
+            shutil.rmtree(self.folder, ignore_errors=True)
+        else:
+            self.tmp.unlink(missing_ok=True)
+
+
+def _stage(path: Path, write: Callable[[Path], object]) -> _Staged:
+    """``write`` the content of ``path`` to its temporary (the rules of :func:`write_atomic`);
+    the temporary is removed if anything fails."""
+    if is_stream(path):
+        folder = Path(tempfile.mkdtemp(prefix=".refrig-stream-"))
+        staged = _Staged(path, folder / f"out{path.suffix}", None, 0, folder)
+    else:
+        target = _target(path)
+        _check_not_installed_data(target, "writing")
+        if target.exists():
+            if not _writable(target):
+                raise ValueError(f"{path}: the file is not writable (read-only); refusing to "
+                                 "replace it")
+            mode = target.stat().st_mode & 0o7777
+        else:
+            mode = 0o666 & ~_umask()
+        folder = target.parent if str(target.parent) else Path(".")
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=f".tmp{target.suffix}",
+                                   dir=folder)
+        os.close(fd)
+        staged = _Staged(path, Path(tmp), target, mode)
+    try:
+        write(staged.tmp)
+        if staged.target is not None:
+            os.chmod(staged.tmp, staged.mode)
+    except BaseException:
+        staged.discard()
+        raise
+    return staged
+
+
+def _commit(staged: _Staged) -> None:
+    """Move a staged content into place: rename it over its destination, or copy it into its
+    stream (a reader that stops early, as ``| head`` does, ends the copy)."""
+    try:
+        if staged.target is None:
+            with open(staged.tmp, "rb") as src, open(staged.path, "wb") as dst:
+                shutil.copyfileobj(src, dst)
+        else:
+            os.replace(staged.tmp, staged.target)
     finally:
-        shutil.rmtree(folder, ignore_errors=True)
+        staged.discard()
 
 
 def write_text_atomic(text: str, path: str | Path, newline: str | None = None) -> Path:

@@ -21,6 +21,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                  "SATURATION_SHORTFALL_K", "STEP_SIZES", "TRAINING_SEEDS", "VALIDATION_SEEDS", "Event",
                  "ReadOnlyDict", "RitaeWindow", "Scenario", "ScenarioError", "available_scenarios",
                  "load_scenario", "random_command", "random_scenario", "scenario_dir", "scenario_path",
+                 "scenario_text",
                  "training_scenarios", "validation_dir", "validation_header", "validation_path",
                  "validation_scenarios", "write_scenario", "write_training_set",
                  "write_validation_set"),

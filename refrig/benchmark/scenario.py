@@ -14,6 +14,7 @@ force at that sample; the runner holds the disturbance of sample ``k`` over ``[t
 
 from __future__ import annotations
 
+import functools
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -48,6 +49,7 @@ __all__ = [
     "random_scenario",
     "scenario_dir",
     "scenario_path",
+    "scenario_text",
     "training_scenarios",
     "validation_dir",
     "validation_header",
@@ -814,16 +816,21 @@ def write_training_set(folder: str | Path | None = None, seeds=TRAINING_SEEDS,
 def _write_seed_set(folder: Path, seeds, kind: str, header_of, progress: bool) -> list[Path]:
     from tqdm.auto import tqdm
 
-    from refrig.files import check_writable_file
+    from refrig.files import check_writable_file, write_all_atomic
 
     if not folder.is_dir():
         raise ValueError(f"folder {folder} does not exist")
     seeds = [int(s) for s in seeds]
     paths = [check_writable_file(validation_path(s, folder), "folder") for s in seeds]
-    for seed, path in zip(tqdm(seeds, desc=f"{kind} scenarios", disable=not progress), paths,
-                          strict=True):
-        write_scenario(random_scenario(seed), path, header=header_of(seed))
-    return paths
+    # made in full first, then written in one transaction: Ctrl-C or a full disk writes none
+    texts = [scenario_text(random_scenario(seed), header_of(seed))
+             for seed in tqdm(seeds, desc=f"{kind} scenarios", disable=not progress)]
+    return write_all_atomic([(path, functools.partial(_write_toml_text, text))
+                             for path, text in zip(paths, texts, strict=True)])
+
+
+def _write_toml_text(text: str, path: Path) -> None:
+    path.write_text(text, encoding="utf-8")
 
 
 def validation_header(seed: int) -> str:
@@ -1014,14 +1021,22 @@ def write_scenario(scenario: Scenario, path: str | Path, header: str | None = No
     -------
     pathlib.Path
     """
-    from refrig.files import check_writable_file, dumps_toml, write_text_atomic
+    from refrig.files import check_writable_file, write_text_atomic
 
     path = check_writable_file(path, "path")
+    write_text_atomic(scenario_text(scenario, header), path)
+    return path
+
+
+def scenario_text(scenario: Scenario, header: str | None = None) -> str:
+    """The text of a scenario file (what :func:`write_scenario` writes): the ``header`` as
+    comments (default: the name, the description and where the format is described), then
+    the scenario as TOML."""
+    from refrig.files import dumps_toml
+
     if header is None:
         header = (f"Scenario {scenario.name}: {scenario.description}\n"
                   "Format: see data/input/scenarios/pid2018.toml; "
                   "refrig.benchmark.scenario.load_scenario reads it.")
     comment = "".join(f"# {line}".rstrip() + "\n" for line in header.splitlines())
-    text = comment + "\n" + dumps_toml(scenario.to_mapping())
-    write_text_atomic(text, path)
-    return path
+    return comment + "\n" + dumps_toml(scenario.to_mapping())

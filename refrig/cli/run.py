@@ -48,7 +48,7 @@ from pathlib import Path
 from refrig.benchmark.noise import NOISE_LEVELS
 from refrig.benchmark.sweeps import DEFAULT_PLANT
 from refrig.errors import printable
-from refrig.files import CommandFiles, check_writable_dir, write_text_atomic
+from refrig.files import CommandFiles, check_writable_dir, write_all_atomic
 
 #: Exit code when the plant of ``--plant-params`` cannot hold the scenario's initial references
 #: (distinct from bad input, 2, and from a bug, 1: a study leaves such a plant out of J).
@@ -548,11 +548,21 @@ def run_benchmark(args: argparse.Namespace) -> int:
                 args.against, scenario, [args.seed], noise_std=noise)
             report["noise"] = noise_report(result, level)
         print(format_noise_table(report))
+    # every output in one transaction: all of them, or none (a full disk writes nothing)
+    outputs = []
     if csv_dir is not None:
         for spec, run in runs.items():
-            run.to_csv(csv_dir / names[spec])
+            outputs.append((csv_dir / names[spec],
+                            functools.partial(run.data.to_csv, index=False)))
             report["runs"][spec]["csv"] = names[spec]
     if json_path is not None:
-        write_text_atomic(json.dumps(report, indent=2, allow_nan=False) + "\n", json_path)
+        text = json.dumps(report, indent=2, allow_nan=False) + "\n"
+        outputs.append((json_path, functools.partial(_write_text, text)))
+    write_all_atomic(outputs)
+    if json_path is not None:
         print(f"-> {args.json}")
     return 0
+
+
+def _write_text(text: str, path: Path) -> None:
+    path.write_text(text, encoding="utf-8")
