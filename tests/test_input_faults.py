@@ -495,3 +495,26 @@ def _umask() -> int:
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
+
+
+# --- tune-front: the controller the table was made with ---------------------------------------
+
+
+def test_tune_front_reruns_trial_138_of_the_stored_move_weight_study_at_its_own_J(tmp_path,
+                                                                                  capsys):
+    # run without its W_du, trial 138 was reported at 29.06, "33.34 times its J"; run on the
+    # scenario of the study (pid2018) it is the same controller on the same runs, so its J
+    # comes back. rtol 1e-6: the stored J was computed with other library builds (the runs
+    # agree to about 1e-9 across them, the README's wheel check), far below the 30x error.
+    trials = REPO / "data" / "results" / "tuning" / "rmpc-moves_trials.csv"
+    out = tmp_path / "front.csv"
+    code = main(["tune-front", "--trials-csv", str(trials), "--max-J", "0.872", "--scenario",
+                 "pid2018", "--workers", "1", "--cache-dir", str(tmp_path / "cache"),
+                 "--out", str(out)])
+    assert code == 0, capsys.readouterr().err
+    import pandas as pd
+
+    row = pd.read_csv(out).set_index("number").loc[138]
+    assert row["J_c2"] == pytest.approx(0.8714, abs=5e-5)
+    assert row["median"] == pytest.approx(row["J_c2"], rel=1e-6)
+    assert row["median_over_J"] == pytest.approx(1.0, rel=1e-6)
