@@ -31,6 +31,7 @@ import pandas as pd
 import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
+from test_fuzz import _toml_value
 
 from refrig.benchmark.registry import controller_options
 from refrig.control.parameters import params_toml, read_params
@@ -53,23 +54,9 @@ def _settings(kind: str):
 
 
 def _raw(v) -> str:
-    """TOML text of ``v`` without any check (so that huge integers get through)."""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf") if math.isinf(v) \
-            else repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)  # ASCII escapes: valid TOML
-    if isinstance(v, list):
-        return "[" + ", ".join(_raw(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{json.dumps(k)} = {_raw(x)}" for k, x in v.items()) + "}"
-    if isinstance(v, _Deep):
-        return v.text
-    raise TypeError(type(v))
+    """TOML text of ``v`` without any check (so that huge integers get through): the scenario
+    fuzzer's writer, and arrays nested thousands deep."""
+    return v.text if isinstance(v, _Deep) else _toml_value(v)
 
 
 class _Deep:

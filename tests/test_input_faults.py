@@ -24,6 +24,7 @@ import warnings
 from pathlib import Path
 
 import pytest
+from test_io_safety import _one_line
 
 from refrig.cli.main import EXIT_BUG, main
 
@@ -32,15 +33,6 @@ REPO = HERE.parent
 SHORT = HERE / "data" / "short_two_events.toml"
 FAKE = ["--plant", "fakes:FakeFOPDTPlant"]
 PLANT_FILE = REPO / "data" / "input" / "plant" / "parameters.toml"
-
-
-def _one_line(capsys, code, expected=2) -> str:
-    """The one error line of a finished command (warnings aside), checked for its exit code."""
-    err = capsys.readouterr().err
-    assert code == expected, err
-    lines = [x for x in err.splitlines() if x.strip() and not x.startswith("refrig: warning:")]
-    assert len(lines) == 1 and "Traceback" not in err, err
-    return lines[0]
 
 
 def _simulate(tmp_path, *argv, controller="open-loop", scenario=SHORT):
