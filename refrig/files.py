@@ -86,6 +86,7 @@ __all__ = [
     "module_file",
     "read_input_bytes",
     "read_input_text",
+    "text_writer",
     "toml_string",
     "write_all_atomic",
     "write_atomic",
@@ -630,12 +631,18 @@ def _commit(staged: _Staged) -> None:
 
 def write_text_atomic(text: str, path: str | Path, newline: str | None = None) -> Path:
     """Write ``text`` to ``path`` through :func:`write_atomic` (``newline`` as in ``open``)."""
+    return write_atomic(path, text_writer(text, newline))
+
+
+def text_writer(text: str, newline: str | None = None) -> Callable[[Path], None]:
+    """A writer of ``text`` (UTF-8; ``newline`` as in ``open``) for :func:`write_atomic` and
+    :func:`write_all_atomic`."""
 
     def write(tmp: Path) -> None:
         with open(tmp, "w", newline=newline, encoding="utf-8") as fh:
             fh.write(text)
 
-    return write_atomic(path, write)
+    return write
 
 
 def write_bytes_atomic(data: bytes, path: str | Path) -> Path:

@@ -14,7 +14,6 @@ force at that sample; the runner holds the disturbance of sample ``k`` over ``[t
 
 from __future__ import annotations
 
-import functools
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -24,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from refrig.benchmark._readonly import ReadOnlyDict
 from refrig.plant.signals import DISTURBANCES, EVENT_SIGNALS, INPUTS, RANGES, REFERENCES
 
 __all__ = [
@@ -39,7 +39,6 @@ __all__ = [
     "STEP_SIZES",
     "VALIDATION_SEEDS",
     "Event",
-    "ReadOnlyDict",
     "RitaeWindow",
     "Scenario",
     "ScenarioError",
@@ -49,7 +48,6 @@ __all__ = [
     "random_scenario",
     "scenario_dir",
     "scenario_path",
-    "scenario_text",
     "training_scenarios",
     "validation_dir",
     "validation_header",
@@ -115,38 +113,6 @@ class RitaeWindow:
     t_c_s: float
 
 
-class ReadOnlyDict(dict):
-    """A ``dict`` that refuses every change (``TypeError``): a scenario's ``initial``.
-
-    A scenario is handed to every controller's ``reset``; one that wrote into it would move the
-    start of every run after it (the reference runs included), so the table cannot be changed.
-    It is a ``dict`` all the same for every reader (``json``, ``dict(...)``, comparisons) and
-    pickles as one (for the worker processes).
-
-    Examples
-    --------
-    >>> d = ReadOnlyDict(a=1.0)
-    >>> d["a"] = 2.0
-    Traceback (most recent call last):
-    ...
-    TypeError: a scenario's initial values are read-only (make a copy: dict(scenario.initial))
-    """
-
-    def _refuse(self, *args, **kwargs):
-        raise TypeError("a scenario's initial values are read-only (make a copy: "
-                        "dict(scenario.initial))")
-
-    __setitem__ = __delitem__ = __ior__ = _refuse
-    clear = pop = popitem = setdefault = update = _refuse
-
-    def __reduce__(self):
-        return (type(self), (dict(self),))
-
-    def copy(self) -> dict:
-        """A changeable copy (a plain ``dict``)."""
-        return dict(self)
-
-
 @dataclass(frozen=True)
 class Scenario:
     """A checked test scenario.
@@ -193,8 +159,7 @@ class Scenario:
     source: str = field(default="<mapping>", compare=False)
 
     def __post_init__(self):
-        # A private, read-only copy, so that neither the caller's dict nor a controller given
-        # the scenario can change it (and desynchronise the cached sampled arrays).
+        # a private, read-only copy: neither the caller nor a controller's reset can change it
         object.__setattr__(self, "initial",
                            ReadOnlyDict({k: float(v) for k, v in self.initial.items()}))
         object.__setattr__(self, "events", tuple(self.events))
@@ -816,21 +781,17 @@ def write_training_set(folder: str | Path | None = None, seeds=TRAINING_SEEDS,
 def _write_seed_set(folder: Path, seeds, kind: str, header_of, progress: bool) -> list[Path]:
     from tqdm.auto import tqdm
 
-    from refrig.files import check_writable_file, write_all_atomic
+    from refrig.files import check_writable_file, text_writer, write_all_atomic
 
     if not folder.is_dir():
         raise ValueError(f"folder {folder} does not exist")
     seeds = [int(s) for s in seeds]
     paths = [check_writable_file(validation_path(s, folder), "folder") for s in seeds]
     # made in full first, then written in one transaction: Ctrl-C or a full disk writes none
-    texts = [scenario_text(random_scenario(seed), header_of(seed))
+    texts = [_scenario_text(random_scenario(seed), header_of(seed))
              for seed in tqdm(seeds, desc=f"{kind} scenarios", disable=not progress)]
-    return write_all_atomic([(path, functools.partial(_write_toml_text, text))
+    return write_all_atomic([(path, text_writer(text))
                              for path, text in zip(paths, texts, strict=True)])
-
-
-def _write_toml_text(text: str, path: Path) -> None:
-    path.write_text(text, encoding="utf-8")
 
 
 def validation_header(seed: int) -> str:
@@ -1023,15 +984,11 @@ def write_scenario(scenario: Scenario, path: str | Path, header: str | None = No
     """
     from refrig.files import check_writable_file, write_text_atomic
 
-    path = check_writable_file(path, "path")
-    write_text_atomic(scenario_text(scenario, header), path)
-    return path
+    return write_text_atomic(_scenario_text(scenario, header), check_writable_file(path, "path"))
 
 
-def scenario_text(scenario: Scenario, header: str | None = None) -> str:
-    """The text of a scenario file (what :func:`write_scenario` writes): the ``header`` as
-    comments (default: the name, the description and where the format is described), then
-    the scenario as TOML."""
+def _scenario_text(scenario: Scenario, header: str | None = None) -> str:
+    """The text :func:`write_scenario` writes: the ``header`` as comments, then the TOML."""
     from refrig.files import dumps_toml
 
     if header is None:

@@ -48,7 +48,7 @@ from pathlib import Path
 from refrig.benchmark.noise import NOISE_LEVELS
 from refrig.benchmark.sweeps import DEFAULT_PLANT
 from refrig.errors import printable
-from refrig.files import CommandFiles, check_writable_dir, write_all_atomic
+from refrig.files import CommandFiles, check_writable_dir, text_writer, write_all_atomic
 
 #: Exit code when the plant of ``--plant-params`` cannot hold the scenario's initial references
 #: (distinct from bad input, 2, and from a bug, 1: a study leaves such a plant out of J).
@@ -557,12 +557,8 @@ def run_benchmark(args: argparse.Namespace) -> int:
             report["runs"][spec]["csv"] = names[spec]
     if json_path is not None:
         text = json.dumps(report, indent=2, allow_nan=False) + "\n"
-        outputs.append((json_path, functools.partial(_write_text, text)))
+        outputs.append((json_path, text_writer(text)))
     write_all_atomic(outputs)
     if json_path is not None:
         print(f"-> {args.json}")
     return 0
-
-
-def _write_text(text: str, path: Path) -> None:
-    path.write_text(text, encoding="utf-8")
