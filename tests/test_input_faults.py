@@ -510,3 +510,26 @@ def test_tune_front_reruns_trial_138_of_the_stored_move_weight_study_at_its_own_
     assert row["J_c2"] == pytest.approx(0.8714, abs=5e-5)
     assert row["median"] == pytest.approx(row["J_c2"], rel=1e-6)
     assert row["median_over_J"] == pytest.approx(1.0, rel=1e-6)
+
+
+def test_tune_writes_its_parameters_and_trials_together_or_not_at_all(tmp_path, capsys,
+                                                                     monkeypatch):
+    # the best parameters were written, then the trials table failed on the full disk
+    pytest.importorskip("optuna")
+    import pandas as pd
+
+    real = pd.DataFrame.to_csv
+
+    def full_disk_for_the_trials(self, *args, **kwargs):
+        if kwargs.get("float_format") == "%.17g" and "J_c2" in self.columns:
+            _full_disk("the trials table")
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(pd.DataFrame, "to_csv", full_disk_for_the_trials)
+    out, trials = tmp_path / "best.toml", tmp_path / "trials.csv"
+    code = main(["tune", "--controller", "rmpc", "--trials", "1", "--workers", "1",
+                 "--batch-size", "1", *FAKE, "--no-cache", "--no-progress", "--scenario",
+                 str(SHORT), "--out", str(out), "--trials-csv", str(trials)])
+    assert code == 2 and "No space left" in capsys.readouterr().err
+    assert not out.exists() and not trials.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["best.journal"]  # the study stays

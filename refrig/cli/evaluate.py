@@ -24,9 +24,8 @@ import argparse
 import json
 import os
 import sys
-from pathlib import Path
 
-from refrig.files import CommandFiles, write_text_atomic
+from refrig.files import CommandFiles, text_writer, write_all_atomic
 
 __all__ = ["add_arguments", "run"]
 
@@ -119,27 +118,31 @@ def run(args: argparse.Namespace) -> int:
                          f"the controller's code; the first: {faults['error'].iloc[0]}")
     print(f"{args.controller} on {len(conditions)} conditions ({len(scenarios)} scenarios)")
     print(summary.round(4).to_string(index=False))
+    # every output in one transaction: all of them, or none
+    written = []
     if "csv" in outputs:
-        write_text_atomic(table.to_csv(index=False, float_format="%.10g"), outputs["csv"])
+        written.append((outputs["csv"],
+                        text_writer(table.to_csv(index=False, float_format="%.10g"))))
     if "json" in outputs:
         doc = {"controller": args.controller, "params": args.params,
                "scenarios": args.scenarios, "noise": args.noise,
                "noise_seeds": args.noise_seeds, "plant_variants": args.plant_variants,
                "conditions": len(conditions),
                "summary": json.loads(summary.to_json(orient="records"))}
-        write_text_atomic(json.dumps(doc, indent=2) + "\n", outputs["json"])
+        written.append((outputs["json"], text_writer(json.dumps(doc, indent=2) + "\n")))
     if "plot" in outputs:
-        _plot(table, name, outputs["plot"])
+        figure = _plot(table, name, outputs["plot"].suffix)
+        written.append((outputs["plot"], lambda tmp: tmp.write_bytes(figure)))
+    write_all_atomic(written)
     return 0
 
 
-def _plot(table, label: str, path: Path) -> None:
+def _plot(table, label: str, suffix: str) -> bytes:
+    """The figure of J against C2 per kind of condition, in the format of ``suffix``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from refrig.files import write_bytes_atomic
 
     kinds = list(dict.fromkeys(table["kind"]))
     fig, axes = plt.subplots(1, len(kinds), figsize=(4 * len(kinds), 3), squeeze=False)
@@ -155,6 +158,6 @@ def _plot(table, label: str, path: Path) -> None:
     import io
 
     buf = io.BytesIO()
-    fig.savefig(buf, format=path.suffix.lstrip(".") or "png")
+    fig.savefig(buf, format=suffix.lstrip(".") or "png")
     plt.close(fig)
-    write_bytes_atomic(buf.getvalue(), path)
+    return buf.getvalue()

@@ -14,7 +14,7 @@ import argparse
 import shlex
 import sys
 
-from refrig.files import CommandFiles, write_text_atomic
+from refrig.files import CommandFiles, text_writer, write_all_atomic
 
 __all__ = ["add_arguments", "run"]
 
@@ -86,8 +86,8 @@ def run(args: argparse.Namespace) -> int:
                                f"C2 on the selection set among its {len(candidates)} best "
                                "trials.\nRead by `refrig benchmark --controller "
                                f"{args.controller} --params FILE`.")
-    write_text_atomic(table.to_csv(index=False, float_format="%.10g"), table_path)
-    write_text_atomic(text, out)
+    write_all_atomic([(table_path, text_writer(table.to_csv(index=False, float_format="%.10g"))),
+                      (out, text_writer(text))])  # both or neither
     print(table.round(4).to_string(index=False))
     print(f"chose trial {chosen} (mean J_c2 {row['mean_J_c2']:.4f} on the selection set) -> {args.out}")
     return 0

@@ -68,7 +68,9 @@ from refrig.files import (
     loads_toml,
     read_input_bytes,
     read_input_text,
+    text_writer,
     toml_string,
+    write_all_atomic,
     write_text_atomic,
 )
 from refrig.tuning.evaluation import AGGREGATES
@@ -220,9 +222,10 @@ def run(args: argparse.Namespace) -> int:
                                f"trial {best.number} of the study in {storage.name} "
                                f"({settings.study_name}).\nRead by `refrig benchmark "
                                f"--controller {args.controller} --params FILE`.")
-    write_text_atomic(text, out)
+    outputs = [(out, text_writer(text))]  # written together: both or neither
     if csv is not None:
-        write_text_atomic(table.to_csv(index=False, float_format="%.17g"), csv)
+        outputs.append((csv, text_writer(table.to_csv(index=False, float_format="%.17g"))))
+    write_all_atomic(outputs)
     lost = [r for r in per if r.get("unreachable")]
     if lost:
         print(f"{len(lost)} of {len(per)} conditions left out of J (the plant cannot hold the "
