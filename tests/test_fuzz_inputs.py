@@ -202,11 +202,17 @@ def trial_tables(draw) -> bytes:
 @given(data=trial_tables(), max_J=st.sampled_from([0.5, 2.0, 1e9]))
 def test_a_trials_table_gives_parameter_sets_or_one_line(data, max_J, tmp_path):
     from refrig.cli.tune import read_trials_csv
+    from refrig.tuning.selection import top_trials
     from refrig.tuning.space import trials_space
     from refrig.tuning.validation import front_sets
 
     path = tmp_path / "t.csv"
     path.write_bytes(data)
+    try:
+        top_trials(read_trials_csv(path), SPACE, 2)  # tune-select: its candidates, or one line
+    except Exception as exc:  # noqa: BLE001 - the property: a ValueError of one line
+        assert isinstance(exc, ValueError), repr(exc)
+        assert "\n" not in str(exc), str(exc)
     try:
         trials = read_trials_csv(path)
         space = trials_space(trials)
@@ -218,6 +224,7 @@ def test_a_trials_table_gives_parameter_sets_or_one_line(data, max_J, tmp_path):
         return
     event("kept sets")
     assert space == SPACE and len(sets) == len(kept) > 0
+    assert top_trials(trials, SPACE, 2)  # tune-select reads the same table
     assert (pd.to_numeric(kept["J_c2"]) <= max_J).all()
     for params in sets.values():
         assert all(math.isfinite(float(x)) for v in params.values()

@@ -533,3 +533,22 @@ def test_tune_writes_its_parameters_and_trials_together_or_not_at_all(tmp_path, 
     assert code == 2 and "No space left" in capsys.readouterr().err
     assert not out.exists() and not trials.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["best.journal"]  # the study stays
+
+
+@pytest.mark.parametrize("column, cell", [("value", "abc"), ("K_I_1", "abc"), ("N_u", "1.5x"),
+                                          ("K_I_1", "inf")])
+def test_tune_select_names_the_trial_and_column_of_a_cell_that_is_no_number(column, cell,
+                                                                            tmp_path):
+    # a text J made sort_values raise TypeError; a text gain "could not convert string"
+    import pandas as pd
+
+    from refrig.cli.tune import read_trials_csv
+    from refrig.tuning.selection import top_trials
+
+    trials = pd.read_csv(REPO / "data" / "results" / "tuning" / "rmpc-moves_trials.csv")
+    trials[column] = trials[column].astype(object)
+    trials.loc[trials["number"] == 138, column] = cell  # the best trial: always a candidate
+    path = tmp_path / "t.csv"
+    trials.to_csv(path, index=False)
+    with pytest.raises(ValueError, match=f"trial 138: {column} = '?{cell}'? is not a"):
+        top_trials(read_trials_csv(path), "rmpc-moves", 3)

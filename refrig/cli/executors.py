@@ -20,7 +20,8 @@ import os
 import sys
 from concurrent.futures import Executor
 
-__all__ = ["LOCAL_CLUSTER", "RegisteringExecutor", "add_executor_arguments", "executor_from_args"]
+__all__ = ["LOCAL_CLUSTER", "RegisteringExecutor", "add_executor_arguments", "executor_from_args",
+           "local_pool"]
 
 #: The value of ``--dask`` given without an address: a LocalCluster started here.
 LOCAL_CLUSTER = "local"
@@ -80,6 +81,20 @@ def _registered_call(entries: dict, path: list[str], fn, /, *args, **kwargs):
     return fn(*args, **kwargs)
 
 
+def local_pool(workers: int):
+    """The local process pool of ``--workers`` (:class:`refrig.benchmark.sweeps.LazyProcessPool`),
+    saying in one warning line when it runs fewer workers than asked (one per core at most)."""
+    from refrig.benchmark.sweeps import LazyProcessPool
+
+    cores = os.cpu_count() or 1
+    if workers > cores:
+        from refrig.errors import warn
+
+        warn(f"--workers {workers}: this machine has {cores} core(s); the local pool runs "
+             f"{cores} worker process(es) (more would only share the cores)")
+    return LazyProcessPool(workers)
+
+
 def executor_from_args(args: argparse.Namespace, command: str = "refrig"):
     """``(executor, close)`` for the options ``args.workers`` and ``args.dask``; ``command``
     (``"refrig tune"``) names who needs the ``tune`` extra when Dask is missing.
@@ -96,15 +111,7 @@ def executor_from_args(args: argparse.Namespace, command: str = "refrig"):
     if workers < 1:
         raise ValueError(f"--workers must be >= 1, got {workers}")
     if args.dask is None:
-        from refrig.benchmark.sweeps import LazyProcessPool
-
-        cores = os.cpu_count() or 1
-        if workers > cores:  # the pool runs at most one worker per core: say so
-            from refrig.errors import warn
-
-            warn(f"--workers {workers}: this machine has {cores} core(s); the local pool runs "
-                 f"{cores} worker process(es) (more would only share the cores)")
-        pool = LazyProcessPool(workers)
+        pool = local_pool(workers)
         return pool, pool.shutdown
     from refrig.extras import require
 

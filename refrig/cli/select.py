@@ -42,7 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``refrig tune-select``; raises ValueError on bad input (exit code 2)."""
     from refrig.benchmark.registry import controller_names, controller_options
-    from refrig.benchmark.sweeps import LazyProcessPool
+    from refrig.cli.executors import local_pool
     from refrig.cli.tune import read_trials_csv
     from refrig.control.parameters import params_toml
     from refrig.files import file_sha256
@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
     table_path = files.output(args.table, "--table")
     trials_path = files.input(args.trials_csv, "--trials-csv")
     candidates = top_trials(read_trials_csv(trials_path), args.space, args.top)
-    pool = LazyProcessPool(args.workers)
+    pool = local_pool(args.workers)
     try:
         table = select_candidates(args.controller, candidates, executor=pool,
                                   cache_dir=files.folder(args.cache_dir, "--cache-dir"))

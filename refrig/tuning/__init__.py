@@ -29,6 +29,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                    "Evaluation", "Evaluator", "run_failure"),
     "search": ("run_search", "best_trial", "trials_table", "importances", "study_from_table"),
     "validation": ("check_training_scenarios", "evaluate_on", "distribution", "relative_tables",
-                   "benchmark_front", "front_sets", "recheck_stored", "guideline_tuning"),
+                   "benchmark_front", "front_sets", "recheck_stored", "guideline_tuning",
+                   "numeric_column"),
     "selection": ("choose", "select_candidates", "top_trials"),
 })

@@ -19,6 +19,7 @@ import pandas as pd
 
 from refrig.benchmark.uncertainty import run_conditions, set_conditions
 from refrig.tuning.space import space_dimensions, to_params
+from refrig.tuning.validation import numeric_column
 
 
 def top_trials(trials: pd.DataFrame, space: str, k: int) -> list[tuple[int, dict]]:
@@ -36,12 +37,19 @@ def top_trials(trials: pd.DataFrame, space: str, k: int) -> list[tuple[int, dict
     if missing:
         raise ValueError(f"the trials table has no column {missing[0]!r} (space {space!r} "
                          f"needs {', '.join(names)})")
+    # numbers, or one line naming the trial and the column (a text J made sort_values fail)
+    trials = trials.assign(**{c: numeric_column(trials, c) for c in ("number", "value", *names)})
     done = trials[(trials["state"] == "COMPLETE") & trials["value"].notna()]
     if done.empty:
         raise ValueError("the trials table has no completed trial")
     best = done.sort_values(["value", "number"]).head(k)
     out = []
     for _, row in best.iterrows():
+        bad = [n for n in ("number", *names) if not math.isfinite(row[n])]
+        if bad or row["number"] % 1:
+            raise ValueError(f"trial {row['number']!r}: {(bad or ['number'])[0]} = "
+                             f"{row[(bad or ['number'])[0]]!r} is not a finite number"
+                             + ("" if bad else " (a trial number is whole)"))
         values = {n: (int(row[n]) if d.integer else float(row[n]))
                   for n, d in zip(names, space_dimensions(space), strict=True)}
         out.append((int(row["number"]), to_params(values, space)))

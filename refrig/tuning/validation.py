@@ -38,6 +38,7 @@ __all__ = [
     "evaluate_on",
     "front_sets",
     "guideline_tuning",
+    "numeric_column",
     "recheck_stored",
     "relative_tables",
 ]
@@ -299,7 +300,7 @@ def front_sets(trials: pd.DataFrame, max_J: float, space: str
     missing = [c for c in ("number", "state", "J_c2", *names) if c not in trials.columns]
     if missing:
         raise SearchError(f"not a trials table of space {space!r} (no column {missing[0]!r})")
-    trials = trials.assign(J_c2=_numbers(trials, "J_c2"), number=_numbers(trials, "number"))
+    trials = trials.assign(J_c2=numeric_column(trials, "J_c2"), number=numeric_column(trials, "number"))
     bad = trials["number"].isna() | (trials["number"] % 1 != 0)
     if bad.any():
         raise SearchError(f"row {int(np.flatnonzero(bad)[0]) + 1}: number = "
@@ -310,7 +311,7 @@ def front_sets(trials: pd.DataFrame, max_J: float, space: str
     kept = trials[(trials["state"] == "COMPLETE") & (trials["J_c2"] <= max_J)]
     kept = kept.sort_values(["J_c2", "number"])
     for n in names:
-        v = _numbers(kept, n)
+        v = numeric_column(kept, n)
         if not np.isfinite(v.to_numpy(dtype=float)).all():
             row = kept[~np.isfinite(v.to_numpy(dtype=float))].iloc[0]
             raise SearchError(f"trial {int(row['number'])}: {n} = {row[n]!r} is not a finite "
@@ -324,8 +325,8 @@ def front_sets(trials: pd.DataFrame, max_J: float, space: str
     return kept, sets
 
 
-def _numbers(table: pd.DataFrame, column: str) -> pd.Series:
-    """A column as numbers (itself if it is numeric; NaN stays NaN).
+def numeric_column(table: pd.DataFrame, column: str) -> pd.Series:
+    """A column of a trials table as numbers (itself if it is numeric; NaN stays NaN).
 
     Raises
     ------
