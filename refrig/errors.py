@@ -30,7 +30,9 @@ __all__ = [
     "call_user",
     "describe",
     "one_line",
+    "printable",
     "qualified",
+    "user_attribute",
     "warn",
 ]
 
@@ -62,9 +64,25 @@ def warn(message: str, category: type[Warning] = RefrigWarning) -> None:
 
 
 def one_line(text: str, limit: int = MAX_MESSAGE_CHARS) -> str:
-    """``text`` on one line (whitespace runs collapsed), cut to ``limit`` characters."""
-    flat = " ".join(str(text).split())
+    """``text`` on one line (whitespace runs collapsed, other non-printable characters escaped:
+    :func:`printable`), cut to ``limit`` characters."""
+    flat = printable(" ".join(str(text).split()))
     return flat if len(flat) <= limit else flat[: limit - 3] + "..."
+
+
+def printable(text: str) -> str:
+    """``text`` with every non-printable character written as its Python escape (``\\x1b``,
+    ``\\x7f``, ``\\udc80``), so that a name from a file (a scenario's) printed to a terminal
+    cannot carry terminal escapes, and one that is not UTF-8 prints at all.
+
+    Examples
+    --------
+    >>> printable("pid2018 \\x1b[2J°C")
+    'pid2018 \\\\x1b[2J°C'
+    """
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 def describe(exc: BaseException) -> str:
@@ -133,17 +151,35 @@ def call_user(role: str, name: str, obj: Any, method: str, *args: Any, t_s: floa
     Raises
     ------
     UserCodeError
-        For any :class:`Exception` the call raises (``KeyboardInterrupt`` and ``SystemExit``
-        propagate), chained to it so that ``--debug`` shows the traceback.
+        For any exception the call raises, ``SystemExit``, ``GeneratorExit`` and a bare
+        ``BaseException`` included (user code does not end refrig's process), chained to it so
+        that ``--debug`` shows the traceback. Only ``KeyboardInterrupt`` (Ctrl-C) propagates.
     """
     try:
         return getattr(obj, method)(*args)
     except passthrough:
         raise
-    except UserCodeError:
+    except (UserCodeError, KeyboardInterrupt):
         raise
-    except Exception as exc:
+    except BaseException as exc:
         raise UserCodeError(role, name, qualified(obj, method), t_s, describe(exc)) from exc
+
+
+def user_attribute(role: str, name: str, obj: Any, attribute: str, default: Any = None) -> Any:
+    """``getattr(obj, attribute, default)`` with a fault of the user's property attributed, as
+    :func:`call_user` attributes a method's (a ``name`` property that raises).
+
+    Raises
+    ------
+    UserCodeError
+        If reading the attribute raises anything but ``AttributeError`` or ``KeyboardInterrupt``.
+    """
+    try:
+        return getattr(obj, attribute, default)
+    except (UserCodeError, KeyboardInterrupt):
+        raise
+    except BaseException as exc:
+        raise UserCodeError(role, name, qualified(obj, attribute), None, describe(exc)) from exc
 
 
 def call_factory(role: str, name: str, factory: Callable[..., Any], *,
@@ -156,9 +192,9 @@ def call_factory(role: str, name: str, factory: Callable[..., Any], *,
         return factory(**kwargs)
     except passthrough:
         raise
-    except UserCodeError:
+    except (UserCodeError, KeyboardInterrupt):
         raise
-    except Exception as exc:
+    except BaseException as exc:
         module = getattr(factory, "__module__", None)
         qual = getattr(factory, "__qualname__", repr(factory))
         where = qual if module in (None, "builtins", "__main__") else f"{module}.{qual}"

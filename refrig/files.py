@@ -55,13 +55,13 @@ Examples
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import os
 import shutil
 import stat
 import sys
 import tempfile
+import tomllib
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
@@ -71,17 +71,24 @@ from refrig.paths import check_writable as _check_not_installed_data
 
 __all__ = [
     "MAX_INPUT_BYTES",
+    "MAX_TOML_DEPTH",
+    "TOML_INT_RANGE",
     "CommandFiles",
     "InputFileError",
+    "TOMLFileError",
     "check_input_file",
     "check_writable_dir",
     "check_writable_file",
     "dumps_toml",
     "file_sha256",
     "is_stream",
+    "loads_toml",
     "module_file",
     "read_input_bytes",
     "read_input_text",
+    "text_writer",
+    "toml_string",
+    "write_all_atomic",
     "write_atomic",
     "write_bytes_atomic",
     "write_text_atomic",
@@ -444,14 +451,25 @@ class CommandFiles:
         Raises
         ------
         ValueError
-            If it exists and is not a folder (a declared file included).
+            If it exists and is not a folder (a declared file included), or it (or, when it
+            does not exist yet, the nearest folder above it, where it will be made) cannot be
+            written: found before the work, not at the first entry written after a run.
         """
         if path is None:
             return None
         path = Path(path)
         if path.exists() and not path.is_dir():
             raise ValueError(f"{option} {path}: is not a folder")
-        return path.absolute()
+        absolute = path.absolute()
+        existing = absolute
+        while not existing.is_dir():
+            if existing.exists() or existing.is_symlink():  # a file (or dead link) on the way
+                raise ValueError(f"{option} {path}: {existing} is not a folder")
+            existing = existing.parent
+        if not (_writable(existing) and os.access(existing, os.X_OK)):
+            what = "folder" if existing == absolute else f"folder {existing}, where it is made,"
+            raise ValueError(f"{option} {path}: {what} is not writable")
+        return absolute
 
     @staticmethod
     def _destroys(out_option, out, in_option, source) -> ValueError:
@@ -497,52 +515,134 @@ def write_atomic(path: str | Path, write: Callable[[Path], object]) -> Path:
         (:func:`refrig.paths.check_writable`).
     """
     path = Path(path)
-    if is_stream(path):
-        _write_stream(path, write)
-        return path
-    target = _target(path)
-    _check_not_installed_data(target, "writing")
-    if target.exists():
-        if not _writable(target):
-            raise ValueError(f"{path}: the file is not writable (read-only); refusing to "
-                             "replace it")
-        mode = target.stat().st_mode & 0o7777
-    else:
-        mode = 0o666 & ~_umask()
-    folder = target.parent if str(target.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=f".tmp{target.suffix}",
-                               dir=folder)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.chmod(tmp, mode)
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    _commit(_stage(path, write))
     return path
 
 
-def _write_stream(path: Path, write: Callable[[Path], object]) -> None:
-    """``write`` into a private temporary file, then its bytes into the stream ``path``."""
-    folder = tempfile.mkdtemp(prefix=".refrig-stream-")
+def write_all_atomic(items: Iterable[tuple[str | Path, Callable[[Path], object]]]
+                     ) -> list[Path]:
+    """Write several files as one transaction: all of them, or none.
+
+    Every content is first written in full to its temporary (next to its destination, so that
+    a full disk is found there; a stream's in a private folder); a failure in that phase (an
+    error of a writer, a full disk, Ctrl-C) removes every temporary and writes nothing. Then
+    each is renamed into place (or copied into its stream), which needs no space and takes
+    microseconds; should that phase fail all the same, the error says exactly which files
+    were written and which were not.
+
+    Parameters
+    ----------
+    items : iterable of (path, write)
+        As :func:`write_atomic` takes them.
+
+    Returns
+    -------
+    list of Path
+        The paths, in order.
+
+    Raises
+    ------
+    ValueError
+        As :func:`write_atomic`; or, when the move into place failed part way, naming the
+        files written and those not written (chained to the cause).
+    """
+    staged: list[_Staged] = []
     try:
-        tmp = Path(folder) / f"out{path.suffix}"
-        write(tmp)
-        with open(tmp, "rb") as src, open(path, "wb") as dst:
-            shutil.copyfileobj(src, dst)
+        for path, write in items:
+            staged.append(_stage(Path(path), write))
+    except BaseException:
+        for item in staged:
+            item.discard()
+        raise
+    done: list[Path] = []
+    try:
+        for item in staged:
+            _commit(item)
+            done.append(item.path)
+    except BaseException as exc:
+        for item in staged[len(done):]:
+            item.discard()
+        if not done:
+            raise
+        rest = [str(item.path) for item in staged[len(done):]]
+        raise ValueError(f"writing the outputs stopped part way ({type(exc).__name__}: {exc}): "
+                         f"written {', '.join(map(str, done))}; not written {', '.join(rest)}"
+                         ) from exc
+    return done
+
+
+class _Staged:
+    """A content written in full to a temporary, waiting to be moved to its destination."""
+
+    def __init__(self, path: Path, tmp: Path, target: Path | None, mode: int,
+                 folder: Path | None = None):
+        self.path, self.tmp, self.target, self.mode, self.folder = path, tmp, target, mode, folder
+
+    def discard(self) -> None:
+        if self.folder is not None:
+            shutil.rmtree(self.folder, ignore_errors=True)
+        else:
+            self.tmp.unlink(missing_ok=True)
+
+
+def _stage(path: Path, write: Callable[[Path], object]) -> _Staged:
+    """``write`` the content of ``path`` to its temporary (the rules of :func:`write_atomic`);
+    the temporary is removed if anything fails."""
+    if is_stream(path):
+        folder = Path(tempfile.mkdtemp(prefix=".refrig-stream-"))
+        staged = _Staged(path, folder / f"out{path.suffix}", None, 0, folder)
+    else:
+        target = _target(path)
+        _check_not_installed_data(target, "writing")
+        if target.exists():
+            if not _writable(target):
+                raise ValueError(f"{path}: the file is not writable (read-only); refusing to "
+                                 "replace it")
+            mode = target.stat().st_mode & 0o7777
+        else:
+            mode = 0o666 & ~_umask()
+        folder = target.parent if str(target.parent) else Path(".")
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=f".tmp{target.suffix}",
+                                   dir=folder)
+        os.close(fd)
+        staged = _Staged(path, Path(tmp), target, mode)
+    try:
+        write(staged.tmp)
+        if staged.target is not None:
+            os.chmod(staged.tmp, staged.mode)
+    except BaseException:
+        staged.discard()
+        raise
+    return staged
+
+
+def _commit(staged: _Staged) -> None:
+    """Move a staged content into place: rename it over its destination, or copy it into its
+    stream (a reader that stops early, as ``| head`` does, ends the copy)."""
+    try:
+        if staged.target is None:
+            with open(staged.tmp, "rb") as src, open(staged.path, "wb") as dst:
+                shutil.copyfileobj(src, dst)
+        else:
+            os.replace(staged.tmp, staged.target)
     finally:
-        shutil.rmtree(folder, ignore_errors=True)
+        staged.discard()
 
 
 def write_text_atomic(text: str, path: str | Path, newline: str | None = None) -> Path:
     """Write ``text`` to ``path`` through :func:`write_atomic` (``newline`` as in ``open``)."""
+    return write_atomic(path, text_writer(text, newline))
+
+
+def text_writer(text: str, newline: str | None = None) -> Callable[[Path], None]:
+    """A writer of ``text`` (UTF-8; ``newline`` as in ``open``) for :func:`write_atomic` and
+    :func:`write_all_atomic`."""
 
     def write(tmp: Path) -> None:
         with open(tmp, "w", newline=newline, encoding="utf-8") as fh:
             fh.write(text)
 
-    return write_atomic(path, write)
+    return write
 
 
 def write_bytes_atomic(data: bytes, path: str | Path) -> Path:
@@ -552,10 +652,148 @@ def write_bytes_atomic(data: bytes, path: str | Path) -> Path:
     return write_atomic(path, lambda tmp: tmp.write_bytes(data))
 
 
+#: Deepest nesting of arrays and tables :func:`loads_toml` accepts. refrig's files nest at most
+#: three levels (``[[events]]`` in a file, a list in a table); 64 leaves room for any hand-written
+#: file while a nesting that would exhaust Python's recursion is refused in words.
+MAX_TOML_DEPTH = 64
+#: The integers TOML holds losslessly (the specification: 64-bit signed); a larger one, which
+#: no float can hold either, is refused instead of overflowing later.
+TOML_INT_RANGE = (-(2**63), 2**63 - 1)
+
+
+class TOMLFileError(tomllib.TOMLDecodeError):
+    """Text that is not TOML refrig reads: invalid, nested deeper than :data:`MAX_TOML_DEPTH`
+    or holding an integer outside :data:`TOML_INT_RANGE` (a ``tomllib.TOMLDecodeError``, so
+    that every reader's message for invalid TOML covers it)."""
+
+    def __init__(self, message: str):
+        ValueError.__init__(self, message)  # the base's (msg, doc, pos) form is for the parser
+
+
+def loads_toml(text: str) -> dict:
+    """Parse TOML text as ``tomllib.loads`` does, refusing what would crash a reader later.
+
+    Raises
+    ------
+    tomllib.TOMLDecodeError
+        Invalid TOML, or (:class:`TOMLFileError`) nesting deeper than :data:`MAX_TOML_DEPTH`
+        (the parser recurses once per level) or an integer outside :data:`TOML_INT_RANGE`
+        (``10^400`` would raise ``OverflowError`` when used as a number).
+
+    Examples
+    --------
+    >>> loads_toml("a = [1, [2]]")
+    {'a': [1, [2]]}
+    >>> loads_toml("a = 1" + "0" * 400)
+    Traceback (most recent call last):
+    ...
+    refrig.files.TOMLFileError: a = 1000...000 (401 digits): outside the integers TOML holds (-2^63 to 2^63 - 1)
+    """
+    depth = _toml_depth(text)
+    if depth > MAX_TOML_DEPTH:
+        raise TOMLFileError(f"nested {depth} levels deep, more than the {MAX_TOML_DEPTH} "
+                            "levels refrig reads")
+    try:
+        data = tomllib.loads(text)
+    except RecursionError:  # a nesting of inline tables the bracket count did not see
+        raise TOMLFileError(f"nested more than the {MAX_TOML_DEPTH} levels refrig reads"
+                            ) from None
+    except tomllib.TOMLDecodeError:
+        raise
+    except ValueError as exc:  # an integer beyond Python's digit limit
+        raise TOMLFileError(str(exc)) from None
+    stack: list[tuple[str, object]] = [("", data)]
+    while stack:
+        key, value = stack.pop()
+        if isinstance(value, dict):
+            stack.extend((f"{key}.{k}" if key else str(k), v) for k, v in value.items())
+        elif isinstance(value, list):
+            stack.extend((f"{key}[{i}]", v) for i, v in enumerate(value))
+        elif (isinstance(value, int) and not isinstance(value, bool)
+              and not TOML_INT_RANGE[0] <= value <= TOML_INT_RANGE[1]):
+            digits = str(abs(value))
+            shown = digits if len(digits) <= 12 else f"{digits[:4]}...{digits[-3:]}"
+            raise TOMLFileError(f"{key} = {'-' if value < 0 else ''}{shown} ({len(digits)} "
+                                "digits): outside the integers TOML holds (-2^63 to 2^63 - 1)")
+    return data
+
+
+def _toml_depth(text: str) -> int:
+    """An upper bound of the nesting of ``[``/``{`` in ``text`` outside strings and comments
+    (a cheap scan before the recursive parser)."""
+    depth = deepest = 0
+    quote, i, n = "", 0, len(text)
+    while i < n:
+        c = text[i]
+        if quote:
+            if c == "\\" and quote == '"':
+                i += 1
+            elif c == quote:
+                quote = ""
+        elif c in "\"'":
+            quote = c
+        elif c == "#":
+            end = text.find("\n", i)
+            i = n if end < 0 else end
+        elif c in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif c in "]}":
+            depth = max(depth - 1, 0)
+        i += 1
+    return deepest
+
+
+#: Escapes of TOML basic strings (the specification's short forms).
+_TOML_ESCAPES = {"\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r",
+                 '"': '\\"', "\\": "\\\\"}
+
+
+def toml_string(text: str) -> str:
+    """``text`` as a TOML basic string: quoted, escaped as the specification asks.
+
+    A basic string may hold any Unicode scalar value except ``"``, ``\\`` and the control
+    characters U+0000 to U+001F and U+007F (tab is escaped too, for clarity); those are written
+    as escapes. A lone surrogate (U+D800 to U+DFFF, e.g. a file name of bytes that are not
+    UTF-8) is no Unicode scalar value, so no TOML file can hold it.
+
+    Raises
+    ------
+    ValueError
+        If ``text`` holds a surrogate.
+
+    Examples
+    --------
+    >>> print(toml_string('a "b"\\x7f'))
+    "a \\"b\\"\\u007F"
+    """
+    out = []
+    for c in text:
+        code = ord(c)
+        if c in _TOML_ESCAPES:
+            out.append(_TOML_ESCAPES[c])
+        elif code < 0x20 or code == 0x7F:
+            out.append(f"\\u{code:04X}")
+        elif 0xD800 <= code <= 0xDFFF:
+            raise ValueError(f"cannot write {text!r} to TOML: U+{code:04X} is a lone surrogate "
+                             "(not a character; text that was not UTF-8?)")
+        else:
+            out.append(c)
+    return '"' + "".join(out) + '"'
+
+
+def _toml_key(key: str) -> str:
+    """A key as written: bare if it is made of ``A-Za-z0-9_-``, else quoted."""
+    bare = key and all(c.isascii() and (c.isalnum() or c in "_-") for c in key)
+    return key if bare else toml_string(key)
+
+
 def _toml_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, (int, np.integer)):
+        if not TOML_INT_RANGE[0] <= int(v) <= TOML_INT_RANGE[1]:
+            raise ValueError(f"cannot write {int(v)} to TOML: outside -2^63 to 2^63 - 1")
         return str(int(v))
     if isinstance(v, (float, np.floating)):
         v = float(v)
@@ -565,7 +803,7 @@ def _toml_value(v) -> str:
             return "inf" if v > 0 else "-inf"
         return repr(v)  # shortest round-trip form; valid TOML (e.g. 1e-05, 0.1)
     if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)  # JSON string escapes are valid TOML
+        return toml_string(v)
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
@@ -580,13 +818,13 @@ def dumps_toml(data: dict, _prefix: str = "") -> str:
         elif isinstance(value, list) and value and all(isinstance(x, dict) for x in value):
             arrays.append((key, value))
         else:
-            lines.append(f"{key} = {_toml_value(value)}")
+            lines.append(f"{_toml_key(key)} = {_toml_value(value)}")
     out = "\n".join(lines) + ("\n" if lines else "")
     for key, value in tables:
-        name = f"{_prefix}{key}"
+        name = f"{_prefix}{_toml_key(key)}"
         out += f"\n[{name}]\n" + dumps_toml(value, name + ".")
     for key, items in arrays:
-        name = f"{_prefix}{key}"
+        name = f"{_prefix}{_toml_key(key)}"
         for item in items:
             out += f"\n[[{name}]]\n" + dumps_toml(item, name + ".")
     return out

@@ -26,7 +26,15 @@ from tqdm.auto import tqdm
 
 from refrig.benchmark.scenario import Scenario, ScenarioError
 from refrig.control.protocol import Controller, ControllerError, import_object
-from refrig.errors import UserCodeError, ValidRegionError, call_factory, call_user, qualified
+from refrig.errors import (
+    UserCodeError,
+    ValidRegionError,
+    call_factory,
+    call_user,
+    printable,
+    qualified,
+    user_attribute,
+)
 from refrig.files import write_atomic
 from refrig.plant.signals import DISTURBANCES, U_MAX, U_MIN
 
@@ -35,6 +43,7 @@ __all__ = [
     "PartialRunError",
     "PlantLoop",
     "RunResult",
+    "check_runnable",
     "make_plant",
     "new_simulator",
     "real_pair",
@@ -176,6 +185,26 @@ def _noise(n_rows: int, noise_std, seed) -> np.ndarray:
     # Drawn all at once, before the run: the noise sequence depends on the seed only, not on
     # the controller or on when a run stops.
     return rng.standard_normal((n_rows, 2)) * sigma
+
+
+def check_runnable(scenario: Scenario, plant=None) -> None:
+    """Check what a run checks before its first step, without running it.
+
+    The plant's sampling period must be the scenario's; on the project's plant (``plant``
+    None) the scenario's ``[initial]`` point must also have a valid steady state (a plant of a
+    parameter file starts from its own steady state instead:
+    :meth:`refrig.benchmark.mismatch.PlantFile.start`).
+
+    Raises
+    ------
+    ValueError
+        If the sampling periods differ.
+    ScenarioError
+        If the project's plant has no valid steady state at ``[initial]``.
+    """
+    loop = PlantLoop(scenario, new_simulator() if plant is None else plant)
+    if plant is None:
+        loop.reset()
 
 
 class PlantLoop:
@@ -427,12 +456,14 @@ def run_closed_loop(
     True
     """
     loop = PlantLoop(scenario, plant, noise_std, seed,
-                     controller_name=getattr(controller, "name", type(controller).__name__))
+                     controller_name=user_attribute("controller", type(controller).__name__,
+                                                    controller, "name",
+                                                    type(controller).__name__))
     name, R = loop.controller_name, loop.R
     y_true = loop.reset()
     call_user("controller", name, controller, "reset", y_true.copy(), loop.scenario.u0.copy(),
               loop.scenario, t_s=0.0)
-    bar = tqdm(total=loop.n_rows, desc=f"{name} on {scenario.name}", disable=not progress,
+    bar = tqdm(total=loop.n_rows, desc=printable(f"{name} on {scenario.name}"), disable=not progress,
                unit="sample", leave=False)
     try:
         for k in range(loop.n_rows):

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from refrig.benchmark._readonly import ReadOnlyDict
 from refrig.plant.signals import DISTURBANCES, EVENT_SIGNALS, INPUTS, RANGES, REFERENCES
 
 __all__ = [
@@ -158,9 +159,9 @@ class Scenario:
     source: str = field(default="<mapping>", compare=False)
 
     def __post_init__(self):
-        # A private copy, so that changing the caller's dict cannot desynchronise the cached
-        # sampled arrays.
-        object.__setattr__(self, "initial", {k: float(v) for k, v in self.initial.items()})
+        # a private, read-only copy: neither the caller nor a controller's reset can change it
+        object.__setattr__(self, "initial",
+                           ReadOnlyDict({k: float(v) for k, v in self.initial.items()}))
         object.__setattr__(self, "events", tuple(self.events))
         object.__setattr__(self, "ritae", tuple(self.ritae))
         object.__setattr__(self, "saturation_segments_s",
@@ -435,11 +436,11 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         If the file does not exist, is not valid TOML, or fails a check; the message names the
         file, the entry and the allowed range.
     """
-    from refrig.files import InputFileError, read_input_bytes
+    from refrig.files import InputFileError, loads_toml, read_input_bytes
 
     path = scenario_path(name_or_path)
     source = str(path)
-    if not path.is_file():
+    if not path.exists():  # a folder or a FIFO is refused below, in its own words
         known = ", ".join(available_scenarios()) or "none"
         raise ScenarioError(
             source, "file", f"no such scenario file (named scenarios: {known})"
@@ -451,7 +452,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     except OSError as exc:
         raise ScenarioError(source, "file", f"cannot be read: {exc.strerror or exc}") from exc
     try:
-        data = tomllib.loads(raw.decode())
+        data = loads_toml(raw.decode())
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(source, "file", f"not valid TOML: {exc}") from exc
     except UnicodeDecodeError as exc:
@@ -780,16 +781,17 @@ def write_training_set(folder: str | Path | None = None, seeds=TRAINING_SEEDS,
 def _write_seed_set(folder: Path, seeds, kind: str, header_of, progress: bool) -> list[Path]:
     from tqdm.auto import tqdm
 
-    from refrig.files import check_writable_file
+    from refrig.files import check_writable_file, text_writer, write_all_atomic
 
     if not folder.is_dir():
         raise ValueError(f"folder {folder} does not exist")
     seeds = [int(s) for s in seeds]
     paths = [check_writable_file(validation_path(s, folder), "folder") for s in seeds]
-    for seed, path in zip(tqdm(seeds, desc=f"{kind} scenarios", disable=not progress), paths,
-                          strict=True):
-        write_scenario(random_scenario(seed), path, header=header_of(seed))
-    return paths
+    # made in full first, then written in one transaction: Ctrl-C or a full disk writes none
+    texts = [_scenario_text(random_scenario(seed), header_of(seed))
+             for seed in tqdm(seeds, desc=f"{kind} scenarios", disable=not progress)]
+    return write_all_atomic([(path, text_writer(text))
+                             for path, text in zip(paths, texts, strict=True)])
 
 
 def validation_header(seed: int) -> str:
@@ -980,14 +982,18 @@ def write_scenario(scenario: Scenario, path: str | Path, header: str | None = No
     -------
     pathlib.Path
     """
-    from refrig.files import check_writable_file, dumps_toml, write_text_atomic
+    from refrig.files import check_writable_file, write_text_atomic
 
-    path = check_writable_file(path, "path")
+    return write_text_atomic(_scenario_text(scenario, header), check_writable_file(path, "path"))
+
+
+def _scenario_text(scenario: Scenario, header: str | None = None) -> str:
+    """The text :func:`write_scenario` writes: the ``header`` as comments, then the TOML."""
+    from refrig.files import dumps_toml
+
     if header is None:
         header = (f"Scenario {scenario.name}: {scenario.description}\n"
                   "Format: see data/input/scenarios/pid2018.toml; "
                   "refrig.benchmark.scenario.load_scenario reads it.")
     comment = "".join(f"# {line}".rstrip() + "\n" for line in header.splitlines())
-    text = comment + "\n" + dumps_toml(scenario.to_mapping())
-    write_text_atomic(text, path)
-    return path
+    return comment + "\n" + dumps_toml(scenario.to_mapping())

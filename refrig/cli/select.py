@@ -14,7 +14,7 @@ import argparse
 import shlex
 import sys
 
-from refrig.files import CommandFiles, write_text_atomic
+from refrig.files import CommandFiles, text_writer, write_all_atomic
 
 __all__ = ["add_arguments", "run"]
 
@@ -42,7 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``refrig tune-select``; raises ValueError on bad input (exit code 2)."""
     from refrig.benchmark.registry import controller_names, controller_options
-    from refrig.benchmark.sweeps import LazyProcessPool
+    from refrig.cli.executors import local_pool
     from refrig.cli.tune import read_trials_csv
     from refrig.control.parameters import params_toml
     from refrig.files import file_sha256
@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
     table_path = files.output(args.table, "--table")
     trials_path = files.input(args.trials_csv, "--trials-csv")
     candidates = top_trials(read_trials_csv(trials_path), args.space, args.top)
-    pool = LazyProcessPool(args.workers)
+    pool = local_pool(args.workers)
     try:
         table = select_candidates(args.controller, candidates, executor=pool,
                                   cache_dir=files.folder(args.cache_dir, "--cache-dir"))
@@ -86,8 +86,8 @@ def run(args: argparse.Namespace) -> int:
                                f"C2 on the selection set among its {len(candidates)} best "
                                "trials.\nRead by `refrig benchmark --controller "
                                f"{args.controller} --params FILE`.")
-    write_text_atomic(table.to_csv(index=False, float_format="%.10g"), table_path)
-    write_text_atomic(text, out)
+    write_all_atomic([(table_path, text_writer(table.to_csv(index=False, float_format="%.10g"))),
+                      (out, text_writer(text))])  # both or neither
     print(table.round(4).to_string(index=False))
     print(f"chose trial {chosen} (mean J_c2 {row['mean_J_c2']:.4f} on the selection set) -> {args.out}")
     return 0

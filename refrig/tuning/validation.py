@@ -38,6 +38,7 @@ __all__ = [
     "evaluate_on",
     "front_sets",
     "guideline_tuning",
+    "numeric_column",
     "recheck_stored",
     "relative_tables",
 ]
@@ -46,8 +47,11 @@ __all__ = [
 def check_training_scenarios(scenarios: Sequence[str]) -> None:
     """Refuse a validation scenario as a training scenario.
 
-    A scenario is a validation scenario if its file is in ``data/generated/scenarios/validation/`` or its
-    name is ``seed-XXXX`` with XXXX in :data:`~refrig.benchmark.scenario.VALIDATION_SEEDS`.
+    A scenario is a validation scenario if its file is in ``data/generated/scenarios/validation/`` (a
+    link to one included), its name is ``seed-XXXX`` with XXXX in
+    :data:`~refrig.benchmark.scenario.VALIDATION_SEEDS`, or its schedule (everything but its
+    name and description) is one of the validation scenarios': a renamed or edited copy is
+    refused too. A scenario that does not load is left to the loader's message.
 
     Raises
     ------
@@ -58,14 +62,43 @@ def check_training_scenarios(scenarios: Sequence[str]) -> None:
     from refrig.paths import VALIDATION_SCENARIOS_DIR
 
     folder = VALIDATION_SCENARIOS_DIR.resolve()
+    schedules = None
     for s in scenarios:
         p = Path(s)
         m = re.fullmatch(r"seed-0*(\d+)", p.stem)
         in_folder = p.suffix == ".toml" and p.resolve().parent == folder
-        if in_folder or (m and int(m.group(1)) in VALIDATION_SEEDS):
+        copy_of = None
+        if not in_folder:
+            schedules = _validation_schedules(folder) if schedules is None else schedules
+            copy_of = schedules.get(_schedule_of(s))
+        if in_folder or (m and int(m.group(1)) in VALIDATION_SEEDS) or copy_of:
             raise SearchError(f"--scenario {s}: a validation scenario (seeds "
-                              f"{VALIDATION_SEEDS[0]}-{VALIDATION_SEEDS[-1]}) cannot "
-                              "be used by a search")
+                              f"{VALIDATION_SEEDS[0]}-{VALIDATION_SEEDS[-1]}"
+                              + (f"; the schedule of {copy_of}" if copy_of else "")
+                              + ") cannot be used by a search")
+
+
+def _schedule_of(scenario: str | Path) -> str | None:
+    """What makes a scenario's runs (its mapping without name and description), as canonical
+    JSON; None if it does not load."""
+    import json
+
+    from refrig.benchmark.scenario import ScenarioError, load_scenario
+
+    try:
+        mapping = load_scenario(scenario).to_mapping()
+    except (ScenarioError, OSError):
+        return None
+    mapping.pop("name")
+    mapping.pop("description")
+    return json.dumps(mapping, sort_keys=True)
+
+
+def _validation_schedules(folder: Path) -> dict[str | None, str]:
+    """``{schedule: file name}`` of the validation scenarios in ``folder``."""
+    found = {_schedule_of(p): p.name for p in sorted(folder.glob("seed-*.toml"))}
+    found.pop(None, None)
+    return found
 
 
 def evaluate_on(param_sets: Mapping[str, Mapping], scenarios: Sequence[str | Path],
@@ -203,14 +236,13 @@ def recheck_stored(params_file: str | Path, executor: Executor | None = None,
     SearchError
         If a run fails or a J differs from the stored one by more than ``tol``.
     """
-    import tomllib
-
     from refrig.benchmark.registry import controller_options
     from refrig.control.parameters import read_params
+    from refrig.files import loads_toml, read_input_text
     from refrig.paths import REPO_ROOT
 
     path = Path(params_file)
-    data = tomllib.loads(path.read_text(encoding="utf-8"))
+    data = loads_toml(read_input_text(path))
     controller = data.get("controller", "rmpc")
     prov = data.get("provenance", {})
     params = read_params(path, controller, controller_options(controller))
@@ -268,7 +300,7 @@ def front_sets(trials: pd.DataFrame, max_J: float, space: str
     missing = [c for c in ("number", "state", "J_c2", *names) if c not in trials.columns]
     if missing:
         raise SearchError(f"not a trials table of space {space!r} (no column {missing[0]!r})")
-    trials = trials.assign(J_c2=_numbers(trials, "J_c2"), number=_numbers(trials, "number"))
+    trials = trials.assign(J_c2=numeric_column(trials, "J_c2"), number=numeric_column(trials, "number"))
     bad = trials["number"].isna() | (trials["number"] % 1 != 0)
     if bad.any():
         raise SearchError(f"row {int(np.flatnonzero(bad)[0]) + 1}: number = "
@@ -279,7 +311,7 @@ def front_sets(trials: pd.DataFrame, max_J: float, space: str
     kept = trials[(trials["state"] == "COMPLETE") & (trials["J_c2"] <= max_J)]
     kept = kept.sort_values(["J_c2", "number"])
     for n in names:
-        v = _numbers(kept, n)
+        v = numeric_column(kept, n)
         if not np.isfinite(v.to_numpy(dtype=float)).all():
             row = kept[~np.isfinite(v.to_numpy(dtype=float))].iloc[0]
             raise SearchError(f"trial {int(row['number'])}: {n} = {row[n]!r} is not a finite "
@@ -293,8 +325,8 @@ def front_sets(trials: pd.DataFrame, max_J: float, space: str
     return kept, sets
 
 
-def _numbers(table: pd.DataFrame, column: str) -> pd.Series:
-    """A column as numbers (itself if it is numeric; NaN stays NaN).
+def numeric_column(table: pd.DataFrame, column: str) -> pd.Series:
+    """A column of a trials table as numbers (itself if it is numeric; NaN stays NaN).
 
     Raises
     ------
