@@ -43,11 +43,11 @@ def test_cli_evaluate_on_a_dask_local_cluster_gives_the_process_pool_table(tmp_p
     pool = pd.read_csv(tmp_path / "pool.csv")
     assert len(pool) == 2 * 3 and pool["ok"].all()  # clean + 1 noise seed, x (mine, C1, C2)
     pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "dask.csv"), pool)
-    assert len(list((tmp_path / "dask").glob("*.pkl"))) == len(pool)
+    assert len(list((tmp_path / "dask").glob("*.entry"))) == len(pool)
 
 
 def _entries(cache: Path) -> dict[str, tuple[int, bytes]]:
-    return {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in cache.glob("*.pkl")}
+    return {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in cache.glob("*.entry")}
 
 
 @pytest.mark.parametrize("where", [("--workers", "1"), ("--workers", "2", "--dask")],
@@ -65,7 +65,7 @@ def test_cli_evaluate_interrupted_by_ctrl_c_resumes_from_the_cache(tmp_path, whe
     proc = popen_like_a_terminal(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
-    while len(list(cache.glob("*.pkl"))) < 4 and proc.poll() is None:
+    while len(list(cache.glob("*.entry"))) < 4 and proc.poll() is None:
         assert time.monotonic() < deadline, "no run finished in 120 s"
         time.sleep(0.02)
     proc.send_signal(signal.SIGINT)
@@ -75,7 +75,7 @@ def test_cli_evaluate_interrupted_by_ctrl_c_resumes_from_the_cache(tmp_path, whe
     assert [line for line in err.strip().splitlines() if not line.startswith("Dask: ")] == [
         "refrig evaluate: interrupted (Ctrl-C); nothing written"]
     assert not (tmp_path / "out.csv").exists()
-    assert not [p for p in cache.iterdir() if p.suffix != ".pkl"]  # no half-written entry
+    assert not [p for p in cache.iterdir() if p.suffix != ".entry"]  # no half-written entry
     done = _entries(cache)
     total = (seeds + 1) * 3
     assert 4 <= len(done) < total  # it stopped between runs

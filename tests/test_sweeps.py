@@ -194,7 +194,7 @@ def test_corrupt_entry_is_a_miss_and_is_rewritten(tmp_path):
     kw = _opts(executor=InlineExecutor(), cache_dir=tmp_path, progress=False, worker=worker,
               version="v1")
     run_many(specs_x([1]), **kw)
-    (entry,) = tmp_path.glob("*.pkl")
+    (entry,) = tmp_path.glob("*.entry")
     entry.write_bytes(b"not a pickle")
     with pytest.warns(CacheWarning, match="not a cache entry"):
         out = run_many(specs_x([1]), **kw)
@@ -213,7 +213,7 @@ def test_damaged_entry_is_recomputed_with_one_warning(damage, reason, tmp_path):
     kw = _opts(executor=InlineExecutor(), cache_dir=tmp_path, progress=False, worker=worker,
               version="v1")
     first = run_many(specs_x([1]), **kw)
-    (entry,) = tmp_path.glob("*.pkl")
+    (entry,) = tmp_path.glob("*.entry")
     entry.write_bytes(damage(entry.read_bytes()))
     with pytest.warns(CacheWarning) as caught:
         out = run_many(specs_x([1]), **kw)
@@ -242,9 +242,14 @@ def test_key_depends_on_spec_version_and_scenario_contents(tmp_path):
     assert cache_key(RunSpec.make("c1", scenario=str(copy)), "v") != k1
 
 
-def test_code_version_is_stable_and_default_dir_under_build():
+def test_code_version_is_stable_and_default_dir_is_runs_in_the_cache_root(tmp_path,
+                                                                         monkeypatch):
+    # one root for every cache, set by REFRIG_CACHE (the run cache ignored it before)
     assert code_version() == code_version() and len(code_version()) == 16
-    assert default_cache_dir().parts[-2:] in (("_build", ".refrig_cache"), ("refrig", "runs"))
+    monkeypatch.setenv("REFRIG_CACHE", str(tmp_path))
+    assert default_cache_dir() == tmp_path / "runs"
+    monkeypatch.delenv("REFRIG_CACHE")
+    assert default_cache_dir() == Path.home() / ".cache" / "refrig" / "runs"
 
 
 # --- failures -------------------------------------------------------------------------------

@@ -38,7 +38,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                   "tune_c2"),
     "sweeps": ("DEFAULT_PLANT", "LazyProcessPool", "RunOutcome", "RunSpec",
                "cache_key", "code_version", "default_cache_dir", "default_executor", "failures",
-               "indices_table", "run_many", "run_spec"),
+               "indices_table", "run_many", "run_spec", "user_code_digest"),
     "noise": ("DTSAT_DP_K_PA", "NOISE_LEVELS", "NOISE_MAX", "NOISE_SEEDS_MAX", "OUTPUT_KINDS",
               "PRESSURE_SIGMA_PA", "PT100_SIGMA_C", "SURFACE_SIGMA_K", "NoiseBenchmark",
               "NoiseLevel", "j_table", "noise_benchmark_from_records", "noise_seeds",

@@ -10,16 +10,23 @@ which takes seconds) and reuses it for every spec it receives; a pool reuses its
 the build is paid once per worker, not once per run. Reusing a plant does not change a run:
 :meth:`refrig.plant.model.PlantSimulator.reset` goes to the same steady state every time.
 
-Caching. Every outcome is stored in ``cache_dir`` under a key that hashes the spec (with the
-contents of its scenario file) and :func:`code_version`: the source files of ``refrig/``, the
+Caching. Every outcome is stored in ``cache_dir`` (by default ``runs/`` in refrig's cache
+folder, ``$REFRIG_CACHE`` or ``~/.cache/refrig``: :func:`refrig.plant.properties.cache_dir`, the
+one root of every refrig cache) under a key that hashes the spec (with the
+contents of its scenario file), the source of the user modules it names
+(:func:`user_code_digest`) and :func:`code_version`: the source files of ``refrig/``, the
 data files that affect a run (plant parameters, frozen baselines, identified models,
 scenarios) and the versions of Python and of the numerical libraries. Changing any of these
 gives new keys, so nothing stale is ever read back; old entries are simply not used (delete
 the folder to reclaim the space). A file is written to a temporary name and then renamed, so
 a crash never leaves a half-written entry, and it carries a header with its format, its key, the
-refrig version and the SHA-256 of its content, checked before the content is unpickled: an
-entry that is damaged (truncated, altered, unreadable) is a miss that says so in one warning
-line, and is recomputed and rewritten. A missing entry is the ordinary miss, without a warning. Successful runs are cached; a run that fails
+refrig version and the SHA-256 of its content, checked before the content is read. The content
+is data only (JSON; a recorded run as the bytes of its columns), never a pickle: reading an
+entry runs no code, whoever wrote it. An
+entry that is damaged (truncated, altered, unreadable, of another format) is a miss that says
+so in one warning line, and is recomputed and rewritten. A missing entry is the ordinary miss,
+without a warning. An outcome whose statistics are not data (a user controller's
+``summary()`` returning objects) is not cached. Successful runs are cached; a run that fails
 because the plant leaves its valid region (:class:`refrig.errors.ValidRegionError`, a
 deterministic property of the spec) is cached *as a failure*; any other error (a bug, a
 broken worker, a bad parameter) is returned as a failure and not cached, so that it is
@@ -37,7 +44,6 @@ import json
 import math
 import multiprocessing
 import os
-import pickle
 import platform
 import threading
 import traceback
@@ -48,11 +54,12 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
 
 from refrig.files import file_sha256, write_bytes_atomic
-from refrig.paths import DATA_DIR, REPO_ROOT, RUN_INPUT_DIRS
+from refrig.paths import DATA_DIR, RUN_INPUT_DIRS
 
 __all__ = [
     "DEFAULT_PLANT",
@@ -67,17 +74,18 @@ __all__ = [
     "indices_table",
     "run_many",
     "run_spec",
+    "user_code_digest",
 ]
 
 #: The plant a spec uses unless it names another (``module:attribute`` of a factory).
 DEFAULT_PLANT = "refrig.plant.model:PlantSimulator"
 
-#: Libraries whose version is part of :func:`code_version` (they compute the runs, and the
-#: cache pickles pandas objects).
+#: Libraries whose version is part of :func:`code_version` (they compute the runs).
 _VERSIONED_LIBRARIES = ("numpy", "scipy", "pandas", "casadi", "CoolProp", "control")
 
-#: Bumped when the layout of a cache entry changes (3: RunOutcome.indices_measured).
-_CACHE_FORMAT = 3
+#: Bumped when the layout of a cache entry changes (3: RunOutcome.indices_measured; 4: JSON
+#: instead of a pickle, so that reading an entry can never run code).
+_CACHE_FORMAT = 4
 
 
 # --- the run specification ------------------------------------------------------------------
@@ -374,35 +382,177 @@ def _file_digest(path: str) -> str:
         return "unreadable"
 
 
-def cache_key(spec: RunSpec, version: str | None = None) -> str:
+def _user_modules(spec: RunSpec) -> list[str]:
+    """The modules outside ``refrig`` whose code a spec's run imports by name: its plant
+    factory's and, for a controller registered at run time, its factory's."""
+    from refrig.benchmark.registry import added_entries
+
+    names = [spec.plant.partition(":")[0]]
+    entry = added_entries().get(spec.controller)
+    if entry is not None:
+        factory = entry.factory
+        names.append(factory.partition(":")[0] if isinstance(factory, str)
+                     else getattr(factory, "__module__", None) or "")
+    return [m for m in dict.fromkeys(names) if m != "refrig" and not m.startswith("refrig.")]
+
+
+def user_code_digest(spec: RunSpec) -> str | None:
+    """SHA-256 of the source of the user modules a spec names (its plant's and its
+    controller's, :func:`cache_key` covers them), ``""`` if it names none.
+
+    The file of each module (found without importing it), or every ``*.py`` under a package's
+    folder. Not covered: the modules a user module imports from elsewhere, and the data files
+    it reads; a change there is not seen (``--no-cache``). None if a module's source cannot be
+    found (a module typed in a notebook, a compiled extension, a module that does not exist):
+    such a run is not cached.
+    """
+    from refrig.files import module_file
+
+    modules = _user_modules(spec)
+    if not modules:
+        return ""
+    h = hashlib.sha256()
+    for module in modules:
+        path = module_file(module)
+        if path is None or path.suffix != ".py" or not path.is_file():
+            return None
+        files = sorted(path.parent.rglob("*.py")) if path.name == "__init__.py" else [path]
+        for f in files:
+            h.update(f"{module} {f.name}\n".encode())
+            try:
+                h.update(f.read_bytes())
+            except OSError:
+                return None
+    return h.hexdigest()
+
+
+def cache_key(spec: RunSpec, version: str | None = None) -> str | None:
     """The cache key of a spec: hash of its JSON, its scenario file, its plant parameter file
-    (if any) and the code version."""
+    (if any), the source of the user modules it names (:func:`user_code_digest`) and the code
+    version; None if that source cannot be found (the run is not cached)."""
     version = code_version() if version is None else version
+    user = user_code_digest(spec)
+    if user is None:
+        return None
     parts = [spec.to_json(), _scenario_digest(spec.scenario), version]
     if spec.plant_params is not None:
         parts.append(_file_digest(spec.plant_params))
+    if user:  # the specs of refrig's own plant and controllers keep their keys
+        parts.append(f"user code {user}")
     text = "\n".join(parts)
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
 def default_cache_dir() -> Path:
-    """``_build/.refrig_cache`` in the repository (``make clean`` clears it) if the package
-    runs from a repository checkout, else ``~/.cache/refrig/runs``."""
-    if (REPO_ROOT / "pyproject.toml").is_file() and os.access(REPO_ROOT, os.W_OK):
-        return REPO_ROOT / "_build" / ".refrig_cache"
-    return Path.home() / ".cache" / "refrig" / "runs"
+    """``runs/`` in refrig's cache folder (:func:`refrig.plant.properties.cache_dir`:
+    ``$REFRIG_CACHE`` or ``~/.cache/refrig``), where the property fits and the compiled plant
+    are cached too: one root for every cache, set by one variable."""
+    from refrig.plant.properties import cache_dir
+
+    return cache_dir() / "runs"
 
 
 def _cache_file(cache_dir: Path, key: str) -> Path:
-    return cache_dir / f"{key}.pkl"
+    return cache_dir / f"{key}{ENTRY_SUFFIX}"
 
 
-#: First line of every cache entry; the second is a JSON header, the rest the pickled outcome.
+#: Suffix of a cache entry (``.pkl`` before format 4: those files are never read).
+ENTRY_SUFFIX = ".entry"
+
+#: First line of every cache entry; the second is a JSON header, the rest the outcome as JSON.
 _MAGIC = b"refrig sweep cache entry\n"
 
+#: The column types a recorded run may have in an entry (stored as their little-endian bytes).
+_FRAME_DTYPES = ("float64", "int64", "bool")
 
-def _encode_entry(key: str, outcome: RunOutcome) -> bytes:
-    payload = pickle.dumps(outcome, protocol=pickle.HIGHEST_PROTOCOL)
+
+def _json_default(value):
+    """NumPy scalars and arrays as plain numbers and lists (anything else is not cacheable)."""
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    raise TypeError(f"a {type(value).__name__} is not data")
+
+
+def _frame_doc(frame: pd.DataFrame | None) -> dict | None:
+    """A recorded run as data: its columns' names, types and bytes (base64); TypeError for a
+    frame that is not a plain table of numbers on a 0, 1, 2, ... index."""
+    import base64
+
+    if frame is None:
+        return None
+    index = frame.index
+    if not (isinstance(index, pd.RangeIndex) and index.start == 0 and index.step == 1):
+        raise TypeError("the recorded run has an index other than 0, 1, 2, ...")
+    columns = []
+    for name in frame.columns:
+        dtype = str(frame[name].dtype)
+        if not isinstance(name, str) or dtype not in _FRAME_DTYPES:
+            raise TypeError(f"column {name!r} of type {dtype} is not cached")
+        raw = frame[name].to_numpy().astype(np.dtype(dtype).newbyteorder("<")).tobytes()
+        columns.append([name, dtype, base64.b64encode(raw).decode("ascii")])
+    return {"rows": len(frame), "columns": columns}
+
+
+def _frame_from_doc(doc) -> pd.DataFrame | None:
+    import base64
+
+    if doc is None:
+        return None
+    rows, columns = doc["rows"], doc["columns"]
+    data = {}
+    for name, dtype, text in columns:
+        if dtype not in _FRAME_DTYPES or not isinstance(name, str):
+            raise ValueError(f"column {name!r} of type {dtype!r}")
+        values = np.frombuffer(base64.b64decode(text, validate=True),
+                               dtype=np.dtype(dtype).newbyteorder("<")).astype(dtype)
+        if len(values) != rows:
+            raise ValueError(f"column {name!r} has {len(values)} rows, not {rows}")
+        data[name] = values
+    return pd.DataFrame(data, index=pd.RangeIndex(rows))
+
+
+def _outcome_payload(outcome: RunOutcome) -> bytes | None:
+    """The outcome as JSON (data only: numbers, strings, lists), or None if some of it is not
+    data (a user controller's ``summary()`` holding objects): that run is not cached."""
+    try:
+        doc = {"spec": outcome.spec.to_json(), "ok": bool(outcome.ok),
+               "indices": outcome.indices, "indices_measured": outcome.indices_measured,
+               "stats": outcome.stats, "error": outcome.error,
+               "data": _frame_doc(outcome.data)}
+        return json.dumps(doc, sort_keys=True, default=_json_default).encode()
+    except (TypeError, ValueError):
+        return None
+
+
+def _outcome_from_payload(payload: bytes, spec: RunSpec) -> RunOutcome:
+    """The outcome of ``spec`` stored in ``payload``; ValueError if it is not one. Only JSON is
+    parsed: no code runs, whatever the bytes."""
+    try:
+        doc = json.loads(payload)
+        if not isinstance(doc, dict):
+            raise ValueError("not an object")
+        if doc["spec"] != spec.to_json():
+            raise LookupError
+        ok, error, stats = doc["ok"], doc["error"], doc["stats"]
+        indices, measured = doc["indices"], doc["indices_measured"]
+        if not (isinstance(ok, bool) and isinstance(stats, dict)
+                and (error is None or isinstance(error, str))
+                and all(i is None or isinstance(i, dict) for i in (indices, measured))):
+            raise ValueError("fields of the wrong type")
+        data = _frame_from_doc(doc["data"])
+    except LookupError:
+        raise ValueError("the outcome of another run") from None
+    except (ValueError, TypeError, KeyError) as exc:
+        raise ValueError(f"unreadable ({type(exc).__name__})") from None
+    return RunOutcome(spec=spec, ok=ok, indices=indices, data=data, indices_measured=measured,
+                      stats=stats, error=error, cacheable=True)
+
+
+def _encode_entry(key: str, outcome: RunOutcome) -> bytes | None:
+    """The bytes of a cache entry, or None for an outcome that is not all data."""
+    payload = _outcome_payload(outcome)
+    if payload is None:
+        return None
     header = {"format": _CACHE_FORMAT, "key": key, "refrig": _refrig_version(),
               "size": len(payload), "sha256": hashlib.sha256(payload).hexdigest()}
     return _MAGIC + json.dumps(header, sort_keys=True).encode() + b"\n" + payload
@@ -414,8 +564,8 @@ def _refrig_version() -> str:
     return __version__
 
 
-def _decode_entry(data: bytes, key: str) -> RunOutcome:
-    """The outcome stored in an entry, verified before it is unpickled; ValueError says why."""
+def _decode_entry(data: bytes, key: str, spec: RunSpec) -> RunOutcome:
+    """The outcome stored in an entry, verified before it is parsed; ValueError says why."""
     if not data.startswith(_MAGIC):
         raise ValueError("not a cache entry (written by an older refrig, or damaged)")
     header_line, sep, payload = data[len(_MAGIC):].partition(b"\n")
@@ -431,13 +581,7 @@ def _decode_entry(data: bytes, key: str) -> RunOutcome:
         raise ValueError("incomplete (truncated)")
     if header.get("sha256") != hashlib.sha256(payload).hexdigest():
         raise ValueError("altered (its content does not match its hash)")
-    try:
-        outcome = pickle.loads(payload)
-    except Exception as exc:
-        raise ValueError(f"unreadable ({type(exc).__name__})") from exc
-    if not isinstance(outcome, RunOutcome):
-        raise ValueError("not a run outcome")  # noqa: TRY004 - a damaged file, not a bad call
-    return outcome
+    return _outcome_from_payload(payload, spec)
 
 
 def _read_cache(cache_dir: Path, key: str, spec: RunSpec) -> RunOutcome | None:
@@ -455,20 +599,20 @@ def _read_cache(cache_dir: Path, key: str, spec: RunSpec) -> RunOutcome | None:
              CacheWarning)
         return None
     try:
-        outcome = _decode_entry(data, key)
+        outcome = _decode_entry(data, key, spec)
     except ValueError as exc:
         warn(f"sweep cache entry {path} is {exc}; recomputing the run", CacheWarning)
-        return None
-    if outcome.spec != spec:
-        warn(f"sweep cache entry {path} holds another run; recomputing the run", CacheWarning)
         return None
     outcome.cached = True
     return outcome
 
 
 def _write_cache(cache_dir: Path, key: str, outcome: RunOutcome) -> None:
+    entry = _encode_entry(key, outcome)
+    if entry is None:
+        return  # not all data: computed again next time
     cache_dir.mkdir(parents=True, exist_ok=True)
-    write_bytes_atomic(_encode_entry(key, outcome), _cache_file(cache_dir, key))
+    write_bytes_atomic(entry, _cache_file(cache_dir, key))
 
 
 # --- the sweep ------------------------------------------------------------------------------
@@ -588,15 +732,18 @@ def run_many(
     for i, s in enumerate(specs):
         if not isinstance(s, RunSpec):
             raise TypeError(f"specs[{i}] is a {type(s).__name__}, not a RunSpec")
-    folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    folder = Path(cache_dir) if cache_dir is not None else default_cache_dir() if cache else None
     unique = list(dict.fromkeys(specs))
     found: dict[RunSpec, RunOutcome] = {}
     keys: dict[RunSpec, str] = {}
     if cache:
         version = code_version() if version is None else version
         for s in unique:
-            keys[s] = cache_key(s, version)
-            hit = _read_cache(folder, keys[s], s)
+            key = cache_key(s, version)
+            if key is None:  # user code whose source is not found: never cached
+                continue
+            keys[s] = key
+            hit = _read_cache(folder, key, s)
             if hit is not None:
                 found[s] = hit
     todo = [s for s in unique if s not in found]
@@ -616,7 +763,7 @@ def run_many(
                                              error=f"{type(exc).__name__}: {exc}")
                     outcome.cached = False
                     found[s] = outcome
-                    if cache and outcome.cacheable:
+                    if s in keys and outcome.cacheable:
                         _write_cache(folder, keys[s], outcome)
                     bar.update(1)
         except KeyboardInterrupt:
