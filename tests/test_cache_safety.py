@@ -156,3 +156,25 @@ def test_a_user_module_without_a_source_file_is_not_cached(tmp_path):
     run_many([spec], **kw)
     run_many([spec], **kw)
     assert worker.total == 2 and not list(tmp_path.iterdir())
+
+
+def test_recheck_stored_imports_no_plant_named_by_the_file(tmp_path, monkeypatch):
+    # a parameter file whose provenance names a module that makes a folder when imported:
+    # re-checking it must not import it unless the caller names that plant
+    from refrig.tuning.space import SearchError
+    from refrig.tuning.validation import recheck_stored
+
+    marker = tmp_path / "code-ran"
+    (tmp_path / "hostile_plant.py").write_text(
+        f"import os\nos.mkdir({str(marker)!r})\nP = object\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    stored = Path(__file__).parent.parent / "data" / "results" / "tuning" / "rmpc-sci_best.toml"
+    text = stored.read_text().replace('plant = "refrig.plant.model:PlantSimulator"',
+                                      'plant = "hostile_plant:P"')
+    assert 'plant = "hostile_plant:P"' in text
+    planted = tmp_path / "best.toml"
+    planted.write_text(text)
+    with pytest.raises(SearchError, match="the study ran on plant 'hostile_plant:P'.*pass "
+                                          "plant='hostile_plant:P'"):
+        recheck_stored(planted, cache=False)
+    assert not marker.exists()

@@ -345,13 +345,13 @@ def test_cli_tune_rmpc_sci_balanced_writes_what_benchmark_reads(tmp_path):
     assert params["settle_tol"] == pytest.approx(tuple(ratio * e for e in params["e_th"]),
                                                  rel=1e-12)
     # the stored objective is reproduced by recheck_stored, and a changed one is caught
-    res = ot.recheck_stored(out, cache=False)
+    res = ot.recheck_stored(out, cache=False, plant=FAKE_PLANT)
     assert [r["J_c2"] for r in res.per_scenario] == pytest.approx(per, abs=1e-9)
     text = out.read_text()
     stored_line = next(line for line in text.splitlines() if line.startswith("J_c2 = "))
     out.write_text(text.replace(stored_line, f"J_c2 = {prov['J_c2'] + 1e-5!r}"))
     with pytest.raises(ot.SearchError, match="J_c2 is now"):
-        ot.recheck_stored(out, cache=False)
+        ot.recheck_stored(out, cache=False, plant=FAKE_PLANT)
     out.write_text(text)
     js = tmp_path / "bench.json"
     assert main(["benchmark", "--controller", "rmpc-sci", "--params", str(out),

@@ -183,7 +183,8 @@ def guideline_tuning(scenario: str = "pid2018", executor: Executor | None = None
     return guideline_tune(study, s["W_y_values"], s["K_I_values"], s["N_u_values"],
                 settle_s=s["settle_s"], include=include, nu_tol=s["nu_tol"], replay=False)
 def recheck_stored(params_file: str | Path, executor: Executor | None = None,
-                   cache_dir=None, cache: bool = True, tol: float = 1e-6) -> Evaluation:
+                   cache_dir=None, cache: bool = True, tol: float = 1e-6,
+                   plant: str | None = None) -> Evaluation:
     """Run the best parameters stored by ``refrig tune`` again on the study's own training
     scenarios, and check that they give the stored objective.
 
@@ -194,6 +195,10 @@ def recheck_stored(params_file: str | Path, executor: Executor | None = None,
     stored ones to ``tol``. The runs are deterministic, so a difference means that the plant,
     the controller or its solver changed since the study was made.
 
+    A file is data: no module it names is imported on its word. A study on another plant than
+    the project's (provenance ``plant = "module:attr"``) is re-checked only if the caller names
+    that plant too (``plant``), as a user names the code to run on the command line.
+
     Returns
     -------
     Evaluation
@@ -201,7 +206,8 @@ def recheck_stored(params_file: str | Path, executor: Executor | None = None,
     Raises
     ------
     SearchError
-        If a run fails or a J differs from the stored one by more than ``tol``.
+        If a run fails or a J differs from the stored one by more than ``tol``, or the study's
+        plant is not the project's and ``plant`` does not name it.
     """
     import tomllib
 
@@ -224,7 +230,12 @@ def recheck_stored(params_file: str | Path, executor: Executor | None = None,
     noise = prov.get("noise")
     conditions = condition_product(scenarios, None if noise is None else tuple(noise),
                                    tuple(prov.get("noise_seeds", ())), files, base)
-    ev = Evaluator(conditions=conditions, plant=prov.get("plant", DEFAULT_PLANT),
+    stored_plant = prov.get("plant", DEFAULT_PLANT)
+    if stored_plant != DEFAULT_PLANT and plant != stored_plant:
+        raise SearchError(f"{path}: the study ran on plant {stored_plant!r}, named by the file; "
+                          "a data file's name is not imported: pass plant="
+                          f"{stored_plant!r} to run that code")
+    ev = Evaluator(conditions=conditions, plant=stored_plant,
                    executor=executor, cache_dir=cache_dir, cache=cache, controller=controller,
                    aggregate=prov.get("aggregate", "mean"))
     res = ev.evaluate([params], desc=f"re-check {path.name}")[0]
