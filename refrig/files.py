@@ -8,7 +8,9 @@ old file or the new one, never a part of it, and a failed write leaves no tempor
 Commands check their outputs with :func:`check_writable_file` before any computation. The rules:
 
 * nothing is written until the work succeeded; the temporary is removed on any failure, Ctrl-C
-  included;
+  and SIGTERM included; a temporary's name carries its writer's pid, and one left by a
+  process killed outright (SIGKILL) is removed by the next write into its folder
+  (:func:`sweep_stale_temporaries`);
 * a new file gets the permissions of the umask (``0666 & ~umask``, like ``open`` and the shell);
   a file that is replaced keeps its own permissions;
 * a destination that exists but is not writable (read-only) is refused, not replaced; a file or
@@ -58,6 +60,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import shutil
 import stat
 import sys
@@ -82,6 +85,7 @@ __all__ = [
     "module_file",
     "read_input_bytes",
     "read_input_text",
+    "sweep_stale_temporaries",
     "write_atomic",
     "write_bytes_atomic",
     "write_text_atomic",
@@ -510,8 +514,10 @@ def write_atomic(path: str | Path, write: Callable[[Path], object]) -> Path:
     else:
         mode = 0o666 & ~_umask()
     folder = target.parent if str(target.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=f".tmp{target.suffix}",
-                               dir=folder)
+    _sweep_once(folder)
+    # the writer's pid in the name: a later write tells a dead writer's temporary from a live one
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.pid{os.getpid()}.",
+                               suffix=f".tmp{target.suffix}", dir=folder)
     os.close(fd)
     try:
         write(Path(tmp))
@@ -521,6 +527,52 @@ def write_atomic(path: str | Path, write: Callable[[Path], object]) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+#: A temporary of :func:`write_atomic`: ``.NAME.pidPID.XXXXXXXX.tmpSUFFIX``.
+_TEMPORARY = re.compile(r"^\..+\.pid(\d+)\.[A-Za-z0-9_]{8}\.tmp[^/]*$")
+#: The folders this process swept already (:func:`_sweep_once`).
+_SWEPT: set[str] = set()
+
+
+def sweep_stale_temporaries(folder: str | Path) -> list[Path]:
+    """Remove the temporaries of :func:`write_atomic` in ``folder`` whose writer is dead.
+
+    A process ended by SIGKILL (or by SIGTERM without refrig's handler) during a write leaves
+    its temporary behind; its name carries the writer's pid, so a file of a process that no
+    longer exists is removed, and one of a live process (a write in progress, or a pid taken
+    again by another process) is kept. The first write of a process into a folder sweeps it.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files removed.
+    """
+    from refrig.processes import pid_alive
+
+    removed = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    for entry in entries:
+        match = _TEMPORARY.match(entry.name)
+        if match is None or pid_alive(int(match.group(1))):
+            continue
+        try:
+            if entry.is_file(follow_symlinks=False):
+                os.unlink(entry.path)
+                removed.append(Path(entry.path))
+        except OSError:  # removed by another sweep, or a folder we may not write
+            pass
+    return removed
+
+
+def _sweep_once(folder: Path) -> None:
+    key = os.path.abspath(folder)
+    if key not in _SWEPT:
+        _SWEPT.add(key)
+        sweep_stale_temporaries(folder)
 
 
 def _write_stream(path: Path, write: Callable[[Path], object]) -> None:

@@ -19,8 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from refrig.benchmark import registry
-from refrig.benchmark import sweeps
+from refrig.benchmark import registry, sweeps
 from refrig.benchmark.sweeps import RunOutcome, RunSpec, cache_key, run_many, run_spec
 from refrig.errors import CacheWarning
 

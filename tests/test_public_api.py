@@ -17,7 +17,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parent.parent / "refrig"
 #: Subpackages whose export maps are checked.
 SUBPACKAGES = ("plant", "identification", "benchmark", "gym")
-TOP_LEVEL = ("errors", "extras", "files", "paths", "published")
+TOP_LEVEL = ("errors", "extras", "files", "paths", "processes", "published")
 
 
 def _modules(subpackage: str) -> list[str]:

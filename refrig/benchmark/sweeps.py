@@ -530,7 +530,7 @@ def _outcome_from_payload(payload: bytes, spec: RunSpec) -> RunOutcome:
     try:
         doc = json.loads(payload)
         if not isinstance(doc, dict):
-            raise ValueError("not an object")
+            raise ValueError("not an object")  # noqa: TRY004 - a damaged file
         if doc["spec"] != spec.to_json():
             raise LookupError
         ok, error, stats = doc["ok"], doc["error"], doc["stats"]
@@ -628,21 +628,28 @@ def default_executor(n_tasks: int) -> ProcessPoolExecutor:
     from refrig.benchmark.registry import added_entries
 
     workers = max(1, min(os.cpu_count() or 1, n_tasks))
+    main = threading.current_thread() is threading.main_thread()
     return ProcessPoolExecutor(max_workers=workers,
                                mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_init_worker, initargs=(added_entries(),))
+                               initializer=_init_worker,
+                               initargs=(added_entries(), os.getpid(), main))
 
 
-def _init_worker(added: dict) -> None:
-    """Workers ignore Ctrl-C: the parent handles it (one line) and ends them (:func:`_abort`),
-    instead of every worker printing its own KeyboardInterrupt traceback. They register the
-    controllers the parent registered at run time (a spawned process starts without them)."""
+def _init_worker(added: dict, parent_pid: int | None = None, main: bool = False) -> None:
+    """Workers ignore Ctrl-C: the parent handles it (one line) and ends them (:func:`_abort`,
+    with SIGTERM, which they keep at its default), instead of every worker printing its own
+    KeyboardInterrupt traceback. They die with their parent (:func:`refrig.processes.die_with_parent`: a parent killed
+    with SIGKILL leaves no worker running). They register the controllers the parent
+    registered at run time (a spawned process starts without them)."""
     import signal
 
     import tqdm.std
 
     from refrig.benchmark.registry import restore_entries
+    from refrig.processes import die_with_parent
 
+    if parent_pid is not None:
+        die_with_parent(parent_pid, kernel=main)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # tqdm's default lock is a multiprocessing semaphore made in the worker; a worker ended by
     # _abort cannot release it, and the resource tracker then prints a warning of several

@@ -21,7 +21,9 @@ One error path serves every command (:func:`run_command`), so a new command gets
   ``refrig.errors.UserCodeError`` for a fault inside a user's controller or plant, which names
   the class, the method, the time and the exception) and an ``OSError`` (a file that cannot be
   read or written, a full disk) are reported as one line, exit code 2;
-* Ctrl-C (``KeyboardInterrupt``) is reported as one line, exit code 130;
+* Ctrl-C (``KeyboardInterrupt``) is reported as one line, exit code 130; SIGTERM is handled
+  as Ctrl-C (:func:`refrig.processes.handle_termination`, installed by :func:`main`: the same
+  clean-up, no worker, lock or temporary left), one line, exit code 143;
 * a stream output whose reader stopped reading (``--out /dev/stdout | head``) is one line,
   exit code 141 (128 + SIGPIPE);
 * any other exception is a bug in refrig: one line, exit code 1;
@@ -58,6 +60,7 @@ import refrig.cli.select as cli_select
 import refrig.cli.tune as cli_tune
 from refrig import __version__
 from refrig.errors import describe, one_line
+from refrig.processes import EXIT_TERMINATED, Terminated, handle_termination
 
 #: Exit code for usage errors and for bad input reported by a command (argparse's convention).
 EXIT_USAGE = 2
@@ -187,7 +190,8 @@ def main(argv: Sequence[str] | None = None, commands: Sequence[Command] | None =
         parser.print_help(sys.stderr)
         print("refrig: error: a command is required", file=sys.stderr)
         return EXIT_USAGE
-    return run_command(command.name, command.run, args, debug=bool(args.debug))
+    with handle_termination():  # SIGTERM: the clean-up and the one line of Ctrl-C, exit 143
+        return run_command(command.name, command.run, args, debug=bool(args.debug))
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
@@ -213,15 +217,18 @@ def run_command(name: str, run: Callable[[argparse.Namespace], int | None],
     -------
     int
         The command's exit code (0 if it returned ``None``), 2 for bad input, a fault in user
-        code or an OS error, 130 after Ctrl-C, 1 for any other exception.
+        code or an OS error, 130 after Ctrl-C, 143 after SIGTERM, 1 for any other exception.
     """
     with warnings.catch_warnings():
         warnings.showwarning = _show_warning
         try:
             code = run(args)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:
             if debug:
                 traceback.print_exc()
+            if isinstance(exc, Terminated):
+                print(f"refrig {name}: terminated (SIGTERM); nothing written", file=sys.stderr)
+                return EXIT_TERMINATED
             print(f"refrig {name}: interrupted (Ctrl-C); nothing written", file=sys.stderr)
             return EXIT_INTERRUPTED
         except BrokenPipeError:
