@@ -92,7 +92,7 @@ def test_a_cached_run_is_the_computed_run_to_the_bit(tmp_path):
     assert cached.data.equals(computed.data)
     assert list(cached.data.columns) == list(computed.data.columns)
     assert (cached.data.dtypes == computed.data.dtypes).all()
-    assert cached.indices == computed.indices
+    assert cached.indices == computed.indices and list(cached.indices) == list(computed.indices)
     assert cached.indices_measured == computed.indices_measured
     assert cached.stats == computed.stats
 

@@ -519,7 +519,7 @@ def _outcome_payload(outcome: RunOutcome) -> bytes | None:
                "indices": outcome.indices, "indices_measured": outcome.indices_measured,
                "stats": outcome.stats, "error": outcome.error,
                "data": _frame_doc(outcome.data)}
-        return json.dumps(doc, sort_keys=True, default=_json_default).encode()
+        return json.dumps(doc, default=_json_default).encode()  # key order kept
     except (TypeError, ValueError):
         return None
 

@@ -4,6 +4,8 @@ Modules: :mod:`~refrig.tuning.guideline` (the paper's tuning guidelines as a pro
 :func:`~refrig.tuning.guideline.guideline_tune`), :mod:`~refrig.tuning.space` (the search
 spaces, made from the controllers' option declarations), :mod:`~refrig.tuning.storage` (the
 search's settings, its Optuna storage and study, the deterministic samplers),
+:mod:`~refrig.tuning.storage_files` (a study's file: one search at a time, checked and, cut
+short, repaired),
 :mod:`~refrig.tuning.conditions` (the scenarios, noise seeds and plant files a search judges
 on), :mod:`~refrig.tuning.evaluation` (parameter sets run in those conditions, J combined),
 :mod:`~refrig.tuning.search` (the batched search and its tables), :mod:`~refrig.tuning.validation`
@@ -27,7 +29,9 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                    "MAX_NOISE_SEEDS"),
     "evaluation": ("AGGREGATES", "GUARD_RATIO", "FIXED_PARAMS", "fixed_params", "aggregate",
                    "Evaluation", "Evaluator", "run_failure"),
-    "search": ("run_search", "best_trial", "trials_table", "importances", "study_from_table"),
+    "search": ("run_search", "best_trial", "trials_table", "importances", "study_from_table",
+               "check_search_inputs"),
+    "storage_files": ("SQLITE_SUFFIXES", "check_storage_file", "repair_journal", "study_lock"),
     "validation": ("check_training_scenarios", "evaluate_on", "distribution", "relative_tables",
                    "benchmark_front", "front_sets", "recheck_stored", "guideline_tuning"),
     "selection": ("choose", "select_candidates", "top_trials"),

@@ -234,8 +234,9 @@ class Evaluator:
         ------
         ValueError
             If a scenario has several conditions (then :meth:`condition_references`).
-        RuntimeError
-            If a reference run fails otherwise.
+        SearchError
+            If a reference run fails otherwise (a ValueError: the scenario or the plant cannot
+            be run; its first line).
         """
         scenarios = [c.scenario for c in self.conditions]
         if len(set(scenarios)) != len(scenarios):
@@ -250,8 +251,9 @@ class Evaluator:
 
         Raises
         ------
-        RuntimeError
-            If a reference run fails otherwise.
+        SearchError
+            If a reference run fails otherwise (a ValueError: the scenario or the plant cannot
+            be run; its first line).
         """
         if self._refs is None:
             specs = [c.spec(k, self.plant) for c in self.conditions for k in ("c1", "c2")]
@@ -263,9 +265,10 @@ class Evaluator:
                     refs[c] = None
                     continue
                 for o in pair:
-                    if not o.ok:
-                        raise RuntimeError(f"reference run {o.spec.controller} on {c.label} "
-                                           f"failed: {o.error}")
+                    if not o.ok:  # the scenario's or the plant's fault: one line
+                        first = (o.error or "failed").splitlines()[0]
+                        raise SearchError(f"reference run {o.spec.controller} on {c.label} "
+                                          f"failed: {first}")
                 refs[c] = {o.spec.controller: o.indices for o in pair}
             self._refs = refs
         return self._refs

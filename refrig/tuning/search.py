@@ -33,12 +33,14 @@ from refrig.benchmark.sweeps import RunOutcome, RunSpec, run_spec
 from refrig.tuning.evaluation import Evaluation, Evaluator
 from refrig.tuning.space import SearchError, distributions, space_dimensions, spaces, to_params
 from refrig.tuning.storage import SearchSettings, batch_sampler, open_study, trial_seed
+from refrig.tuning.storage_files import check_storage_file, study_lock
 from refrig.tuning.validation import check_training_scenarios
 
 if TYPE_CHECKING:
     import optuna
 
-__all__ = ["best_trial", "importances", "run_search", "study_from_table", "trials_table"]
+__all__ = ["best_trial", "check_search_inputs", "importances", "run_search", "study_from_table",
+           "trials_table"]
 
 
 def _finished(trial) -> bool:
@@ -75,17 +77,62 @@ def run_search(settings: SearchSettings, n_trials: int, storage=None,
     Returns
     -------
     optuna.Study
-    """
-    from optuna.trial import TrialState
-    from tqdm.auto import tqdm
 
+    Raises
+    ------
+    SearchError
+        Before any storage is made or changed, for inputs that cannot be used
+        (:func:`check_search_inputs`, a reference run that fails); for a storage another search
+        holds (:func:`~refrig.tuning.storage_files.study_lock`) or that is damaged
+        (:func:`~refrig.tuning.storage_files.check_storage_file`; a journal cut short is
+        repaired); for stored settings that differ.
+    """
     if isinstance(n_trials, bool) or not isinstance(n_trials, int) or n_trials < 1:
         raise SearchError(f"--trials must be an integer >= 1, got {n_trials!r}")
-    study = open_study(settings, storage)
     check_training_scenarios(settings.scenarios)
+    check_search_inputs(settings)
     evaluator = Evaluator(conditions=settings.conditions(), plant=settings.plant,
                           executor=executor, cache_dir=cache_dir, cache=cache, worker=worker,
                           controller=settings.controller, aggregate=settings.aggregate)
+    if not isinstance(storage, str | Path):
+        return _search(settings, n_trials, open_study(settings, storage), evaluator, progress,
+                       on_batch)
+    with study_lock(storage):
+        check_storage_file(storage)
+        if not Path(storage).is_file() or Path(storage).stat().st_size == 0:
+            # a new study: its references first, so that a scenario or a plant that cannot be
+            # run leaves no storage behind (a corrected command would find "other settings")
+            evaluator.condition_references()
+        study = open_study(settings, storage)
+        return _search(settings, n_trials, study, evaluator, progress, on_batch)
+
+
+def check_search_inputs(settings: SearchSettings) -> None:
+    """Refuse, before any storage is made, a search whose inputs cannot be used: a training
+    scenario that does not load, a plant factory that cannot be imported.
+
+    Raises
+    ------
+    ValueError
+        One line naming the option (``--scenario``, ``--plant``) and the reason.
+    """
+    from refrig.benchmark.scenario import load_scenario
+    from refrig.control.protocol import ControllerError, import_object
+
+    for scenario in settings.scenarios:
+        load_scenario(scenario)
+    try:
+        import_object(settings.plant, "plant")
+    except ControllerError as exc:
+        raise SearchError(f"--plant {settings.plant}: {exc}") from None
+
+
+def _search(settings: SearchSettings, n_trials: int, study, evaluator: Evaluator,
+            progress: bool, on_batch) -> optuna.Study:
+    """The loop of :func:`run_search` on an opened study."""
+    from optuna.trial import TrialState
+    from tqdm.auto import tqdm
+
     dists = distributions(space_dimensions(settings.space))
     B = settings.batch_size
     trials = study.get_trials(deepcopy=False)
