@@ -11,6 +11,7 @@ garbage as ``--storage`` gave a ``DatabaseError`` or a codec error.
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 import time
@@ -38,9 +39,11 @@ def _tune(tmp_path: Path, *extra: str, trials: int = 2, scenario: str = SCENARIO
 
 
 def _error(capsys) -> str:
-    err = [line for line in capsys.readouterr().err.splitlines()
-           if not line.startswith("refrig: warning: ")]
-    assert len(err) == 1, err
+    """The one error line on stderr (a progress bar's redrawn lines aside), no traceback."""
+    text = capsys.readouterr().err
+    err = [line for line in re.split(r"[\r\n]", text)
+           if line.startswith("refrig ") and not line.startswith("refrig: warning: ")]
+    assert len(err) == 1 and "Traceback" not in text, text
     return err[0]
 
 
@@ -164,3 +167,39 @@ def test_two_searches_at_once_on_one_journal(tmp_path):
     assert not (tmp_path / "b.toml").exists()
     assert len(pd.read_csv(tmp_path / "a.toml.csv")) == 4
     assert not (tmp_path / "cc.journal.search-lock").exists()
+
+
+TRIALS = TESTS.parent / "data" / "results" / "tuning" / "rmpc-sci_trials.csv"
+TUNED = TESTS.parent / "data" / "results" / "tuning" / "rmpc-sci_best.toml"
+GUIDELINE = TESTS.parent / "data" / "results" / "tuning" / "guideline_best.toml"
+
+
+@pytest.mark.parametrize("command, case, expected", [
+    ("tune-front", "unknown plant", "--plant nope:X: cannot import module 'nope'"),
+    ("tune-front", "missing scenario", "no such scenario file"),
+    ("tune-front", "Ts_s = 0.5", "reference run c1 on"),
+    ("tune-validate", "unknown plant", "--plant nope:X: cannot import module 'nope'"),
+])
+def test_tune_front_and_validate_refuse_bad_inputs_in_one_line(command, case, expected,
+                                                               tmp_path, capsys):
+    # before: "internal error: RuntimeError: reference run c1 ..." with its traceback
+    scenario, plant = SCENARIO, FAKE_PLANT
+    if case == "unknown plant":
+        plant = "nope:X"
+    elif case == "missing scenario":
+        scenario = str(tmp_path / "nope.toml")
+    else:
+        scenario = str(tmp_path / "half.toml")
+        Path(scenario).write_text(Path(SCENARIO).read_text().replace("Ts_s = 1.0", "Ts_s = 0.5"))
+    out = tmp_path / "out.csv"
+    if command == "tune-front":
+        args = ["tune-front", "--trials-csv", str(TRIALS), "--max-J", "0.8773", "--scenario",
+                scenario, "--plant", plant]
+    else:
+        args = ["tune-validate", "--tuned", str(TUNED), "--guideline", str(GUIDELINE),
+                "--plant", plant]
+    assert main([*args, "--workers", "1", "--cache-dir", str(tmp_path / "cache"),
+                 "--out", str(out)]) == 2
+    line = _error(capsys)
+    assert line.startswith(f"refrig {command}: error: ") and expected in line
+    assert "internal error" not in line and not out.exists()

@@ -343,6 +343,7 @@ def run_validate(args: argparse.Namespace) -> int:
     from refrig.benchmark.scenario import validation_scenarios
     from refrig.control.parameters import read_params
     from refrig.tuning.guideline import PAPER_PARAMS
+    from refrig.tuning.search import check_run_inputs
     from refrig.tuning.validation import distribution, evaluate_on
 
     files = CommandFiles()
@@ -364,6 +365,7 @@ def run_validate(args: argparse.Namespace) -> int:
         scenarios = validation_scenarios(args.scenario_dir)
     except FileNotFoundError as exc:
         raise ValueError(f"--scenario-dir: {exc}") from None
+    check_run_inputs((), args.plant)  # before any run: one line, not a failed reference
     executor, close = executor_from_args(args, "refrig tune-validate")
     try:
         if not guideline_file.exists():
@@ -451,6 +453,7 @@ def run_front(args: argparse.Namespace) -> int:
     """Run ``refrig tune-front``; raises ValueError on bad input (exit code 2)."""
     import math
 
+    from refrig.tuning.search import check_run_inputs
     from refrig.tuning.space import trials_space
     from refrig.tuning.validation import benchmark_front, front_sets
 
@@ -467,6 +470,7 @@ def run_front(args: argparse.Namespace) -> int:
         front_sets(trials, args.max_J, space)  # a table that does not fit is refused here
     except ValueError as exc:
         raise ValueError(f"--trials-csv {args.trials_csv}: {exc}") from None
+    check_run_inputs(args.scenario, args.plant)  # before any run: one line
     plant = plant_file(args)
     if plant is not None and _unreachable(plant, args.scenario, "tune-front"):
         return EXIT_UNREACHABLE

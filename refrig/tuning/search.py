@@ -39,7 +39,7 @@ from refrig.tuning.validation import check_training_scenarios
 if TYPE_CHECKING:
     import optuna
 
-__all__ = ["best_trial", "check_search_inputs", "importances", "run_search", "study_from_table",
+__all__ = ["best_trial", "check_run_inputs", "check_search_inputs", "importances", "run_search", "study_from_table",
            "trials_table"]
 
 
@@ -108,23 +108,29 @@ def run_search(settings: SearchSettings, n_trials: int, storage=None,
 
 
 def check_search_inputs(settings: SearchSettings) -> None:
-    """Refuse, before any storage is made, a search whose inputs cannot be used: a training
-    scenario that does not load, a plant factory that cannot be imported.
+    """Refuse, before any storage is made, a search whose inputs cannot be used
+    (:func:`check_run_inputs` of its scenarios and plant)."""
+    check_run_inputs(settings.scenarios, settings.plant)
+
+
+def check_run_inputs(scenarios, plant: str) -> None:
+    """Refuse runs whose inputs cannot be used, before any run starts: a scenario that does not
+    load, a plant factory that cannot be imported (importing it is what the user asked for).
 
     Raises
     ------
     ValueError
-        One line naming the option (``--scenario``, ``--plant``) and the reason.
+        One line naming the scenario file or ``--plant`` and the reason.
     """
     from refrig.benchmark.scenario import load_scenario
     from refrig.control.protocol import ControllerError, import_object
 
-    for scenario in settings.scenarios:
+    for scenario in scenarios:
         load_scenario(scenario)
     try:
-        import_object(settings.plant, "plant")
+        import_object(plant, "plant")
     except ControllerError as exc:
-        raise SearchError(f"--plant {settings.plant}: {exc}") from None
+        raise SearchError(f"--plant {plant}: {exc}") from None
 
 
 def _search(settings: SearchSettings, n_trials: int, study, evaluator: Evaluator,
