@@ -71,7 +71,7 @@ def _alive(processes: dict[int, str]) -> dict[int, str]:
             if pid in table and table[pid][1] == start}
 
 
-def _start_tune(tmp_path: Path) -> tuple[subprocess.Popen, Path]:
+def _start_tune(tmp_path: Path, group: bool = False) -> tuple[subprocess.Popen, Path]:
     """``refrig tune --workers 2`` on the slow plant, returned in the middle of a batch."""
     (tmp_path / "slow_plant.py").write_text(SLOW_PLANT)
     cache = tmp_path / "cache"
@@ -81,7 +81,7 @@ def _start_tune(tmp_path: Path) -> tuple[subprocess.Popen, Path]:
                "slow_plant:P", "--cache-dir", str(cache), "--no-progress",
                "--out", str(tmp_path / "best.toml"), "--trials-csv", str(tmp_path / "t.csv")]
     proc = popen_like_a_terminal(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE,
-                                 stderr=subprocess.PIPE, text=True)
+                                 stderr=subprocess.PIPE, text=True, start_new_session=group)
     deadline = time.monotonic() + 180
     # the references C1 and C2 are made and cached; the batch of trials is then running
     while proc.poll() is None and (not cache.is_dir() or len(
@@ -112,17 +112,23 @@ def _end(proc: subprocess.Popen, children: dict[int, str]) -> None:
     proc.communicate()
 
 
-@pytest.mark.parametrize("signum, code, line", [
-    (signal.SIGTERM, 143, "refrig tune: terminated (SIGTERM); nothing written"),
-    (signal.SIGINT, 130, "refrig tune: interrupted (Ctrl-C); nothing written"),
+@pytest.mark.parametrize("signum, group, code, line", [
+    (signal.SIGTERM, False, 143, "refrig tune: terminated (SIGTERM); nothing written"),
+    (signal.SIGTERM, True, 143, "refrig tune: terminated (SIGTERM); nothing written"),
+    (signal.SIGINT, False, 130, "refrig tune: interrupted (Ctrl-C); nothing written"),
+    (signal.SIGINT, True, 130, "refrig tune: interrupted (Ctrl-C); nothing written"),
 ])
-def test_sigterm_mid_batch_ends_tune_as_ctrl_c_does(signum, code, line, tmp_path):
-    # one line and nothing left after either (no warning of the resource tracker after it)
-    proc, _ = _start_tune(tmp_path)
+def test_sigterm_mid_batch_ends_tune_as_ctrl_c_does(signum, group, code, line, tmp_path):
+    # one line and nothing left after either, sent to the command alone (kill PID) or to its
+    # process group as a terminal's Ctrl-C is (no warning of the resource tracker after it)
+    proc, _ = _start_tune(tmp_path, group)
     children = _descendants(proc.pid)
     try:
         assert len(children) >= 3  # two pool workers and the resource tracker at least
-        proc.send_signal(signum)
+        if group:
+            os.killpg(proc.pid, signum)
+        else:
+            proc.send_signal(signum)
         # (the workers left running kept the pipes open: this waited for ever)
         out, err = proc.communicate(timeout=60)
         # no worker, tracker or other child left: given their parent's clean-up, not forever
