@@ -106,11 +106,17 @@ def test_a_journal_cut_in_its_last_line_is_resumed(tmp_path, capsys):
     assert main(_tune(tmp_path, trials=4)) == 0
 
 
+UNREADABLE = "not a storage of Optuna studies that can be read"
+
+
 @pytest.mark.parametrize("storage, content, reason", [
     ("g.db", b"this is not a database\n" * 20, "not an SQLite database"),
     ("n.journal", b"\x00" * 4096, "not an Optuna journal (line 1"),
     ("x.journal", b'{"op_code": 0}\nnot json\n{"op_code": 1}\n', "not an Optuna journal (line 2"),
     ("u.journal", b'{"op_code": 0}\n\xff\xfe\n', "not an Optuna journal (line 2"),
+    # records of JSON that are not Optuna's, an SQLite header on garbage
+    ("r.journal", b'{"op_code": 0}\n{"a": 1}\n', UNREADABLE + " (KeyError"),
+    ("h.db", b"SQLite format 3\x00" + b"garbage " * 100, UNREADABLE + " (DatabaseError"),
 ])
 def test_a_damaged_storage_file_is_refused_in_one_line(storage, content, reason, tmp_path,
                                                        capsys):

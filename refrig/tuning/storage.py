@@ -272,16 +272,29 @@ def open_study(settings: SearchSettings, storage=None) -> optuna.Study:
     Raises
     ------
     SearchError
-        If the stored study was made with other settings.
+        If the stored study was made with other settings, or the file ``storage`` names cannot
+        be read by Optuna (one line naming it).
     """
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    if storage is None or isinstance(storage, str | Path):
-        storage = open_storage(storage)
-    names = [s.study_name for s in optuna.get_all_study_summaries(storage)]
-    if settings.study_name in names:
-        study = optuna.load_study(study_name=settings.study_name, storage=storage)
+    where = storage if isinstance(storage, str | Path) else None
+    try:
+        if storage is None or where is not None:
+            storage = open_storage(storage)
+        names = [s.study_name for s in optuna.get_all_study_summaries(storage)]
+        study = (optuna.load_study(study_name=settings.study_name, storage=storage)
+                 if settings.study_name in names else None)
+    except SearchError:
+        raise
+    except Exception as exc:
+        if where is None:
+            raise
+        from refrig.errors import describe
+
+        raise SearchError(f"--storage {where}: not a storage of Optuna studies that can be "
+                          f"read ({describe(exc)})") from None
+    if study is not None:
         stored = study.user_attrs.get("settings")
         if stored != settings.attrs():
             diff = sorted(k for k in settings.attrs() if (stored or {}).get(k)
