@@ -86,6 +86,8 @@ def test_a_second_search_on_a_study_in_use_is_refused_in_one_line(tmp_path, caps
     finally:
         holder.communicate("", timeout=30)
     assert not (tmp_path / "s.journal.search-lock").exists()  # removed by its holder
+    # a lock file left by a holder killed outright (SIGKILL) holds no lock: it is taken
+    (tmp_path / "s.journal.search-lock").write_text("999999\n")
     assert main(_tune(tmp_path, trials=1)) == 0  # free again
     assert not (tmp_path / "s.journal.search-lock").exists()
 
