@@ -211,3 +211,16 @@ def test_tune_front_and_validate_refuse_bad_inputs_in_one_line(command, case, ex
     line = _error(capsys)
     assert line.startswith(f"refrig {command}: error: ") and expected in line
     assert "internal error" not in line and not out.exists()
+
+
+def test_a_journal_lock_left_by_a_killed_search_does_not_delay_the_resume(tmp_path):
+    # Optuna's journal lock (a symbolic link) as kill -9 during an append leaves it: Optuna would
+    # wait its 30-s grace period before its first append; the search holding the study removes it
+    assert main(_tune(tmp_path, trials=1)) == 0
+    stale = tmp_path / "s.journal.lock"
+    stale.symlink_to(tmp_path / "s.journal")
+    t0 = time.monotonic()
+    assert main(_tune(tmp_path, trials=2)) == 0
+    assert time.monotonic() - t0 < 25.0  # less than the grace period it would have waited
+    assert not stale.is_symlink()
+    assert len(pd.read_csv(tmp_path / "t.csv")) == 2

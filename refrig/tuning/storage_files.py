@@ -6,7 +6,10 @@ is refused in one line naming the lock and the process that holds it, instead of
 writing trials into one study (and one of them dying with ``KeyError``,
 ``DuplicatedStudyError`` or ``UpdateFinishedTrialError``). The lock is an ``flock`` on
 ``<storage>.search-lock``: the system releases it when its holder ends, however it ends
-(SIGKILL too), so a lock is never stale; the file is removed when the search ends.
+(SIGKILL too), so a lock is never stale; the file is removed when the search ends. A
+journal is written by one search at a time, then: the lock of Optuna's journal that a killed
+search left (``<journal>.lock``) is removed when the next search takes the study, instead of
+delaying its first append by Optuna's 30-s grace period.
 
 :func:`check_storage_file` looks at the file before Optuna opens it:
 
@@ -77,11 +80,23 @@ def study_lock(storage: str | Path) -> Iterator[Path]:
     try:
         os.ftruncate(fd, 0)
         os.write(fd, f"{os.getpid()}\n".encode())
+        _clear_journal_lock(storage)  # left by a search killed while appending
         yield lock
     finally:
+        _clear_journal_lock(storage)  # (SIGTERM between its taking and its try)
         with contextlib.suppress(OSError):
             lock.unlink()
         os.close(fd)
+
+
+def _clear_journal_lock(storage: str | Path) -> None:
+    """Remove the lock of Optuna's journal (``<journal>.lock``, a symbolic link to the journal)
+    while holding the study's lock: no other search can be appending, so one that is there was
+    left by a search that was killed (the next append would wait 30 s for it to go stale)."""
+    optuna_lock = Path(f"{storage}.lock")
+    with contextlib.suppress(OSError):
+        if optuna_lock.is_symlink():
+            optuna_lock.unlink()
 
 
 def _holder(fd: int) -> str:
