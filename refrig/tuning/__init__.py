@@ -30,7 +30,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "evaluation": ("AGGREGATES", "GUARD_RATIO", "FIXED_PARAMS", "fixed_params", "aggregate",
                    "Evaluation", "Evaluator", "run_failure"),
     "search": ("run_search", "best_trial", "trials_table", "importances", "study_from_table",
-               "check_search_inputs", "check_run_inputs"),
+               "check_run_inputs"),
     "storage_files": ("SQLITE_SUFFIXES", "check_storage_file", "repair_journal", "study_lock"),
     "validation": ("check_training_scenarios", "evaluate_on", "distribution", "relative_tables",
                    "benchmark_front", "front_sets", "recheck_stored", "guideline_tuning"),

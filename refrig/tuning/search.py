@@ -39,7 +39,7 @@ from refrig.tuning.validation import check_training_scenarios
 if TYPE_CHECKING:
     import optuna
 
-__all__ = ["best_trial", "check_run_inputs", "check_search_inputs", "importances", "run_search", "study_from_table",
+__all__ = ["best_trial", "check_run_inputs", "importances", "run_search", "study_from_table",
            "trials_table"]
 
 
@@ -82,7 +82,7 @@ def run_search(settings: SearchSettings, n_trials: int, storage=None,
     ------
     SearchError
         Before any storage is made or changed, for inputs that cannot be used
-        (:func:`check_search_inputs`, a reference run that fails); for a storage another search
+        (:func:`check_run_inputs`, a reference run that fails); for a storage another search
         holds (:func:`~refrig.tuning.storage_files.study_lock`) or that is damaged
         (:func:`~refrig.tuning.storage_files.check_storage_file`; a journal cut short is
         repaired); for stored settings that differ.
@@ -90,7 +90,7 @@ def run_search(settings: SearchSettings, n_trials: int, storage=None,
     if isinstance(n_trials, bool) or not isinstance(n_trials, int) or n_trials < 1:
         raise SearchError(f"--trials must be an integer >= 1, got {n_trials!r}")
     check_training_scenarios(settings.scenarios)
-    check_search_inputs(settings)
+    check_run_inputs(settings.scenarios, settings.plant)
     evaluator = Evaluator(conditions=settings.conditions(), plant=settings.plant,
                           executor=executor, cache_dir=cache_dir, cache=cache, worker=worker,
                           controller=settings.controller, aggregate=settings.aggregate)
@@ -105,12 +105,6 @@ def run_search(settings: SearchSettings, n_trials: int, storage=None,
             evaluator.condition_references()
         study = open_study(settings, storage)
         return _search(settings, n_trials, study, evaluator, progress, on_batch)
-
-
-def check_search_inputs(settings: SearchSettings) -> None:
-    """Refuse, before any storage is made, a search whose inputs cannot be used
-    (:func:`check_run_inputs` of its scenarios and plant)."""
-    check_run_inputs(settings.scenarios, settings.plant)
 
 
 def check_run_inputs(scenarios, plant: str) -> None:
