@@ -33,6 +33,7 @@ __all__ = [
     "die_with_parent",
     "handle_termination",
     "pid_alive",
+    "signals_deferred",
 ]
 
 #: Exit code after SIGTERM (128 + 15, the shell's convention).
@@ -80,6 +81,42 @@ def handle_termination() -> Iterator[bool]:
         yield True
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+#: Whether the main thread is in a :func:`signals_deferred` block (an inner one adds nothing).
+_deferring = False
+
+
+@contextlib.contextmanager
+def signals_deferred() -> Iterator[None]:
+    """Within the block, Ctrl-C and SIGTERM wait: they are delivered when it ends.
+
+    For a step that must not be cut in its middle, such as an append to a study's journal
+    under its lock (an exception raised between taking the lock and the ``try`` that releases
+    it leaves the lock, or a half-written record). In the main thread only (elsewhere signals
+    are not delivered anyway); a signal received is raised again, with the handler it had,
+    once the block is left.
+    """
+    global _deferring
+    if threading.current_thread() is not threading.main_thread() or _deferring:
+        yield
+        return
+    pending: list[int] = []
+    previous = {}
+    _deferring = True
+    try:
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            handler = signal.getsignal(signum)
+            if handler is not signal.SIG_IGN and handler is not None:
+                previous[signum] = handler
+                signal.signal(signum, lambda s, f: pending.append(s))
+        yield
+    finally:
+        _deferring = False
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        for signum in dict.fromkeys(pending):
+            signal.raise_signal(signum)
 
 
 def pid_alive(pid: int) -> bool:

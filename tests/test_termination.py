@@ -76,8 +76,8 @@ def _start_tune(tmp_path: Path, group: bool = False) -> tuple[subprocess.Popen, 
     (tmp_path / "slow_plant.py").write_text(SLOW_PLANT)
     cache = tmp_path / "cache"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), str(TESTS), str(tmp_path)])}
-    command = [sys.executable, "-m", "refrig", "tune", "--controller", "rmpc", "--trials", "4",
-               "--batch-size", "4", "--workers", "2", "--scenario", SCENARIO, "--plant",
+    command = [sys.executable, "-m", "refrig", "tune", "--controller", "rmpc", "--trials", "8",
+               "--batch-size", "8", "--workers", "2", "--scenario", SCENARIO, "--plant",
                "slow_plant:P", "--cache-dir", str(cache), "--no-progress",
                "--out", str(tmp_path / "best.toml"), "--trials-csv", str(tmp_path / "t.csv")]
     proc = popen_like_a_terminal(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE,
@@ -88,7 +88,7 @@ def _start_tune(tmp_path: Path, group: bool = False) -> tuple[subprocess.Popen, 
             [p for p in cache.iterdir() if not p.name.startswith(".")]) < 2):
         assert time.monotonic() < deadline, "the references were not made in 180 s"
         time.sleep(0.02)
-    time.sleep(1.0)  # into the batch: each of its runs takes at least 0.5 s
+    time.sleep(0.5)  # into the batch: its 8 runs take at least 2 s on the 2 workers
     assert proc.poll() is None, proc.communicate()
     return proc, cache
 
@@ -187,3 +187,29 @@ def test_a_dead_writers_temporary_is_swept_and_a_live_ones_kept(tmp_path, monkey
     write_text_atomic("x\n", tmp_path / "y.csv")
     assert files._TEMPORARY.match(seen[0]) and f".pid{os.getpid()}." in seen[0]
     assert files.sweep_stale_temporaries(tmp_path) == []  # the live one stays
+
+
+def test_a_signal_in_a_deferred_block_waits_for_its_end():
+    # an append to a journal is such a block: SIGTERM (or Ctrl-C) in its middle had left
+    # Optuna's lock taken or made its release fail ("...lock<uuid>.rename: No such file")
+    from refrig.processes import Terminated, handle_termination, signals_deferred
+
+    done = []
+    with handle_termination(), pytest.raises(Terminated):
+        with signals_deferred():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.05)  # the handler would have run here
+            done.append("block")
+        done.append("after")  # not reached: raised as the block ends
+    assert done == ["block"]
+    # Ctrl-C at its default, as in a terminal (a backgrounded test run inherits it ignored)
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt), signals_deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+            done.append("again")
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    finally:
+        signal.signal(signal.SIGINT, before)
+    assert done == ["block", "again"]

@@ -251,7 +251,8 @@ class SearchSettings:
 
 def open_storage(path: str | Path | None):
     """An Optuna storage: in memory (``None``), SQLite (``*.db``, ``*.sqlite``, ``*.sqlite3``)
-    or a journal file (any other name)."""
+    or a journal file (any other name), whose appends Ctrl-C and SIGTERM wait for
+    (:func:`refrig.processes.signals_deferred`)."""
     import optuna
 
     if path is None:
@@ -263,7 +264,17 @@ def open_storage(path: str | Path | None):
         return optuna.storages.RDBStorage(f"sqlite:///{path.resolve()}")
     from optuna.storages.journal import JournalFileBackend
 
-    return optuna.storages.JournalStorage(JournalFileBackend(str(path)))
+    from refrig.processes import signals_deferred
+
+    class _Backend(JournalFileBackend):
+        """Appends that Ctrl-C or SIGTERM cannot cut in their middle (the lock of the journal
+        left taken, a record half-written): the signal waits for the append to end."""
+
+        def append_logs(self, logs):
+            with signals_deferred():
+                super().append_logs(logs)
+
+    return optuna.storages.JournalStorage(_Backend(str(path)))
 
 
 def open_study(settings: SearchSettings, storage=None) -> optuna.Study:
