@@ -47,7 +47,10 @@ def test_cli_evaluate_on_a_dask_local_cluster_gives_the_process_pool_table(tmp_p
 
 
 def _entries(cache: Path) -> dict[str, tuple[int, bytes]]:
-    return {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in cache.glob("*.entry")}
+    """The complete entries (not a write's temporary, ``.KEY.entry.pidN.XXXXXXXX.tmp.entry``,
+    which the glob matches too: counted, one interrupted write had made the count one short)."""
+    return {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in cache.glob("*.entry")
+            if not p.name.startswith(".")}
 
 
 @pytest.mark.parametrize("where", [("--workers", "1"), ("--workers", "2", "--dask")],
@@ -65,7 +68,8 @@ def test_cli_evaluate_interrupted_by_ctrl_c_resumes_from_the_cache(tmp_path, whe
     proc = popen_like_a_terminal(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
-    while len(list(cache.glob("*.entry"))) < 4 and proc.poll() is None:
+    while len([p for p in cache.glob("*.entry") if not p.name.startswith(".")]) < 4 \
+            and proc.poll() is None:
         assert time.monotonic() < deadline, "no run finished in 120 s"
         time.sleep(0.02)
     proc.send_signal(signal.SIGINT)

@@ -455,7 +455,7 @@ def run_front(args: argparse.Namespace) -> int:
 
     from refrig.tuning.search import check_run_inputs
     from refrig.tuning.space import trials_space
-    from refrig.tuning.validation import benchmark_front, front_sets
+    from refrig.tuning.validation import benchmark_front, check_training_scenarios, front_sets
 
     files = CommandFiles()
     out = files.output(args.out, "--out")
@@ -470,6 +470,7 @@ def run_front(args: argparse.Namespace) -> int:
         front_sets(trials, args.max_J, space)  # a table that does not fit is refused here
     except ValueError as exc:
         raise ValueError(f"--trials-csv {args.trials_csv}: {exc}") from None
+    check_training_scenarios(args.scenario)  # (also in benchmark_front: refused first)
     check_run_inputs(args.scenario, args.plant)  # before any run: one line
     plant = plant_file(args)
     if plant is not None and _unreachable(plant, args.scenario, "tune-front"):
