@@ -52,9 +52,12 @@ def study_lock(storage: str | Path) -> Iterator[Path]:
     SearchError
         If another process holds it (one line: the lock file and the holder's pid).
     """
-    import fcntl
-
     lock = Path(f"{storage}.search-lock")
+    try:
+        import fcntl
+    except ImportError:  # not a POSIX system: no flock, the search runs unlocked as before
+        yield lock
+        return
     while True:
         fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
         try:
