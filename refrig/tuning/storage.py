@@ -251,7 +251,8 @@ class SearchSettings:
 
 def open_storage(path: str | Path | None):
     """An Optuna storage: in memory (``None``), SQLite (``*.db``, ``*.sqlite``, ``*.sqlite3``)
-    or a journal file (any other name)."""
+    or a journal file (any other name), whose appends Ctrl-C and SIGTERM wait for
+    (:func:`refrig.processes.signals_deferred`)."""
     import optuna
 
     if path is None:
@@ -263,7 +264,17 @@ def open_storage(path: str | Path | None):
         return optuna.storages.RDBStorage(f"sqlite:///{path.resolve()}")
     from optuna.storages.journal import JournalFileBackend
 
-    return optuna.storages.JournalStorage(JournalFileBackend(str(path)))
+    from refrig.processes import signals_deferred
+
+    class _Backend(JournalFileBackend):
+        """Appends that Ctrl-C or SIGTERM cannot cut in their middle (the lock of the journal
+        left taken, a record half-written): the signal waits for the append to end."""
+
+        def append_logs(self, logs):
+            with signals_deferred():
+                super().append_logs(logs)
+
+    return optuna.storages.JournalStorage(_Backend(str(path)))
 
 
 def open_study(settings: SearchSettings, storage=None) -> optuna.Study:
@@ -272,16 +283,29 @@ def open_study(settings: SearchSettings, storage=None) -> optuna.Study:
     Raises
     ------
     SearchError
-        If the stored study was made with other settings.
+        If the stored study was made with other settings, or the file ``storage`` names cannot
+        be read by Optuna (one line naming it).
     """
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    if storage is None or isinstance(storage, str | Path):
-        storage = open_storage(storage)
-    names = [s.study_name for s in optuna.get_all_study_summaries(storage)]
-    if settings.study_name in names:
-        study = optuna.load_study(study_name=settings.study_name, storage=storage)
+    where = storage if isinstance(storage, str | Path) else None
+    try:
+        if storage is None or where is not None:
+            storage = open_storage(storage)
+        names = [s.study_name for s in optuna.get_all_study_summaries(storage)]
+        study = (optuna.load_study(study_name=settings.study_name, storage=storage)
+                 if settings.study_name in names else None)
+    except SearchError:
+        raise
+    except Exception as exc:
+        if where is None:
+            raise
+        from refrig.errors import describe
+
+        raise SearchError(f"--storage {where}: not a storage of Optuna studies that can be "
+                          f"read ({describe(exc)})") from None
+    if study is not None:
         stored = study.user_attrs.get("settings")
         if stored != settings.attrs():
             diff = sorted(k for k in settings.attrs() if (stored or {}).get(k)
