@@ -224,7 +224,11 @@ def test_a_trials_table_gives_parameter_sets_or_one_line(data, max_J, tmp_path):
         return
     event("kept sets")
     assert space == SPACE and len(sets) == len(kept) > 0
-    assert top_trials(trials, SPACE, 2)  # tune-select reads the same table
+    if "value" in trials:  # tune-select reads the same table (it ranks by the objective)
+        assert top_trials(trials, SPACE, 2)
+    else:  # tune-front needs J only; tune-select refuses a table without the objective
+        with pytest.raises(ValueError, match="no column 'value'"):
+            top_trials(trials, SPACE, 2)
     assert (pd.to_numeric(kept["J_c2"]) <= max_J).all()
     for params in sets.values():
         assert all(math.isfinite(float(x)) for v in params.values()
