@@ -56,7 +56,6 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from scipy.optimize import lsq_linear
 
 from refrig.control._common import StepRecord, diag_weight, run_summary
 from refrig.control.options import NMPC_OPTIONS
@@ -74,14 +73,18 @@ _FUNCTIONS: dict[int, tuple[Plant, dict]] = {}
 
 def _compiled(build, x, u, d, name: str) -> ca.Function:
     """``build(x, u, d)`` as a CasADi function compiled to C by CasADi's JIT (in refrig's
-    cache folder, so that no file lands beside the user's), or interpreted if that fails."""
+    cache folder, so that no file lands beside the user's), or interpreted if that fails.
+
+    The one place where nmpc compiles: :func:`interval_functions` calls it for
+    ``nmpc_interval`` (one sample with its sensitivities) and ``nmpc_outputs`` (the outputs
+    and their Jacobian)."""
     cwd = os.getcwd()
     try:
         folder = cache_dir() / "jit"
         folder.mkdir(parents=True, exist_ok=True)
         os.chdir(folder)
         try:
-            return ca.Function(name, [x, u, d], [build(x, u, d)],
+            return ca.Function(name, [x, u, d], build(x, u, d),
                                {"jit": True, "compiler": "shell",
                                 "jit_options": {"flags": ["-O1"], "verbose": False}})
         finally:
@@ -89,18 +92,105 @@ def _compiled(build, x, u, d, name: str) -> ca.Function:
     except (RuntimeError, OSError) as err:  # no working C compiler, or no writable cache
         warnings.warn(f"refrig.control.nmpc: JIT compilation failed, using the interpreter "
                       f"({err})", RuntimeWarning, stacklevel=3)
-        return ca.Function(name, [x, u, d], [build(x, u, d)])
+        return ca.Function(name, [x, u, d], build(x, u, d))
+
+
+#: DAQP's settings for the iteration's QP: the primal tolerance of the linear MPCs'
+#: (:data:`refrig.control.ocp.DAQP_OPTIONS`), far below the inputs' resolution.
+DAQP_SETTINGS = {"primal_tol": 1e-10}
+
+
+def solve_box_least_squares(A, b, lm: float, lb, ub) -> np.ndarray:
+    """``argmin |A z - b|² + lm |z|²`` over ``lb <= z <= ub``, by DAQP on its normal equations.
+
+    The QP ``1/2 z' (A'A + lm I) z - (A'b)' z`` with simple bounds, solved exactly (to
+    rounding) by DAQP's dual active-set method from a cold start; the Hessian is positive
+    definite for ``lm > 0`` (for ``lm = 0`` DAQP's proximal iterations handle a singular
+    one).
+
+    Raises
+    ------
+    ArithmeticError
+        If DAQP reports no optimal solution or returns non-finite numbers.
+    """
+    import daqp
+
+    H = A.T @ A
+    if lm > 0:
+        H[np.diag_indices_from(H)] += lm
+    f = -(A.T @ b)
+    settings = DAQP_SETTINGS if lm > 0 else {**DAQP_SETTINGS, "eps_prox": 1e-6}
+    z, _fval, flag, _info = daqp.solve(H, f, np.zeros((0, f.size)), np.asarray(ub, float),
+                                       np.asarray(lb, float), **settings)
+    z = np.asarray(z, dtype=float)
+    if flag != 1 or not np.all(np.isfinite(z)):
+        raise ArithmeticError(f"the iteration's QP failed (DAQP exit flag {flag})")
+    return z
+
+
+#: Parts of a sample with a Jacobian of their own for the sensitivities (see
+#: :func:`interval_functions`): 2, the Jacobian after a quarter and three quarters of the
+#: substeps.
+SENSITIVITY_PARTS = 2
+
+
+def rk4_transition(J, h: float, steps: int):
+    """The sensitivity ``∂x_end/∂(x_0, u)`` (n, n + m) of RK4 steps of length ``h`` on the
+    linear system ``dx/dt = J_i [x; u]`` with ``u`` held, ``steps`` steps for each ``J_i``.
+
+    With the augmented matrix ``M = h [[J_x, J_u], [0, 0]]`` one RK4 step maps ``[x; u]`` by
+    ``P = I + M + M²/2 + M³/6 + M⁴/24`` (exactly, for a linear system), so a part maps by
+    ``P^steps`` (repeated squaring) and the result is the first n rows of the parts'
+    product, the first part rightmost. ``J`` is a list of CasADi matrices (n, n + m), or a
+    NumPy array (..., parts, n, n + m): a stack of them is done at once."""
+    casadi = isinstance(J, list)
+    n, nz = (J[0].shape if casadi else J.shape[-2:])
+    if casadi:
+        dot, eye = ca.mtimes, ca.DM.eye(nz)
+        parts = [ca.vertcat(Ji, ca.DM(nz - n, nz)) * h for Ji in J]
+    else:
+        dot, eye = np.matmul, np.eye(nz)
+        M = np.zeros(J.shape[:-2] + (nz, nz))
+        M[..., :n, :] = J * h
+        parts = [M[..., i, :, :] for i in range(J.shape[-3])]
+    out = None
+    for M in parts:
+        M2 = dot(M, M)
+        M3 = dot(M2, M)
+        P = eye + M + M2 / 2 + M3 / 6 + dot(M3, M) / 24
+        part, power, k = None, P, int(steps)
+        while k:
+            if k & 1:
+                part = power if part is None else dot(part, power)
+            k >>= 1
+            if k:
+                power = dot(power, power)
+        out = part if out is None else dot(part, out)
+    return out[:n, :] if casadi else out[..., :n, :]
 
 
 def interval_functions(plant: Plant) -> dict:
-    """CasADi functions of one sample of ``plant`` with forward sensitivities.
+    """CasADi functions of one sample of ``plant`` with its sensitivities, compiled once.
+
+    The state at the end of the sample is the plant's own RK4 (``substeps`` steps over
+    ``Ts_s``, the same arithmetic as :meth:`refrig.plant.model.Plant.step_state`). Its
+    sensitivity is that of the same RK4 on the plant *linearized at the middle of the
+    sample* (the state after half the substeps, the inputs and disturbances held):
+    :func:`rk4_transition` of the Jacobian there (after ``substeps // 2`` substeps). This is the midpoint rule for the
+    variational equation, second order in the sample: it costs one Jacobian per sample
+    instead of one per RK4 stage (48 with 12 substeps), which made the exact sensitivities
+    nine tenths of an nmpc step. Its error against the exact sensitivity of the discrete map
+    is measured in ``tests/test_nmpc.py`` (a few 1e-3 of the largest entry at a step of the
+    inputs) and its effect on the controls in ``tests/test_nmpc_recorded.py``.
 
     Returns
     -------
     dict
-        ``'G'``: ``(x, u, d) -> (x_next, S)`` with ``S = ∂x_next/∂(x, u)`` (n, n + 2), the
-        plant's RK4 over ``Ts_s`` with ``substeps`` steps; ``'Gmap'``: the same mapped over
-        columns; ``'Y'``: ``x -> [y, ∂y/∂x]`` (2, 1 + n).
+        ``'F'``: ``(x, u, d) -> (x_next, J)``, compiled, with ``J = ∂f/∂(x, u)`` (n, n + 2)
+        at the middle of the sample; ``'G'``: ``(x, u, d) -> (x_next, S)`` with
+        ``S = rk4_transition(J, h, substeps) ≈ ∂x_next/∂(x, u)`` (n, n + 2); ``'Y'``:
+        ``x -> [y, ∂y/∂x]`` (2, 1 + n), compiled; ``'h'`` and ``'substeps'``: the RK4 step
+        (s) and their number.
     """
     key = id(plant)
     if key in _FUNCTIONS and _FUNCTIONS[key][0] is plant:
@@ -109,38 +199,43 @@ def interval_functions(plant: Plant) -> dict:
     f = plant.casadi_rhs
     y = plant.casadi_outputs
     xs, us, ds = ca.SX.sym("x", n), ca.SX.sym("u", 2), ca.SX.sym("d", 4)
+    # common subexpressions merged: the property fits share many terms; this halves the
+    # right-hand side's operations (the values change by rounding only)
+    fe = ca.cse(f(xs, us, ds))
+    rhs = ca.Function("nmpc_rhs", [xs, us, ds], [fe])
+    jac = ca.Function("nmpc_jac", [xs, us, ds],
+                      [ca.densify(ca.cse(ca.jacobian(fe, ca.vertcat(xs, us))))])
+    h = plant.Ts_s / plant.substeps
+    per_part = plant.substeps // SENSITIVITY_PARTS
+    if per_part * SENSITIVITY_PARTS != plant.substeps or per_part % 2:
+        raise ValueError(f"nmpc needs the plant's substeps ({plant.substeps}) to be an even "
+                         f"multiple of {SENSITIVITY_PARTS}")
+    at = [per_part * i + per_part // 2 for i in range(SENSITIVITY_PARTS)]
 
-    def f_and_jacobian(x, u, d):
-        fe = f(x, u, d)
-        return ca.horzcat(fe, ca.jacobian(fe, ca.vertcat(x, u)))
+    def interval(x, u, d):
+        xk, J = x, []
+        for i in range(plant.substeps):
+            if i in at:
+                J.append(jac(xk, u, d))
+            k1 = rhs(xk, u, d)
+            k2 = rhs(xk + h / 2 * k1, u, d)
+            k3 = rhs(xk + h / 2 * k2, u, d)
+            k4 = rhs(xk + h * k3, u, d)
+            xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return [xk, ca.horzcat(*J)]
 
     def y_and_jacobian(x, u, d):
         ye = y(x)
-        return ca.horzcat(ye, ca.jacobian(ye, x))
+        return [ca.densify(ca.horzcat(ye, ca.jacobian(ye, x)))]
 
-    fj = _compiled(f_and_jacobian, xs, us, ds, "nmpc_f_jac")
-    yj = _compiled(y_and_jacobian, xs, us, ds, "nmpc_y_jac")
     x, u, d = ca.MX.sym("x", n), ca.MX.sym("u", 2), ca.MX.sym("d", 4)
-    E = ca.DM(np.hstack([np.zeros((2, n)), np.eye(2)]))
-    S = ca.MX(ca.DM(np.hstack([np.eye(n), np.zeros((n, 2))])))
-    h = plant.Ts_s / plant.substeps
-    xk = x
-
-    def stage(xa, Sa):
-        out = fj(xa, u, d)
-        k, J = out[:, 0], out[:, 1:]
-        return k, ca.mtimes(J[:, :n], Sa) + ca.mtimes(J[:, n:], E)
-
-    for _ in range(plant.substeps):
-        k1, s1 = stage(xk, S)
-        k2, s2 = stage(xk + h / 2 * k1, S + h / 2 * s1)
-        k3, s3 = stage(xk + h / 2 * k2, S + h / 2 * s2)
-        k4, s4 = stage(xk + h * k3, S + h * s3)
-        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        S = S + h / 6 * (s1 + 2 * s2 + 2 * s3 + s4)
-    G = ca.Function("nmpc_interval", [x, u, d], [xk, S])
-    Y = ca.Function("nmpc_outputs", [x], [yj(x, ca.DM.zeros(2), ca.DM.zeros(4))])
-    funcs = {"G": G, "Y": Y}
+    F = _compiled(interval, x, u, d, "nmpc_interval")
+    yj = _compiled(y_and_jacobian, xs, us, ds, "nmpc_outputs")
+    x_next, J = F(x, u, d)
+    G = ca.Function("nmpc_interval_sensitivity", [x, u, d],
+                    [x_next, rk4_transition(ca.horzsplit(J, n + 2), h, per_part)])
+    Y = ca.Function("nmpc_outputs_x", [x], [yj(x, ca.DM.zeros(2), ca.DM.zeros(4))])
+    funcs = {"F": F, "G": G, "Y": Y, "h": h, "substeps": per_part}
     _FUNCTIONS[key] = (plant, funcs)
     return funcs
 
@@ -215,9 +310,9 @@ class NonlinearMPC:
         #: the estimated output biases: 2 in the offset-free form, none in the plain one
         self._n_bias = 2 if self._offset_free else 0
         funcs = interval_functions(self.plant)
-        self._G, self._Y = funcs["G"], funcs["Y"]
-        self._Gmap = self._G.map(self.N)
-        self._Ymap = self._Y.map(self.N)
+        self._F, self._Y = funcs["F"], funcs["Y"]
+        self._h, self._substeps = funcs["h"], funcs["substeps"]
+        self._bind_buffers()
         self._Q = np.diag(np.concatenate([(self.ekf_q * X_SCALE) ** 2,
                                           sigma_dy[:self._n_bias] ** 2]))
         self._R = np.diag(np.asarray(self.ekf_r, dtype=float) ** 2)
@@ -256,7 +351,7 @@ class NonlinearMPC:
             y0 = np.asarray(y0, dtype=float).ravel()
             if y0.shape != (2,) or not np.all(np.isfinite(y0)):
                 raise ValueError(f"y0 must be 2 finite numbers, got {y0}")
-            self._dy_hat = y0 - np.asarray(self._Y(self._x_hat))[:, 0]
+            self._dy_hat = y0 - self._outputs(self._x_hat)[:, 0]
         self._P = self._initial_covariance()
         self._u_prev = u0.copy()
         self._d_prev = self._disturbances[0].copy()
@@ -282,18 +377,72 @@ class NonlinearMPC:
                            else P[n:, n:])
         return out
 
+    def _bind_buffers(self) -> None:
+        """Preallocated arrays that the compiled functions read and write through CasADi
+        buffers (no conversion or allocation per call): the N intervals of the horizon in one
+        call of the mapped interval map, the output maps at the N nodes in one call, and the
+        single interval of the EKF. The intervals' sensitivities are formed from their
+        Jacobians by :func:`rk4_transition`, all N at once."""
+        n, N = N_STATES, self.N
+
+        def bind(fn, ins, outs):
+            buf, run = fn.buffer()
+            for i, a in enumerate(ins):
+                buf.set_arg(i, memoryview(a))
+            for i, a in enumerate(outs):
+                buf.set_res(i, memoryview(a))
+            self._buffers.append(buf)  # kept alive with the arrays it points to
+            return run
+
+        self._buffers = []
+        # column-major (n, N) blocks as flat arrays, seen through their transposed views
+        self._in_x, self._in_u, self._in_d = np.zeros(n * N), np.zeros(2 * N), np.zeros(4 * N)
+        k = SENSITIVITY_PARTS
+        self._out_x, self._out_J = np.zeros(n * N), np.zeros(n * (n + 2) * k * N)
+        self._run_map = bind(self._F.map(N), (self._in_x, self._in_u, self._in_d),
+                             (self._out_x, self._out_J))
+        self._in_y, self._out_y = np.zeros(n * N), np.zeros(2 * (1 + n) * N)
+        self._run_ymap = bind(self._Y.map(N), (self._in_y,), (self._out_y,))
+        self._in1 = (np.zeros(n), np.zeros(2), np.zeros(4))
+        self._out1 = (np.zeros(n), np.zeros(n * (n + 2) * k))
+        self._run_one = bind(self._F, self._in1, self._out1)
+        self._y1_out = np.zeros(2 * (1 + n))
+        self._run_y1 = bind(self._Y, (self._in1[0],), (self._y1_out,))
+        # views: interval j's end state, Jacobian (n, n + 2) and node outputs (2, 1 + n)
+        self._Xn = self._out_x.reshape(N, n).T
+        self._J = self._out_J.reshape(N, k, n + 2, n).transpose(0, 1, 3, 2)
+        self._YJ = self._out_y.reshape(N, 1 + n, 2).transpose(0, 2, 1)
+        self._M = np.zeros((N, n, 2 * N))  # ∂x_{j+1}/∂(du_0..du_{N-1}) of the condensed form
+        self._v = np.zeros((N, n))  # x_{j+1} - xbar_{j+1} at du = 0 (the gaps carried on)
+        self._eye_lm = np.sqrt(self.lm) * np.eye(2 * N)
+
+    def _interval(self, x, u, d) -> tuple[np.ndarray, np.ndarray]:
+        """One sample from ``x``: the end state (n,) and its sensitivity (n, n + 2), views of
+        the buffers (overwritten by the next call)."""
+        for a, v in zip(self._in1, (x, u, d)):
+            a[:] = v
+        self._run_one()
+        J = self._out1[1].reshape(SENSITIVITY_PARTS, N_STATES + 2, N_STATES).transpose(0, 2, 1)
+        return self._out1[0], rk4_transition(J, self._h, self._substeps)
+
+    def _outputs(self, x) -> np.ndarray:
+        """``[y, ∂y/∂x]`` (2, 1 + n) at ``x`` (a view of the buffer)."""
+        self._in1[0][:] = x
+        self._run_y1()
+        return self._y1_out.reshape(1 + N_STATES, 2).T
+
     def _ekf(self, y) -> None:
         """Predict with the input held over the last sample, then correct with ``y``: the EKF
         on the states and, in the offset-free form, the output biases (``y = h(x) + d_y``)."""
         n, m = N_STATES, self._n_bias
         if not self._first:
-            x_pred, S = self._G(self._x_hat, self._u_prev, self._d_prev)
+            x_pred, S = self._interval(self._x_hat, self._u_prev, self._d_prev)
             A = np.eye(n + m)
-            A[:n, :n] = np.asarray(S)[:, :n]
+            A[:n, :n] = S[:, :n]
             self._P = A @ self._P @ A.T + self._Q
-            self._x_hat = np.asarray(x_pred).ravel()
+            self._x_hat = x_pred.copy()
         self._first = False
-        YJ = np.asarray(self._Y(self._x_hat))
+        YJ = self._outputs(self._x_hat)
         H = np.hstack([YJ[:, 1:], np.eye(2)[:, :m]])
         innov = y - YJ[:, 0] - self._dy_hat
         Sinn = H @ self._P @ H.T + self._R
@@ -304,54 +453,59 @@ class NonlinearMPC:
         IKH = np.eye(n + m) - K @ H
         self._P = IKH @ self._P @ IKH.T + K @ self._R @ K.T
 
-    def _rti(self, d, r) -> tuple[np.ndarray, float]:
-        """One Gauss-Newton SQP iteration; returns the controls (2, N) and the solve time."""
+    def _condensed(self, d, r) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The linearized problem of one real-time iteration as a bounded linear least-squares
+        problem in the moves ``dU`` (2N,) (interval by interval, u before Hz):
+        ``min |A dU - b|² + lm |dU|²`` over ``lb <= dU <= ub``; returns ``A, b, lb, ub``.
+
+        The intervals are linearized around the guess (its first node at the estimate), the
+        states condensed out (``dx_{j+1} = A_j dx_j + B_j du_j + gap_j``, ``dx_0 = 0``)."""
         n, N = N_STATES, self.N
         Xbar, Ubar = self._Xbar, self._Ubar
         Xbar[:, 0] = self._x_hat
-        D = np.tile(d[:, None], (1, N))
-        Xn, S = self._Gmap(Xbar[:, :N], Ubar, D)
-        Xn, S = np.asarray(Xn), np.asarray(S).reshape(n, N, n + 2)
-        if not (np.all(np.isfinite(Xn)) and np.all(np.isfinite(S))):
+        self._in_x.reshape(N, n).T[:] = Xbar[:, :N]
+        self._in_u.reshape(N, 2).T[:] = Ubar
+        self._in_d.reshape(N, 4)[:] = d
+        self._run_map()
+        if not (np.all(np.isfinite(self._out_x)) and np.all(np.isfinite(self._out_J))):
             raise ArithmeticError("the model's prediction is not finite")
-        # condensing: dx_{j+1} = A_j dx_j + B_j du_j + c_j, dx_0 = 0
+        Xn, S = self._Xn, rk4_transition(self._J, self._h, self._substeps)
         Xbar[:, N] = Xn[:, N - 1]
         gaps = Xn - Xbar[:, 1:]
-        M = np.zeros((n, 2 * N))
-        v = np.zeros(n)
-        Ms, vs = [], []
-        for j in range(N):
-            A, B = S[:, j, :n], S[:, j, n:]
-            M = A @ M
-            M[:, 2 * j:2 * j + 2] += B
-            v = A @ v + gaps[:, j]
-            Ms.append(M.copy())
-            vs.append(v.copy())
-        YJ = np.asarray(self._Ymap(Xbar[:, 1:]))  # (2, N * (1 + n))
-        YJ = YJ.reshape(2, N, 1 + n)
-        rows, rhs = [], []
-        for j in range(N):
-            Hj = YJ[:, j, 1:]
-            scale = self._node_weights[j] * self._sqrtW
-            rows.append(scale @ Hj @ Ms[j])
-            rhs.append(-scale @ (YJ[:, j, 0] + Hj @ vs[j] - r))
-        A_ls = np.vstack(rows)
-        b_ls = np.concatenate(rhs)
-        if self.lm > 0:
-            A_ls = np.vstack([A_ls, np.sqrt(self.lm) * np.eye(2 * N)])
-            b_ls = np.concatenate([b_ls, np.zeros(2 * N)])
+        M, v = self._M, self._v
+        M[0] = 0.0
+        M[0, :, 0:2] = S[0, :, n:]
+        v[0] = gaps[:, 0]
+        for j in range(1, N):
+            A = S[j, :, :n]
+            np.matmul(A, M[j - 1], out=M[j])
+            M[j, :, 2 * j:2 * j + 2] = S[j, :, n:]
+            np.matmul(A, v[j - 1], out=v[j])
+            v[j] += gaps[:, j]
+        self._in_y.reshape(N, n).T[:] = Xbar[:, 1:]
+        self._run_ymap()
+        YJ = self._YJ  # (N, 2, 1 + n)
+        Hx = YJ[:, :, 1:]
+        scale = self._node_weights[:, None, None] * self._sqrtW  # (N, 2, 2)
+        A_ls = (scale @ (Hx @ M)).reshape(2 * N, 2 * N)
+        resid = YJ[:, :, 0] + (Hx @ v[:, :, None])[:, :, 0] - r  # (N, 2)
+        b_ls = -(scale @ resid[:, :, None]).reshape(2 * N)
         lb = (self.u_min[:, None] - Ubar).ravel(order="F")
         ub = (self.u_max[:, None] - Ubar).ravel(order="F")
         lb, ub = np.minimum(lb, 0.0), np.maximum(ub, 0.0)  # a guess outside the box is moved in
+        return A_ls, b_ls, lb, ub
+
+    def _rti(self, d, r) -> tuple[np.ndarray, float]:
+        """One Gauss-Newton SQP iteration; returns the controls (2, N) and the solve time."""
+        N = self.N
+        A_ls, b_ls, lb, ub = self._condensed(d, r)
         t0 = time.perf_counter()
-        res = lsq_linear(A_ls, b_ls, bounds=(lb, ub), method="bvls")
+        dU = solve_box_least_squares(A_ls, b_ls, self.lm, lb, ub)
         solve_s = time.perf_counter() - t0
-        if res.status < 0 or not np.all(np.isfinite(res.x)):
-            raise ArithmeticError(f"bounded least squares failed: {res.message}")
-        dU = res.x
-        U = np.clip(Ubar + dU.reshape(2, N, order="F"), self.u_min[:, None], self.u_max[:, None])
-        dX = np.column_stack([np.zeros(n)] + [Ms[j] @ dU + vs[j] for j in range(N)])
-        X = Xbar + dX
+        Ubar, Xbar = self._Ubar, self._Xbar
+        U = np.clip(Ubar + dU.reshape(N, 2).T, self.u_min[:, None], self.u_max[:, None])
+        X = Xbar.copy()
+        X[:, 1:] += (self._M @ dU).T + self._v.T
         # the guess of the next sample: shifted by one interval
         self._Xbar = np.column_stack([X[:, 1:], X[:, -1]])
         self._Ubar = np.column_stack([U[:, 1:], U[:, -1]])
@@ -401,7 +555,7 @@ class NonlinearMPC:
 
     def summary(self) -> dict:
         """Counts and timings of the run so far (as :meth:`refrig.control.rmpc.RMPC.summary`)."""
-        return run_summary(self.history, self.failures, "rti/bvls")
+        return run_summary(self.history, self.failures, "rti/daqp")
 
 
 def make_nmpc(**kwargs) -> NonlinearMPC:
