@@ -86,7 +86,8 @@ def _compiled(build, x, u, d, name: str) -> ca.Function:
         try:
             return ca.Function(name, [x, u, d], build(x, u, d),
                                {"jit": True, "compiler": "shell",
-                                "jit_options": {"flags": ["-O1"], "verbose": False}})
+                                "jit_options": {"flags": ["-O1", "-fno-math-errno"],
+                                                "verbose": False}})
         finally:
             os.chdir(cwd)
     except (RuntimeError, OSError) as err:  # no working C compiler, or no writable cache
@@ -144,17 +145,18 @@ def rk4_transition(J, h: float, steps: int):
     product, the first part rightmost. ``J`` is a list of CasADi matrices (n, n + m), or a
     NumPy array (..., parts, n, n + m): a stack of them is done at once."""
     casadi = isinstance(J, list)
-    n, nz = (J[0].shape if casadi else J.shape[-2:])
-    if casadi:
+    if casadi:  # the parts one after the other
+        n, nz = J[0].shape
         dot, eye = ca.mtimes, ca.DM.eye(nz)
-        parts = [ca.vertcat(Ji, ca.DM(nz - n, nz)) * h for Ji in J]
-    else:
+        Ms = [ca.vertcat(Ji, ca.DM(nz - n, nz)) * h for Ji in J]
+    else:  # all parts of the stack at once
+        n, nz = J.shape[-2:]
         dot, eye = np.matmul, np.eye(nz)
         M = np.zeros(J.shape[:-2] + (nz, nz))
         M[..., :n, :] = J * h
-        parts = [M[..., i, :, :] for i in range(J.shape[-3])]
-    out = None
-    for M in parts:
+        Ms = [M]
+    Ps = []
+    for M in Ms:
         M2 = dot(M, M)
         M3 = dot(M2, M)
         P = eye + M + M2 / 2 + M3 / 6 + dot(M3, M) / 24
@@ -165,7 +167,12 @@ def rk4_transition(J, h: float, steps: int):
             k >>= 1
             if k:
                 power = dot(power, power)
-        out = part if out is None else dot(part, out)
+        Ps.append(part)
+    if not casadi:
+        Ps = [Ps[0][..., i, :, :] for i in range(J.shape[-3])]
+    out = Ps[0]
+    for part in Ps[1:]:
+        out = dot(part, out)
     return out[:n, :] if casadi else out[..., :n, :]
 
 
