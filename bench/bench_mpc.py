@@ -4,6 +4,9 @@ Usage: ``python bench/bench_mpc.py [--controller rmpc] [--qp-solver daqp] [--sol
 [--repeat 3] [--no-plant]``. ``--controller`` times another linear MPC of the study instead
 (``ofmpc``, ``rmpc-sci``, ``rmpc-fci``; the chapter "Beyond the paper") in the same way, and
 ``--params FILE`` with the parameters of a file (``refrig tune``'s output).
+``--controller nmpc`` (or ``nmpc-of``) times the nonlinear MPC instead, in closed loop on the
+plant (it predicts with the plant's equations), and prints its median and worst step; target:
+median at most ``--max-median-ms`` (2 ms for these two).
 
 1. Step time: the RMPC runs the scenario's reference schedule in closed loop on its own
    identified prediction model (sampled exactly), so that only the controller costs time. One
@@ -27,7 +30,15 @@ from __future__ import annotations
 import argparse
 import sys
 
-from refrig.report.performance import machine_load, mpc_step_times, scenario_speed
+from refrig.report.performance import (
+    closed_loop_step_times,
+    machine_load,
+    mpc_step_times,
+    scenario_speed,
+)
+
+#: The controllers timed in closed loop on the plant, and their default target median (ms).
+NONLINEAR = {"nmpc": 2.0, "nmpc-of": 2.0}
 
 
 def _print_steps(res: dict) -> None:
@@ -37,10 +48,39 @@ def _print_steps(res: dict) -> None:
               f"{r['solver_median_ms']:.4f} ms; failures {r['failures']}")
 
 
+def _read_params(args) -> dict:
+    """The controller's parameters of ``--params`` (none without it)."""
+    if not args.params:
+        return {}
+    from refrig.benchmark.registry import controller_options
+    from refrig.control.parameters import read_params
+
+    print(f"parameters: {args.params}")
+    return read_params(args.params, args.controller, controller_options(args.controller))
+
+
+def _nonlinear(args) -> int:
+    """nmpc or nmpc-of: the step timing in closed loop on the plant."""
+    target = NONLINEAR[args.controller] if args.max_median_ms is None else args.max_median_ms
+    params = _read_params(args)
+    print(f"model: the plant's equations; scenario {args.scenario!r} in closed loop on the plant")
+    res = closed_loop_step_times(args.controller, args.scenario, args.repeat, **params)
+    for i, r in enumerate(res["runs"]):
+        print(f"run {i + 1}: {r['steps']} steps in {r['wall_s']:.2f} s; step median "
+              f"{r['median_ms']:.3f} ms, 90 % {r['p90_ms']:.3f} ms, max {r['max_ms']:.2f} ms; "
+              f"solver median {r['solver_median_ms']:.4f} ms; failures {r['failures']}")
+    print(f"{args.controller} step ({res['solver']}): median {res['median_ms']:.3f} ms, 90 % "
+          f"{res['p90_ms']:.3f} ms, worst {res['worst_ms']:.2f} ms, solver alone "
+          f"{res['solver_median_ms']:.4f} ms (target: median <= {target:g} ms)")
+    print(machine_load())
+    return 0 if res["median_ms"] <= target else 1
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--controller", choices=("rmpc", "ofmpc", "rmpc-sci", "rmpc-fci"),
-                        default="rmpc", help="the linear MPC to time (default: the paper's)")
+    parser.add_argument("--controller",
+                        choices=("rmpc", "ofmpc", "rmpc-sci", "rmpc-fci", *NONLINEAR),
+                        default="rmpc", help="the MPC to time (default: the paper's)")
     parser.add_argument("--solver", choices=("qp", "ipopt"), default="qp")
     parser.add_argument("--qp-solver", default="daqp")
     parser.add_argument("--repeat", type=int, default=3)
@@ -51,22 +91,21 @@ def main(argv=None) -> int:
     parser.add_argument("--params", default=None, metavar="FILE.toml",
                         help="the controller's parameters from a file (e.g. "
                              "data/results/tuning/rmpc-sci_best.toml)")
-    parser.add_argument("--max-median-ms", type=float, default=0.1)
+    parser.add_argument("--max-median-ms", type=float, default=None,
+                        help="target median step (default 0.1 ms; 2 ms for nmpc, nmpc-of)")
     parser.add_argument("--min-speed", type=float, default=2000.0)
     args = parser.parse_args(argv)
 
     print(machine_load())
+    if args.controller in NONLINEAR:
+        return _nonlinear(args)
+    if args.max_median_ms is None:
+        args.max_median_ms = 0.1
     print("model: identified (data/generated/models/identified_4th_order.json)")
     opts = {"qp_solver": args.qp_solver}
     if args.controller != "ofmpc":  # ofmpc has the QP path only
         opts["solver"] = args.solver
-    params = {}
-    if args.params:
-        from refrig.benchmark.registry import controller_options
-        from refrig.control.parameters import read_params
-
-        params = read_params(args.params, args.controller, controller_options(args.controller))
-        print(f"parameters: {args.params}")
+    params = _read_params(args)
     opts.update(params)
     res = mpc_step_times(scenario=args.scenario, repeat=args.repeat,
                          controller=args.controller, **opts)

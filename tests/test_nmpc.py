@@ -6,13 +6,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import pytest
 
 from refrig.benchmark.registry import make_controller
 from refrig.benchmark.runner import run_closed_loop
 from refrig.benchmark.scenario import load_scenario
-from refrig.control.nmpc import NonlinearMPC, interval_functions
+from refrig.control.nmpc import NonlinearMPC, interval_functions, rk4_transition
 from refrig.plant.equations import X_SCALE
 from refrig.plant.model import default_plant
 
@@ -40,8 +41,7 @@ def test_interval_is_the_plants_sample(funcs, point):
                                atol=1e-10 * X_SCALE.min())
 
 
-def test_sensitivities_match_finite_differences(funcs, point):
-    plant, x, u, d = point
+def _scaled_sensitivity_and_fd(funcs, x, u, d):
     _, S = funcs["G"](x, u, d)
     S = np.asarray(S)
     z = np.concatenate([x, u])
@@ -55,13 +55,48 @@ def test_sensitivities_match_finite_differences(funcs, point):
         fp = np.asarray(funcs["G"](zp[:14], zp[14:], d)[0]).ravel()
         fm = np.asarray(funcs["G"](zm[:14], zm[14:], d)[0]).ravel()
         fd[:, j] = (fp - fm) / (2 * h)
-    # compare in scaled units (states by their scales); central differences: error ~1e-6
-    Ss = S * scale[None, :] / X_SCALE[:, None]
-    fds = fd * scale[None, :] / X_SCALE[:, None]
+    # in scaled units (states by their scales)
+    return S * scale[None, :] / X_SCALE[:, None], fd * scale[None, :] / X_SCALE[:, None]
+
+
+def test_sensitivities_match_finite_differences(funcs, point):
+    plant, x, u, d = point
+    # at rest over the sample (the steady state's own inputs) the Jacobian is the same at every
+    # point of it, so the per-part Jacobians give the exact sensitivity: central differences'
+    # error ~1e-6
+    Ss, fds = _scaled_sensitivity_and_fd(funcs, x, plant.steady_state().u, d)
     np.testing.assert_allclose(Ss, fds, rtol=0, atol=1e-5 * max(1.0, np.abs(Ss).max()))
+    # after a step of the inputs (3 %, 2 Hz) the state moves fast within the sample and the
+    # Jacobian with it: two Jacobians per sample are second order in the sample, measured at
+    # 0.4 % of the largest entry here; 1 % bounds it
+    Ss, fds = _scaled_sensitivity_and_fd(funcs, x, u, d)
+    err = np.abs(Ss - fds).max() / np.abs(Ss).max()
+    assert 1e-4 < err < 1e-2  # approximate, and not exact by a mistake of the test
     # the output map and its Jacobian
     YJ = np.asarray(funcs["Y"](x))
     np.testing.assert_allclose(YJ[:, 0], plant.outputs(x), rtol=1e-12)
+
+
+def test_rk4_transition_is_rk4_on_the_linear_system():
+    rng = np.random.default_rng(3)
+    n, m, h, steps = 4, 2, 0.1, 6
+    parts = [rng.normal(size=(n, n + m)) for _ in range(2)]
+    # RK4 on dx/dt = Jx x + Ju u, one step at a time, for each column of [I; 0] and [0; I]
+    Z = np.eye(n + m)
+    for J in parts:
+        Ja = np.vstack([J, np.zeros((m, n + m))])
+        for _ in range(steps):
+            k1 = Ja @ Z
+            k2 = Ja @ (Z + h / 2 * k1)
+            k3 = Ja @ (Z + h / 2 * k2)
+            k4 = Ja @ (Z + h * k3)
+            Z = Z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    expected = Z[:n]
+    stacked = np.stack([np.stack(parts)] * 3)  # (3, parts, n, n + m): a stack at once
+    np.testing.assert_allclose(rk4_transition(stacked, h, steps), np.stack([expected] * 3),
+                               rtol=1e-12, atol=1e-12)
+    casadi = np.asarray(rk4_transition([ca.DM(J) for J in parts], h, steps))
+    np.testing.assert_allclose(casadi, expected, rtol=1e-12, atol=1e-12)
 
 
 def test_needs_the_scenario():

@@ -20,13 +20,20 @@ Diehl et al. 2005) of direct multiple shooting with a Gauss-Newton Hessian:
 1. the states are estimated by an extended Kalman filter on the same discretized model,
    started at the steady state of the initial inputs and disturbances;
 2. the dynamics are linearized on every shooting interval around the previous solution shifted
-   by one sample (the first node at the estimate); the interval maps and their sensitivities
-   ``∂x_{j+1}/∂(x_j, u_j)`` come from the plant's right-hand side and its Jacobian, compiled
-   once per process (CasADi JIT), propagated through the RK4 steps;
+   by one sample (the first node at the estimate): the N intervals are one call of compiled
+   code (the interval map :func:`interval_functions` mapped over the horizon, through
+   preallocated buffers), which returns each interval's end state by the plant's RK4 and the
+   right-hand side's Jacobian at two points of it; the sensitivities ``∂x_{j+1}/∂(x_j, u_j)``
+   are the same RK4 on the plant linearized there (:func:`rk4_transition`, all intervals at
+   once), a second-order approximation of the exact ones that costs two Jacobians per
+   interval instead of 48 (the exact ones made nine tenths of a step, about 20 ms);
 3. the linearized problem is condensed (the shooting gaps enter as constants) into a bounded
-   linear least-squares problem in the control moves, solved exactly by the bounded-variable
-   least-squares method (``scipy.optimize.lsq_linear``, BVLS), with a Levenberg-Marquardt
-   term ``lm`` on the moves for conditioning;
+   linear least-squares problem in the control moves, with a Levenberg-Marquardt term ``lm``
+   on the moves for conditioning, and solved exactly as the QP of its normal equations by
+   DAQP (:func:`solve_box_least_squares`; a dual active-set method for the 2N moves with
+   simple bounds). At this size (20 moves, 14 states, 10 intervals) a structure-exploiting
+   solver of the uncondensed problem gains nothing: condensing is a few small products, and
+   the QP takes microseconds against the model's evaluations, which are most of a step;
 4. the first control is applied, the trajectory kept as the next guess.
 
 If the step fails (non-finite numbers, a least-squares failure, or the model evaluated outside
@@ -127,6 +134,52 @@ def solve_box_least_squares(A, b, lm: float, lb, ub) -> np.ndarray:
     if flag != 1 or not np.all(np.isfinite(z)):
         raise ArithmeticError(f"the iteration's QP failed (DAQP exit flag {flag})")
     return z
+
+
+def condense(S, gaps, YJ, scale, r, M=None, v=None) -> tuple[np.ndarray, np.ndarray]:
+    """The linearized multiple-shooting problem as a least-squares problem in the moves alone.
+
+    With ``dx_{j+1} = A_j dx_j + B_j du_j + gap_j`` from ``dx_0 = 0`` (``[A_j, B_j] = S[j]``),
+    ``dx_{j+1} = M_j dU + v_j``; the residual of node ``j + 1`` is
+    ``scale_j (y_j + C_j dx_{j+1} - r)`` with ``[y_j, C_j] = YJ[j]``.
+
+    Parameters
+    ----------
+    S : ndarray (N, n, n + m)
+        The intervals' sensitivities.
+    gaps : ndarray (n, N)
+        End states of the intervals less the guess's next nodes.
+    YJ : ndarray (N, p, 1 + n)
+        Outputs and their Jacobians at the guess's nodes 1..N.
+    scale : ndarray (N, p, p)
+        Square roots of the nodes' weights.
+    r : ndarray (p,)
+        The reference the outputs track.
+    M, v : ndarray (N, n, m N) and (N, n), optional
+        Where to write ``M_j`` and ``v_j`` (new arrays if None).
+
+    Returns
+    -------
+    A, b : ndarray (p N, m N) and (p N,)
+        ``min |A dU - b|²`` is the problem (``dU`` interval by interval).
+    """
+    N, n, nm = S.shape
+    m = nm - n
+    M = np.zeros((N, n, m * N)) if M is None else M
+    v = np.zeros((N, n)) if v is None else v
+    M[0] = 0.0
+    M[0, :, 0:m] = S[0, :, n:]
+    v[0] = gaps[:, 0]
+    for j in range(1, N):
+        A = S[j, :, :n]
+        np.matmul(A, M[j - 1], out=M[j])
+        M[j, :, m * j:m * j + m] = S[j, :, n:]
+        np.matmul(A, v[j - 1], out=v[j])
+        v[j] += gaps[:, j]
+    Hx = YJ[:, :, 1:]
+    A_ls = (scale @ (Hx @ M)).reshape(-1, m * N)
+    resid = YJ[:, :, 0] + (Hx @ v[:, :, None])[:, :, 0] - r  # (N, p)
+    return A_ls, -(scale @ resid[:, :, None]).reshape(-1)
 
 
 #: Parts of a sample with a Jacobian of their own for the sensitivities (see
@@ -479,24 +532,11 @@ class NonlinearMPC:
         Xn, S = self._Xn, rk4_transition(self._J, self._h, self._substeps)
         Xbar[:, N] = Xn[:, N - 1]
         gaps = Xn - Xbar[:, 1:]
-        M, v = self._M, self._v
-        M[0] = 0.0
-        M[0, :, 0:2] = S[0, :, n:]
-        v[0] = gaps[:, 0]
-        for j in range(1, N):
-            A = S[j, :, :n]
-            np.matmul(A, M[j - 1], out=M[j])
-            M[j, :, 2 * j:2 * j + 2] = S[j, :, n:]
-            np.matmul(A, v[j - 1], out=v[j])
-            v[j] += gaps[:, j]
         self._in_y.reshape(N, n).T[:] = Xbar[:, 1:]
         self._run_ymap()
-        YJ = self._YJ  # (N, 2, 1 + n)
-        Hx = YJ[:, :, 1:]
+        self._last = (S, gaps)  # what bench/bench_nmpc_qp.py poses in the uncondensed form
         scale = self._node_weights[:, None, None] * self._sqrtW  # (N, 2, 2)
-        A_ls = (scale @ (Hx @ M)).reshape(2 * N, 2 * N)
-        resid = YJ[:, :, 0] + (Hx @ v[:, :, None])[:, :, 0] - r  # (N, 2)
-        b_ls = -(scale @ resid[:, :, None]).reshape(2 * N)
+        A_ls, b_ls = condense(S, gaps, self._YJ, scale, r, self._M, self._v)
         lb = (self.u_min[:, None] - Ubar).ravel(order="F")
         ub = (self.u_max[:, None] - Ubar).ravel(order="F")
         lb, ub = np.minimum(lb, 0.0), np.maximum(ub, 0.0)  # a guess outside the box is moved in

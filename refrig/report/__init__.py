@@ -43,7 +43,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "guideline_figures": ("plot_grid_heat",),
     "tuning_studies": ("OVERFIT_MAX", "RATIO_TARGET", "THIRTEEN_SCHEDULE_STUDIES", "StoredStudy",
                        "study_values", "targets_met", "thirteen_schedule_table"),
-    "performance": ("bench_module", "integrator_error", "load_peers", "machine_load",
+    "performance": ("bench_module", "closed_loop_step_times", "integrator_error", "load_peers", "machine_load",
                     "mpc_step_times", "peer_check", "peers_table", "plant_speed", "process_speed",
                     "scenario_speed", "staircase"),
     "reproducibility": ("chapter_wall_times", "machine", "pinned_packages"),

@@ -7,6 +7,8 @@ function repeats its measurement and reports the median over the repeats (and th
 
 * :func:`mpc_step_times`: one RMPC step (observer, conditional integral, QP, bookkeeping) in
   closed loop on its own prediction model, so that nothing but the controller costs time;
+* :func:`closed_loop_step_times`: one step of a controller that needs the plant's scenario
+  (``nmpc``, ``nmpc-of``), in closed loop on the plant;
 * :func:`plant_speed`: open-loop plant stepping against real time, and the steady-state reset;
 * :func:`integrator_error`: the plant's integrator against a tight reference solution;
 * :func:`scenario_speed`: a whole closed-loop scenario run inside a process;
@@ -21,6 +23,7 @@ from __future__ import annotations
 
 __all__ = [
     "bench_module",
+    "closed_loop_step_times",
     "integrator_error",
     "load_peers",
     "machine_load",
@@ -107,6 +110,41 @@ def mpc_step_times(model=None, scenario: str = "pid2018", repeat: int = 3,
            for k in ("median_ms", "p90_ms", "max_ms", "solver_median_ms")}
     out.update(steps=runs[-1]["steps"], failures=runs[-1]["failures"],
                solver=ctrl.summary()["solver"], runs=runs)
+    return out
+
+
+def closed_loop_step_times(controller: str = "nmpc", scenario: str = "pid2018",
+                           repeat: int = 3, **options) -> dict:
+    """Time of a controller's step in closed loop on the plant (for ``nmpc`` and ``nmpc-of``,
+    which predict with the plant's equations and measure the scenario's disturbances).
+
+    The controller is made once (its compiled functions built before the clock starts) and
+    runs the scenario ``repeat`` times on a plant built beforehand; a step is everything its
+    ``step`` does (for :meth:`refrig.control.nmpc.NonlinearMPC.step`: EKF, one real-time
+    iteration, bookkeeping). Returns the same figures as :func:`mpc_step_times` (ms), plus
+    the worst step over all runs and the wall time of each run (s).
+    """
+    from refrig.benchmark.registry import make_controller
+    from refrig.benchmark.runner import run_closed_loop
+    from refrig.benchmark.scenario import load_scenario
+    from refrig.plant.model import PlantSimulator
+
+    sc = load_scenario(scenario)
+    sim = PlantSimulator()
+    ctrl = make_controller(controller, **options)
+    runs = []
+    for _ in range(int(repeat)):
+        res = run_closed_loop(ctrl, sc, plant=sim)
+        t = np.array([h.step_time_s for h in ctrl.history]) * 1e3
+        s = np.array([h.solve_time_s for h in ctrl.history]) * 1e3
+        runs.append({"median_ms": float(np.median(t)), "p90_ms": float(np.percentile(t, 90)),
+                     "max_ms": float(t.max()), "solver_median_ms": float(np.nanmedian(s)),
+                     "steps": int(t.size), "failures": ctrl.n_failures,
+                     "wall_s": float(res.meta["wall_s"])})
+    out = {k: float(np.median([r[k] for r in runs]))
+           for k in ("median_ms", "p90_ms", "max_ms", "solver_median_ms")}
+    out.update(worst_ms=max(r["max_ms"] for r in runs), steps=runs[-1]["steps"],
+               failures=runs[-1]["failures"], solver=ctrl.summary()["solver"], runs=runs)
     return out
 
 
