@@ -79,8 +79,8 @@ def test_the_iteration_gives_the_recorded_first_controls(recorded):
         diffs.append(np.abs(U[:, 0] - recorded["u0"][i]))
     diffs = np.array(diffs)
     assert np.all(diffs.max(axis=0) <= U0_TOL), diffs.max(axis=0)
-    # and not by accident: most iterations agree to a tenth of that
-    assert np.all(np.median(diffs, axis=0) <= U0_TOL / 10), np.median(diffs, axis=0)
+    # and not by accident: most iterations agree to a tenth of the valve's tolerance
+    assert np.all(np.median(diffs, axis=0) <= 0.01), np.median(diffs, axis=0)
 
 
 def test_the_qp_failure_is_an_arithmetic_error():
