@@ -259,12 +259,13 @@ def interval_functions(plant: Plant) -> dict:
     f = plant.casadi_rhs
     y = plant.casadi_outputs
     xs, us, ds = ca.SX.sym("x", n), ca.SX.sym("u", 2), ca.SX.sym("d", 4)
-    # common subexpressions merged: the property fits share many terms; this halves the
-    # right-hand side's operations (the values change by rounding only)
-    fe = ca.cse(f(xs, us, ds))
+    # the right-hand side as the plant's (no rewriting such as ca.cse, which gained nothing
+    # compiled): the interval's end state is then the plant's sample to the last bit, and on
+    # the nominal plant the EKF's innovations are exactly 0
+    fe = f(xs, us, ds)
     rhs = ca.Function("nmpc_rhs", [xs, us, ds], [fe])
     jac = ca.Function("nmpc_jac", [xs, us, ds],
-                      [ca.densify(ca.cse(ca.jacobian(fe, ca.vertcat(xs, us))))])
+                      [ca.densify(ca.jacobian(fe, ca.vertcat(xs, us)))])
     h = plant.Ts_s / plant.substeps
     per_part = plant.substeps // SENSITIVITY_PARTS
     if per_part * SENSITIVITY_PARTS != plant.substeps or per_part % 2:
