@@ -68,7 +68,7 @@ def test_sensitivities_match_finite_differences(funcs, point):
     np.testing.assert_allclose(Ss, fds, rtol=0, atol=1e-5 * max(1.0, np.abs(Ss).max()))
     # after a step of the inputs (3 %, 2 Hz) the state moves fast within the sample and the
     # Jacobian with it: two Jacobians per sample are second order in the sample, measured at
-    # 0.4 % of the largest entry here; 1 % bounds it
+    # 0.65 % of the largest entry here; 1 % bounds it
     Ss, fds = _scaled_sensitivity_and_fd(funcs, x, u, d)
     err = np.abs(Ss - fds).max() / np.abs(Ss).max()
     assert 1e-4 < err < 1e-2  # approximate, and not exact by a mistake of the test

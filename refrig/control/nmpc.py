@@ -183,8 +183,12 @@ def condense(S, gaps, YJ, scale, r, M=None, v=None) -> tuple[np.ndarray, np.ndar
 
 
 #: Parts of a sample with a Jacobian of their own for the sensitivities (see
-#: :func:`interval_functions`): 2, the Jacobian after a quarter and three quarters of the
-#: substeps.
+#: :func:`interval_functions`): 2, the Jacobians after a quarter and three quarters of the
+#: substeps. On iterations recorded on pid2018 (every 20th sample of nmpc and nmpc-of, clean
+#: and noisy) one Jacobian at the middle moved the first control from the exact
+#: sensitivities' by up to 0.085 % and 0.15 Hz, two by up to 0.027 % and 0.047 Hz (the error
+#: falls as the square of a part's length); each Jacobian costs about a tenth of the sample's
+#: RK4.
 SENSITIVITY_PARTS = 2
 
 
@@ -234,14 +238,15 @@ def interval_functions(plant: Plant) -> dict:
 
     The state at the end of the sample is the plant's own RK4 (``substeps`` steps over
     ``Ts_s``, the same arithmetic as :meth:`refrig.plant.model.Plant.step_state`). Its
-    sensitivity is that of the same RK4 on the plant *linearized at the middle of the
-    sample* (the state after half the substeps, the inputs and disturbances held):
-    :func:`rk4_transition` of the Jacobian there (after ``substeps // 2`` substeps). This is the midpoint rule for the
-    variational equation, second order in the sample: it costs one Jacobian per sample
-    instead of one per RK4 stage (48 with 12 substeps), which made the exact sensitivities
-    nine tenths of an nmpc step. Its error against the exact sensitivity of the discrete map
-    is measured in ``tests/test_nmpc.py`` (a few 1e-3 of the largest entry at a step of the
-    inputs) and its effect on the controls in ``tests/test_nmpc_recorded.py``.
+    sensitivity is that of the same RK4 on the plant *linearized* within the sample: the
+    substeps are split into :data:`SENSITIVITY_PARTS` equal parts, each with the Jacobian at
+    its middle (the inputs and disturbances held), and :func:`rk4_transition` chains them.
+    This is the midpoint rule for the variational equation, second order in the sample and
+    exact when the state is at rest over it; it costs two Jacobians per sample instead of one
+    per RK4 stage (48 with 12 substeps), which made nine tenths of an nmpc step. Its error
+    against the exact sensitivity is measured in ``tests/test_nmpc.py`` (0.65 % of the largest
+    entry after a step of the inputs of 3 % and 2 Hz) and its effect on the controls in
+    ``tests/test_nmpc_recorded.py`` (at most 0.03 % and 0.05 Hz on recorded iterations).
 
     Returns
     -------
