@@ -68,10 +68,12 @@ def _nonlinear(args) -> int:
     for i, r in enumerate(res["runs"]):
         print(f"run {i + 1}: {r['steps']} steps in {r['wall_s']:.2f} s; step median "
               f"{r['median_ms']:.3f} ms, 90 % {r['p90_ms']:.3f} ms, max {r['max_ms']:.2f} ms; "
-              f"solver median {r['solver_median_ms']:.4f} ms; failures {r['failures']}")
+              f"CPU median {r['cpu_median_ms']:.3f} ms; solver median "
+              f"{r['solver_median_ms']:.4f} ms; failures {r['failures']}")
     print(f"{args.controller} step ({res['solver']}): median {res['median_ms']:.3f} ms, 90 % "
-          f"{res['p90_ms']:.3f} ms, worst {res['worst_ms']:.2f} ms, solver alone "
-          f"{res['solver_median_ms']:.4f} ms (target: median <= {target:g} ms)")
+          f"{res['p90_ms']:.3f} ms, worst {res['worst_ms']:.2f} ms, CPU median "
+          f"{res['cpu_median_ms']:.3f} ms, solver alone {res['solver_median_ms']:.4f} ms "
+          f"(target: median <= {target:g} ms)")
     print(machine_load())
     return 0 if res["median_ms"] <= target else 1
 

@@ -122,7 +122,9 @@ def closed_loop_step_times(controller: str = "nmpc", scenario: str = "pid2018",
     runs the scenario ``repeat`` times on a plant built beforehand; a step is everything its
     ``step`` does (for :meth:`refrig.control.nmpc.NonlinearMPC.step`: EKF, one real-time
     iteration, bookkeeping). Returns the same figures as :func:`mpc_step_times` (ms), plus
-    the worst step over all runs and the wall time of each run (s).
+    the median CPU time of a step in this thread (``cpu_median_ms``; on a loaded machine the
+    wall time also counts the waits for a core), the worst step over all runs and the wall
+    time of each run (s).
     """
     from refrig.benchmark.registry import make_controller
     from refrig.benchmark.runner import run_closed_loop
@@ -132,17 +134,28 @@ def closed_loop_step_times(controller: str = "nmpc", scenario: str = "pid2018",
     sc = load_scenario(scenario)
     sim = PlantSimulator()
     ctrl = make_controller(controller, **options)
+    step, cpu = ctrl.step, []
+
+    def timed_step(*args):  # the step's CPU time in this thread: less sensitive to other load
+        t0 = time.thread_time()
+        u = step(*args)
+        cpu.append(time.thread_time() - t0)
+        return u
+
+    ctrl.step = timed_step
     runs = []
     for _ in range(int(repeat)):
+        cpu.clear()
         res = run_closed_loop(ctrl, sc, plant=sim)
         t = np.array([h.step_time_s for h in ctrl.history]) * 1e3
         s = np.array([h.solve_time_s for h in ctrl.history]) * 1e3
         runs.append({"median_ms": float(np.median(t)), "p90_ms": float(np.percentile(t, 90)),
                      "max_ms": float(t.max()), "solver_median_ms": float(np.nanmedian(s)),
+                     "cpu_median_ms": float(np.median(cpu) * 1e3),
                      "steps": int(t.size), "failures": ctrl.n_failures,
                      "wall_s": float(res.meta["wall_s"])})
     out = {k: float(np.median([r[k] for r in runs]))
-           for k in ("median_ms", "p90_ms", "max_ms", "solver_median_ms")}
+           for k in ("median_ms", "p90_ms", "max_ms", "solver_median_ms", "cpu_median_ms")}
     out.update(worst_ms=max(r["max_ms"] for r in runs), steps=runs[-1]["steps"],
                failures=runs[-1]["failures"], solver=ctrl.summary()["solver"], runs=runs)
     return out
