@@ -177,3 +177,14 @@ def test_offset_free_tracks_on_a_mismatched_plant():
         # segments its residual error is a few hundredths; 0.05 is twice what was measured
         assert abs((tail["r1"] - tail["y1"]).mean()) < 0.05, t_end
         assert abs((tail["r2"] - tail["y2"]).mean()) < 0.05, t_end
+
+
+def test_closed_loop_step_times_counts_every_step():
+    from refrig.report.performance import closed_loop_step_times
+
+    res = closed_loop_step_times("nmpc", scenario=str(SHORT), repeat=2)
+    steps = len(load_scenario(SHORT).references())
+    assert len(res["runs"]) == 2 and all(r["steps"] == steps for r in res["runs"])
+    assert res["failures"] == 0 and res["solver"] == "rti/daqp"
+    assert 0 < res["solver_median_ms"] < res["median_ms"] <= res["worst_ms"]
+    assert 0 < res["cpu_median_ms"]
