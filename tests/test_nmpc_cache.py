@@ -21,7 +21,7 @@ from refrig.plant.signals import D0, U0
 
 
 def _key(plant) -> str:
-    return compiled.artefact_key(nmpc.sensitivity_key_parts(plant), nmpc.NMPC_ARTEFACTS)
+    return compiled.artefact_key(nmpc.functions_key_parts(plant), nmpc.NMPC_ARTEFACTS)
 
 
 def test_the_key_changes_with_the_plant_and_with_the_code_of_the_functions(monkeypatch):
@@ -34,34 +34,36 @@ def test_the_key_changes_with_the_plant_and_with_the_code_of_the_functions(monke
         monkeypatch.setattr(plant, "_key_parts", lambda change=change: {**parts, **change})
         assert _key(plant) != key
     monkeypatch.undo()
-    original = nmpc._sensitivity_functions
+    original = nmpc._nmpc_functions
 
     def other_functions(plant):  # other code writing the functions
         return original(plant)
 
-    monkeypatch.setattr(nmpc, "_sensitivity_functions", other_functions)
+    monkeypatch.setattr(nmpc, "_nmpc_functions", other_functions)
     assert _key(plant) != key
 
 
 def test_the_compiled_functions_equal_the_interpreted_ones_bit_for_bit():
     plant = default_plant()
-    cached = nmpc.compiled_sensitivities(plant)
+    cached = nmpc.compiled_functions(plant)
     assert all(f.class_name() == "External" for f in cached.values())
-    symbolic = nmpc._sensitivity_functions(plant)
+    symbolic = nmpc._nmpc_functions(plant)
     x = plant.steady_state().x
     rng = np.random.default_rng(3)
     for _ in range(3):
         u = U0 + rng.uniform(-3.0, 3.0, 2)
         for name, f in cached.items():
-            np.testing.assert_array_equal(np.asarray(f(x, u, D0)),
-                                          np.asarray(symbolic[name](x, u, D0)))
+            got, want = f.call([x, u, D0]), symbolic[name].call([x, u, D0])
+            assert len(got) == len(want) == f.n_out()
+            for a, b in zip(got, want, strict=True):
+                np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
 def test_a_new_process_takes_nmpc_from_the_cache(tmp_path):
     """With the plant and nmpc compiled, a new process makes nmpc without compiling anything
     and without building the plant's equations (which compiling needs)."""
     plant = default_plant()
-    nmpc.compiled_sensitivities(plant)  # built here if it is not yet
+    nmpc.compiled_functions(plant)  # built here if it is not yet
     copy_cache(tmp_path, plant, {nmpc.NMPC_ARTEFACTS: _key(plant)})
     code = ("import sys, warnings; warnings.simplefilter('error')\n"
             "from refrig.control.nmpc import NonlinearMPC\n"

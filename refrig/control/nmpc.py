@@ -20,13 +20,21 @@ Diehl et al. 2005) of direct multiple shooting with a Gauss-Newton Hessian:
 1. the states are estimated by an extended Kalman filter on the same discretized model,
    started at the steady state of the initial inputs and disturbances;
 2. the dynamics are linearized on every shooting interval around the previous solution shifted
-   by one sample (the first node at the estimate); the interval maps and their sensitivities
-   ``∂x_{j+1}/∂(x_j, u_j)`` come from the plant's right-hand side and its Jacobian, compiled
-   once and cached on disk (:func:`compiled_sensitivities`), propagated through the RK4 steps;
+   by one sample (the first node at the estimate): the N intervals are one call of compiled
+   code (the interval map :func:`interval_functions` mapped over the horizon, through
+   preallocated buffers), which returns each interval's end state by the plant's RK4 and the
+   right-hand side's Jacobian at two points of it, compiled to C once and cached on disk
+   (:func:`compiled_functions`); the sensitivities ``∂x_{j+1}/∂(x_j, u_j)``
+   are the same RK4 on the plant linearized there (:func:`rk4_transition`, all intervals at
+   once), a second-order approximation of the exact ones that costs two Jacobians per
+   interval instead of 48 (the exact ones made nine tenths of a step, about 20 ms);
 3. the linearized problem is condensed (the shooting gaps enter as constants) into a bounded
-   linear least-squares problem in the control moves, solved exactly by the bounded-variable
-   least-squares method (``scipy.optimize.lsq_linear``, BVLS), with a Levenberg-Marquardt
-   term ``lm`` on the moves for conditioning;
+   linear least-squares problem in the control moves, with a Levenberg-Marquardt term ``lm``
+   on the moves for conditioning, and solved exactly as the QP of its normal equations by
+   DAQP (:func:`solve_box_least_squares`; a dual active-set method for the 2N moves with
+   simple bounds). At this size (20 moves, 14 states, 10 intervals) a structure-exploiting
+   solver of the uncondensed problem gains nothing: condensing is a few small products, and
+   the QP takes microseconds against the model's evaluations, which are most of a step;
 4. the first control is applied, the trajectory kept as the next guess.
 
 If the step fails (non-finite numbers, a least-squares failure, or the model evaluated outside
@@ -57,7 +65,6 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from scipy.optimize import lsq_linear
 
 import refrig.plant.compiled as _artefacts
 from refrig.control._common import StepRecord, diag_weight, run_summary
@@ -72,50 +79,79 @@ _D = NMPC_OPTIONS.defaults()
 #: Interval maps per plant object (their compiled parts cached on disk: one build per machine).
 _FUNCTIONS: dict[int, tuple[Plant, dict]] = {}
 
-
-#: nmpc's compiled functions (:mod:`refrig.plant.compiled`): one library, optimised as
-#: CasADi's JIT compiled them before they were cached (``-O1``).
+#: nmpc's compiled functions (:mod:`refrig.plant.compiled`): one library, at the optimisation
+#: level CasADi's JIT compiled them with before they were cached (``-O1``; the cache's own flags
+#: add ``-fno-math-errno``, as the JIT's did).
 NMPC_ARTEFACTS = _artefacts.Kind("nmpc", {"functions": "-O1"}, "compiled nmpc functions",
                                  "refrig.control.nmpc")
 
 
-def _sensitivity_functions(plant: Plant) -> dict[str, ca.Function]:
-    """The plant's right-hand side and outputs with their Jacobians, symbolic (the plant's
-    equations are built for them: seconds)."""
+def _nmpc_functions(plant: Plant) -> dict[str, ca.Function]:
+    """The two functions nmpc compiles, symbolic (the plant's equations are built for them:
+    seconds): ``nmpc_interval``, ``(x, u, d) -> (x_next, [J_1 ... J_P])``, one sample by the
+    plant's own RK4 with the right-hand side's Jacobian ``∂f/∂(x, u)`` at the middle of each of
+    its :data:`SENSITIVITY_PARTS` parts; ``nmpc_outputs``, ``(x, u, d) -> [y, ∂y/∂x]``.
+
+    Raises
+    ------
+    ValueError
+        If the plant's substeps are not an even multiple of :data:`SENSITIVITY_PARTS`.
+    """
     n = N_STATES
     xs, us, ds = ca.SX.sym("x", n), ca.SX.sym("u", 2), ca.SX.sym("d", 4)
+    # the right-hand side as the plant's (no rewriting such as ca.cse, which gained nothing
+    # compiled): the interval's end state is then the plant's sample to the last bit, and on
+    # the nominal plant the EKF's innovations are exactly 0
     fe = plant.casadi_rhs(xs, us, ds)
+    rhs = ca.Function("nmpc_rhs", [xs, us, ds], [fe])
+    jac = ca.Function("nmpc_jac", [xs, us, ds],
+                      [ca.densify(ca.jacobian(fe, ca.vertcat(xs, us)))])
+    h = plant.Ts_s / plant.substeps
+    per_part = plant.substeps // SENSITIVITY_PARTS
+    if per_part * SENSITIVITY_PARTS != plant.substeps or per_part % 2:
+        raise ValueError(f"nmpc needs the plant's substeps ({plant.substeps}) to be an even "
+                         f"multiple of {SENSITIVITY_PARTS}")
+    at = [per_part * i + per_part // 2 for i in range(SENSITIVITY_PARTS)]
+    x, u, d = ca.MX.sym("x", n), ca.MX.sym("u", 2), ca.MX.sym("d", 4)
+    xk, J = x, []
+    for i in range(plant.substeps):
+        if i in at:
+            J.append(jac(xk, u, d))
+        k1 = rhs(xk, u, d)
+        k2 = rhs(xk + h / 2 * k1, u, d)
+        k3 = rhs(xk + h / 2 * k2, u, d)
+        k4 = rhs(xk + h * k3, u, d)
+        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     ye = plant.casadi_outputs(xs)
     return {
-        "nmpc_f_jac": ca.Function("nmpc_f_jac", [xs, us, ds],
-                                  [ca.horzcat(fe, ca.jacobian(fe, ca.vertcat(xs, us)))]),
-        "nmpc_y_jac": ca.Function("nmpc_y_jac", [xs, us, ds],
-                                  [ca.horzcat(ye, ca.jacobian(ye, xs))]),
+        "nmpc_interval": ca.Function("nmpc_interval", [x, u, d], [xk, ca.horzcat(*J)]),
+        "nmpc_outputs": ca.Function("nmpc_outputs", [xs, us, ds],
+                                    [ca.densify(ca.horzcat(ye, ca.jacobian(ye, xs)))]),
     }
 
 
-def sensitivity_key_parts(plant: Plant) -> dict:
+def functions_key_parts(plant: Plant) -> dict:
     """What nmpc's compiled functions depend on: the plant's equations (the parts of the
     plant's own compiled key: sources, parameters, property fits, integrator) and the code
-    that writes the functions. (The generated C code is not hashed: writing it needs the
-    plant's symbolic equations, seconds that a process with the artefact cached never
-    spends.)"""
-    source = inspect.getsource(_sensitivity_functions)
-    return {"plant": plant._key_parts(),
+    that writes the functions, with the number of parts it splits a sample into. (The
+    generated C code is not hashed: writing it needs the plant's symbolic equations, seconds
+    that a process with the artefact cached never spends.)"""
+    source = inspect.getsource(_nmpc_functions)
+    return {"plant": plant._key_parts(), "parts": SENSITIVITY_PARTS,
             "functions": hashlib.sha256(source.encode()).hexdigest()}
 
 
-def compiled_sensitivities(plant: Plant) -> dict[str, ca.Function]:
-    """``_sensitivity_functions`` compiled to C, from refrig's cache of compiled code
-    (built once, checked at every load: :mod:`refrig.plant.compiled`), or interpreted if no
-    compiler works or the cache cannot be used (one warning line)."""
-    parts = sensitivity_key_parts(plant)
+def compiled_functions(plant: Plant) -> dict[str, ca.Function]:
+    """``_nmpc_functions`` compiled to C, from refrig's cache of compiled code (built once,
+    checked at every load: :mod:`refrig.plant.compiled`), or interpreted if no compiler works
+    or the cache cannot be used (one warning line)."""
+    parts = functions_key_parts(plant)
     key = _artefacts.artefact_key(parts, NMPC_ARTEFACTS)
-    names = ("nmpc_f_jac", "nmpc_y_jac")
+    names = ("nmpc_interval", "nmpc_outputs")
     loaded = _artefacts.load(key, names, NMPC_ARTEFACTS)
     if loaded is not None:
         return loaded[0]
-    funcs = _sensitivity_functions(plant)
+    funcs = _nmpc_functions(plant)
     try:
         return _artefacts.build(key, {"functions": [funcs[n] for n in names]}, {}, parts,
                                 kind=NMPC_ARTEFACTS)[0]
@@ -125,43 +161,174 @@ def compiled_sensitivities(plant: Plant) -> dict[str, ca.Function]:
         return funcs
 
 
+#: DAQP's settings for the iteration's QP: the primal tolerance of the linear MPCs'
+#: (:data:`refrig.control.ocp.DAQP_OPTIONS`), far below the inputs' resolution.
+DAQP_SETTINGS = {"primal_tol": 1e-10}
+
+
+def solve_box_least_squares(A, b, lm: float, lb, ub) -> np.ndarray:
+    """``argmin |A z - b|² + lm |z|²`` over ``lb <= z <= ub``, by DAQP on its normal equations.
+
+    The QP ``1/2 z' (A'A + lm I) z - (A'b)' z`` with simple bounds, solved exactly (to
+    rounding) by DAQP's dual active-set method from a cold start; the Hessian is positive
+    definite for ``lm > 0`` (for ``lm = 0`` DAQP's proximal iterations handle a singular
+    one).
+
+    Raises
+    ------
+    ArithmeticError
+        If DAQP reports no optimal solution or returns non-finite numbers.
+    """
+    import daqp
+
+    H = A.T @ A
+    if lm > 0:
+        H[np.diag_indices_from(H)] += lm
+    f = -(A.T @ b)
+    settings = DAQP_SETTINGS if lm > 0 else {**DAQP_SETTINGS, "eps_prox": 1e-6}
+    z, _fval, flag, _info = daqp.solve(H, f, np.zeros((0, f.size)), np.asarray(ub, float),
+                                       np.asarray(lb, float), **settings)
+    z = np.asarray(z, dtype=float)
+    if flag != 1 or not np.all(np.isfinite(z)):
+        raise ArithmeticError(f"the iteration's QP failed (DAQP exit flag {flag})")
+    return z
+
+
+def condense(S, gaps, YJ, scale, r, M=None, v=None) -> tuple[np.ndarray, np.ndarray]:
+    """The linearized multiple-shooting problem as a least-squares problem in the moves alone.
+
+    With ``dx_{j+1} = A_j dx_j + B_j du_j + gap_j`` from ``dx_0 = 0`` (``[A_j, B_j] = S[j]``),
+    ``dx_{j+1} = M_j dU + v_j``; the residual of node ``j + 1`` is
+    ``scale_j (y_j + C_j dx_{j+1} - r)`` with ``[y_j, C_j] = YJ[j]``.
+
+    Parameters
+    ----------
+    S : ndarray (N, n, n + m)
+        The intervals' sensitivities.
+    gaps : ndarray (n, N)
+        End states of the intervals less the guess's next nodes.
+    YJ : ndarray (N, p, 1 + n)
+        Outputs and their Jacobians at the guess's nodes 1..N.
+    scale : ndarray (N, p, p)
+        Square roots of the nodes' weights.
+    r : ndarray (p,)
+        The reference the outputs track.
+    M, v : ndarray (N, n, m N) and (N, n), optional
+        Where to write ``M_j`` and ``v_j`` (new arrays if None).
+
+    Returns
+    -------
+    A, b : ndarray (p N, m N) and (p N,)
+        ``min |A dU - b|²`` is the problem (``dU`` interval by interval).
+    """
+    N, n, nm = S.shape
+    m = nm - n
+    M = np.zeros((N, n, m * N)) if M is None else M
+    v = np.zeros((N, n)) if v is None else v
+    M[0] = 0.0
+    M[0, :, 0:m] = S[0, :, n:]
+    v[0] = gaps[:, 0]
+    for j in range(1, N):
+        A = S[j, :, :n]
+        np.matmul(A, M[j - 1], out=M[j])
+        M[j, :, m * j:m * j + m] = S[j, :, n:]
+        np.matmul(A, v[j - 1], out=v[j])
+        v[j] += gaps[:, j]
+    Hx = YJ[:, :, 1:]
+    A_ls = (scale @ (Hx @ M)).reshape(-1, m * N)
+    resid = YJ[:, :, 0] + (Hx @ v[:, :, None])[:, :, 0] - r  # (N, p)
+    return A_ls, -(scale @ resid[:, :, None]).reshape(-1)
+
+
+#: Parts of a sample with a Jacobian of their own for the sensitivities (see
+#: :func:`interval_functions`): 2, the Jacobians after a quarter and three quarters of the
+#: substeps. On iterations recorded on pid2018 (every 20th sample of nmpc and nmpc-of, clean
+#: and noisy) one Jacobian at the middle moved the first control from the exact
+#: sensitivities' by up to 0.085 % and 0.15 Hz, two by up to 0.027 % and 0.047 Hz (the error
+#: falls as the square of a part's length); each Jacobian costs about a tenth of the sample's
+#: RK4.
+SENSITIVITY_PARTS = 2
+
+
+def rk4_transition(J, h: float, steps: int):
+    """The sensitivity ``∂x_end/∂(x_0, u)`` (n, n + m) of RK4 steps of length ``h`` on the
+    linear system ``dx/dt = J_i [x; u]`` with ``u`` held, ``steps`` steps for each ``J_i``.
+
+    With the augmented matrix ``M = h [[J_x, J_u], [0, 0]]`` one RK4 step maps ``[x; u]`` by
+    ``P = I + M + M²/2 + M³/6 + M⁴/24`` (exactly, for a linear system), so a part maps by
+    ``P^steps`` (repeated squaring) and the result is the first n rows of the parts'
+    product, the first part rightmost. ``J`` is a list of CasADi matrices (n, n + m), or a
+    NumPy array (..., parts, n, n + m): a stack of them is done at once."""
+    casadi = isinstance(J, list)
+    if casadi:  # the parts one after the other
+        n, nz = J[0].shape
+        dot, eye = ca.mtimes, ca.DM.eye(nz)
+        Ms = [ca.vertcat(Ji, ca.DM(nz - n, nz)) * h for Ji in J]
+    else:  # all parts of the stack at once
+        n, nz = J.shape[-2:]
+        dot, eye = np.matmul, np.eye(nz)
+        M = np.zeros(J.shape[:-2] + (nz, nz))
+        M[..., :n, :] = J * h
+        Ms = [M]
+    Ps = []
+    for M in Ms:
+        M2 = dot(M, M)
+        M3 = dot(M2, M)
+        P = eye + M + M2 / 2 + M3 / 6 + dot(M3, M) / 24
+        part, power, k = None, P, int(steps)
+        while k:
+            if k & 1:
+                part = power if part is None else dot(part, power)
+            k >>= 1
+            if k:
+                power = dot(power, power)
+        Ps.append(part)
+    if not casadi:
+        Ps = [Ps[0][..., i, :, :] for i in range(J.shape[-3])]
+    out = Ps[0]
+    for part in Ps[1:]:
+        out = dot(part, out)
+    return out[:n, :] if casadi else out[..., :n, :]
+
+
 def interval_functions(plant: Plant) -> dict:
-    """CasADi functions of one sample of ``plant`` with forward sensitivities.
+    """CasADi functions of one sample of ``plant`` with its sensitivities, compiled once.
+
+    The state at the end of the sample is the plant's own RK4 (``substeps`` steps over
+    ``Ts_s``, the same arithmetic as :meth:`refrig.plant.model.Plant.step_state`). Its
+    sensitivity is that of the same RK4 on the plant *linearized* within the sample: the
+    substeps are split into :data:`SENSITIVITY_PARTS` equal parts, each with the Jacobian at
+    its middle (the inputs and disturbances held), and :func:`rk4_transition` chains them.
+    This is the midpoint rule for the variational equation, second order in the sample and
+    exact when the state is at rest over it; it costs two Jacobians per sample instead of one
+    per RK4 stage (48 with 12 substeps), which made nine tenths of an nmpc step. Its error
+    against the exact sensitivity is measured in ``tests/test_nmpc.py`` (0.65 % of the largest
+    entry after a step of the inputs of 3 % and 2 Hz) and its effect on the controls in
+    ``tests/test_nmpc_recorded.py`` (at most 0.03 % and 0.05 Hz on recorded iterations).
 
     Returns
     -------
     dict
-        ``'G'``: ``(x, u, d) -> (x_next, S)`` with ``S = ∂x_next/∂(x, u)`` (n, n + 2), the
-        plant's RK4 over ``Ts_s`` with ``substeps`` steps; ``'Gmap'``: the same mapped over
-        columns; ``'Y'``: ``x -> [y, ∂y/∂x]`` (2, 1 + n).
+        ``'F'``: ``(x, u, d) -> (x_next, J)``, compiled, with ``J = ∂f/∂(x, u)`` (n, n + 2)
+        at the middle of the sample; ``'G'``: ``(x, u, d) -> (x_next, S)`` with
+        ``S = rk4_transition(J, h, substeps) ≈ ∂x_next/∂(x, u)`` (n, n + 2); ``'Y'``:
+        ``x -> [y, ∂y/∂x]`` (2, 1 + n), compiled; ``'h'`` and ``'substeps'``: the RK4 step
+        (s) and their number.
     """
     key = id(plant)
     if key in _FUNCTIONS and _FUNCTIONS[key][0] is plant:
         return _FUNCTIONS[key][1]
     n = N_STATES
-    compiled = compiled_sensitivities(plant)
-    fj, yj = compiled["nmpc_f_jac"], compiled["nmpc_y_jac"]
-    x, u, d = ca.MX.sym("x", n), ca.MX.sym("u", 2), ca.MX.sym("d", 4)
-    E = ca.DM(np.hstack([np.zeros((2, n)), np.eye(2)]))
-    S = ca.MX(ca.DM(np.hstack([np.eye(n), np.zeros((n, 2))])))
+    compiled = compiled_functions(plant)
+    F, yj = compiled["nmpc_interval"], compiled["nmpc_outputs"]
     h = plant.Ts_s / plant.substeps
-    xk = x
-
-    def stage(xa, Sa):
-        out = fj(xa, u, d)
-        k, J = out[:, 0], out[:, 1:]
-        return k, ca.mtimes(J[:, :n], Sa) + ca.mtimes(J[:, n:], E)
-
-    for _ in range(plant.substeps):
-        k1, s1 = stage(xk, S)
-        k2, s2 = stage(xk + h / 2 * k1, S + h / 2 * s1)
-        k3, s3 = stage(xk + h / 2 * k2, S + h / 2 * s2)
-        k4, s4 = stage(xk + h * k3, S + h * s3)
-        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        S = S + h / 6 * (s1 + 2 * s2 + 2 * s3 + s4)
-    G = ca.Function("nmpc_interval", [x, u, d], [xk, S])
-    Y = ca.Function("nmpc_outputs", [x], [yj(x, ca.DM.zeros(2), ca.DM.zeros(4))])
-    funcs = {"G": G, "Y": Y}
+    per_part = plant.substeps // SENSITIVITY_PARTS
+    x, u, d = ca.MX.sym("x", n), ca.MX.sym("u", 2), ca.MX.sym("d", 4)
+    x_next, J = F(x, u, d)
+    G = ca.Function("nmpc_interval_sensitivity", [x, u, d],
+                    [x_next, rk4_transition(ca.horzsplit(J, n + 2), h, per_part)])
+    Y = ca.Function("nmpc_outputs_x", [x], [yj(x, ca.DM.zeros(2), ca.DM.zeros(4))])
+    funcs = {"F": F, "G": G, "Y": Y, "h": h, "substeps": per_part}
     _FUNCTIONS[key] = (plant, funcs)
     return funcs
 
@@ -236,9 +403,9 @@ class NonlinearMPC:
         #: the estimated output biases: 2 in the offset-free form, none in the plain one
         self._n_bias = 2 if self._offset_free else 0
         funcs = interval_functions(self.plant)
-        self._G, self._Y = funcs["G"], funcs["Y"]
-        self._Gmap = self._G.map(self.N)
-        self._Ymap = self._Y.map(self.N)
+        self._F, self._Y = funcs["F"], funcs["Y"]
+        self._h, self._substeps = funcs["h"], funcs["substeps"]
+        self._bind_buffers()
         self._Q = np.diag(np.concatenate([(self.ekf_q * X_SCALE) ** 2,
                                           sigma_dy[:self._n_bias] ** 2]))
         self._R = np.diag(np.asarray(self.ekf_r, dtype=float) ** 2)
@@ -277,7 +444,7 @@ class NonlinearMPC:
             y0 = np.asarray(y0, dtype=float).ravel()
             if y0.shape != (2,) or not np.all(np.isfinite(y0)):
                 raise ValueError(f"y0 must be 2 finite numbers, got {y0}")
-            self._dy_hat = y0 - np.asarray(self._Y(self._x_hat))[:, 0]
+            self._dy_hat = y0 - self._outputs(self._x_hat)[:, 0]
         self._P = self._initial_covariance()
         self._u_prev = u0.copy()
         self._d_prev = self._disturbances[0].copy()
@@ -303,18 +470,72 @@ class NonlinearMPC:
                            else P[n:, n:])
         return out
 
+    def _bind_buffers(self) -> None:
+        """Preallocated arrays that the compiled functions read and write through CasADi
+        buffers (no conversion or allocation per call): the N intervals of the horizon in one
+        call of the mapped interval map, the output maps at the N nodes in one call, and the
+        single interval of the EKF. The intervals' sensitivities are formed from their
+        Jacobians by :func:`rk4_transition`, all N at once."""
+        n, N = N_STATES, self.N
+
+        def bind(fn, ins, outs):
+            buf, run = fn.buffer()
+            for i, a in enumerate(ins):
+                buf.set_arg(i, memoryview(a))
+            for i, a in enumerate(outs):
+                buf.set_res(i, memoryview(a))
+            self._buffers.append(buf)  # kept alive with the arrays it points to
+            return run
+
+        self._buffers = []
+        # column-major (n, N) blocks as flat arrays, seen through their transposed views
+        self._in_x, self._in_u, self._in_d = np.zeros(n * N), np.zeros(2 * N), np.zeros(4 * N)
+        k = SENSITIVITY_PARTS
+        self._out_x, self._out_J = np.zeros(n * N), np.zeros(n * (n + 2) * k * N)
+        self._run_map = bind(self._F.map(N), (self._in_x, self._in_u, self._in_d),
+                             (self._out_x, self._out_J))
+        self._in_y, self._out_y = np.zeros(n * N), np.zeros(2 * (1 + n) * N)
+        self._run_ymap = bind(self._Y.map(N), (self._in_y,), (self._out_y,))
+        self._in1 = (np.zeros(n), np.zeros(2), np.zeros(4))
+        self._out1 = (np.zeros(n), np.zeros(n * (n + 2) * k))
+        self._run_one = bind(self._F, self._in1, self._out1)
+        self._y1_out = np.zeros(2 * (1 + n))
+        self._run_y1 = bind(self._Y, (self._in1[0],), (self._y1_out,))
+        # views: interval j's end state, Jacobian (n, n + 2) and node outputs (2, 1 + n)
+        self._Xn = self._out_x.reshape(N, n).T
+        self._J = self._out_J.reshape(N, k, n + 2, n).transpose(0, 1, 3, 2)
+        self._YJ = self._out_y.reshape(N, 1 + n, 2).transpose(0, 2, 1)
+        self._M = np.zeros((N, n, 2 * N))  # ∂x_{j+1}/∂(du_0..du_{N-1}) of the condensed form
+        self._v = np.zeros((N, n))  # x_{j+1} - xbar_{j+1} at du = 0 (the gaps carried on)
+        self._eye_lm = np.sqrt(self.lm) * np.eye(2 * N)
+
+    def _interval(self, x, u, d) -> tuple[np.ndarray, np.ndarray]:
+        """One sample from ``x``: the end state (n,) and its sensitivity (n, n + 2), views of
+        the buffers (overwritten by the next call)."""
+        for a, v in zip(self._in1, (x, u, d)):
+            a[:] = v
+        self._run_one()
+        J = self._out1[1].reshape(SENSITIVITY_PARTS, N_STATES + 2, N_STATES).transpose(0, 2, 1)
+        return self._out1[0], rk4_transition(J, self._h, self._substeps)
+
+    def _outputs(self, x) -> np.ndarray:
+        """``[y, ∂y/∂x]`` (2, 1 + n) at ``x`` (a view of the buffer)."""
+        self._in1[0][:] = x
+        self._run_y1()
+        return self._y1_out.reshape(1 + N_STATES, 2).T
+
     def _ekf(self, y) -> None:
         """Predict with the input held over the last sample, then correct with ``y``: the EKF
         on the states and, in the offset-free form, the output biases (``y = h(x) + d_y``)."""
         n, m = N_STATES, self._n_bias
         if not self._first:
-            x_pred, S = self._G(self._x_hat, self._u_prev, self._d_prev)
+            x_pred, S = self._interval(self._x_hat, self._u_prev, self._d_prev)
             A = np.eye(n + m)
-            A[:n, :n] = np.asarray(S)[:, :n]
+            A[:n, :n] = S[:, :n]
             self._P = A @ self._P @ A.T + self._Q
-            self._x_hat = np.asarray(x_pred).ravel()
+            self._x_hat = x_pred.copy()
         self._first = False
-        YJ = np.asarray(self._Y(self._x_hat))
+        YJ = self._outputs(self._x_hat)
         H = np.hstack([YJ[:, 1:], np.eye(2)[:, :m]])
         innov = y - YJ[:, 0] - self._dy_hat
         Sinn = H @ self._P @ H.T + self._R
@@ -325,54 +546,46 @@ class NonlinearMPC:
         IKH = np.eye(n + m) - K @ H
         self._P = IKH @ self._P @ IKH.T + K @ self._R @ K.T
 
-    def _rti(self, d, r) -> tuple[np.ndarray, float]:
-        """One Gauss-Newton SQP iteration; returns the controls (2, N) and the solve time."""
+    def _condensed(self, d, r) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The linearized problem of one real-time iteration as a bounded linear least-squares
+        problem in the moves ``dU`` (2N,) (interval by interval, u before Hz):
+        ``min |A dU - b|² + lm |dU|²`` over ``lb <= dU <= ub``; returns ``A, b, lb, ub``.
+
+        The intervals are linearized around the guess (its first node at the estimate), the
+        states condensed out (``dx_{j+1} = A_j dx_j + B_j du_j + gap_j``, ``dx_0 = 0``)."""
         n, N = N_STATES, self.N
         Xbar, Ubar = self._Xbar, self._Ubar
         Xbar[:, 0] = self._x_hat
-        D = np.tile(d[:, None], (1, N))
-        Xn, S = self._Gmap(Xbar[:, :N], Ubar, D)
-        Xn, S = np.asarray(Xn), np.asarray(S).reshape(n, N, n + 2)
-        if not (np.all(np.isfinite(Xn)) and np.all(np.isfinite(S))):
+        self._in_x.reshape(N, n).T[:] = Xbar[:, :N]
+        self._in_u.reshape(N, 2).T[:] = Ubar
+        self._in_d.reshape(N, 4)[:] = d
+        self._run_map()
+        if not (np.all(np.isfinite(self._out_x)) and np.all(np.isfinite(self._out_J))):
             raise ArithmeticError("the model's prediction is not finite")
-        # condensing: dx_{j+1} = A_j dx_j + B_j du_j + c_j, dx_0 = 0
+        Xn, S = self._Xn, rk4_transition(self._J, self._h, self._substeps)
         Xbar[:, N] = Xn[:, N - 1]
         gaps = Xn - Xbar[:, 1:]
-        M = np.zeros((n, 2 * N))
-        v = np.zeros(n)
-        Ms, vs = [], []
-        for j in range(N):
-            A, B = S[:, j, :n], S[:, j, n:]
-            M = A @ M
-            M[:, 2 * j:2 * j + 2] += B
-            v = A @ v + gaps[:, j]
-            Ms.append(M.copy())
-            vs.append(v.copy())
-        YJ = np.asarray(self._Ymap(Xbar[:, 1:]))  # (2, N * (1 + n))
-        YJ = YJ.reshape(2, N, 1 + n)
-        rows, rhs = [], []
-        for j in range(N):
-            Hj = YJ[:, j, 1:]
-            scale = self._node_weights[j] * self._sqrtW
-            rows.append(scale @ Hj @ Ms[j])
-            rhs.append(-scale @ (YJ[:, j, 0] + Hj @ vs[j] - r))
-        A_ls = np.vstack(rows)
-        b_ls = np.concatenate(rhs)
-        if self.lm > 0:
-            A_ls = np.vstack([A_ls, np.sqrt(self.lm) * np.eye(2 * N)])
-            b_ls = np.concatenate([b_ls, np.zeros(2 * N)])
+        self._in_y.reshape(N, n).T[:] = Xbar[:, 1:]
+        self._run_ymap()
+        self._last = (S, gaps)  # what bench/bench_nmpc_qp.py poses in the uncondensed form
+        scale = self._node_weights[:, None, None] * self._sqrtW  # (N, 2, 2)
+        A_ls, b_ls = condense(S, gaps, self._YJ, scale, r, self._M, self._v)
         lb = (self.u_min[:, None] - Ubar).ravel(order="F")
         ub = (self.u_max[:, None] - Ubar).ravel(order="F")
         lb, ub = np.minimum(lb, 0.0), np.maximum(ub, 0.0)  # a guess outside the box is moved in
+        return A_ls, b_ls, lb, ub
+
+    def _rti(self, d, r) -> tuple[np.ndarray, float]:
+        """One Gauss-Newton SQP iteration; returns the controls (2, N) and the solve time."""
+        N = self.N
+        A_ls, b_ls, lb, ub = self._condensed(d, r)
         t0 = time.perf_counter()
-        res = lsq_linear(A_ls, b_ls, bounds=(lb, ub), method="bvls")
+        dU = solve_box_least_squares(A_ls, b_ls, self.lm, lb, ub)
         solve_s = time.perf_counter() - t0
-        if res.status < 0 or not np.all(np.isfinite(res.x)):
-            raise ArithmeticError(f"bounded least squares failed: {res.message}")
-        dU = res.x
-        U = np.clip(Ubar + dU.reshape(2, N, order="F"), self.u_min[:, None], self.u_max[:, None])
-        dX = np.column_stack([np.zeros(n)] + [Ms[j] @ dU + vs[j] for j in range(N)])
-        X = Xbar + dX
+        Ubar, Xbar = self._Ubar, self._Xbar
+        U = np.clip(Ubar + dU.reshape(N, 2).T, self.u_min[:, None], self.u_max[:, None])
+        X = Xbar.copy()
+        X[:, 1:] += (self._M @ dU).T + self._v.T
         # the guess of the next sample: shifted by one interval
         self._Xbar = np.column_stack([X[:, 1:], X[:, -1]])
         self._Ubar = np.column_stack([U[:, 1:], U[:, -1]])
@@ -422,7 +635,7 @@ class NonlinearMPC:
 
     def summary(self) -> dict:
         """Counts and timings of the run so far (as :meth:`refrig.control.rmpc.RMPC.summary`)."""
-        return run_summary(self.history, self.failures, "rti/bvls")
+        return run_summary(self.history, self.failures, "rti/daqp")
 
 
 def make_nmpc(**kwargs) -> NonlinearMPC:
