@@ -12,7 +12,7 @@ STAMP := $(VENV)/.refrig-installed
 NBVAL_DIR := .nbval
 
 .PHONY: book test test-newest lint venv clean data data-properties data-baselines data-model data-variants data-scenarios \
-	tuning-data tuning-data-13 data-beyond data-peers noise-tuning data-noise
+	tuning-data tuning-data-13 data-beyond data-peers noise-tuning data-noise data-final
 
 venv: $(STAMP)
 
@@ -177,6 +177,12 @@ noise-tuning: data
 
 data-noise: data
 	$(BIN)/refrig data noise --workers 2
+
+# The final test of the closing chapter: the headline controllers on the 50 final test
+# scenarios (seeds 3001-3050, which no search or selection uses), clean and under the sensor
+# noise, run once after every search and selection (about ten minutes).
+data-final: data
+	$(BIN)/refrig data final --workers 2
 
 clean:
 	rm -rf _build $(NBVAL_DIR) .pytest_cache .ruff_cache

@@ -23,6 +23,8 @@ __all__ = [
     "BENCH_DIR",
     "BEYOND_RESULTS_DIR",
     "DATA_DIR",
+    "FINAL_RESULTS_DIR",
+    "FINAL_TEST_SCENARIOS_DIR",
     "GENERATED_DIR",
     "GENERATED_SCENARIOS_DIR",
     "IDENTIFIED_MODEL_FILE",
@@ -101,6 +103,9 @@ VALIDATION_SCENARIOS_DIR: Path = GENERATED_SCENARIOS_DIR / "validation"
 #: The training scenarios of the tuning searches (seeds 2001-2012; disjoint from the validation
 #: seeds; ``refrig data scenarios``, one of them ``refrig scenario random --seed S``).
 TRAINING_SCENARIOS_DIR: Path = GENERATED_SCENARIOS_DIR / "training"
+#: The final test scenarios (seeds 3001-3050): run once, by ``refrig data final``, for the
+#: closing chapter; refused by every search and every selection (refrig.benchmark.final_test).
+FINAL_TEST_SCENARIOS_DIR: Path = GENERATED_SCENARIOS_DIR / "final_test"
 #: The plant variants of the noise-and-mismatch study, one parameter file per seed
 #: (``refrig data variants``; refrig.benchmark.uncertainty names the seeds).
 PLANT_VARIANTS_DIR: Path = GENERATED_DIR / "plants"
@@ -125,6 +130,9 @@ BEYOND_RESULTS_DIR: Path = RESULTS_DIR / "beyond"
 #: The stored noise-and-mismatch study (refrig.benchmark.uncertainty's test set; ``refrig data
 #: noise``) and the tuning of the controller designed for it.
 NOISE_RESULTS_DIR: Path = RESULTS_DIR / "noise"
+#: The stored final test (``refrig data final``): the headline controllers on the final test
+#: scenarios, clean and under the sensor noise.
+FINAL_RESULTS_DIR: Path = RESULTS_DIR / "final"
 #: The stored side-by-side timing of refrig and the peer MPC tools (``bench/peers.py --write``).
 PEERS_FILE: Path = RESULTS_DIR / "bench" / "peers.json"
 #: What a wheel carries (as ``refrig/_data/input`` and ``refrig/_data/generated``): every file

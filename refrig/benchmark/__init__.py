@@ -11,7 +11,8 @@ a plant variant: its own steady start), :mod:`~refrig.benchmark.runner`
 :mod:`~refrig.benchmark.uncertainty` (the conditions of the noise-and-mismatch study, in three
 disjoint sets), :mod:`~refrig.benchmark.suite` (the benchmark suite for any controller,
 ``refrig evaluate``), :mod:`~refrig.benchmark.energy` (compressor work, cooling and COP of
-a recorded run, by replay).
+a recorded run, by replay), :mod:`~refrig.benchmark.final_test` (the final test set, which no
+search or selection may use).
 """
 
 from refrig._exports import lazy_exports
@@ -50,6 +51,8 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "suite": ("BOOTSTRAP_RESAMPLES", "MAX_VARIANTS", "SCENARIO_SETS", "evaluate",
               "expand_scenarios", "suite_conditions", "summarize_suite"),
     "energy": ("REPLAY_ATOL", "RunEnergy", "energy_table", "replay_energy"),
+    "final_test": ("FINAL_TEST_SEEDS", "final_test_dir", "final_test_header", "final_test_path",
+                   "final_test_scenarios", "write_final_test_set"),
     "uncertainty": ("CONDITION_KINDS", "NOISE_SEEDS", "SCENARIO_SEEDS", "SETS", "VARIANT_SEEDS",
                     "Condition", "check_noise_pair", "check_variant_files", "condition_of_row",
                     "condition_product",

@@ -22,9 +22,10 @@ command that makes it and what it depends on. The generated files, in their depe
     its training, selection and test sets) into ``refrig.paths.PLANT_VARIANTS_DIR``; depends on
     the plant's parameters.
 ``refrig data scenarios``
-    The validation scenarios (seeds 1001-1050, as ``refrig scenario validation``) and the
+    The validation scenarios (seeds 1001-1050, as ``refrig scenario validation``), the
     training scenarios of the tuning searches (seeds 2001-2012, each as ``refrig scenario random
-    --seed S``); depends on ``pid2018`` and the plant (the margin rule).
+    --seed S``) and the final test scenarios (seeds 3001-3050,
+    :mod:`refrig.benchmark.final_test`); depends on ``pid2018`` and the plant (the margin rule).
 
 And the stored study of the chapter "Beyond the paper" (hours; run it in the background):
 
@@ -39,6 +40,11 @@ And the stored study of the chapter "Noise and model mismatch" (an hour):
 
 ``refrig data noise [--workers N] [--controllers LABEL ...]``
     :func:`refrig.report.noise_mismatch.run_and_store`.
+
+And the final test of the closing chapter, run once at the end (ten minutes):
+
+``refrig data final [--workers N]``
+    :func:`refrig.report.final_test.run_and_store`.
 
 The tuning studies are made by ``refrig tune`` and ``refrig tune-validate`` (``make
 tuning-data``), the peer comparison by ``python bench/peers.py --write``. Every file is written
@@ -62,6 +68,7 @@ ACTIONS = {
     "variants": "write the plant variants of the noise-and-mismatch study (data/generated/plants)",
     "beyond": "run and store the study of 'Beyond the paper' (hours; data/results/beyond)",
     "noise": "run and store the noise-and-mismatch study's test set (an hour; data/results/noise)",
+    "final": "run and store the final test, once (ten minutes; data/results/final)",
 }
 
 
@@ -78,6 +85,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
             _add_beyond_arguments(p)
         if name == "noise":
             _add_noise_arguments(p)
+        if name == "final":
+            p.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
+            p.add_argument("--cache-dir", default=None, help="run cache (default: refrig's)")
 
 
 def _add_noise_arguments(p: argparse.ArgumentParser) -> None:
@@ -119,7 +129,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"an action is required: {', '.join(ACTIONS)}")
     require_source_checkout(f"refrig data {action}")  # it regenerates the checkout's data/
     return {"properties": run_properties, "baselines": run_baselines, "model": run_model, "scenarios": run_scenarios,
-            "variants": run_variants, "beyond": run_beyond, "noise": run_noise}[action](args)
+            "variants": run_variants, "beyond": run_beyond, "noise": run_noise,
+            "final": run_final}[action](args)
 
 
 def run_variants(args: argparse.Namespace) -> int:
@@ -153,6 +164,21 @@ def run_noise(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_final(args: argparse.Namespace) -> int:
+    from refrig.benchmark.final_test import final_test_scenarios
+    from refrig.files import CommandFiles
+    from refrig.report import final_test
+
+    if args.workers < 1:
+        raise ValueError(f"--workers = {args.workers}: must be >= 1")
+    cache_dir = CommandFiles().folder(args.cache_dir, "--cache-dir")  # before the runs
+    final_test_scenarios()  # every scenario there, before any run
+    table = final_test.run_and_store(args.workers, cache_dir)
+    print(table.round(3).to_string())
+    print(f"wrote {final_test.RUNS_FILE}, {final_test.META_FILE}")
+    return 0
+
+
 def run_properties(args: argparse.Namespace) -> int:
     from refrig.files import CommandFiles, write_bytes_atomic
     from refrig.paths import PROPERTIES_DIR, PROPERTY_SAMPLES_FILE
@@ -180,15 +206,22 @@ def run_model(args: argparse.Namespace) -> int:
 
 
 def run_scenarios(args: argparse.Namespace) -> int:
+    from refrig.benchmark.final_test import write_final_test_set
     from refrig.benchmark.scenario import write_training_set, write_validation_set
-    from refrig.paths import TRAINING_SCENARIOS_DIR, VALIDATION_SCENARIOS_DIR
+    from refrig.paths import (
+        FINAL_TEST_SCENARIOS_DIR,
+        TRAINING_SCENARIOS_DIR,
+        VALIDATION_SCENARIOS_DIR,
+    )
 
-    for folder in (VALIDATION_SCENARIOS_DIR, TRAINING_SCENARIOS_DIR):
+    for folder in (VALIDATION_SCENARIOS_DIR, TRAINING_SCENARIOS_DIR, FINAL_TEST_SCENARIOS_DIR):
         folder.mkdir(parents=True, exist_ok=True)
     val = write_validation_set(VALIDATION_SCENARIOS_DIR, progress=True)
     train = write_training_set(TRAINING_SCENARIOS_DIR, progress=True)
-    print(f"wrote {len(val)} validation scenarios to {VALIDATION_SCENARIOS_DIR} and "
-          f"{len(train)} training scenarios to {TRAINING_SCENARIOS_DIR}")
+    final = write_final_test_set(FINAL_TEST_SCENARIOS_DIR, progress=True)
+    print(f"wrote {len(val)} validation scenarios to {VALIDATION_SCENARIOS_DIR}, "
+          f"{len(train)} training scenarios to {TRAINING_SCENARIOS_DIR} and {len(final)} "
+          f"final test scenarios to {FINAL_TEST_SCENARIOS_DIR}")
     return 0
 
 

@@ -11,7 +11,8 @@ grids), :mod:`~refrig.report.tuning_figures` (the search history), :mod:`~refrig
 :mod:`~refrig.report.reproducibility` (versions, machine, timings), :mod:`~refrig.report.beyond`
 (the study of "Beyond the paper": its runs, its stored tables and their re-check),
 :mod:`~refrig.report.noise_mismatch` (the study of "Noise and model mismatch"),
-:mod:`~refrig.report.conclusions` (the closing chapter's table, from the stored studies).
+:mod:`~refrig.report.conclusions` (the closing chapter's table, from the stored studies),
+:mod:`~refrig.report.final_test` (the final test, run once).
 No module here has a command line: every regeneration is a ``refrig`` command (``refrig data``).
 """
 
@@ -49,6 +50,8 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                     "scenario_speed", "staircase"),
     "reproducibility": ("chapter_wall_times", "machine", "pinned_packages"),
     # the study's file names and constants stay beyond.RUNS_FILE, ...: not package-level names
+    "final_test": ("CONTROLLERS", "META_FILE", "RUNS_FILE", "final_conditions", "load_stored",
+                   "recheck", "run_and_store", "summary"),
     "conclusions": ("HEADLINE", "HEADLINE_COLUMNS", "QUESTIONS", "headline_table"),
     "beyond": ("CONTROLLERS", "LINEAR_CONTROLLERS", "SCI_CANDIDATES", "choose_sci_candidate",
                "compare_runs", "compare_sci_candidates", "convert_wide_runs", "distribution",

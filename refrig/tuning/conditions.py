@@ -31,6 +31,7 @@ import re
 from collections.abc import Sequence
 from pathlib import Path
 
+from refrig.benchmark.final_test import FINAL_TEST_SEEDS
 from refrig.benchmark.noise import NOISE_SEEDS_MAX
 from refrig.benchmark.scenario import VALIDATION_SEEDS
 from refrig.plant.variants import check_seed
@@ -45,9 +46,10 @@ __all__ = [
 ]
 
 #: Noise seeds a search may not train on: the benchmark's 1..NOISE_SEEDS_MAX (what
-#: ``refrig benchmark --noise-seeds N`` can run) and the validation family's
-#: (one noise seed per validation scenario, among its scenario seeds).
-RESERVED_NOISE_SEEDS = frozenset(range(1, NOISE_SEEDS_MAX + 1)) | frozenset(VALIDATION_SEEDS)
+#: ``refrig benchmark --noise-seeds N`` can run), the validation family's and the final test
+#: set's (one noise seed per scenario, its scenario seed).
+RESERVED_NOISE_SEEDS = (frozenset(range(1, NOISE_SEEDS_MAX + 1)) | frozenset(VALIDATION_SEEDS)
+                        | frozenset(FINAL_TEST_SEEDS))
 
 #: The plant variants the controllers are judged on (``refrig plant sample --seed S`` for these
 #: S): a search's plant files must be other variants.
@@ -87,7 +89,8 @@ def check_training_noise_seeds(seeds: Sequence[int], field: str = "--noise-seeds
         raise ValueError(
             f"{field}: seed(s) {shown} are the noise seeds of the judged sets (the benchmark's "
             f"1-{NOISE_SEEDS_MAX}, the validation family's {VALIDATION_SEEDS[0]}-"
-            f"{VALIDATION_SEEDS[-1]}); a search trains on other draws, e.g. 5001-5005")
+            f"{VALIDATION_SEEDS[-1]}, the final test set's {FINAL_TEST_SEEDS[0]}-"
+            f"{FINAL_TEST_SEEDS[-1]}); a search trains on other draws, e.g. 5001-5005")
     return seeds
 
 

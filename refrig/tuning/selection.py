@@ -61,7 +61,17 @@ def select_candidates(controller: str, candidates: Sequence[tuple[int, dict]],
                       progress: bool = True) -> pd.DataFrame:
     """Run the candidates on a set's conditions: one row per candidate with its trial, the
     mean, median and worst J against C2 over the reachable conditions, the mean per kind of
-    condition, the failed runs and the solver failures."""
+    condition, the failed runs and the solver failures.
+
+    Raises
+    ------
+    ValueError
+        If ``set_name`` is not a set candidates may be chosen on (``selection`` or
+        ``training``): the test set of the noise study is judged, never chosen on.
+    """
+    if set_name not in ("selection", "training"):
+        raise ValueError(f"set_name = {set_name!r}: candidates are chosen on the 'selection' "
+                         "set (or 'training'), never on a set they are judged on")
     entries = {f"trial {n}": (controller, params) for n, params in candidates}
     table = run_conditions(entries, set_conditions(set_name), executor=executor,
                            cache_dir=cache_dir, progress=progress)

@@ -45,13 +45,16 @@ __all__ = [
 
 
 def check_training_scenarios(scenarios: Sequence[str]) -> None:
-    """Refuse a validation scenario as a training scenario.
+    """Refuse a judged scenario as a training scenario: a validation scenario (it chooses among
+    searches) or a final test scenario (nothing is chosen on it).
 
-    A scenario is a validation scenario if its file is in ``data/generated/scenarios/validation/`` (a
-    link to one included), its name is ``seed-XXXX`` with XXXX in
-    :data:`~refrig.benchmark.scenario.VALIDATION_SEEDS`, or its schedule (everything but its
-    name and description) is one of the validation scenarios': a renamed or edited copy is
-    refused too. A scenario that does not load is left to the loader's message.
+    A scenario is of a judged set if its file is in that set's folder
+    (``data/generated/scenarios/validation/`` or ``.../final_test/``; a link to one included),
+    its name is ``seed-XXXX`` with XXXX among the set's seeds
+    (:data:`~refrig.benchmark.scenario.VALIDATION_SEEDS`,
+    :data:`~refrig.benchmark.final_test.FINAL_TEST_SEEDS`), or its schedule (everything but its
+    name and description) is one of the set's: a renamed or edited copy is refused too. A
+    scenario that does not load is left to the loader's message.
 
     Raises
     ------
@@ -59,23 +62,26 @@ def check_training_scenarios(scenarios: Sequence[str]) -> None:
     """
     import re
 
-    from refrig.paths import VALIDATION_SCENARIOS_DIR
+    from refrig.benchmark.final_test import FINAL_TEST_SEEDS
+    from refrig.paths import FINAL_TEST_SCENARIOS_DIR, VALIDATION_SCENARIOS_DIR
 
-    folder = VALIDATION_SCENARIOS_DIR.resolve()
-    schedules = None
+    sets = (("a validation scenario", VALIDATION_SCENARIOS_DIR.resolve(), VALIDATION_SEEDS),
+            ("a final test scenario", FINAL_TEST_SCENARIOS_DIR.resolve(), FINAL_TEST_SEEDS))
+    schedules: dict[Path, dict] = {}
     for s in scenarios:
         p = Path(s)
         m = re.fullmatch(r"seed-0*(\d+)", p.stem)
-        in_folder = p.suffix == ".toml" and p.resolve().parent == folder
-        copy_of = None
-        if not in_folder:
-            schedules = _validation_schedules(folder) if schedules is None else schedules
-            copy_of = schedules.get(_schedule_of(s))
-        if in_folder or (m and int(m.group(1)) in VALIDATION_SEEDS) or copy_of:
-            raise SearchError(f"--scenario {s}: a validation scenario (seeds "
-                              f"{VALIDATION_SEEDS[0]}-{VALIDATION_SEEDS[-1]}"
-                              + (f"; the schedule of {copy_of}" if copy_of else "")
-                              + ") cannot be used by a search")
+        for what, folder, seeds in sets:
+            in_folder = p.suffix == ".toml" and p.resolve().parent == folder
+            copy_of = None
+            if not in_folder:
+                if folder not in schedules:
+                    schedules[folder] = _validation_schedules(folder)
+                copy_of = schedules[folder].get(_schedule_of(s))
+            if in_folder or (m and int(m.group(1)) in seeds) or copy_of:
+                raise SearchError(f"--scenario {s}: {what} (seeds {seeds[0]}-{seeds[-1]}"
+                                  + (f"; the schedule of {copy_of}" if copy_of else "")
+                                  + ") cannot be used by a search")
 
 
 def _schedule_of(scenario: str | Path) -> str | None:
@@ -95,7 +101,8 @@ def _schedule_of(scenario: str | Path) -> str | None:
 
 
 def _validation_schedules(folder: Path) -> dict[str | None, str]:
-    """``{schedule: file name}`` of the validation scenarios in ``folder``."""
+    """``{schedule: file name}`` of the scenarios of a judged set in ``folder`` (none if the
+    folder does not exist)."""
     found = {_schedule_of(p): p.name for p in sorted(folder.glob("seed-*.toml"))}
     found.pop(None, None)
     return found
