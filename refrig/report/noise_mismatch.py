@@ -74,9 +74,10 @@ CONTROLLERS: dict[str, tuple[str, str | None]] = {
                        str((NOISE_RESULTS_DIR / "ofmpc-adaptive_best.toml").relative_to(REPO_ROOT))),
 }
 
-#: The controllers not run on the 50 validation scenarios: the nonlinear MPC takes about half a
-#: minute per run, and the question of those scenarios is whether the best linear controller's
-#: lead holds on schedules it was not chosen on.
+#: The controllers not run on the 50 validation scenarios under noise: the question of those
+#: scenarios is whether the best linear controller's lead holds on schedules it was not chosen
+#: on, and the nonlinear MPC, with the plant's equations and the measured disturbances, is the
+#: reference, not a contender (its clean validation runs are in the beyond study).
 NO_VALIDATION = ("nmpc-of",)
 
 #: What each mechanism buys: ``{label: (controller label of CONTROLLERS, changed options)}``,
