@@ -137,14 +137,16 @@ class ConditionalIntegral:
         same array as the second when ``filter_s = 0``)."""
         r = np.asarray(r_d_next, dtype=float).ravel()
         y = np.asarray(y, dtype=float).ravel()
-        n = self.n_outputs
+        n = self.K_I.size
         if r.shape != (n,) or y.shape != (n,):
             raise ValueError(
                 f"r_d_next and y need {n} entries, got shapes {r.shape} and {y.shape}"
             )
-        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(y))):
-            raise ValueError(f"r_d_next and y must be finite, got {r} and {y}")
         e = r - y
+        # r - y is finite only if both are (inf - x is inf, inf - inf and nan - x are nan); a
+        # difference that overflows is refused too
+        if not np.isfinite(e).all():
+            raise ValueError(f"r_d_next and y must be finite, got {r} and {y}")
         if self.filter_s == 0:
             e_c = e
         else:

@@ -727,6 +727,11 @@ class CondensedQP:
         self._Pc = P  # for the constant term of the cost
         self._X = cond["X"]
         self._idx = (ix0, iU, ir)
+        # the node states' maps from x0 and from U as two matrices, taken once: a matrix-vector
+        # product each instead of a stack of them over strided views
+        n_nodes, n = self._X.shape[:2]
+        self._X_x0 = np.ascontiguousarray(self._X[:, :, ix0]).reshape(n_nodes * n, -1)
+        self._X_U = np.ascontiguousarray(self._X[:, :, iU]).reshape(n_nodes * n, -1)
         m, nc = lq.n_u, lq.n_controls
         self._move = None
         self.Gu = np.zeros((nc * m, m))
@@ -750,6 +755,7 @@ class CondensedQP:
         self.lbU = np.tile(lq.u_min, nc)
         self.ubU = np.tile(lq.u_max, nc)
         # where a value counts as being at its bound, for polishing (see polish_box_qp)
+        self._mid = 0.5 * (self.lbU + self.ubU)
         self._lb_active = _near_bound(self.lbU, +1)
         self._ub_active = _near_bound(self.ubU, -1)
         self._lbU_dm, self._ubU_dm = ca.DM(self.lbU), ca.DM(self.ubU)
@@ -805,7 +811,7 @@ class CondensedQP:
     def cost(self, x0, r, U, u_prev=None) -> float:
         """The exact cost of the control values ``U`` (n_controls, n_u) from ``x0`` for ``r``
         (with the moves from ``u_prev`` if the problem weighs them)."""
-        v = np.concatenate([np.ravel(x0), np.ravel(U), np.ravel(r)])
+        v = np.concatenate((np.ravel(x0), np.ravel(U), np.ravel(r)))
         c = float(v @ self._Pc @ v)
         if self._move is not None:
             D, E, Rb = self._move
@@ -815,12 +821,14 @@ class CondensedQP:
 
     def predict(self, x0, U) -> np.ndarray:
         """States at the nodes (N_u + 1, n) from ``x0`` under the control values ``U``."""
-        ix0, iU, _ = self._idx
-        return self._X[:, :, ix0] @ np.ravel(x0) + self._X[:, :, iU] @ np.ravel(U)
+        x = self._X_x0 @ np.ravel(x0) + self._X_U @ np.ravel(U)
+        return x.reshape(self._X.shape[:2])
 
-    def solve(self, x0, r, u_prev=None) -> OCPSolution:
+    def solve(self, x0, r, u_prev=None, with_cost: bool = True) -> OCPSolution:
         """Solve from the initial state ``x0`` (n,) for the reference ``r`` (nz,); ``u_prev``
-        (n_u,), the input applied before, is needed when the moves are weighed (``R_du``)."""
+        (n_u,), the input applied before, is needed when the moves are weighed (``R_du``).
+        ``with_cost=False`` leaves the solution's ``cost`` NaN (a controller that never reads
+        it saves the product with the cost matrix at every step)."""
         lq = self.lq
         x0 = np.asarray(x0, dtype=float).ravel()
         r = np.asarray(r, dtype=float).ravel()
@@ -828,7 +836,7 @@ class CondensedQP:
             raise ValueError(
                 f"x0 must have {lq.n_x} entries and r {lq.n_z}, got {x0.shape} and {r.shape}"
             )
-        g = self._G @ np.concatenate([x0, r])
+        g = self._G @ np.concatenate((x0, r))
         if self._move is not None:
             if u_prev is None:
                 raise ValueError("this problem weighs the moves (R_du): solve needs u_prev")
@@ -838,7 +846,7 @@ class CondensedQP:
             g = g + self.Gu @ u_prev
         self._u_prev_solve = u_prev
         if self._daqp is not None:
-            return self._solve_daqp(x0, r, g)
+            return self._solve_daqp(x0, r, g, with_cost)
         args = {"h": self._H_dm, "g": g, "lbx": self._lbU_dm, "ubx": self._ubU_dm}
         if self.warm_start and self._prev_U is not None:
             args["x0"] = self._shifted(self._prev_U)
@@ -861,14 +869,15 @@ class CondensedQP:
         Um = U.reshape(lq.n_controls, lq.n_u)
         return OCPSolution(
             t=self._t, x=self.predict(x0, Um), u=Um, control=lq.control,
-            cost=self.cost(x0, r, Um, self._u_prev_solve), success=success,
+            cost=self.cost(x0, r, Um, self._u_prev_solve) if with_cost else np.nan,
+            success=success,
             status=str(stats.get("return_status", "")), solve_time_s=elapsed,
             iterations=int(stats.get("iter_count", -1)) if "iter_count" in stats else -1,
             extra={"polished": polished},
         )
 
 
-    def _solve_daqp(self, x0, r, g) -> OCPSolution:
+    def _solve_daqp(self, x0, r, g, with_cost: bool) -> OCPSolution:
         lq = self.lq
         t0 = time.perf_counter()
         if self._daqp_started and not self.warm_start:
@@ -878,20 +887,23 @@ class CondensedQP:
         elapsed = time.perf_counter() - t0
         self._daqp_started = True
         U = np.asarray(U, dtype=float)
-        success = flag == 1 and bool(np.all(np.isfinite(U)))
+        success = flag == 1 and bool(np.isfinite(U).all())
         if success:
             # DAQP works on the dual: a bound in its active set (nonzero multiplier) comes back
             # within rounding (1e-12) of the bound, on either side; put it on the bound, and
             # the others inside (they are, to DAQP_OPTIONS' primal tolerance)
             active = np.asarray(info["lam"]) != 0.0
-            lower = np.abs(U - self.lbU) <= np.abs(U - self.ubU)
-            U = np.where(active, np.where(lower, self.lbU, self.ubU), U)
-            U = np.clip(U, self.lbU, self.ubU)
+            if active.any():
+                # nearer the lower bound than the upper: below the middle of the box
+                U = np.where(active, np.where(U <= self._mid, self.lbU, self.ubU), U)
+            # np.clip's result, without its dispatch overhead (lbU <= ubU)
+            U = np.minimum(np.maximum(U, self.lbU), self.ubU)
             self._prev_U = U
         Um = U.reshape(lq.n_controls, lq.n_u)
         return OCPSolution(
             t=self._t, x=self.predict(x0, Um), u=Um, control=lq.control,
-            cost=self.cost(x0, r, Um, self._u_prev_solve), success=success,
+            cost=self.cost(x0, r, Um, self._u_prev_solve) if with_cost else np.nan,
+            success=success,
             status="optimal" if flag == 1 else f"DAQP exit flag {flag}", solve_time_s=elapsed,
             iterations=int(info["iterations"]), extra={"polished": False},
         )

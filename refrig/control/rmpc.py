@@ -33,6 +33,7 @@ baselines do not have).
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 
@@ -198,7 +199,7 @@ class RMPC:
                 raise ValueError("W_du (a weight on the moves) needs solver='qp'")
         if self.solver == "qp":
             self._qp = CondensedQP(self.lq, solver=self.qp_solver, R_du=self._R_du)
-            self._solve = self._qp.solve
+            self._solve = functools.partial(self._qp.solve, with_cost=False)  # cost unused
         else:
             self._nlp = MultipleShootingSolver(self.lq.to_ocp(), M=self.rk4_steps)
             self._solve = self._nlp.solve
@@ -207,6 +208,8 @@ class RMPC:
                                       Ts_s=self.Ts_s)
         self._u_prev = None
         self._references = None
+        #: which control value is in force at each node of the horizon (made at the first use)
+        self._node_controls = None
         self.history: list[StepRecord] = []
         self.n_failures = 0
         self.failures: list[tuple[float, str]] = []
@@ -264,9 +267,10 @@ class RMPC:
         y = np.asarray(y, dtype=float).ravel()
         r = np.asarray(r, dtype=float).ravel()
         p = self.model.n_outputs
-        if y.shape != (p,) or not np.all(np.isfinite(y)):
+        # ndarray.all() rather than np.all(): the same test without np.all's dispatch (~1 µs)
+        if y.shape != (p,) or not np.isfinite(y).all():
             raise ValueError(f"y must be {p} finite numbers at t = {t_s} s, got {y}")
-        if r.shape != (p,) or not np.all(np.isfinite(r)):
+        if r.shape != (p,) or not np.isfinite(r).all():
             raise ValueError(f"r must be {p} finite numbers at t = {t_s} s, got {r}")
         r_next = r
         if self.reference_preview:
@@ -282,7 +286,7 @@ class RMPC:
             else:
                 sol = self._solve(x_hat, r_mpc - self.model.y_op,
                                   u_prev=self._u_prev - self.model.u_op)
-            ok = sol.success and bool(np.all(np.isfinite(sol.u)))
+            ok = sol.success and bool(np.isfinite(sol.u).all())
             status = sol.status
         except (RuntimeError, ValueError, ArithmeticError) as exc:
             # what CasADi and NumPy raise when a solve fails: it must never stop a run
@@ -315,9 +319,10 @@ class RMPC:
     def _predicted_outputs(self, sol) -> np.ndarray:
         """Outputs (plant units) at the horizon's nodes, with the control in force there."""
         m = self.model
-        nc = sol.u.shape[0]
-        u_nodes = sol.u[np.minimum(np.arange(len(sol.t)), nc - 1)]
-        return m.y_op + sol.x @ m.C.T + u_nodes @ m.D.T
+        nodes = self._node_controls
+        if nodes is None or nodes.size != len(sol.t):
+            nodes = self._node_controls = np.minimum(np.arange(len(sol.t)), sol.u.shape[0] - 1)
+        return m.y_op + sol.x @ m.C.T + sol.u[nodes] @ m.D.T
 
     def summary(self) -> dict:
         """Counts and timings of the run so far (failures, median and max step and solve times)."""
