@@ -6,13 +6,24 @@ import these; none of them is a controller.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from refrig.control.lti import LinearModel
 
-__all__ = ["StepRecord", "diag_weight", "load_default_model", "run_summary"]
+__all__ = ["StepRecord", "all_finite", "diag_weight", "load_default_model", "run_summary"]
+
+
+def all_finite(a: np.ndarray) -> bool:
+    """Whether every entry of the float array ``a`` is finite.
+
+    The same answer as ``bool(np.isfinite(a).all())``, in about a quarter of its time for the
+    few entries a controller's step checks (a NumPy reduction costs about 1.5 µs, as much as
+    a small QP's whole bookkeeping).
+    """
+    return all(map(math.isfinite, a.ravel().tolist()))
 
 
 def load_default_model() -> LinearModel:

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from refrig.control._common import all_finite
 from refrig.published import PAPER_CONTROLLER
 
 __all__ = ["ConditionalIntegral"]
@@ -145,7 +146,7 @@ class ConditionalIntegral:
         e = r - y
         # r - y is finite only if both are (inf - x is inf, inf - inf and nan - x are nan); a
         # difference that overflows is refused too
-        if not np.isfinite(e).all():
+        if not all_finite(e):
             raise ValueError(f"r_d_next and y must be finite, got {r} and {y}")
         if self.filter_s == 0:
             e_c = e

@@ -41,6 +41,8 @@ import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
+from refrig.control._common import all_finite
+
 CONTROL_TYPES = ("constant", "linear")
 INITIAL_STATE_TYPES = ("fixed", "free")
 
@@ -821,8 +823,11 @@ class CondensedQP:
 
     def predict(self, x0, U) -> np.ndarray:
         """States at the nodes (N_u + 1, n) from ``x0`` under the control values ``U``."""
-        x = self._X_x0 @ np.ravel(x0) + self._X_U @ np.ravel(U)
-        return x.reshape(self._X.shape[:2])
+        return self._states(np.ravel(x0), np.ravel(U))
+
+    def _states(self, x0: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """:meth:`predict` for a flat ``x0`` and ``U``."""
+        return (self._X_x0 @ x0 + self._X_U @ U).reshape(self._X.shape[:2])
 
     def solve(self, x0, r, u_prev=None, with_cost: bool = True) -> OCPSolution:
         """Solve from the initial state ``x0`` (n,) for the reference ``r`` (nz,); ``u_prev``
@@ -868,7 +873,7 @@ class CondensedQP:
             self._prev_lam = np.array(res["lam_x"]).ravel()
         Um = U.reshape(lq.n_controls, lq.n_u)
         return OCPSolution(
-            t=self._t, x=self.predict(x0, Um), u=Um, control=lq.control,
+            t=self._t, x=self._states(x0, U), u=Um, control=lq.control,
             cost=self.cost(x0, r, Um, self._u_prev_solve) if with_cost else np.nan,
             success=success,
             status=str(stats.get("return_status", "")), solve_time_s=elapsed,
@@ -887,21 +892,21 @@ class CondensedQP:
         elapsed = time.perf_counter() - t0
         self._daqp_started = True
         U = np.asarray(U, dtype=float)
-        success = flag == 1 and bool(np.isfinite(U).all())
+        success = flag == 1 and all_finite(U)
         if success:
             # DAQP works on the dual: a bound in its active set (nonzero multiplier) comes back
             # within rounding (1e-12) of the bound, on either side; put it on the bound, and
             # the others inside (they are, to DAQP_OPTIONS' primal tolerance)
-            active = np.asarray(info["lam"]) != 0.0
-            if active.any():
+            lam = np.asarray(info["lam"])
+            if any(lam.tolist()):  # (a NumPy reduction would cost more than the test saves)
                 # nearer the lower bound than the upper: below the middle of the box
-                U = np.where(active, np.where(U <= self._mid, self.lbU, self.ubU), U)
+                U = np.where(lam != 0.0, np.where(U <= self._mid, self.lbU, self.ubU), U)
             # np.clip's result, without its dispatch overhead (lbU <= ubU)
             U = np.minimum(np.maximum(U, self.lbU), self.ubU)
             self._prev_U = U
         Um = U.reshape(lq.n_controls, lq.n_u)
         return OCPSolution(
-            t=self._t, x=self.predict(x0, Um), u=Um, control=lq.control,
+            t=self._t, x=self._states(x0, U), u=Um, control=lq.control,
             cost=self.cost(x0, r, Um, self._u_prev_solve) if with_cost else np.nan,
             success=success,
             status="optimal" if flag == 1 else f"DAQP exit flag {flag}", solve_time_s=elapsed,

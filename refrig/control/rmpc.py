@@ -39,7 +39,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from refrig.control._common import StepRecord, diag_weight, load_default_model, run_summary
+from refrig.control._common import (
+    StepRecord,
+    all_finite,
+    diag_weight,
+    load_default_model,
+    run_summary,
+)
 from refrig.control.conditional_integral import ConditionalIntegral
 from refrig.control.kalman import SteadyStateKalmanFilter, kalman_form
 from refrig.control.lti import LinearModel
@@ -210,6 +216,7 @@ class RMPC:
         self._references = None
         #: which control value is in force at each node of the horizon (made at the first use)
         self._node_controls = None
+        self._has_feedthrough = bool(np.any(model.D != 0))
         self.history: list[StepRecord] = []
         self.n_failures = 0
         self.failures: list[tuple[float, str]] = []
@@ -267,10 +274,9 @@ class RMPC:
         y = np.asarray(y, dtype=float).ravel()
         r = np.asarray(r, dtype=float).ravel()
         p = self.model.n_outputs
-        # ndarray.all() rather than np.all(): the same test without np.all's dispatch (~1 µs)
-        if y.shape != (p,) or not np.isfinite(y).all():
+        if y.shape != (p,) or not all_finite(y):
             raise ValueError(f"y must be {p} finite numbers at t = {t_s} s, got {y}")
-        if r.shape != (p,) or not np.isfinite(r).all():
+        if r.shape != (p,) or not all_finite(r):
             raise ValueError(f"r must be {p} finite numbers at t = {t_s} s, got {r}")
         r_next = r
         if self.reference_preview:
@@ -286,7 +292,7 @@ class RMPC:
             else:
                 sol = self._solve(x_hat, r_mpc - self.model.y_op,
                                   u_prev=self._u_prev - self.model.u_op)
-            ok = sol.success and bool(np.isfinite(sol.u).all())
+            ok = sol.success and all_finite(sol.u)
             status = sol.status
         except (RuntimeError, ValueError, ArithmeticError) as exc:
             # what CasADi and NumPy raise when a solve fails: it must never stop a run
@@ -322,7 +328,9 @@ class RMPC:
         nodes = self._node_controls
         if nodes is None or nodes.size != len(sol.t):
             nodes = self._node_controls = np.minimum(np.arange(len(sol.t)), sol.u.shape[0] - 1)
-        return m.y_op + sol.x @ m.C.T + sol.u[nodes] @ m.D.T
+        y = m.y_op + sol.x @ m.C.T
+        # (adding D u when D = 0, as the identified model's, would add zeros: the same values)
+        return y + sol.u[nodes] @ m.D.T if self._has_feedthrough else y
 
     def summary(self) -> dict:
         """Counts and timings of the run so far (failures, median and max step and solve times)."""
