@@ -28,7 +28,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                "check_segment"),
     "mismatch": ("START_TOLERANCE", "PlantFile", "UnreachableStart", "start_on_plant"),
     "runner": ("COLUMNS", "PartialRunError", "PlantLoop", "RunResult", "make_plant", "new_simulator",
-               "real_pair", "run_closed_loop", "write_csv_atomic"),
+               "real_pair", "run_closed_loop", "solver_failures", "write_csv_atomic"),
     "indices": ("OUTPUT_COLUMNS", "WEIGHTS", "combined_index", "iae", "iavu", "itae",
                 "output_columns", "ratio", "raw_indices", "relative_indices", "relative_table",
                 "weight_of"),

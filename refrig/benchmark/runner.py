@@ -39,6 +39,7 @@ __all__ = [
     "new_simulator",
     "real_pair",
     "run_closed_loop",
+    "solver_failures",
     "write_csv_atomic",
 ]
 
@@ -59,7 +60,8 @@ class RunResult:
         One row per sample, columns :data:`COLUMNS`.
     meta : dict
         Controller name, scenario name and source, plant class, noise level and seed, wall
-        time (s) and the speed factor against real time.
+        time (s) and the speed factor against real time; for a controller that counts its
+        solver failures (refrig's MPCs), ``solver_failures`` (:func:`solver_failures`).
     """
 
     data: pd.DataFrame
@@ -450,4 +452,32 @@ def run_closed_loop(
             bar.update(1)
     finally:
         bar.close()
-    return loop.result()
+    result = loop.result()
+    failures = solver_failures(controller)
+    if failures is not None:
+        result.meta["solver_failures"] = failures
+    return result
+
+
+def solver_failures(controller) -> dict | None:
+    """The solver failures a controller counted over its last run, or None if it counts none.
+
+    refrig's MPCs hold their previous input when a solve fails (no success, non-finite values
+    or an exception) and keep ``n_failures`` and ``failures`` (``(t_s, status)`` pairs).
+
+    Returns
+    -------
+    dict or None
+        ``count``, and ``first_t_s`` and ``first_status`` (None without failures).
+    """
+    try:
+        n = getattr(controller, "n_failures", None)
+        listed = getattr(controller, "failures", None) or []
+        first = listed[0] if n else None
+    except Exception:  # noqa: BLE001 - a diagnostic of user code must not fail a finished run
+        return None
+    if not isinstance(n, int) or isinstance(n, bool):
+        return None
+    return {"count": n,
+            "first_t_s": None if first is None else float(first[0]),
+            "first_status": None if first is None else str(first[1])}

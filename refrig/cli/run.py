@@ -268,6 +268,8 @@ def run_simulate(args: argparse.Namespace) -> int:
         f"{meta['controller']} on {scenario.name}{on}: {meta['samples']} samples in "
         f"{meta['wall_s']:.2f} s ({meta['speed_factor']:.0f}x real time) -> {args.out}"
     )
+    for line in _solver_failure_lines({meta["controller"]: meta}):
+        print(line)
     return 0
 
 
@@ -309,6 +311,21 @@ def _json_param(value):
     if isinstance(value, float) and not math.isfinite(value):
         return str(value)
     return value
+
+
+def _solver_failure_lines(runs: dict) -> list[str]:
+    """One line per run whose controller's solver failed (``meta['solver_failures']``); ``runs``
+    maps a name to a run's metadata or to a list of them (one per noise seed)."""
+    lines = []
+    for name, metas in runs.items():
+        for meta in metas if isinstance(metas, list) else [metas]:
+            f = meta.get("solver_failures") or {}
+            if f.get("count"):
+                seed = "" if meta.get("seed") is None else f" (seed {meta['seed']})"
+                lines.append(f"{name}{seed}: the solver failed at {f['count']} of "
+                             f"{meta['samples']} steps, the previous input held (first at "
+                             f"t = {f['first_t_s']:g} s: {f['first_status']})")
+    return lines
 
 
 def _csv_name(name: str) -> str:
@@ -547,6 +564,8 @@ def run_benchmark(args: argparse.Namespace) -> int:
                 args.against, scenario, [args.seed], noise_std=noise)
             report["noise"] = noise_report(result, level)
         print(format_noise_table(report))
+    for line in _solver_failure_lines(report["runs"]):
+        print(line)
     if csv_dir is not None:
         for spec, run in runs.items():
             run.to_csv(csv_dir / names[spec])

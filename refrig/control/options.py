@@ -394,7 +394,10 @@ RMPC_OPTIONS = Options(
            search=Search(0.05, 20.0, log=True, form="ratio", meanings=("W_y = (ratio, 1)",))),
     Option("W_end", "vector", None, 0.0, 1e6, size=2,
            doc="output weight of the end-point term; None: W_y (the paper's choice)"),
-    Option("N_p_s", "float", PAPER_CONTROLLER.N_p_s, 0.0, 3600.0, low_open=True, unit="s",
+    # from one sample (the first control is held a whole sample: a shorter horizon predicts
+    # less than one applied move) to an hour; over [1, 3600] s x N_u in [1, 200] the condensed
+    # QP is finite with cond(H) below 1e10 (tests/test_qp_bounds.py)
+    Option("N_p_s", "float", PAPER_CONTROLLER.N_p_s, 1.0, 3600.0, unit="s",
            doc="prediction horizon N_p; the paper's",
            search=Search(4.0, 30.0, units=("s",), meanings=("prediction horizon N_p",))),
     Option("N_u", "int", 10, 1, 200,
