@@ -20,7 +20,7 @@ do-mpc is an optional extra (``pip install -e .[bench]``); the others are in the
 
 from __future__ import annotations
 
-__all__ = ["IPOPT_TOL", "TOOLS", "casadi_opti_solver", "compare", "do_mpc_solver",
+__all__ = ["GROUPS", "IPOPT_TOL", "TOOLS", "casadi_opti_solver", "compare", "do_mpc_solver",
            "exact_discrete_problem", "hard_window", "python_control_solver", "recorded_problems",
            "refrig_solver", "timed"]
 
@@ -205,49 +205,95 @@ def hard_window(problems, n: int) -> slice:
     return slice(start, start + n)
 
 
+#: The groups of the comparison, kept apart: what each solves, and whether its times compare
+#: like for like with DAQP's (the same QP handed to another QP solver).
+GROUPS = {
+    "qp": {"title": "The same condensed QP, other QP solvers",
+           "like_for_like": True,
+           "what": "the recorded condensed QPs exactly as refrig solves them (dense Hessian, "
+                   "box bounds, linear term of the recorded state and reference)"},
+    "structured": {"title": "The same MPC problem as a structured (multiple-shooting) QP",
+                   "like_for_like": True,
+                   "what": "the same optimum from the states-as-variables sparse QP, solved "
+                           "by a Riccati-based interior-point method (acados's approach)"},
+    "nlp": {"title": "NLP tools: the same problem solved as a nonlinear program",
+            "like_for_like": False,
+            "what": "general-purpose modelling tools that hand the problem to a nonlinear "
+                    "programming solver (IPOPT, SLSQP); not QP solvers, so their times are "
+                    "those of a different kind of method"},
+}
+
+#: (label, key, group, distribution whose version is recorded)
 TOOLS = (
-    ("refrig (CondensedQP, DAQP)", "refrig"),
-    ("do-mpc (IPOPT)", "do-mpc"),
-    ("python-control (OptimalControlProblem, SLSQP)", "control"),
-    ("CasADi Opti (IPOPT)", "casadi"),
+    ("refrig (CondensedQP, DAQP)", "refrig", "qp", "refrig"),
+    ("DAQP via qpsolvers", "qpsolvers-daqp", "qp", "daqp"),
+    ("ProxQP via qpsolvers", "qpsolvers-proxqp", "qp", "proxsuite"),
+    ("PIQP via qpsolvers", "qpsolvers-piqp", "qp", "piqp"),
+    ("OSQP via qpsolvers (polished)", "qpsolvers-osqp", "qp", "osqp"),
+    ("HiGHS via qpsolvers", "qpsolvers-highs", "qp", "highspy"),
+    ("quadprog via qpsolvers", "qpsolvers-quadprog", "qp", "quadprog"),
+    ("qpOASES via CasADi conic", "qpoases", "qp", "casadi"),
+    ("HPIPM via CasADi conic (multiple shooting)", "hpipm", "structured", "casadi"),
+    ("do-mpc (IPOPT)", "do-mpc", "nlp", "do-mpc"),
+    ("python-control (OptimalControlProblem, SLSQP)", "control", "nlp", "control"),
+    ("CasADi Opti (IPOPT)", "casadi", "nlp", "casadi"),
 )
 
 
-def compare(stride: int = 5, slow_problems: int = 10, tools=("refrig", "do-mpc", "control",
-                                                             "casadi"), report=print) -> dict:
+def _makers(ctrl, p: dict) -> dict:
+    import peer_qp
+
+    qp = CondensedQP(ctrl.lq, solver="daqp")
+    makers = {"refrig": lambda: refrig_solver(ctrl), "do-mpc": lambda: do_mpc_solver(p),
+              "control": lambda: python_control_solver(p),
+              "casadi": lambda: casadi_opti_solver(p),
+              "qpoases": lambda: peer_qp.qpoases_solver(ctrl),
+              "hpipm": lambda: peer_qp.hpipm_solver(p)}
+    for name in peer_qp.QPSOLVERS_PEERS:
+        makers[f"qpsolvers-{name}"] = lambda name=name: peer_qp.qpsolvers_solver(qp, name)
+    return makers
+
+
+def compare(stride: int = 5, slow_problems: int = 10,
+            tools=tuple(key for _, key, _, _ in TOOLS), report=print) -> dict:
     """Solve the recorded problems with each tool; times and first-move differences.
 
-    refrig comes first: every ratio and difference is to it, measured in the same run.
+    refrig (DAQP) comes first: every ratio and difference is to it, measured in the same run.
     python-control (seconds per solve) takes only :func:`hard_window` of ``slow_problems``.
-    ``report`` receives one line per tool as it finishes.
+    ``report`` receives one line per tool as it finishes. Each entry carries its ``group``
+    (:data:`GROUPS`); a solve that raises or returns no solution is counted in ``failures``
+    and left out of the difference.
     """
+    import peer_qp
+
     ctrl, problems = recorded_problems(stride)
     p = exact_discrete_problem(ctrl)
-    makers = {"refrig": lambda: refrig_solver(ctrl), "do-mpc": lambda: do_mpc_solver(p),
-              "control": lambda: python_control_solver(p), "casadi": lambda: casadi_opti_solver(p)}
+    makers = _makers(ctrl, p)
     n_all = len(problems)
     results, ref_moves, ref_median = [], None, None
-    for name, package in TOOLS:
+    for name, package, group, distribution in TOOLS:
         if package not in tools:
             continue
         window = hard_window(problems, slow_problems) if package == "control" else slice(0, n_all)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # do-mpc warns about optional features at import
             solve = makers[package]()
-            t, moves = timed(solve, problems[window])
+            t, moves, failures = peer_qp.timed_safely(solve, problems[window])
         median, p90 = float(np.median(t)) * 1e3, float(np.percentile(t, 90)) * 1e3
         if ref_moves is None:
             if package != "refrig":
                 raise ValueError("refrig must be among the tools (the reference of the table)")
             ref_moves, ref_median = moves, median
-        du0 = float(np.abs(moves - ref_moves[window]).max())
-        entry = {"tool": name, "package": package,
-                 "version": version("refrig" if package == "refrig" else package),
+        diff = np.abs(moves - ref_moves[window])
+        du0 = float(np.nanmax(diff)) if np.isfinite(diff).any() else float("nan")
+        entry = {"tool": name, "package": package, "group": group,
+                 "version": version(distribution),
                  "problems": int(t.size), "first_problem": int(window.start),
                  "median_ms": median, "p90_ms": p90, "ratio_to_refrig": median / ref_median,
-                 "max_du0": du0}
+                 "max_du0": du0, "failures": failures}
         results.append(entry)
-        report(f"{name:<48s} {t.size:4d} problems  median {median:10.4f} ms  p90 {p90:10.4f} ms"
-               f"  {median / ref_median:9.1f}x refrig  max |du0 - refrig| {du0:.1e}")
+        report(f"[{group:<10s}] {name:<46s} {t.size:4d} problems  median {median:9.4f} ms  "
+               f"p90 {p90:9.4f} ms  {median / ref_median:8.1f}x DAQP  max |du0 - DAQP| "
+               f"{du0:.1e}  failures {failures}")
     return {"problems": n_all, "stride": stride, "N": p["N"], "ipopt_tol": IPOPT_TOL,
-            "tools": results}
+            "groups": GROUPS, "qp_options": peer_qp.QP_PEER_OPTIONS, "tools": results}

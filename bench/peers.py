@@ -3,35 +3,33 @@
 Usage: ``python bench/peers.py [--stride 5] [--write]`` after ``pip install -e .[bench]``.
 
 The problem is the one the ``rmpc`` controller solves at every sample: the identified
-4th-order model (``data/generated/models/identified_4th_order.json``), the paper's cost (the paper's output weight,
-from refrig.published, on the integral over the 10-s horizon and on the end point), ten 1-s intervals of
-piecewise-constant inputs, the input bounds of the benchmark. It is given to every tool in the
-same exact discrete-time form: the model sampled with a zero-order hold, and the integral of
-each interval's cost written as a quadratic form in (state, input, reference) by Van Loan's
-formula (the same matrices as refrig's condensed QP), so that every tool solves the same
-problem and their first moves can be compared.
-
+4th-order model (``data/generated/models/identified_4th_order.json``), the paper's cost (the
+paper's output weight, from refrig.published, on the integral over the 10-s horizon and on the
+end point), ten 1-s intervals of piecewise-constant inputs, the input bounds of the benchmark.
 The problems are the ones of a recorded closed-loop run: ``rmpc`` on the plant over
-``pid2018``, every ``--stride``-th sample (its state estimate and r_MPC). Each tool solves them
-in order, warm-started the way it does by default, built once:
+``pid2018``, every ``--stride``-th sample (its state estimate and r_MPC). Each tool is built
+once and solves them in order. Three groups, kept apart (``GROUPS`` of ``peer_adapters.py``):
 
-* refrig: :class:`refrig.control.ocp.CondensedQP` with DAQP (what ``rmpc`` calls);
-* do-mpc: ``do_mpc.controller.MPC`` on a discrete-time model, the reference as a time-varying
-  parameter, IPOPT (``make_step``);
-* python-control: ``control.optimal.OptimalControlProblem`` on the sampled system, SciPy's
-  SLSQP (``compute_trajectory``, what ``solve_ocp`` calls, without re-building the problem);
-* CasADi ``Opti`` with IPOPT: the same problem written by hand, states as functions of the
-  inputs, parameters for the initial state and the reference.
+* **qp, like for like**: the recorded condensed QPs exactly as refrig states them (dense
+  Hessian, box bounds), solved by refrig's DAQP and by ProxQP, PIQP, OSQP, HiGHS, quadprog and
+  DAQP again through ``qpsolvers``, and by qpOASES through ``casadi.conic``
+  (``peer_qp.py``). The same QP, so the times compare solvers (with their wrappers' costs);
+* **structured, like for like**: the same MPC problem with the states as variables (sparse,
+  multiple-shooting form), solved by HPIPM through ``casadi.conic``: the same optimum from a
+  different formulation;
+* **nlp**: do-mpc, CasADi ``Opti`` (both IPOPT) and python-control (SciPy's SLSQP) on the same
+  problem in the same exact discrete-time form (the model sampled with a zero-order hold, each
+  interval's cost integral by Van Loan's formula). They solve it as a nonlinear program: their
+  times are those of general-purpose NLP tools, not of QP solvers.
 
-Prints, for each, the median and 90th-percentile time of a solve, the ratio of its median to
-refrig's (measured in the same run) and the largest difference of its first control move from
-refrig's. python-control takes seconds per solve, so it solves only ``--slow-problems`` (10)
-consecutive problems from the first change of the reference. Its first moves disagree: SLSQP works with finite-difference
-gradients and stops early on this ill-conditioned problem (the condition number of the
-condensed Hessian is about 4e5: the last intervals barely move the outputs); tightening its ``ftol`` to
-1e-10 made it slower and still left moves 1e-2 off, so it runs with SciPy's defaults, as a
-user gets it. ``--write`` stores the result in ``refrig.paths.PEERS_FILE`` (``data/results/bench/peers.json``), which the book's
-"Performance" appendix reads (the peers are not run when the book is built).
+Prints, for each, the median and 90th-percentile time of a solve, its ratio to DAQP's
+(measured in the same run), the largest difference of its first control move from DAQP's and
+its failures. python-control takes seconds per solve, so it solves only ``--slow-problems``
+(10) consecutive problems from the first change of the reference; its first moves disagree
+(SLSQP with finite-difference gradients and its default tolerance stops early on this
+ill-conditioned problem). ``--write`` stores the result in ``refrig.paths.PEERS_FILE``
+(``data/results/bench/peers.json``), which the book's "Performance" appendix reads (the peers
+are not run when the book is built).
 """
 
 from __future__ import annotations

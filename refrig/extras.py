@@ -8,7 +8,7 @@ the rest of the command line need. The extras add what a part needs beyond that:
 extra     for                                                          modules it brings
 ========  ===========================================================  ======================
 tune      ``refrig tune`` (Optuna; ``--dask``: Dask distributed)        optuna, distributed
-bench     ``bench/peers.py``: the peer MPC tools timed beside refrig   do_mpc
+bench     ``bench/peers.py``: the peer MPC tools timed beside refrig   do_mpc, qpsolvers
 gym       ``refrig.gym``: the benchmark as a Gymnasium environment     gymnasium
 book      building and testing the book (Jupyter Book 1, nbval, ...)   jupyter_book, nbval
 ========  ===========================================================  ======================
@@ -30,7 +30,7 @@ __all__ = ["EXTRAS", "MissingExtraError", "install_hint", "require"]
 #: every extra here is declared in ``pyproject.toml``.
 EXTRAS: dict[str, tuple[str, ...]] = {
     "tune": ("optuna", "cmaes", "distributed"),
-    "bench": ("do_mpc",),
+    "bench": ("do_mpc", "qpsolvers"),
     "gym": ("gymnasium",),
     "book": ("jupyter_book", "jupytext", "nbval", "optuna", "gymnasium"),
 }

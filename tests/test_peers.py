@@ -64,3 +64,34 @@ def test_hard_window_starts_at_the_first_reference_change():
 def test_bench_module_names_a_missing_script(tmp_path):
     with pytest.raises(FileNotFoundError, match="no-such-script.py"):
         bench_module("no-such-script", tmp_path)
+
+
+def test_the_structured_qp_has_the_condensed_optimum(ctrl):
+    """HPIPM (in CasADi) on the multiple-shooting form gives DAQP's first move on the condensed
+    form, with active bounds and without: the same problem, stated with the states as
+    variables. 1e-6: HPIPM stops at residuals of 1e-7 (peer_qp.QP_PEER_OPTIONS), on a cost
+    scaled so that this leaves the controls within about 1e-9 of the optimum."""
+    peer_qp = bench_module("peer_qp")
+    p = exact_discrete_problem(ctrl)
+    ours, hpipm = refrig_solver(ctrl), peer_qp.hpipm_solver(p)
+    cases = [(np.zeros(4), np.array([0.2, -0.3])), (np.full(4, 30.0), np.array([-3.0, 4.0])),
+             (np.full(4, -30.0), np.array([3.0, -4.0]))]
+    for x0, r in cases:
+        np.testing.assert_allclose(hpipm(x0, r), ours(x0, r), atol=1e-6)
+    s = peer_qp.structured_qp(p)
+    assert s["A"].shape == (p["N"] * p["n"], s["nw"])  # one gap per interval
+
+
+def test_qpoases_on_the_condensed_qp_and_failures_counted(ctrl):
+    peer_qp = bench_module("peer_qp")
+    ours, qpoases = refrig_solver(ctrl), peer_qp.qpoases_solver(ctrl)
+    x0, r = np.full(4, 30.0), np.array([-3.0, 4.0])
+    np.testing.assert_allclose(qpoases(x0, r), ours(x0, r), atol=1e-9)  # both active-set
+
+    def flaky(x0, r):
+        if x0[0] > 0:
+            raise RuntimeError("no solution")
+        return np.zeros(2)
+
+    _, moves, failures = peer_qp.timed_safely(flaky, [(np.ones(4), r), (-np.ones(4), r)])
+    assert failures == 1 and np.isnan(moves[0]).all() and np.all(moves[1] == 0)

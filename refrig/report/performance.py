@@ -247,12 +247,15 @@ def load_peers(path: str | Path = PEERS_FILE) -> dict:
 
 
 def peers_table(result: dict):
-    """The peer result as a table: one row per tool, refrig first."""
+    """The peer result as a table: one row per tool, refrig first, with its ``group`` (``qp``,
+    ``structured`` or ``nlp``: the result's ``groups`` say what each solves; a result stored
+    before the groups has its NLP tools in ``nlp``)."""
     import pandas as pd
 
     rows = []
     for entry in result["tools"]:
-        rows.append({"tool": entry["tool"], "version": entry.get("version", ""),
+        group = entry.get("group", "qp" if entry["package"] == "refrig" else "nlp")
+        rows.append({"tool": entry["tool"], "group": group, "version": entry.get("version", ""),
                      "median step (ms)": entry["median_ms"], "p90 step (ms)": entry["p90_ms"],
                      "ratio to refrig": entry["ratio_to_refrig"],
                      "max |Δu0| from refrig": entry["max_du0"],
