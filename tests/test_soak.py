@@ -41,12 +41,47 @@ def test_endings_are_classified_and_counted(soak, monkeypatch):
     assert region.status == "valid-region exit" and region.t_end_s == 2.0
     table = soak.report([ok, crash, region], ["open-loop", "faulty:StepRuntimeError",
                                               "fakes:FullValve"])
-    rows = {line.split()[0]: line.split()[1:6] for line in table.splitlines()[2:]}
-    assert rows["open-loop"] == ["1", "1", "0", "0", "0"]
-    assert rows["faulty:StepRuntimeError"] == ["1", "0", "0", "1", "0"]
-    assert rows["fakes:FullValve"] == ["1", "0", "1", "0", "0"]
+    rows = {line.split()[0]: line.split()[1:7] for line in table.splitlines()[2:]}
+    assert rows["open-loop"] == ["1", "1", "0", "0", "0", "0"]
+    assert rows["faulty:StepRuntimeError"] == ["1", "0", "0", "0", "1", "0"]
+    assert rows["fakes:FullValve"] == ["1", "0", "1", "0", "0", "0"]
 
 
 def test_seeds_of_the_validation_set_are_refused(soak):
     with pytest.raises(SystemExit):
         soak.main(["--first-seed", "1000", "--scenarios", "3"])
+
+
+def test_runs_cycle_through_the_test_set_variants(soak):
+    from refrig.benchmark.uncertainty import VARIANT_SEEDS
+
+    test = VARIANT_SEEDS["test"]
+    assert [soak.variant_of_run(i, "test") for i in (0, 1, len(test))] == [test[0], test[1],
+                                                                           test[0]]
+    assert soak.variant_of_run(3, "none") is None
+
+
+def test_a_variant_run_starts_on_the_variant_and_an_unreachable_start_is_its_own_ending(
+        soak, monkeypatch):
+    from refrig.benchmark.mismatch import UnreachableStart
+
+    started = []
+
+    class Variant:
+        def __init__(self, reachable):
+            self.reachable = reachable
+
+        def start(self, scenario):
+            if not self.reachable:
+                raise UnreachableStart("no steady state holds the initial references")
+            started.append(scenario.name)
+            return scenario
+
+        def simulator(self):
+            return FakeFOPDTPlant()
+
+    monkeypatch.setattr(soak, "_variant", lambda seed: Variant(seed == 7))
+    ok = soak.run_one("open-loop", 5001, 0.05, variant=7)
+    unreachable = soak.run_one("open-loop", 5002, 0.05, variant=8)
+    assert ok.status == "ok" and ok.variant == 7 and started
+    assert unreachable.status == "unreachable start" and "no steady state" in unreachable.message
