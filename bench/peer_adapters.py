@@ -30,6 +30,7 @@ from importlib.metadata import version
 
 import casadi as ca
 import numpy as np
+import peer_qp
 
 from refrig.control.lti import zoh_discretize
 from refrig.control.ocp import CondensedQP, van_loan_gramian
@@ -241,8 +242,6 @@ TOOLS = (
 
 
 def _makers(ctrl, p: dict) -> dict:
-    import peer_qp
-
     qp = CondensedQP(ctrl.lq, solver="daqp")
     makers = {"refrig": lambda: refrig_solver(ctrl), "do-mpc": lambda: do_mpc_solver(p),
               "control": lambda: python_control_solver(p),
@@ -264,8 +263,6 @@ def compare(stride: int = 5, slow_problems: int = 10,
     (:data:`GROUPS`); a solve that raises or returns no solution is counted in ``failures``
     and left out of the difference.
     """
-    import peer_qp
-
     ctrl, problems = recorded_problems(stride)
     p = exact_discrete_problem(ctrl)
     makers = _makers(ctrl, p)

@@ -66,10 +66,19 @@ class Outcome:
     variant: int | None = None
 
 
+_SCENARIOS: dict = {}
+
+
 def _scenario(seed: int):
+    """The random scenario of ``seed``, made once per process (its margin checks take seconds,
+    more than a run), a copy for every run (a controller cannot change the next one's)."""
+    import copy
+
     from refrig.benchmark import scenario as sc
 
-    return sc.random_scenario(seed)
+    if seed not in _SCENARIOS:
+        _SCENARIOS[seed] = sc.random_scenario(seed)
+    return copy.deepcopy(_SCENARIOS[seed])
 
 
 _PLANT = None
