@@ -809,6 +809,8 @@ class CondensedQP:
         self._prev_U = None
         self._prev_lam = None
         self._m = m
+        # the shapes a call checks and makes, once (the problem's sizes are properties)
+        self._x0_shape, self._r_shape, self._U_shape = (lq.n_x,), (lq.n_z,), (nc, m)
 
     @property
     def n_vars(self) -> int:
@@ -866,7 +868,7 @@ class CondensedQP:
         lq = self.lq
         x0 = np.asarray(x0, dtype=float).ravel()
         r = np.asarray(r, dtype=float).ravel()
-        if x0.shape != (lq.n_x,) or r.shape != (lq.n_z,):
+        if x0.shape != self._x0_shape or r.shape != self._r_shape:
             raise ValueError(
                 f"x0 must have {lq.n_x} entries and r {lq.n_z}, got {x0.shape} and {r.shape}"
             )
@@ -900,7 +902,7 @@ class CondensedQP:
         if success:
             self._prev_U = U
             self._prev_lam = np.array(res["lam_x"]).ravel()
-        Um = U.reshape(lq.n_controls, lq.n_u)
+        Um = U.reshape(self._U_shape)
         return OCPSolution(
             t=self._t, x=self._states(x0, U), u=Um, control=lq.control,
             cost=self.cost(x0, r, Um, self._u_prev_solve) if with_cost else np.nan,
@@ -933,7 +935,7 @@ class CondensedQP:
             # np.clip's result, without its dispatch overhead (lbU <= ubU)
             U = np.minimum(np.maximum(U, self.lbU), self.ubU)
             self._prev_U = U
-        Um = U.reshape(lq.n_controls, lq.n_u)
+        Um = U.reshape(self._U_shape)
         return OCPSolution(
             t=self._t, x=self._states(x0, U), u=Um, control=lq.control,
             cost=self.cost(x0, r, Um, self._u_prev_solve) if with_cost else np.nan,

@@ -292,7 +292,8 @@ class RMPC:
             else:
                 sol = self._solve(x_hat, r_mpc - self.model.y_op,
                                   u_prev=self._u_prev - self.model.u_op)
-            ok = sol.success and all_finite(sol.u)
+            # (CondensedQP reports success only for finite controls; IPOPT's are checked here)
+            ok = sol.success and (self.solver == "qp" or all_finite(sol.u))
             status = sol.status
         except (RuntimeError, ValueError, ArithmeticError) as exc:
             # what CasADi and NumPy raise when a solve fails: it must never stop a run
@@ -306,10 +307,11 @@ class RMPC:
         self.observer.hold(u)
         self._u_prev = u.copy()
 
+        # r_mpc and the integral's last_included are new arrays at every update: no copies
         rec = StepRecord(
-            t_s=float(t_s), x_hat=x_hat, r_mpc=r_mpc.copy(), u=u.copy(), success=ok,
+            t_s=float(t_s), x_hat=x_hat, r_mpc=r_mpc, u=u.copy(), success=ok,
             status=status, solve_time_s=sol.solve_time_s if sol is not None else np.nan,
-            step_time_s=np.nan, ci_included=self.ci.last_included.copy(),
+            step_time_s=np.nan, ci_included=self.ci.last_included,
         )
         if self.keep_predictions and ok:
             rec.t_pred_s = float(t_s) + sol.t
