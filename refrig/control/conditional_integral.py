@@ -153,5 +153,5 @@ class ConditionalIntegral:
         else:
             self._y_f = y.copy() if self._y_f is None else self._a * self._y_f + (1 - self._a) * y
             e_c = r - self._y_f
-        self.last_condition_error = e_c.copy()
+        self.last_condition_error = e_c  # a new array at every update, never changed after
         return r, e, e_c

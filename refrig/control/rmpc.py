@@ -33,7 +33,6 @@ baselines do not have).
 
 from __future__ import annotations
 
-import functools
 import time
 from dataclasses import dataclass, field
 
@@ -205,7 +204,7 @@ class RMPC:
                 raise ValueError("W_du (a weight on the moves) needs solver='qp'")
         if self.solver == "qp":
             self._qp = CondensedQP(self.lq, solver=self.qp_solver, R_du=self._R_du)
-            self._solve = functools.partial(self._qp.solve, with_cost=False)  # cost unused
+            self._solve = self._solve_qp
         else:
             self._nlp = MultipleShootingSolver(self.lq.to_ocp(), M=self.rk4_steps)
             self._solve = self._nlp.solve
@@ -231,6 +230,9 @@ class RMPC:
                 input_scale=self.u_max - self.u_min)
         return LuenbergerObserver(self.model, poles=self.observer_poles, Ts_s=self.Ts_s,
                                   discretization=self.observer_discretization)
+
+    def _solve_qp(self, x0, r, u_prev=None):
+        return self._qp.solve(x0, r, u_prev, False)  # the cost is never read here
 
     # --- protocol ---------------------------------------------------------------------------
 
