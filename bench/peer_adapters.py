@@ -227,12 +227,10 @@ GROUPS = {
 #: (label, key, group, distribution whose version is recorded)
 TOOLS = (
     ("refrig (CondensedQP, DAQP)", "refrig", "qp", "refrig"),
-    ("DAQP via qpsolvers", "qpsolvers-daqp", "qp", "daqp"),
-    ("ProxQP via qpsolvers", "qpsolvers-proxqp", "qp", "proxsuite"),
-    ("PIQP via qpsolvers", "qpsolvers-piqp", "qp", "piqp"),
-    ("OSQP via qpsolvers (polished)", "qpsolvers-osqp", "qp", "osqp"),
-    ("HiGHS via qpsolvers", "qpsolvers-highs", "qp", "highspy"),
-    ("quadprog via qpsolvers", "qpsolvers-quadprog", "qp", "quadprog"),
+    *((f"{label} via qpsolvers{' (polished)' if name == 'osqp' else ''}", f"qpsolvers-{name}",
+       "qp", peer_qp.QPSOLVERS_PEERS[name])
+      for name, label in (("daqp", "DAQP"), ("proxqp", "ProxQP"), ("piqp", "PIQP"),
+                          ("osqp", "OSQP"), ("highs", "HiGHS"), ("quadprog", "quadprog"))),
     ("qpOASES via CasADi conic", "qpoases", "qp", "casadi"),
     ("HPIPM via CasADi conic (multiple shooting)", "hpipm", "structured", "casadi"),
     ("do-mpc (IPOPT)", "do-mpc", "nlp", "do-mpc"),
