@@ -17,9 +17,9 @@ import pytest
 
 from refrig.benchmark.runner import run_closed_loop
 from refrig.benchmark.scenario import load_scenario
-from refrig.control.ocp import VAN_LOAN_MAX_RHO_H, van_loan_gramian
 from refrig.control.options import RMPC_OPTIONS
 from refrig.control.rmpc import RMPC
+from refrig.control.van_loan import VAN_LOAN_MAX_RHO_H, van_loan_gramian
 
 #: cond(H) allowed over the schema: DAQP factors H (Cholesky), so a condition number of 1e10
 #: still leaves about 6 correct digits of the controls (eps 1e-16 times cond), far below the

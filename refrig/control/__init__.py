@@ -27,6 +27,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "conditional_integral": ("ConditionalIntegral",),
     "ocp": ("LinearQuadraticOCP", "MultipleShootingSolver", "CondensedQP", "condense",
             "solve_nlp"),
+    "van_loan": ("VAN_LOAN_MAX_RHO_H", "van_loan_gramian"),
     "_common": ("StepRecord", "load_default_model"),
     "rmpc": ("RMPC", "make_rmpc"),
     "rmpc_variants": ("RMPCGeneralizedCI", "make_rmpc_sci", "make_rmpc_fci"),
