@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from refrig.control._common import all_finite
 from refrig.published import PAPER_CONTROLLER
 
 __all__ = ["ConditionalIntegral"]
@@ -137,18 +138,20 @@ class ConditionalIntegral:
         same array as the second when ``filter_s = 0``)."""
         r = np.asarray(r_d_next, dtype=float).ravel()
         y = np.asarray(y, dtype=float).ravel()
-        n = self.n_outputs
+        n = self.K_I.size
         if r.shape != (n,) or y.shape != (n,):
             raise ValueError(
                 f"r_d_next and y need {n} entries, got shapes {r.shape} and {y.shape}"
             )
-        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(y))):
-            raise ValueError(f"r_d_next and y must be finite, got {r} and {y}")
         e = r - y
+        # r - y is finite only if both are (inf - x is inf, inf - inf and nan - x are nan); a
+        # difference that overflows is refused too
+        if not all_finite(e):
+            raise ValueError(f"r_d_next and y must be finite, got {r} and {y}")
         if self.filter_s == 0:
             e_c = e
         else:
             self._y_f = y.copy() if self._y_f is None else self._a * self._y_f + (1 - self._a) * y
             e_c = r - self._y_f
-        self.last_condition_error = e_c.copy()
+        self.last_condition_error = e_c  # a new array at every update, never changed after
         return r, e, e_c

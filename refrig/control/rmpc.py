@@ -38,7 +38,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from refrig.control._common import StepRecord, diag_weight, load_default_model, run_summary
+from refrig.control._common import (
+    StepRecord,
+    all_finite,
+    diag_weight,
+    load_default_model,
+    run_summary,
+)
 from refrig.control.conditional_integral import ConditionalIntegral
 from refrig.control.kalman import SteadyStateKalmanFilter, kalman_form
 from refrig.control.lti import LinearModel
@@ -198,7 +204,7 @@ class RMPC:
                 raise ValueError("W_du (a weight on the moves) needs solver='qp'")
         if self.solver == "qp":
             self._qp = CondensedQP(self.lq, solver=self.qp_solver, R_du=self._R_du)
-            self._solve = self._qp.solve
+            self._solve = self._solve_qp
         else:
             self._nlp = MultipleShootingSolver(self.lq.to_ocp(), M=self.rk4_steps)
             self._solve = self._nlp.solve
@@ -207,6 +213,9 @@ class RMPC:
                                       Ts_s=self.Ts_s)
         self._u_prev = None
         self._references = None
+        #: which control value is in force at each node of the horizon (made at the first use)
+        self._node_controls = None
+        self._has_feedthrough = bool(np.any(model.D != 0))
         self.history: list[StepRecord] = []
         self.n_failures = 0
         self.failures: list[tuple[float, str]] = []
@@ -221,6 +230,9 @@ class RMPC:
                 input_scale=self.u_max - self.u_min)
         return LuenbergerObserver(self.model, poles=self.observer_poles, Ts_s=self.Ts_s,
                                   discretization=self.observer_discretization)
+
+    def _solve_qp(self, x0, r, u_prev=None):
+        return self._qp.solve(x0, r, u_prev, False)  # the cost is never read here
 
     # --- protocol ---------------------------------------------------------------------------
 
@@ -264,9 +276,9 @@ class RMPC:
         y = np.asarray(y, dtype=float).ravel()
         r = np.asarray(r, dtype=float).ravel()
         p = self.model.n_outputs
-        if y.shape != (p,) or not np.all(np.isfinite(y)):
+        if y.shape != (p,) or not all_finite(y):
             raise ValueError(f"y must be {p} finite numbers at t = {t_s} s, got {y}")
-        if r.shape != (p,) or not np.all(np.isfinite(r)):
+        if r.shape != (p,) or not all_finite(r):
             raise ValueError(f"r must be {p} finite numbers at t = {t_s} s, got {r}")
         r_next = r
         if self.reference_preview:
@@ -282,7 +294,8 @@ class RMPC:
             else:
                 sol = self._solve(x_hat, r_mpc - self.model.y_op,
                                   u_prev=self._u_prev - self.model.u_op)
-            ok = sol.success and bool(np.all(np.isfinite(sol.u)))
+            # (CondensedQP reports success only for finite controls; IPOPT's are checked here)
+            ok = sol.success and (self.solver == "qp" or all_finite(sol.u))
             status = sol.status
         except (RuntimeError, ValueError, ArithmeticError) as exc:
             # what CasADi and NumPy raise when a solve fails: it must never stop a run
@@ -296,10 +309,11 @@ class RMPC:
         self.observer.hold(u)
         self._u_prev = u.copy()
 
+        # r_mpc and the integral's last_included are new arrays at every update: no copies
         rec = StepRecord(
-            t_s=float(t_s), x_hat=x_hat, r_mpc=r_mpc.copy(), u=u.copy(), success=ok,
+            t_s=float(t_s), x_hat=x_hat, r_mpc=r_mpc, u=u.copy(), success=ok,
             status=status, solve_time_s=sol.solve_time_s if sol is not None else np.nan,
-            step_time_s=np.nan, ci_included=self.ci.last_included.copy(),
+            step_time_s=np.nan, ci_included=self.ci.last_included,
         )
         if self.keep_predictions and ok:
             rec.t_pred_s = float(t_s) + sol.t
@@ -315,9 +329,12 @@ class RMPC:
     def _predicted_outputs(self, sol) -> np.ndarray:
         """Outputs (plant units) at the horizon's nodes, with the control in force there."""
         m = self.model
-        nc = sol.u.shape[0]
-        u_nodes = sol.u[np.minimum(np.arange(len(sol.t)), nc - 1)]
-        return m.y_op + sol.x @ m.C.T + u_nodes @ m.D.T
+        nodes = self._node_controls
+        if nodes is None or nodes.size != len(sol.t):
+            nodes = self._node_controls = np.minimum(np.arange(len(sol.t)), sol.u.shape[0] - 1)
+        y = m.y_op + sol.x @ m.C.T
+        # (adding D u when D = 0, as the identified model's, would add zeros: the same values)
+        return y + sol.u[nodes] @ m.D.T if self._has_feedthrough else y
 
     def summary(self) -> dict:
         """Counts and timings of the run so far (failures, median and max step and solve times)."""
