@@ -13,7 +13,9 @@ median at most ``--max-median-ms`` (2 ms for these two).
    step is everything :meth:`refrig.control.rmpc.RMPC.step` does: observer update, conditional
    integral, QP (or NLP) solve, bookkeeping. Prints the median, 90th percentile and maximum
    step times and the median time inside the solver alone, each the median over ``--repeat``
-   runs; target: median step at most ``--max-median-ms`` (0.1 ms).
+   runs; target: median step at most ``--max-median-ms`` (0.03 ms for ``rmpc`` on its QP with
+   DAQP, ten times DAQP's solve: the Python around the solve should cost no more than a few
+   solves; 0.1 ms for the others and the other solvers).
 2. Scenario run: the RMPC runs the scenario on the plant re-creation inside this process
    (plant built beforehand); prints the wall time and the speed factor against real time
    (median over ``--repeat`` runs) and how much of it the controller took; target: at least
@@ -94,7 +96,8 @@ def main(argv=None) -> int:
                         help="the controller's parameters from a file (e.g. "
                              "data/results/tuning/rmpc-sci_best.toml)")
     parser.add_argument("--max-median-ms", type=float, default=None,
-                        help="target median step (default 0.1 ms; 2 ms for nmpc, nmpc-of)")
+                        help="target median step (default 0.03 ms for rmpc with DAQP, else 0.1 "
+                             "ms; 2 ms for nmpc, nmpc-of)")
     parser.add_argument("--min-speed", type=float, default=2000.0)
     args = parser.parse_args(argv)
 
@@ -102,7 +105,8 @@ def main(argv=None) -> int:
     if args.controller in NONLINEAR:
         return _nonlinear(args)
     if args.max_median_ms is None:
-        args.max_median_ms = 0.1
+        fast = args.controller == "rmpc" and args.solver == "qp" and args.qp_solver == "daqp"
+        args.max_median_ms = 0.03 if fast else 0.1
     print("model: identified (data/generated/models/identified_4th_order.json)")
     opts = {"qp_solver": args.qp_solver}
     if args.controller != "ofmpc":  # ofmpc has the QP path only
