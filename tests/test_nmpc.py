@@ -147,18 +147,32 @@ def test_offset_free_start_explains_the_initial_offset_by_the_bias():
     # the bias takes the whole offset, so the states stay at the steady state and the plan is
     # to hold u0; 1e-3 % and 1e-3 Hz are far below one sample's move on an offset of 0.4 °C
     np.testing.assert_allclose(u, u0, atol=1e-3)
-    plain = make_controller("nmpc")
+    plain = make_controller("nmpc", sigma_dy=(0.0, 0.0), ekf_r=(0.01, 0.01))
     plain.reset(y0, u0, scenario)
     assert np.abs(plain.step(0.0, y0, y0) - u0).max() > 0.05
 
 
-def test_offset_free_without_bias_states_is_the_plain_nmpc():
+def test_nmpc_and_nmpc_of_are_one_controller_whose_defaults_are_offset_free():
+    assert make_controller("nmpc").sigma_dy == make_controller("nmpc-of").sigma_dy != (0, 0)
+
+
+def test_the_two_forms_make_the_same_clean_run_on_the_nominal_plant():
+    """Clean, on the plant of its own equations, the EKF's innovations are exactly 0: the bias
+    states and the measurement noise they are designed for change nothing, to the last bit."""
     scenario = load_scenario(SHORT)
     runs = [run_closed_loop(c, scenario).data for c in
             (make_controller("nmpc"),
-             make_controller("nmpc-of", sigma_dy=(0.0, 0.0), ekf_r=(0.01, 0.01)))]
+             make_controller("nmpc", sigma_dy=(0.0, 0.0), ekf_r=(0.01, 0.01)))]
     np.testing.assert_array_equal(runs[0][["u1", "u2", "y1", "y2"]].to_numpy(),
                                   runs[1][["u1", "u2", "y1", "y2"]].to_numpy())
+
+
+def test_under_noise_the_two_forms_differ():
+    scenario = load_scenario(SHORT)
+    runs = [run_closed_loop(c, scenario, noise_std=(0.05, 0.1), seed=3).data for c in
+            (make_controller("nmpc"),
+             make_controller("nmpc", sigma_dy=(0.0, 0.0), ekf_r=(0.01, 0.01)))]
+    assert not np.array_equal(runs[0]["u2"].to_numpy(), runs[1]["u2"].to_numpy())
 
 
 def test_offset_free_tracks_on_a_mismatched_plant():

@@ -41,8 +41,8 @@ If the step fails (non-finite numbers, a least-squares failure, or the model eva
 its valid region), the last input is held, the failure is counted and the guess restarts from
 the estimate.
 
-**Offset-free form** (``sigma_dy > 0``; registered as ``nmpc-of``). The plain ``nmpc`` has no
-disturbance model: on a plant whose parameters differ from its equations, the EKF can only
+**Offset-free form** (``sigma_dy > 0``: the defaults of ``nmpc``, also registered as
+``nmpc-of``). The plain form (``sigma_dy = (0, 0)``) has no disturbance model: on a plant whose parameters differ from its equations, the EKF can only
 explain the output error by moving the states, and the moves computed on that estimate drove
 the plant out of its valid region within the first minute on 18 of the 50 test variants. With
 ``sigma_dy`` the EKF also estimates a constant output bias ``d_y`` per output (a random walk of
@@ -51,8 +51,11 @@ starts at ``y0 - h(x_ss)``: the start of a variant, which the nominal equations 
 at the variant's inputs, is explained by the bias instead of a jump of the states. This is the
 output-disturbance form of offset-free MPC (Muske and Badgwell 2002; Pannocchia and Rawlings
 2003): at a steady state of the loop the measured output equals the reference, whatever the
-mismatch, because the bias is what closes the gap. ``sigma_dy = 0`` is the plain ``nmpc``
-unchanged.
+mismatch, because the bias is what closes the gap. ``sigma_dy = (0, 0)`` is the plain form
+unchanged. On the nominal plant, clean, the two forms make the same runs to the last bit (the
+EKF's innovations are exactly 0, so its gain does not matter); under noise the plain form is
+ahead (J 0.264 against 0.431 on pid2018) and on plant variants it fails, so the default is the
+form that survives a plant that is not its model.
 """
 
 from __future__ import annotations
@@ -355,10 +358,12 @@ class NonlinearMPC:
     ekf_q : float
         EKF process noise per sample, as a fraction of each state's scale.
     ekf_r : tuple
-        EKF measurement noise (°C, K).
+        EKF measurement noise (°C, K); default the sensor classes'
+        (:data:`refrig.plant.sensors.SENSOR_SIGMA`).
     sigma_dy : tuple
-        Random walk per sample of the estimated output biases (°C, K); 0 (the default): no
-        bias states, the plain ``nmpc``.
+        Random walk per sample of the estimated output biases (°C, K); default
+        :data:`refrig.control.options.NMPC_OF_SIGMA_DY`; ``(0, 0)``: no bias states, the plain
+        form.
     u_min, u_max : array_like
         Input bounds.
     plant : Plant, optional
@@ -644,8 +649,6 @@ def make_nmpc(**kwargs) -> NonlinearMPC:
 
 
 def make_nmpc_offset_free(**kwargs) -> NonlinearMPC:
-    """Factory of ``nmpc-of``: :class:`NonlinearMPC` with output-bias states, its defaults
-    those of :data:`refrig.control.options.NMPC_OF_OPTIONS`."""
-    from refrig.control.options import NMPC_OF_OPTIONS
-
-    return NonlinearMPC(**{**NMPC_OF_OPTIONS.defaults(), "name": "nmpc-of", **kwargs})
+    """Factory of ``nmpc-of``: ``nmpc`` (whose defaults are the offset-free form) under the name
+    the noise-and-mismatch study's tables use."""
+    return NonlinearMPC(**{"name": "nmpc-of", **kwargs})

@@ -537,7 +537,13 @@ OFMPC_ADAPTIVE_OPTIONS = Options(
     replace(OFMPC_OPTIONS["W_du"], search=RMPC_OPTIONS["W_du"].search),
 )
 
-#: Options of ``nmpc`` (:class:`refrig.control.nmpc.NonlinearMPC`).
+#: Options of ``nmpc`` (:class:`refrig.control.nmpc.NonlinearMPC`). Its defaults are the
+#: offset-free form: output-bias states in its EKF (``sigma_dy``), whose measurement noise is the
+#: sensor classes' (:data:`refrig.plant.sensors.SENSOR_SIGMA`). Without the biases
+#: (``sigma_dy = (0, 0)``, the plain form) the EKF can explain a plant's mismatch with its model
+#: only by moving the states, and the plain form left the valid region on 18 of the 50 test
+#: variants within the first minute (the noise-and-mismatch study); on the nominal plant, clean,
+#: both forms give the same runs to the last bit (the EKF's innovations are 0).
 NMPC_OPTIONS = Options(
     OFMPC_OPTIONS["W_y"],
     _unsearched("N_p_s", doc="horizon, a multiple of the plant's Ts (one interval per sample)"),
@@ -545,18 +551,13 @@ NMPC_OPTIONS = Options(
            doc="Levenberg-Marquardt weight on the control moves of an iteration"),
     Option("ekf_q", "float", 1e-4, 0.0, math.inf, low_open=True,
            doc="EKF process noise per sample, a fraction of each state's scale"),
-    Option("ekf_r", "vector", (0.01, 0.01), 0.0, math.inf, size=2, low_open=True,
-           unit="(°C, K)", doc="EKF measurement noise"),
-    Option("sigma_dy", "vector", (0.0, 0.0), 0.0, math.inf, size=2, unit="(°C, K)",
-           doc="random walk per sample of the estimated output biases; 0: no bias states"),
+    Option("ekf_r", "vector", SENSOR_SIGMA, 0.0, math.inf, size=2, low_open=True,
+           unit="(°C, K)", doc="EKF measurement noise; the sensor classes'"),
+    Option("sigma_dy", "vector", NMPC_OF_SIGMA_DY, 0.0, math.inf, size=2, unit="(°C, K)",
+           doc="random walk per sample of the estimated output biases; (0, 0): no bias "
+               "states, the plain form"),
 )
 
-#: Options of ``nmpc-of``, the offset-free ``nmpc`` (output-bias states in its EKF): the EKF's
-#: measurement noise is the sensor classes' (:data:`refrig.plant.sensors.SENSOR_SIGMA`).
-NMPC_OF_OPTIONS = Options(
-    *(NMPC_OPTIONS[name] for name in NMPC_OPTIONS if name not in ("ekf_r", "sigma_dy")),
-    replace(NMPC_OPTIONS["ekf_r"], default=SENSOR_SIGMA,
-            doc="EKF measurement noise; the sensor classes'"),
-    replace(NMPC_OPTIONS["sigma_dy"], default=NMPC_OF_SIGMA_DY, low_open=True,
-            doc="random walk per sample of the estimated output biases"),
-)
+#: Options of ``nmpc-of``: the same controller as ``nmpc`` under the name the
+#: noise-and-mismatch study's tables use.
+NMPC_OF_OPTIONS = NMPC_OPTIONS

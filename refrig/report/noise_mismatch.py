@@ -94,7 +94,8 @@ MECHANISMS: dict[str, tuple[str, dict]] = {
     "  + Kalman filter, filtered condition": ("rmpc tuned",
                                               {"estimator": "kalman", "ci_filter_s": 5.0}),
     "nmpc-of": ("nmpc-of", {}),
-    # exactly the plain nmpc of the chapter "Beyond the paper" (tests/test_nmpc.py)
+    # the plain form: no bias states, the EKF designed for 0.01 (tests/test_nmpc.py: on the
+    # nominal plant, clean, the same runs as nmpc's defaults)
     "  no output biases (nmpc)": ("nmpc-of", {"sigma_dy": (0.0, 0.0), "ekf_r": (0.01, 0.01)}),
 }
 
