@@ -728,8 +728,8 @@ def loads_toml(text: str) -> dict:
 
     Raises
     ------
-    tomllib.TOMLDecodeError
-        Invalid TOML, or (:class:`TOMLFileError`) nesting deeper than :data:`MAX_TOML_DEPTH`
+    ValueError
+        A ``tomllib.TOMLDecodeError``: invalid TOML, or (:class:`TOMLFileError`) nesting deeper than :data:`MAX_TOML_DEPTH`
         (the parser recurses once per level) or an integer outside :data:`TOML_INT_RANGE`
         (``10^400`` would raise ``OverflowError`` when used as a number).
 

@@ -3,7 +3,7 @@
 A command stopped by SIGTERM (``kill``, a batch system's time limit, ``systemctl stop``) must
 clean up as after Ctrl-C: no temporary file, no lock, no worker process left behind.
 :func:`handle_termination` (installed by the command line's entry point,
-:func:`refrig.cli.main.main`) makes SIGTERM raise :class:`Terminated` in the main thread. It is
+``refrig.cli.main.main``) makes SIGTERM raise :class:`Terminated` in the main thread. It is
 a :class:`KeyboardInterrupt`, so every clean-up written for Ctrl-C runs unchanged (the atomic
 writes remove their temporary, a pool's workers are stopped, a lock's ``finally`` releases it);
 the command line reports it in one line with exit code 143 (128 + SIGTERM).
@@ -136,7 +136,7 @@ def die_with_parent(parent_pid: int, kernel: bool = True) -> None:
     """End this process when the process ``parent_pid`` (its parent) ends.
 
     For a pool worker (called first in its initializer). Everywhere, a daemon thread checks
-    every :data:`WATCHDOG_PERIOD_S` that the parent is still the parent and ends the process
+    every ``WATCHDOG_PERIOD_S`` that the parent is still the parent and ends the process
     (exit code 1) when it is not. With ``kernel`` on Linux, the kernel also sends SIGKILL to
     this process at once when the *thread* that started it ends (``prctl(PR_SET_PDEATHSIG)``):
     pass it only for a pool started from the main thread, which ends only with the process (a

@@ -1,7 +1,7 @@
 """The final test set: fifty schedules that no search and no selection may use, run once.
 
 The study keeps three disjoint sets of schedules: the **training** scenarios (seeds 2001-2012,
-:data:`~refrig.benchmark.scenario.TRAINING_SEEDS`), on which the searches run; the
+``refrig.benchmark.scenario.TRAINING_SEEDS``), on which the searches run; the
 **validation** scenarios (seeds 1001-1050), which chose among searches and candidates; and this
 **final test** set, seeds 3001-3050 (:data:`FINAL_TEST_SEEDS`), drawn by the same generator
 (:func:`~refrig.benchmark.scenario.random_scenario`, the margin rule included) and run once, at

@@ -206,22 +206,29 @@ def condense(S, gaps, YJ, scale, r, M=None, v=None) -> tuple[np.ndarray, np.ndar
 
     Parameters
     ----------
-    S : ndarray (N, n, n + m)
+    S : numpy.ndarray
+        Shape (N, n, n + m).
         The intervals' sensitivities.
-    gaps : ndarray (n, N)
+    gaps : numpy.ndarray
+        Shape (n, N).
         End states of the intervals less the guess's next nodes.
-    YJ : ndarray (N, p, 1 + n)
+    YJ : numpy.ndarray
+        Shape (N, p, 1 + n).
         Outputs and their Jacobians at the guess's nodes 1..N.
-    scale : ndarray (N, p, p)
+    scale : numpy.ndarray
+        Shape (N, p, p).
         Square roots of the nodes' weights.
-    r : ndarray (p,)
+    r : numpy.ndarray
+        Shape (p,).
         The reference the outputs track.
-    M, v : ndarray (N, n, m N) and (N, n), optional
+    M, v : numpy.ndarray, optional
+        Shapes (N, n, m N) and (N, n).
         Where to write ``M_j`` and ``v_j`` (new arrays if None).
 
     Returns
     -------
-    A, b : ndarray (p N, m N) and (p N,)
+    A, b : numpy.ndarray
+        Shapes (p N, m N) and (p N,).
         ``min |A dU - b|²`` is the problem (``dU`` interval by interval).
     """
     N, n, nm = S.shape

@@ -598,7 +598,7 @@ def condense(lq: LinearQuadraticOCP) -> dict[str, np.ndarray]:
     ``U`` stacks the control values (interval after interval, or node after node). On every
     interval the state, the control (and for linear controls its slope) and the reference obey
     a linear ODE of an augmented state ``xa``; the interval's cost is ``xa(0)' W_h xa(0)`` and
-    its end state ``Phi_h xa(0)``, both from :func:`van_loan_gramian`. Summing the intervals and
+    its end state ``Phi_h xa(0)``, both from :func:`refrig.control.van_loan.van_loan_gramian`. Summing the intervals and
     the end-point term gives ``cost = v' P v`` exactly.
 
     Returns
