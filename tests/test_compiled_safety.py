@@ -274,7 +274,18 @@ def test_a_signal_during_the_compile_stops_the_compiler_and_removes_the_build(tm
     assert proc.returncode == code, err
     assert took < 5.0, took  # at once: the wait for the compiler is interruptible
     assert list((cache / "plant").iterdir()) == []  # no .build-* folder
-    assert _processes_with(str(cache)) == []  # no compiler driver, no child of it
+    # no compiler driver, no child of it: the group was sent SIGKILL and the driver reaped
+    # before the exit; its child (here `sleep`) is torn down by the kernel a moment later, which
+    # on a loaded machine can be after this process looks (once seen in CI), so look for up to 2 s
+    assert _gone(str(cache), 2.0) == []
+
+
+def _gone(marker: str, within_s: float) -> list[str]:
+    """The processes of ``marker`` still there after at most ``within_s`` seconds."""
+    deadline = time.monotonic() + within_s
+    while (left := _processes_with(marker)) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return left
 
 
 def test_ctrl_c_to_the_process_group_of_tune_from_an_empty_cache_leaves_no_build(tmp_path):

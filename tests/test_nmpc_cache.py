@@ -85,8 +85,14 @@ def test_ctrl_c_during_a_cold_start_stops_at_once_and_leaves_nothing(tmp_path, a
     cache = copy_cache(tmp_path / "cache", default_plant() if cached == "fits and plant" else None)
     env = {**os.environ, "REFRIG_CACHE": str(cache), "PYTHONPATH": str(REPO)}
     out = tmp_path / "x.csv"
+    # pid2018 made 20 times longer: with nmpc at ~2 ms a step, a cold start and the whole
+    # 1400-s run can end within 4 s on a quiet machine, and a signal after the end tests nothing;
+    # 28000 s of schedule keep the process busy (compiling, then running) past every signal
+    long = tmp_path / "long.toml"
+    long.write_text((REPO / "data" / "input" / "scenarios" / "pid2018.toml").read_text()
+                    .replace("duration_s = 1400.0", "duration_s = 28000.0"))
     proc = popen_like_a_terminal([sys.executable, "-m", "refrig", "simulate", "--controller",
-                                  "nmpc", "--scenario", "pid2018", "--out", str(out)],
+                                  "nmpc", "--scenario", str(long), "--out", str(out)],
                                  env=env, stderr=subprocess.PIPE, text=True)
     time.sleep(after_s)
     assert proc.poll() is None, proc.stderr.read()  # still starting: a cold start is slower

@@ -50,8 +50,8 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                     "scenario_speed", "staircase"),
     "reproducibility": ("chapter_wall_times", "machine", "pinned_packages"),
     # the study's file names and constants stay beyond.RUNS_FILE, ...: not package-level names
-    "final_test": ("CONTROLLERS", "META_FILE", "RUNS_FILE", "final_conditions", "load_stored",
-                   "recheck", "run_and_store", "summary"),
+    # its file names and controller list are reached as final_test.RUNS_FILE, ... (as beyond's)
+    "final_test": ("final_conditions", "load_stored", "recheck", "run_and_store", "summary"),
     "conclusions": ("HEADLINE", "HEADLINE_COLUMNS", "QUESTIONS", "headline_table"),
     "beyond": ("CONTROLLERS", "LINEAR_CONTROLLERS", "SCI_CANDIDATES", "choose_sci_candidate",
                "compare_runs", "compare_sci_candidates", "convert_wide_runs", "distribution",
