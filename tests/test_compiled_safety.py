@@ -313,3 +313,28 @@ def test_ctrl_c_to_the_process_group_of_tune_from_an_empty_cache_leaves_no_build
         time.sleep(0.1)
     assert list(cache.glob("plant/.build-*")) == []
     assert _processes_with(str(cache)) == []
+
+
+def _interrupted_here():
+    os.kill(os.getpid(), signal.SIGINT)
+    time.sleep(0.2)  # the handler runs at the next bytecode
+
+
+def test_a_ctrl_c_a_library_swallows_or_rewraps_still_ends_the_block():
+    from refrig.plant.compiled import keep_interrupts
+
+    with pytest.raises(KeyboardInterrupt), keep_interrupts():
+        try:  # a library that clears the interruption it receives
+            _interrupted_here()
+        except KeyboardInterrupt:
+            pass
+    with pytest.raises(KeyboardInterrupt), keep_interrupts():
+        try:  # a library that turns it into its own error (CasADi's RuntimeError)
+            _interrupted_here()
+        except KeyboardInterrupt:
+            raise RuntimeError("interrupted by the user") from None
+    with keep_interrupts():  # no signal: nothing happens, the handler is restored
+        pass
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    with pytest.raises(ValueError), keep_interrupts():  # other errors go through unchanged
+        raise ValueError("not an interruption")

@@ -154,14 +154,15 @@ def compiled_functions(plant: Plant) -> dict[str, ca.Function]:
     loaded = _artefacts.load(key, names, NMPC_ARTEFACTS)
     if loaded is not None:
         return loaded[0]
-    funcs = _nmpc_functions(plant)
-    try:
-        return _artefacts.build(key, {"functions": [funcs[n] for n in names]}, {}, parts,
-                                kind=NMPC_ARTEFACTS)[0]
-    except (RuntimeError, OSError) as err:  # no working C compiler, or no usable cache
-        warnings.warn(f"refrig.control.nmpc: compilation failed, using the interpreter "
-                      f"({err})", RuntimeWarning, stacklevel=3)
-        return funcs
+    with _artefacts.keep_interrupts():  # a Ctrl-C in CasADi's calls is not lost
+        funcs = _nmpc_functions(plant)
+        try:
+            return _artefacts.build(key, {"functions": [funcs[n] for n in names]}, {}, parts,
+                                    kind=NMPC_ARTEFACTS)[0]
+        except (RuntimeError, OSError) as err:  # no working C compiler, or no usable cache
+            warnings.warn(f"refrig.control.nmpc: compilation failed, using the interpreter "
+                          f"({err})", RuntimeWarning, stacklevel=3)
+            return funcs
 
 
 #: DAQP's settings for the iteration's QP: the primal tolerance of the linear MPCs'

@@ -68,8 +68,8 @@ from refrig.errors import CacheWarning
 from refrig.files import file_sha256
 
 __all__ = ["CFLAGS", "FORMAT", "MANIFEST", "OPT", "PLANT", "Kind", "UnsafeCache",
-           "artefact_key", "build", "cache_root", "check_private", "load", "private_folder",
-           "sweep_stale_builds"]
+           "artefact_key", "build", "cache_root", "check_private", "keep_interrupts", "load",
+           "private_folder", "sweep_stale_builds"]
 
 #: Version of the artefact layout; a change makes every old artefact unused (2: the manifest
 #: carries its own hash, the build folders the builder's process id).
@@ -361,6 +361,40 @@ def _compile(cc: str, tmp: Path, groups: dict, kind: Kind) -> None:
             except (ProcessLookupError, PermissionError):  # the group is gone already
                 pass
             proc.wait()
+
+
+@contextmanager
+def keep_interrupts():
+    """A Ctrl-C during the block ends it in ``KeyboardInterrupt``, whatever a library did with it.
+
+    CasADi polls Python's signals inside its long operations (building and differentiating the
+    equations, generating code) and may turn the ``KeyboardInterrupt`` it receives into its own
+    error or clear it; twice in CI a Ctrl-C 3 s into a cold ``refrig simulate --controller nmpc``
+    was lost that way and the run went on. While the block runs, SIGINT also sets a flag, and
+    the block ends in ``KeyboardInterrupt`` if the flag is set. Only in the main thread and only
+    where SIGINT has Python's default handler (a pool worker that ignores it keeps ignoring it).
+    """
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
+        yield
+        return
+    hit = []
+
+    def interrupt(signum, frame):
+        hit.append(signum)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, interrupt)
+    try:
+        yield
+    except BaseException:
+        if hit:  # the interruption, whatever the library turned it into
+            raise KeyboardInterrupt from None
+        raise
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if hit:
+        raise KeyboardInterrupt
 
 
 @contextmanager

@@ -166,16 +166,18 @@ class Plant:
             key = _compiled.artefact_key(parts)
             loaded = _compiled.load(key, _NUMERIC)
             if loaded is None:
-                sym = self.symbolic
-                self.cycle_names = sym["cycle_names"]
-                try:
-                    groups = {lib: [sym[n] for n in names] for lib, names in _LIBRARIES.items()}
-                    loaded = _compiled.build(key, groups,
-                                             {"cycle_names": list(sym["cycle_names"])}, parts,
-                                             finish=self._nominal_for_cache)
-                except (RuntimeError, OSError) as err:  # no working compiler, no writable cache
-                    warnings.warn(f"refrig.plant.model: JIT compilation failed, using the "
-                                  f"interpreter ({err})", RuntimeWarning, stacklevel=3)
+                with _compiled.keep_interrupts():
+                    sym = self.symbolic
+                    self.cycle_names = sym["cycle_names"]
+                    try:
+                        groups = {lib: [sym[n] for n in names]
+                                  for lib, names in _LIBRARIES.items()}
+                        loaded = _compiled.build(key, groups,
+                                                 {"cycle_names": list(sym["cycle_names"])},
+                                                 parts, finish=self._nominal_for_cache)
+                    except (RuntimeError, OSError) as err:  # no compiler, no writable cache
+                        warnings.warn(f"refrig.plant.model: JIT compilation failed, using the "
+                                      f"interpreter ({err})", RuntimeWarning, stacklevel=3)
             if loaded is not None:
                 self.compiled_key = key
         self._steady_memo = {}
