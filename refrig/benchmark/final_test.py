@@ -31,8 +31,11 @@ def final_test_dir() -> Path:
 
 
 def final_test_path(seed: int, folder: str | Path | None = None) -> Path:
-    """The file of the final test scenario of ``seed``: ``seed-<seed>.toml``."""
-    return (final_test_dir() if folder is None else Path(folder)) / f"seed-{seed}.toml"
+    """The file of the final test scenario of ``seed``: ``seed-<seed>.toml``, named as every
+    stored scenario set names its files (the name the set writer gives them)."""
+    from refrig.benchmark.scenario import validation_path
+
+    return validation_path(seed, final_test_dir() if folder is None else folder)
 
 
 def final_test_scenarios(folder: str | Path | None = None) -> list[Path]:
