@@ -132,22 +132,24 @@ def pid_alive(pid: int) -> bool:
     return True
 
 
-def die_with_parent(parent_pid: int, kernel: bool = True) -> None:
+def die_with_parent(parent_pid: int, kernel: bool = True, signum: int = signal.SIGKILL) -> None:
     """End this process when the process ``parent_pid`` (its parent) ends.
 
-    For a pool worker (called first in its initializer). Everywhere, a daemon thread checks
-    every ``WATCHDOG_PERIOD_S`` that the parent is still the parent and ends the process
-    (exit code 1) when it is not. With ``kernel`` on Linux, the kernel also sends SIGKILL to
-    this process at once when the *thread* that started it ends (``prctl(PR_SET_PDEATHSIG)``):
-    pass it only for a pool started from the main thread, which ends only with the process (a
-    worker started by another thread would die with that thread).
+    For a pool worker (called first in its initializer) or a build process. Everywhere, a
+    daemon thread checks every ``WATCHDOG_PERIOD_S`` that the parent is still the parent and
+    ends the process when it is not: exit code 1 at once for SIGKILL, else by sending
+    ``signum`` to itself (a handler of SIGTERM can then clean up). With ``kernel`` on Linux,
+    the kernel also sends ``signum`` to this process at once when the *thread* that started it
+    ends (``prctl(PR_SET_PDEATHSIG)``): pass it only for a process started from a thread that
+    ends only with its parent, or that waits for it (a worker started by another thread of a
+    pool would die with that thread).
     """
     if os.getppid() != parent_pid:  # the parent died before this worker started
         os._exit(1)
     if kernel and sys.platform.startswith("linux"):
         try:
             libc = ctypes.CDLL(None, use_errno=True)
-            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signum), 0, 0, 0)
         except (OSError, AttributeError):  # no prctl: the watchdog alone
             pass
         if os.getppid() != parent_pid:  # died between the check and prctl
@@ -157,6 +159,9 @@ def die_with_parent(parent_pid: int, kernel: bool = True) -> None:
         while True:
             threading.Event().wait(WATCHDOG_PERIOD_S)
             if os.getppid() != parent_pid:
-                os._exit(1)
+                if signum == signal.SIGKILL:
+                    os._exit(1)
+                os.kill(os.getpid(), signum)
+                return
 
     threading.Thread(target=watch, name="refrig-parent-watchdog", daemon=True).start()

@@ -154,15 +154,37 @@ def compiled_functions(plant: Plant) -> dict[str, ca.Function]:
     loaded = _artefacts.load(key, names, NMPC_ARTEFACTS)
     if loaded is not None:
         return loaded[0]
-    with _artefacts.keep_interrupts():  # a Ctrl-C in CasADi's calls is not lost
-        funcs = _nmpc_functions(plant)
-        try:
-            return _artefacts.build(key, {"functions": [funcs[n] for n in names]}, {}, parts,
-                                    kind=NMPC_ARTEFACTS)[0]
-        except (RuntimeError, OSError) as err:  # no working C compiler, or no usable cache
-            warnings.warn(f"refrig.control.nmpc: compilation failed, using the interpreter "
-                          f"({err})", RuntimeWarning, stacklevel=3)
-            return funcs
+    try:
+        if type(plant) is Plant:  # built in a child process: this one stays responsive
+            _artefacts.build_in_child(_build_artefact,
+                                      (plant.params, plant.Ts_s, plant.substeps,
+                                       plant.compiled_key is not None, key, parts),
+                                      (_artefacts.PLANT, NMPC_ARTEFACTS))
+            loaded = _artefacts.load(key, names, NMPC_ARTEFACTS)
+            if loaded is not None:
+                return loaded[0]
+        with _artefacts.keep_interrupts():
+            return _build_functions(plant, key, parts)
+    except (RuntimeError, OSError) as err:  # no working C compiler, or no usable cache
+        warnings.warn(f"refrig.control.nmpc: compilation failed, using the interpreter "
+                      f"({err})", RuntimeWarning, stacklevel=3)
+    with _artefacts.keep_interrupts():
+        return _nmpc_functions(plant)
+
+
+def _build_functions(plant: Plant, key: str, parts: dict) -> dict[str, ca.Function]:
+    """Compile ``_nmpc_functions(plant)`` and install them as artefact ``key``."""
+    funcs = _nmpc_functions(plant)
+    names = ("nmpc_interval", "nmpc_outputs")
+    return _artefacts.build(key, {"functions": [funcs[n] for n in names]}, {}, parts,
+                            kind=NMPC_ARTEFACTS)[0]
+
+
+def _build_artefact(params, Ts_s: float, substeps: int, jit: bool, key: str,
+                    parts: dict) -> None:
+    """In a build process (:func:`refrig.plant.compiled.build_in_child`): compile nmpc's
+    functions for the plant of these arguments and install them as artefact ``key``."""
+    _build_functions(Plant(params, Ts_s, substeps, jit=jit), key, parts)
 
 
 #: DAQP's settings for the iteration's QP: the primal tolerance of the linear MPCs'

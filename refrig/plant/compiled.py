@@ -30,6 +30,10 @@ temporary folder that a killed process left is removed by the next build once it
 gone. Two processes that build the same artefact at once both end with a good one (the second
 rename finds the first one's artefact, checks it and uses it). The compilers run as child
 processes (never through C's ``system()``, which would hold off Ctrl-C until they finish).
+The plant and nmpc make their cold builds in a child process (:func:`build_in_child`): the
+symbolic equations, their Jacobians and their C code are long calls into CasADi's C++ library
+during which Python cannot act on a Ctrl-C, so the process that the user interrupts only waits,
+and stops the build process (compilers included) within :data:`STOP_GRACE_S`.
 
 On loading, the manifest and its hash, the versions, the libraries' hashes and their functions
 are checked; an artefact that is missing, unreadable, incomplete or wrong is (re)built, with
@@ -51,12 +55,16 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import pickle
 import shutil
 import signal
 import stat
 import subprocess
+import sys
 import tempfile
 import threading
+import time
+import traceback
 import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -67,9 +75,9 @@ import casadi as ca
 from refrig.errors import CacheWarning
 from refrig.files import file_sha256
 
-__all__ = ["CFLAGS", "FORMAT", "MANIFEST", "OPT", "PLANT", "Kind", "UnsafeCache",
-           "artefact_key", "build", "cache_root", "check_private", "keep_interrupts", "load",
-           "private_folder", "sweep_stale_builds"]
+__all__ = ["CFLAGS", "FORMAT", "MANIFEST", "OPT", "PLANT", "STOP_GRACE_S", "Kind", "UnsafeCache",
+           "artefact_key", "build", "build_in_child", "cache_root", "check_private",
+           "keep_interrupts", "load", "private_folder", "sweep_stale_builds"]
 
 #: Version of the artefact layout; a change makes every old artefact unused (2: the manifest
 #: carries its own hash, the build folders the builder's process id).
@@ -345,9 +353,10 @@ def _compile(cc: str, tmp: Path, groups: dict, kind: Kind) -> None:
                    str(tmp / f"{lib}.so"), "-lm"]
             # in a process group of its own, so that stopping it stops the compiler proper
             # (cc1) that the driver started, too
+            # (in a build process, in that process's group: the parent stops them all at once)
             procs.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL,
                                           stderr=subprocess.PIPE, text=True,
-                                          start_new_session=True))
+                                          start_new_session=not _IN_BUILD_PROCESS))
         for proc in procs:
             err = proc.communicate()[1]
             if proc.returncode != 0:
@@ -357,7 +366,10 @@ def _compile(cc: str, tmp: Path, groups: dict, kind: Kind) -> None:
             if proc.returncode is not None:  # reaped: its group id may be someone else's now
                 continue
             try:
-                os.killpg(proc.pid, signal.SIGKILL)
+                if _IN_BUILD_PROCESS:  # the parent kills the group (cc1 with it) after this
+                    proc.kill()
+                else:
+                    os.killpg(proc.pid, signal.SIGKILL)
             except (ProcessLookupError, PermissionError):  # the group is gone already
                 pass
             proc.wait()
@@ -373,6 +385,8 @@ def keep_interrupts():
     was lost that way and the run went on. While the block runs, SIGINT also sets a flag, and
     the block ends in ``KeyboardInterrupt`` if the flag is set. Only in the main thread and only
     where SIGINT has Python's default handler (a pool worker that ignores it keeps ignoring it).
+    The interruption still waits for CasADi's call to return (seconds, for a Jacobian of the
+    plant's equations): :func:`build_in_child` does not, and this is for what runs in place.
     """
     if (threading.current_thread() is not threading.main_thread()
             or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
@@ -497,3 +511,153 @@ def _build_in(root: Path, key: str, groups: dict, extra: dict, parts: dict, fini
         return _load_dir(final, key, names, kind)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+# --- building in a child process -----------------------------------------------------------
+
+#: True in a process started by :func:`build_in_child` (which builds in place, not in a
+#: grandchild, and leaves its compilers in its own process group).
+_IN_BUILD_PROCESS = False
+#: How long a build process is given to clean up after SIGTERM before it is killed (s).
+STOP_GRACE_S = 1.0
+
+#: The build process: reads the parent's ``sys.path`` and then the job (two pickles) from
+#: stdin, and writes the outcome (one pickle) to what was its stdout; anything else that writes
+#: to stdout (a library, a compiler) goes to stderr.
+_CHILD = ("import pickle, sys\nsys.path[:] = pickle.load(sys.stdin.buffer)\n"
+          "import refrig.plant.compiled as c\nc._child_main()\n")
+
+
+def _child_main() -> None:
+    """The work of a build process (see :data:`_CHILD`)."""
+    global _IN_BUILD_PROCESS
+    _IN_BUILD_PROCESS = True
+    out = os.fdopen(os.dup(1), "wb")
+    os.dup2(2, 1)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides what a Ctrl-C does
+
+    def terminate(signum, frame):
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, terminate)
+    from refrig.processes import die_with_parent
+
+    # SIGTERM, not SIGKILL, when the parent dies: the build folder is removed, the compilers
+    # stopped
+    die_with_parent(os.getppid(), signum=signal.SIGTERM)
+    try:
+        job, args = pickle.load(sys.stdin.buffer)
+    except Exception as err:  # noqa: BLE001 - the parent builds in place instead
+        pickle.dump(("unloadable", f"{type(err).__name__}: {err}", []), out)
+        return
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            result = ("ok", job(*args))
+        except Exception as err:  # noqa: BLE001 - raised again in the parent
+            result = ("error", err, traceback.format_exc())
+    result = (*result, [(w.category, str(w.message)) for w in caught])
+    try:
+        data = pickle.dumps(result)
+    except Exception:  # noqa: BLE001 - an exception that does not pickle: its text
+        data = pickle.dumps(("error", RuntimeError(str(result[1])), result[2], result[-1]))
+    out.write(data)
+    out.flush()
+
+
+def _exited(pid: int) -> bool:
+    """Whether the child ``pid`` has ended, without reaping it (its process and group ids
+    stay reserved until it is waited for)."""
+    try:
+        return os.waitid(os.P_PID, pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) is not None
+    except ChildProcessError:
+        return True
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    """Stop a build process and everything it started: SIGTERM (it then stops its compilers
+    and removes its build folder), at most :data:`STOP_GRACE_S` to do so (a process inside one
+    of CasADi's long calls acts on it only when the call returns), then SIGKILL to its whole
+    process group; the process is reaped last, so that its group id cannot be someone else's
+    when it is killed."""
+    if proc.returncode is not None:  # ended and reaped by itself: nothing of it is left
+        return
+    try:
+        os.kill(proc.pid, signal.SIGTERM)
+    except ProcessLookupError:
+        pass
+    end = time.monotonic() + STOP_GRACE_S
+    while not _exited(proc.pid) and time.monotonic() < end:
+        time.sleep(0.01)
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+    proc.wait()
+
+
+def build_in_child(job, args: tuple, kinds: tuple[Kind, ...] = (PLANT,)):
+    """``job(*args)``, run in a child process that this one waits for; returns what it returns.
+
+    For the cold builds of compiled functions: building a plant's symbolic equations,
+    differentiating them and generating their C code are long calls into CasADi's C++ library,
+    during which Python cannot act on a Ctrl-C (or on SIGTERM), and which may swallow the
+    ``KeyboardInterrupt``. Here the parent only waits, so a Ctrl-C (or a SIGTERM that the
+    program turns into an exception) takes effect at once: the child is stopped (:func:`_stop`),
+    the build folders it leaves under the caches of ``kinds`` are removed, and the exception
+    goes on. ``job`` is a module-level function and ``args`` pickle (with this process's
+    ``sys.path`` the child imports them); the job installs what it builds in the cache, where
+    the caller then loads it.
+
+    The child's warnings are issued again here, and an exception of the job is raised again
+    here (with the child's traceback as a note). When the job cannot be sent (it does not
+    pickle, or the child cannot import it) or this is a build process itself, the job runs in
+    this process, under :func:`keep_interrupts`.
+
+    Raises
+    ------
+    RuntimeError
+        If the child dies without an answer (killed, or out of memory).
+    """
+    if not _IN_BUILD_PROCESS:
+        try:
+            payload = pickle.dumps(list(sys.path)) + pickle.dumps((job, args))
+        except (pickle.PicklingError, AttributeError, TypeError):
+            payload = None
+        if payload is not None:
+            result = _run_child(payload, kinds)
+            if result is not None:
+                return result[0]
+    with keep_interrupts():
+        return job(*args)
+
+
+def _run_child(payload: bytes, kinds: tuple[Kind, ...]):
+    """:func:`build_in_child`'s child: ``(what the job returned,)``, or None if the child
+    could not load the job."""
+    with _sigterm_as_exit():  # a SIGTERM (a pool ending its workers) stops the child, too
+        proc = subprocess.Popen([sys.executable, "-c", _CHILD], stdin=subprocess.PIPE,
+                                stdout=subprocess.PIPE, start_new_session=True)
+        try:
+            out = proc.communicate(payload)[0]
+        except BaseException:
+            _stop(proc)
+            for kind in kinds:
+                sweep_stale_builds(cache_root(kind))
+            raise
+    if not out:
+        raise RuntimeError(f"the build process ended without an answer (exit code "
+                           f"{proc.returncode})")
+    try:
+        result = pickle.loads(out)
+    except Exception as err:  # noqa: BLE001 - e.g. an exception class that cannot be remade
+        raise RuntimeError(f"the build process's answer cannot be read ({err})") from None
+    for category, message in result[-1]:
+        warnings.warn(message, category, stacklevel=4)
+    if result[0] == "unloadable":
+        return None
+    if result[0] == "error":
+        err = result[1]
+        err.add_note(f"in the build process:\n{result[2]}")
+        raise err
+    return (result[1],)

@@ -125,8 +125,8 @@ class Plant:
     jit : bool
         Compile the model's numerical functions to C with the system compiler and cache them
         on disk (:mod:`refrig.plant.compiled`): a later process loads them in milliseconds.
-        Falls back to CasADi's interpreter (same numbers, about five times slower) when no
-        compiler works.
+        The first build runs in a child process, which a Ctrl-C stops at once. Falls back to
+        CasADi's interpreter (same numbers, about five times slower) when no compiler works.
     """
 
     def __init__(self, params: PlantParameters | str | Path | None = None, Ts_s: float = 1.0,
@@ -166,23 +166,25 @@ class Plant:
             key = _compiled.artefact_key(parts)
             loaded = _compiled.load(key, _NUMERIC)
             if loaded is None:
-                with _compiled.keep_interrupts():
-                    sym = self.symbolic
-                    self.cycle_names = sym["cycle_names"]
-                    try:
-                        groups = {lib: [sym[n] for n in names]
-                                  for lib, names in _LIBRARIES.items()}
-                        loaded = _compiled.build(key, groups,
-                                                 {"cycle_names": list(sym["cycle_names"])},
-                                                 parts, finish=self._nominal_for_cache)
-                    except (RuntimeError, OSError) as err:  # no compiler, no writable cache
-                        warnings.warn(f"refrig.plant.model: JIT compilation failed, using the "
-                                      f"interpreter ({err})", RuntimeWarning, stacklevel=3)
+                try:
+                    # in a child process: this one stays responsive to Ctrl-C meanwhile
+                    if type(self) is Plant:
+                        _compiled.build_in_child(_build_artefact,
+                                                 (self.params, self.Ts_s, self.substeps, key,
+                                                  parts))
+                        loaded = _compiled.load(key, _NUMERIC)
+                    else:  # a subclass may not be remade from its arguments
+                        with _compiled.keep_interrupts():
+                            loaded = self._build_artefact(key, parts)
+                except (RuntimeError, OSError) as err:  # no compiler, no writable cache
+                    warnings.warn(f"refrig.plant.model: JIT compilation failed, using the "
+                                  f"interpreter ({err})", RuntimeWarning, stacklevel=3)
             if loaded is not None:
                 self.compiled_key = key
         self._steady_memo = {}
         if loaded is None:
-            funcs, self.cycle_names = self.symbolic, self.symbolic["cycle_names"]
+            with _compiled.keep_interrupts():
+                funcs, self.cycle_names = self.symbolic, self.symbolic["cycle_names"]
         else:
             funcs, extra = loaded
             self.cycle_names = tuple(extra["cycle_names"])
@@ -213,6 +215,15 @@ class Plant:
         for i, a in enumerate(self._step_out):
             buf.set_res(i, memoryview(a))
         self._step_buffer = buf  # kept alive with the arrays it points to
+
+    def _build_artefact(self, key: str, parts: dict) -> tuple[dict, dict]:
+        """Compile the symbolic functions and install them in the cache as artefact ``key``
+        (:func:`refrig.plant.compiled.build`), with the nominal steady state."""
+        sym = self.symbolic
+        self.cycle_names = sym["cycle_names"]
+        groups = {lib: [sym[n] for n in names] for lib, names in _LIBRARIES.items()}
+        return _compiled.build(key, groups, {"cycle_names": list(sym["cycle_names"])}, parts,
+                               finish=self._nominal_for_cache)
 
     def _nominal_for_cache(self, funcs: dict) -> dict:
         """The nominal steady state computed with the just-compiled functions (stored with
@@ -614,6 +625,13 @@ def _p_at_saturation(T_sat_of_p, T_K):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if T_sat_of_p(np.exp(mid)) < T_K else (lo, mid)
     return float(np.exp(0.5 * (lo + hi)))
+
+
+def _build_artefact(params: PlantParameters, Ts_s: float, substeps: int, key: str,
+                    parts: dict) -> None:
+    """In a build process (:func:`refrig.plant.compiled.build_in_child`): compile the plant of
+    these arguments and install it in the cache as artefact ``key``."""
+    Plant(params, Ts_s, substeps, jit=False)._build_artefact(key, parts)
 
 
 # --------------------------------------------------------------------------------------------

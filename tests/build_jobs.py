@@ -1,0 +1,55 @@
+"""Jobs for :func:`refrig.plant.compiled.build_in_child` in the tests: module-level functions
+that the build process imports (this folder is on the tests' ``sys.path``)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+import warnings
+from pathlib import Path
+
+from refrig.errors import CacheWarning
+from refrig.plant import compiled
+
+
+def doubled_with_a_warning(x: float) -> tuple[float, int, bool]:
+    """``2 x``, the process id and whether this is a build process; warns once."""
+    warnings.warn("made in the build process", CacheWarning)
+    return 2 * x, os.getpid(), compiled._IN_BUILD_PROCESS
+
+
+def no_compiler() -> None:
+    raise RuntimeError("no C compiler here")
+
+
+def dies() -> None:
+    os._exit(3)
+
+
+def _start(root: str, key: str, marker: str) -> Path:
+    """A build folder of this process under ``root`` and a 'compiler' in its process group
+    (a ``sleep`` whose command line carries ``marker``)."""
+    folder = Path(root) / f".build-{key[:12]}-{os.getpid()}-x"
+    folder.mkdir(parents=True)
+    subprocess.Popen(["sleep", marker])
+    return folder
+
+
+def stuck(root: str, key: str, marker: str) -> None:
+    """Like a build process inside a long call of a C++ library: SIGTERM is held off (blocked)
+    and the build folder is never removed by this process."""
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+    _start(root, key, marker)
+    time.sleep(60)
+
+
+def cleans_up(root: str, key: str, marker: str) -> None:
+    """Like a build process waiting for its compilers: acts on SIGTERM (SystemExit) at once and
+    removes its build folder."""
+    folder = _start(root, key, marker)
+    try:
+        time.sleep(60)
+    finally:
+        folder.rmdir()
