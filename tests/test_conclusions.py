@@ -62,3 +62,16 @@ def test_a_setting_not_run_is_empty_and_an_early_end_is_not_below_one(tmp_path, 
     before = table.loc["ofmpc-adaptive", "variants: < 1"]
     was_below = stored.loc[pick, "J_c2"] < 1
     assert fewer.loc["ofmpc-adaptive", "variants: < 1"] == before - was_below
+
+
+def test_against_bound_divides_by_the_bound_and_by_the_causal_bound():
+    from refrig.report.conclusions import BOUND_FORMS, against_bound
+
+    bound_J = dict(zip(BOUND_FORMS, (0.2, 0.25, 0.4, 0.5), strict=True))
+    t = against_bound({"C1": 2.0, "rmpc": 0.8}, bound_J)
+    assert list(t.index) == [*BOUND_FORMS, "C1", "rmpc"]
+    assert t.loc["bound", "÷ bound"] == 1.0
+    assert t.loc["rmpc", "÷ bound"] == pytest.approx(4.0)
+    assert t.loc["rmpc", "÷ bound without preview"] == pytest.approx(2.0)
+    with pytest.raises(ValueError, match="lacks the form"):
+        against_bound({"C1": 2.0}, {"bound": 0.2})

@@ -242,8 +242,8 @@ def condense(S, gaps, YJ, scale, r, M=None, v=None) -> tuple[np.ndarray, np.ndar
         Shape (N, p, p).
         Square roots of the nodes' weights.
     r : numpy.ndarray
-        Shape (p,).
-        The reference the outputs track.
+        Shape (p,) or (N, p).
+        The reference the outputs track (one for all nodes, or one per node).
     M, v : numpy.ndarray, optional
         Shapes (N, n, m N) and (N, n).
         Where to write ``M_j`` and ``v_j`` (new arrays if None).
@@ -603,12 +603,28 @@ class NonlinearMPC:
         self._in_y.reshape(N, n).T[:] = Xbar[:, 1:]
         self._run_ymap()
         self._last = (S, gaps)  # what bench/bench_nmpc_qp.py poses in the uncondensed form
-        scale = self._node_weights[:, None, None] * self._sqrtW  # (N, 2, 2)
-        A_ls, b_ls = condense(S, gaps, self._YJ, scale, r, self._M, self._v)
+        A_ls, b_ls = condense(S, gaps, self._YJ, self._node_scale(), r, self._M, self._v)
+        A_ls, b_ls = self._extra_rows(A_ls, b_ls)
         lb = (self.u_min[:, None] - Ubar).ravel(order="F")
         ub = (self.u_max[:, None] - Ubar).ravel(order="F")
         lb, ub = np.minimum(lb, 0.0), np.maximum(ub, 0.0)  # a guess outside the box is moved in
         return A_ls, b_ls, lb, ub
+
+    def _node_scale(self) -> np.ndarray:
+        """Square roots of the nodes' output weights (N, 2, 2): ``W_y`` per second of each
+        interval, the end term's ``W_y`` added at the last node."""
+        return self._node_weights[:, None, None] * self._sqrtW
+
+    def _extra_rows(self, A_ls, b_ls) -> tuple[np.ndarray, np.ndarray]:
+        """Residuals added to the condensed problem (none here; a move penalty in
+        :class:`refrig.control.bound.BoundMPC`)."""
+        return A_ls, b_ls
+
+    def _horizon(self, k: int, d, r) -> tuple[np.ndarray, np.ndarray]:
+        """The disturbances of the intervals and the references of the nodes at sample ``k``:
+        here the measured ones held, ``(4,)`` and ``(2,)`` (a preview in
+        :class:`refrig.control.bound.BoundMPC`)."""
+        return d, r
 
     def _rti(self, d, r) -> tuple[np.ndarray, float]:
         """One Gauss-Newton SQP iteration; returns the controls (2, N) and the solve time."""
@@ -645,7 +661,8 @@ class NonlinearMPC:
             if not np.all(np.isfinite(self._x_hat)):
                 raise ArithmeticError("the state estimate is not finite")
             # the biases held over the horizon: track r - d_y with the model's outputs
-            U, solve_s = self._rti(d, r - self._dy_hat)
+            self._k = k
+            U, solve_s = self._rti(*self._horizon(k, d, r - self._dy_hat))
             u = U[:, 0].copy()
         except (RuntimeError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             ok, status = False, f"{type(exc).__name__}: {exc}"

@@ -31,6 +31,7 @@ from refrig.plant.sensors import SENSOR_SIGMA
 from refrig.published import PAPER_CONTROLLER
 
 __all__ = [
+    "BOUND_OPTIONS",
     "ESTIMATORS",
     "FORMS",
     "KINDS",
@@ -561,3 +562,16 @@ NMPC_OPTIONS = Options(
 #: Options of ``nmpc-of``: the same controller as ``nmpc`` under the name the
 #: noise-and-mismatch study's tables use.
 NMPC_OF_OPTIONS = NMPC_OPTIONS
+
+#: Options of ``bound`` (:class:`refrig.control.bound.BoundMPC`): nmpc's estimator and damping,
+#: its own horizon, passes and preview; its output weights come from J, not from ``W_y``.
+BOUND_OPTIONS = Options(
+    replace(NMPC_OPTIONS["N_p_s"], default=30.0),
+    NMPC_OPTIONS["lm"], NMPC_OPTIONS["ekf_q"], NMPC_OPTIONS["ekf_r"], NMPC_OPTIONS["sigma_dy"],
+    Option("passes", "int", 2, 1, 10,
+           doc="runs that fix the J-matched cost's magnitudes (the last is the run itself)"),
+    Option("preview", "bool", True,
+           doc="read the references and disturbances over the horizon from the schedule"),
+    Option("reference", "choice", "c2", choices=("c2", "c1"),
+           doc="the baseline whose indices J divides by"),
+)

@@ -19,7 +19,7 @@ A setting a controller was not run in is left empty (NaN), never filled.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +27,8 @@ import pandas as pd
 
 from refrig.paths import BEYOND_RESULTS_DIR, NOISE_RESULTS_DIR, TUNING_RESULTS_DIR
 
-__all__ = ["HEADLINE", "HEADLINE_COLUMNS", "QUESTIONS", "headline_table"]
+__all__ = ["BOUND_FORMS", "HEADLINE", "HEADLINE_COLUMNS", "QUESTIONS", "against_bound",
+           "headline_table"]
 
 #: The study's questions, in the order the closing chapter answers them.
 QUESTIONS = (
@@ -116,3 +117,42 @@ def headline_table(noise_dir: str | Path = NOISE_RESULTS_DIR,
         row["variants: median"], row["variants: < 1"] = _median_and_count(variants["J_c2"])
         rows[label] = row
     return pd.DataFrame.from_dict(rows, orient="index")[list(HEADLINE_COLUMNS)]
+
+
+#: The forms of ``bound`` (:mod:`refrig.control.bound`) the closing chapter runs on clean
+#: ``pid2018``: label -> options. The first is the estimate of the best J; the others take away
+#: its preview of the schedule, its long horizon, or both (the last is nmpc's knowledge and
+#: horizon with a cost matched to J).
+BOUND_FORMS: dict[str, dict] = {
+    "bound": {},
+    "bound, 10-s horizon": {"N_p_s": 10.0},
+    "bound without preview": {"preview": False},
+    "bound without preview, 10-s horizon": {"preview": False, "N_p_s": 10.0},
+}
+
+
+def against_bound(J: Mapping[str, float], bound_J: Mapping[str, float]) -> pd.DataFrame:
+    """Controllers' J beside the bound's forms: J against C2, and J divided by the bound's J and
+    by the J of the bound without preview (what a controller that sees only the present can
+    hope for).
+
+    Parameters
+    ----------
+    J : mapping
+        Label -> J against C2 of each controller.
+    bound_J : mapping
+        Label -> J against C2 of each form of :data:`BOUND_FORMS` (all of them).
+
+    Returns
+    -------
+    pandas.DataFrame
+        The bound's forms first, then the controllers in the order given.
+    """
+    missing = [k for k in BOUND_FORMS if k not in bound_J]
+    if missing:
+        raise ValueError(f"bound_J lacks the form(s) {missing}")
+    rows = {**{k: float(bound_J[k]) for k in BOUND_FORMS}, **{k: float(v) for k, v in J.items()}}
+    best, causal = rows["bound"], rows["bound without preview"]
+    return pd.DataFrame({"J against C2": rows,
+                         "÷ bound": {k: v / best for k, v in rows.items()},
+                         "÷ bound without preview": {k: v / causal for k, v in rows.items()}})
