@@ -33,9 +33,10 @@ lint: $(STAMP)
 # The chapters are MyST Markdown notebooks; nbval collects only .ipynb, so jupytext converts every
 # chapter listed in _toc.yml into the git-ignored $(NBVAL_DIR)/ first. One pytest run then takes
 # the docstring examples of refrig/ (--doctest-modules), the unit tests and the notebooks
-# (--nbval-lax: a cell that raises fails the run). Then .ci/unit_newest.sh runs the unit tests
-# in a fresh virtual environment on the newest Python the machine has, with the dependencies
-# unpinned (about 10 min on two cores). Lint, conversion
+# (--nbval-lax: a cell that raises fails the run). Meanwhile, .ci/unit_newest.sh runs the unit
+# tests in a fresh virtual environment on the newest Python the machine has, with the
+# dependencies unpinned (about 8 min): the two runs are single processes, one per core of a
+# two-core machine, and its output is printed after pytest's. Lint, conversion
 # and pytest all run even if an earlier one fails, so one run shows every failure; the exit code is
 # non-zero if any failed (pytest's "no tests collected" is exit code 5, a failure too).
 test: $(STAMP)
@@ -44,11 +45,14 @@ test: $(STAMP)
 	echo "== chapters -> $(NBVAL_DIR)/"; rm -rf $(NBVAL_DIR); \
 	$(BIN)/python .ci/chapters_to_ipynb.py $(NBVAL_DIR) || status=1; \
 	echo "== ruff on the chapters ($(NBVAL_DIR)/)"; $(BIN)/ruff check $(NBVAL_DIR) || status=1; \
-	echo "== pytest"; \
+	newest_log="$$(mktemp "$${TMPDIR:-/tmp}/refrig-newest-log.XXXXXX")"; \
+	bash .ci/unit_newest.sh > "$$newest_log" 2>&1 & newest=$$!; \
+	echo "== pytest (the unit tests on the newest Python run beside it)"; \
 	$(BIN)/python -m pytest --doctest-modules refrig tests $(NBVAL_DIR) --nbval-lax \
 		--nbval-cell-timeout=600 || status=1; \
+	wait $$newest || status=1; \
 	echo "== unit tests on the newest Python, unpinned (.ci/unit_newest.sh)"; \
-	bash .ci/unit_newest.sh || status=1; \
+	cat "$$newest_log"; rm -f "$$newest_log"; \
 	if [ $$status -ne 0 ]; then echo "make test: FAILED (see above)" >&2; fi; \
 	exit $$status
 
