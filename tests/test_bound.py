@@ -1,15 +1,15 @@
-"""The bound (refrig.control.bound): its cost is J's numerator where the errors are their
+"""The bound (refrig.benchmark.bound): its cost is J's numerator where the errors are their
 typical size (closed form), its preview acts before a scheduled step, and it beats C2."""
 
 import numpy as np
 import pandas as pd
 import pytest
 
+from refrig.benchmark.bound import BoundMPC, j_matched_weights, typical_magnitudes
 from refrig.benchmark.indices import WEIGHTS, combined_index, raw_indices, relative_indices
 from refrig.benchmark.registry import make_controller
 from refrig.benchmark.runner import run_closed_loop
 from refrig.benchmark.scenario import load_scenario
-from refrig.control.bound import BoundMPC, j_matched_weights, typical_magnitudes
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,8 @@ a plant variant: its own steady start), :mod:`~refrig.benchmark.runner`
 disjoint sets), :mod:`~refrig.benchmark.suite` (the benchmark suite for any controller,
 ``refrig evaluate``), :mod:`~refrig.benchmark.energy` (compressor work, cooling and COP of
 a recorded run, by replay), :mod:`~refrig.benchmark.final_test` (the final test set, which no
-search or selection may use).
+search or selection may use), :mod:`~refrig.benchmark.bound` (an estimate of the best J: nmpc
+with a preview of the schedule and a cost matched to J).
 """
 
 from refrig._exports import lazy_exports
@@ -50,6 +51,8 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                  "make_controller", "register_controller", "restore_entries"),
     "suite": ("BOOTSTRAP_RESAMPLES", "MAX_VARIANTS", "SCENARIO_SETS", "evaluate",
               "expand_scenarios", "suite_conditions", "summarize_suite"),
+    "bound": ("BOUND_FLOOR", "BoundMPC", "j_matched_weights", "make_bound",
+              "typical_magnitudes"),
     "energy": ("REPLAY_ATOL", "RunEnergy", "energy_table", "replay_energy"),
     "final_test": ("FINAL_TEST_SEEDS", "final_test_dir", "final_test_header", "final_test_path",
                    "final_test_scenarios", "write_final_test_set"),

@@ -74,7 +74,7 @@ _REGISTRY: dict[str, ControllerEntry] = {
     "rmpc-fci": ControllerEntry("refrig.control.rmpc_variants:make_rmpc_fci", RMPC_FCI_OPTIONS),
     "nmpc": ControllerEntry("refrig.control.nmpc:make_nmpc", NMPC_OPTIONS),
     "nmpc-of": ControllerEntry("refrig.control.nmpc:make_nmpc_offset_free", NMPC_OF_OPTIONS),
-    "bound": ControllerEntry("refrig.control.bound:make_bound", BOUND_OPTIONS),
+    "bound": ControllerEntry("refrig.benchmark.bound:make_bound", BOUND_OPTIONS),
 }
 
 #: The names registered at run time (by :func:`register_controller`), which worker processes

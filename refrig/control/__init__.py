@@ -8,9 +8,7 @@ the observer's place), :mod:`~refrig.control.conditional_integral`,
 (optimal-control problems and their solvers), :mod:`~refrig.control.rmpc` (the paper's RMPC),
 :mod:`~refrig.control.rmpc_variants` (``rmpc-sci``, ``rmpc-fci``), :mod:`~refrig.control.ofmpc`
 (offset-free MPC, and ``ofmpc-adaptive``), :mod:`~refrig.control.noise_scale` (an online
-estimate of the measurement noise), :mod:`~refrig.control.nmpc` (nonlinear MPC),
-:mod:`~refrig.control.bound` (the estimate of the best J: nmpc with preview and a cost matched
-to J), :mod:`~refrig.control._common`
+estimate of the measurement noise), :mod:`~refrig.control.nmpc` (nonlinear MPC), :mod:`~refrig.control._common`
 (what the MPCs share), :mod:`~refrig.control.options` (each controller option declared once),
 :mod:`~refrig.control.parameters` (controller parameter files, ``--params``). The named
 controllers behind ``--controller`` are in :mod:`refrig.benchmark.registry`.
@@ -36,8 +34,6 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "ofmpc": ("OffsetFreeMPC", "make_ofmpc", "make_ofmpc_adaptive"),
     "noise_scale": ("MAD_TO_SIGMA", "NoiseScaleEstimator"),
     "nmpc": ("NonlinearMPC", "make_nmpc", "make_nmpc_offset_free"),
-    "bound": ("BOUND_FLOOR", "BoundMPC", "j_matched_weights", "make_bound",
-              "typical_magnitudes"),
     "options": ("ESTIMATORS", "Option", "Options", "Search", "RMPC_OPTIONS", "RMPC_SCI_OPTIONS",
                 "RMPC_FCI_OPTIONS", "OFMPC_OPTIONS", "OFMPC_ADAPTIVE_OPTIONS",
                 "NMPC_OPTIONS", "NMPC_OF_OPTIONS", "BOUND_OPTIONS"),

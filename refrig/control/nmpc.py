@@ -616,14 +616,14 @@ class NonlinearMPC:
         return self._node_weights[:, None, None] * self._sqrtW
 
     def _extra_rows(self, A_ls, b_ls) -> tuple[np.ndarray, np.ndarray]:
-        """Residuals added to the condensed problem (none here; a move penalty in
-        :class:`refrig.control.bound.BoundMPC`)."""
+        """Residuals added to the condensed problem (none here; a move penalty in the
+        benchmark's bound, a subclass)."""
         return A_ls, b_ls
 
     def _horizon(self, k: int, d, r) -> tuple[np.ndarray, np.ndarray]:
         """The disturbances of the intervals and the references of the nodes at sample ``k``:
         here the measured ones held, ``(4,)`` and ``(2,)`` (a preview in
-        :class:`refrig.control.bound.BoundMPC`)."""
+        the benchmark's bound, a subclass)."""
         return d, r
 
     def _rti(self, d, r) -> tuple[np.ndarray, float]:

@@ -563,7 +563,8 @@ NMPC_OPTIONS = Options(
 #: noise-and-mismatch study's tables use.
 NMPC_OF_OPTIONS = NMPC_OPTIONS
 
-#: Options of ``bound`` (:class:`refrig.control.bound.BoundMPC`): nmpc's estimator and damping,
+#: Options of ``bound`` (the benchmark's estimate of the best J, a subclass of nmpc): nmpc's
+#: estimator and damping,
 #: its own horizon, passes and preview; its output weights come from J, not from ``W_y``.
 BOUND_OPTIONS = Options(
     replace(NMPC_OPTIONS["N_p_s"], default=30.0),

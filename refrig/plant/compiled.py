@@ -529,7 +529,7 @@ _CHILD = ("import pickle, sys\nsys.path[:] = pickle.load(sys.stdin.buffer)\n"
 
 
 def _child_main() -> None:
-    """The work of a build process (see :data:`_CHILD`)."""
+    """The work of a build process (see ``_CHILD``)."""
     global _IN_BUILD_PROCESS
     _IN_BUILD_PROCESS = True
     out = os.fdopen(os.dup(1), "wb")
@@ -603,9 +603,9 @@ def build_in_child(job, args: tuple, kinds: tuple[Kind, ...] = (PLANT,)):
     differentiating them and generating their C code are long calls into CasADi's C++ library,
     during which Python cannot act on a Ctrl-C (or on SIGTERM), and which may swallow the
     ``KeyboardInterrupt``. Here the parent only waits, so a Ctrl-C (or a SIGTERM that the
-    program turns into an exception) takes effect at once: the child is stopped (:func:`_stop`),
-    the build folders it leaves under the caches of ``kinds`` are removed, and the exception
-    goes on. ``job`` is a module-level function and ``args`` pickle (with this process's
+    program turns into an exception) takes effect at once: the child is stopped (SIGTERM,
+    then SIGKILL to its process group after :data:`STOP_GRACE_S`), the build folders it
+    leaves under the caches of ``kinds`` are removed, and the exception goes on. ``job`` is a module-level function and ``args`` pickle (with this process's
     ``sys.path`` the child imports them); the job installs what it builds in the cache, where
     the caller then loads it.
 

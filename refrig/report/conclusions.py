@@ -119,7 +119,7 @@ def headline_table(noise_dir: str | Path = NOISE_RESULTS_DIR,
     return pd.DataFrame.from_dict(rows, orient="index")[list(HEADLINE_COLUMNS)]
 
 
-#: The forms of ``bound`` (:mod:`refrig.control.bound`) the closing chapter runs on clean
+#: The forms of ``bound`` (:mod:`refrig.benchmark.bound`) the closing chapter runs on clean
 #: ``pid2018``: label -> options. The first is the estimate of the best J; the others take away
 #: its preview of the schedule, its long horizon, or both (the last is nmpc's knowledge and
 #: horizon with a cost matched to J).

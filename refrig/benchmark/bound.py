@@ -36,6 +36,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from refrig.benchmark.indices import WEIGHTS, raw_indices
+from refrig.benchmark.runner import run_closed_loop
 from refrig.control.nmpc import NonlinearMPC
 
 __all__ = ["BOUND_FLOOR", "BoundMPC", "j_matched_weights", "make_bound", "typical_magnitudes"]
@@ -84,8 +86,6 @@ def j_matched_weights(reference: dict, typical: dict, scenario) -> tuple[np.ndar
     rho : numpy.ndarray
         Shape (2,). Weight of each input's squared move (per %² and Hz²).
     """
-    from refrig.benchmark.indices import WEIGHTS
-
     t = scenario.t
     Ts = scenario.Ts_s
     q = np.zeros((len(t), 2))
@@ -104,6 +104,8 @@ def j_matched_weights(reference: dict, typical: dict, scenario) -> tuple[np.ndar
 class BoundMPC(NonlinearMPC):
     """``bound``: nmpc with preview, a 30-s horizon and a cost matched to J (module docstring).
 
+    Its other parameters are :class:`refrig.control.nmpc.NonlinearMPC`'s (``W_y`` unused).
+
     Parameters
     ----------
     N_p_s : float
@@ -120,8 +122,6 @@ class BoundMPC(NonlinearMPC):
     weights : tuple, optional
         ``(q, rho)`` of :func:`j_matched_weights` for the scenario, to skip the passes (what a
         pass hands to the next).
-
-    The other parameters are :class:`refrig.control.nmpc.NonlinearMPC`'s (``W_y`` unused).
     """
 
     N_p_s: float = 30.0
@@ -154,9 +154,7 @@ class BoundMPC(NonlinearMPC):
         self._sqrt_rho = np.tile(np.sqrt(np.asarray(rho, dtype=float)), self.N)
 
     def _passes(self, scenario) -> tuple[np.ndarray, np.ndarray]:
-        from refrig.benchmark.indices import raw_indices
-        from refrig.benchmark.registry import make_controller
-        from refrig.benchmark.runner import run_closed_loop
+        from refrig.benchmark.registry import make_controller  # the registry names this module
 
         reference = raw_indices(run_closed_loop(make_controller(self.reference), scenario).data,
                                 scenario)
