@@ -75,3 +75,43 @@ def test_against_bound_divides_by_the_bound_and_by_the_causal_bound():
     assert t.loc["rmpc", "÷ bound without preview"] == pytest.approx(2.0)
     with pytest.raises(ValueError, match="lacks the form"):
         against_bound({"C1": 2.0}, {"bound": 0.2})
+
+
+def test_validation_j_is_the_headline_tables_and_the_beyond_studys(table):
+    from refrig.report.conclusions import validation_j
+
+    for label, (name, source) in HEADLINE.items():
+        if source is None:
+            continue
+        v = validation_j(source)
+        assert v.runs == 50
+        assert v.median == table.loc[label, "validation clean: median"]
+        assert v.below_1 == table.loc[label, "validation clean: < 1"]
+        noisy = validation_j(("noise", name))
+        assert noisy.median == pytest.approx(table.loc[label, "validation noise: median"],
+                                             rel=1e-12)
+        assert noisy.below_1 == table.loc[label, "validation noise: < 1"]
+    # against C1: the beyond study's own distribution of J_vs_C1 for the paper's rmpc
+    runs, _, _, meta = beyond.load_stored()
+    val = runs[(runs["controller"] == "rmpc")
+               & runs["scenario"].isin([f"seed-{s}" for s in meta["validation_seeds"]])]
+    v1 = validation_j(("beyond", "rmpc"), against="C1")
+    assert v1.median == pytest.approx(float(np.nanmedian(val["J_vs_C1"])), rel=1e-12)
+    assert v1.below_1 == int((val["J_vs_C1"] < 1).sum())
+    # and the tuning study's C1 column for the same runs
+    assert validation_j(("tuning", "validation.csv", "paper"), against="C1").median == (
+        pytest.approx(v1.median, rel=1e-9))
+
+
+def test_validation_j_tells_a_controller_not_run_from_a_name_it_does_not_know():
+    from refrig.report.conclusions import validation_j
+
+    # nmpc-of ran under noise on pid2018 only
+    v = validation_j(("noise", "nmpc-of"))
+    assert v.runs == 0 and v.below_1 == 0 and math.isnan(v.median)
+    with pytest.raises(ValueError, match="no run of 'nmpc-off'"):
+        validation_j(("noise", "nmpc-off"))
+    with pytest.raises(ValueError, match="source must be"):
+        validation_j(("tuning", "validation.csv"))
+    with pytest.raises(ValueError, match="against must be"):
+        validation_j(("beyond", "rmpc"), against="c3")

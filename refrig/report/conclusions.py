@@ -19,16 +19,18 @@ A setting a controller was not run in is left empty (NaN), never filled.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
 
+from refrig.benchmark.scenario import VALIDATION_SEEDS
 from refrig.paths import BEYOND_RESULTS_DIR, NOISE_RESULTS_DIR, TUNING_RESULTS_DIR
 
-__all__ = ["BOUND_FORMS", "HEADLINE", "HEADLINE_COLUMNS", "QUESTIONS", "against_bound",
-           "headline_table"]
+__all__ = ["BOUND_FORMS", "HEADLINE", "HEADLINE_COLUMNS", "QUESTIONS", "ValidationJ",
+           "against_bound", "headline_table", "validation_j"]
 
 #: The study's questions, in the order the closing chapter answers them.
 QUESTIONS = (
@@ -67,18 +69,88 @@ def _median_and_count(values: pd.Series) -> tuple[float, float]:
     return float(np.median(v)), float(np.sum(v < 1))
 
 
-def _clean_validation(source: tuple | None, tuning_dir: Path, beyond_dir: Path,
-                      validation: Sequence[str]) -> tuple[float, float]:
+class ValidationJ(NamedTuple):
+    """A controller's J over the validation scenarios (no unit; below 1 is better).
+
+    Attributes
+    ----------
+    median : float
+        Median J over the runs that completed (NaN if none did).
+    below_1 : int
+        Number of runs with J < 1 (a run that ended early has no J and is not counted).
+    runs : int
+        Number of runs (the 50 validation scenarios, or fewer if the study ran fewer).
+    """
+
+    median: float
+    below_1: int
+    runs: int
+
+
+def validation_j(source: tuple, against: str = "C2", *,
+                 tuning_dir: str | Path = TUNING_RESULTS_DIR,
+                 beyond_dir: str | Path = BEYOND_RESULTS_DIR,
+                 noise_dir: str | Path = NOISE_RESULTS_DIR) -> ValidationJ:
+    """A controller's median J over the validation scenarios and its count below 1, from a
+    stored study (nothing is run).
+
+    Parameters
+    ----------
+    source : tuple
+        Which stored runs: ``("tuning", file, params)`` (a validation file of the tuning study,
+        e.g. ``("tuning", "validation.csv", "paper")``), ``("beyond", controller)`` (the beyond
+        study's runs with a controller's defaults) or ``("noise", controller)`` (the noise
+        study's runs under the sensor noise, its controller labels, e.g. ``"rmpc tuned"``).
+    against : {"C2", "C1"}
+        The baseline J is relative to.
+    tuning_dir, beyond_dir, noise_dir : str or Path
+        Where the studies are stored.
+
+    Returns
+    -------
+    ValidationJ
+        ``runs`` is 0 (and ``median`` NaN) for a controller the study ran, but not on the
+        validation scenarios.
+
+    Raises
+    ------
+    ValueError
+        If ``against`` is not C1 or C2, ``source`` names no study, or the study has no run at
+        all of the controller or parameter set it names.
+    """
+    if against not in ("C1", "C2"):
+        raise ValueError(f"against must be 'C1' or 'C2', not {against!r}")
+    col = f"J_{against.lower()}"
+    validation = [f"seed-{s}" for s in VALIDATION_SEEDS]
+    kind = source[0] if source else None
+    if kind == "tuning" and len(source) == 3:
+        table = pd.read_csv(Path(tuning_dir) / source[1])
+        named = table[table["params"] == source[2]]
+        rows = named[named["scenario"].isin(validation)]
+    elif kind == "beyond" and len(source) == 2:
+        runs = pd.read_csv(Path(beyond_dir) / "beyond_runs.csv")
+        named = runs[runs["controller"] == source[1]]
+        rows = named[named["scenario"].isin(validation)]
+        rows = rows.rename(columns={"J_vs_C2": "J_c2", "J_vs_C1": "J_c1"})
+    elif kind == "noise" and len(source) == 2:
+        runs = pd.read_csv(Path(noise_dir) / "noise_test_runs.csv")
+        named = runs[runs["controller"] == source[1]]
+        rows = named[(named["kind"] == "sensor") & named["scenario"].isin(validation)]
+    else:
+        raise ValueError(f"source must be ('tuning', file, params), ('beyond', controller) or "
+                         f"('noise', controller), not {source!r}")
+    if named.empty:
+        raise ValueError(f"the stored study has no run of {source[-1]!r} (source {source!r})")
+    # a controller the study ran, but not on the validation scenarios: runs = 0, median NaN
+    median, below = _median_and_count(rows[col])
+    return ValidationJ(median, int(below) if np.isfinite(below) else 0, len(rows))
+
+
+def _clean_validation(source: tuple | None, tuning_dir: Path, beyond_dir: Path) -> tuple[float, float]:
     if source is None:
         return float("nan"), float("nan")
-    if source[0] == "tuning":
-        table = pd.read_csv(tuning_dir / source[1])
-        rows = table[table["params"] == source[2]]
-    else:
-        runs = pd.read_csv(beyond_dir / "beyond_runs.csv")
-        rows = runs[(runs["controller"] == source[1]) & runs["scenario"].isin(validation)]
-        rows = rows.rename(columns={"J_vs_C2": "J_c2"})
-    return _median_and_count(rows["J_c2"])
+    v = validation_j(source, tuning_dir=tuning_dir, beyond_dir=beyond_dir)
+    return v.median, float(v.below_1)
 
 
 def headline_table(noise_dir: str | Path = NOISE_RESULTS_DIR,
@@ -96,7 +168,6 @@ def headline_table(noise_dir: str | Path = NOISE_RESULTS_DIR,
     """
     noise_dir, tuning_dir, beyond_dir = Path(noise_dir), Path(tuning_dir), Path(beyond_dir)
     runs = pd.read_csv(noise_dir / "noise_test_runs.csv")
-    validation = sorted(s for s in runs["scenario"].unique() if s != "pid2018")
     rows = {}
     for label, (name, source) in HEADLINE.items():
         g = runs[runs["controller"] == name]
@@ -111,7 +182,7 @@ def headline_table(noise_dir: str | Path = NOISE_RESULTS_DIR,
                "pid2018 noise: mean": float(noise["J_c2"].mean()) if len(noise) else np.nan,
                "pid2018 noise vs C1: mean": float(noise["J_c1"].mean()) if len(noise) else np.nan}
         row["validation clean: median"], row["validation clean: < 1"] = _clean_validation(
-            source, tuning_dir, beyond_dir, validation)
+            source, tuning_dir, beyond_dir)
         row["validation noise: median"], row["validation noise: < 1"] = (
             _median_and_count(val_noise["J_c2"]) if len(val_noise) else (np.nan, np.nan))
         row["variants: median"], row["variants: < 1"] = _median_and_count(variants["J_c2"])
