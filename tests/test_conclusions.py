@@ -115,3 +115,26 @@ def test_validation_j_tells_a_controller_not_run_from_a_name_it_does_not_know():
         validation_j(("tuning", "validation.csv"))
     with pytest.raises(ValueError, match="against must be"):
         validation_j(("beyond", "rmpc"), against="c3")
+
+
+def test_validation_table_covers_the_noise_study_and_leaves_unrun_settings_empty(table):
+    from refrig.report.conclusions import CLEAN_VALIDATION, validation_table
+
+    # every controller of the noise study has a clean source or an explicit None
+    assert list(CLEAN_VALIDATION) == list(noise_mismatch.CONTROLLERS)
+    t = validation_table(list(CLEAN_VALIDATION))
+    for label, (name, _) in HEADLINE.items():
+        for col in ("validation clean: median", "validation noise: median",
+                    "validation clean: < 1", "validation noise: < 1"):
+            want, got = table.loc[label, col], t.loc[name, col]
+            assert (math.isnan(want) and math.isnan(got)) or got == pytest.approx(want,
+                                                                                 rel=1e-12)
+    # C2 against itself: J = 1 on every schedule, so none below 1
+    assert t.loc["c2", "validation clean: median"] == pytest.approx(1.0)
+    assert t.loc["c2", "validation clean: < 1"] == 0
+    # nmpc-of: run on neither; ofmpc-adaptive: under noise only
+    assert t.loc["nmpc-of"].isna().all()
+    assert math.isnan(t.loc["ofmpc-adaptive", "validation clean: < 1"])
+    assert t.loc["ofmpc-adaptive", "validation noise: < 1"] >= 0
+    with pytest.raises(ValueError, match="not controllers of the noise study"):
+        validation_table(["rmpc", "rmpc-tuned"])

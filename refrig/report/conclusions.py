@@ -19,7 +19,7 @@ A setting a controller was not run in is left empty (NaN), never filled.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import NamedTuple
 
@@ -29,8 +29,8 @@ import pandas as pd
 from refrig.benchmark.scenario import VALIDATION_SEEDS
 from refrig.paths import BEYOND_RESULTS_DIR, NOISE_RESULTS_DIR, TUNING_RESULTS_DIR
 
-__all__ = ["BOUND_FORMS", "HEADLINE", "HEADLINE_COLUMNS", "QUESTIONS", "ValidationJ",
-           "against_bound", "headline_table", "validation_j"]
+__all__ = ["BOUND_FORMS", "CLEAN_VALIDATION", "HEADLINE", "HEADLINE_COLUMNS", "QUESTIONS",
+           "ValidationJ", "against_bound", "headline_table", "validation_j", "validation_table"]
 
 #: The study's questions, in the order the closing chapter answers them.
 QUESTIONS = (
@@ -40,16 +40,28 @@ QUESTIONS = (
     "What survives sensor noise and a plant that differs from the model?",
 )
 
-#: The headline controllers: ``{label: (label in the noise study, clean validation source)}``;
-#: the source is ``("tuning", file, params)`` or ``("beyond", controller)``, or None.
+#: Where each controller of the noise study (its labels) was run clean on the validation
+#: scenarios: ``("tuning", file, params)`` (the tuning study's validation runs of that parameter
+#: set) or ``("beyond", controller)`` (the beyond study's, defaults); None: not run there clean.
+CLEAN_VALIDATION: dict[str, tuple | None] = {
+    "c1": ("beyond", "c1"),
+    "c2": ("beyond", "c2"),
+    "rmpc": ("tuning", "validation.csv", "paper"),
+    "rmpc tuned": ("tuning", "validation.csv", "tuned"),
+    "rmpc-sci tuned": ("tuning", "validation_sci.csv", "tuned"),
+    "rmpc-fci": ("beyond", "rmpc-fci"),
+    "ofmpc": ("beyond", "ofmpc"),
+    "nmpc-of": None,
+    "ofmpc-adaptive": None,
+}
+
+#: The headline controllers: ``{label: (label in the noise study, clean validation source)}``
+#: (the source as in :data:`CLEAN_VALIDATION`).
 HEADLINE: dict[str, tuple[str, tuple | None]] = {
-    "C1": ("c1", ("beyond", "c1")),
-    "rmpc, the paper's parameters": ("rmpc", ("tuning", "validation.csv", "paper")),
-    "rmpc, tuned": ("rmpc tuned", ("tuning", "validation.csv", "tuned")),
-    "rmpc-sci, tuned": ("rmpc-sci tuned", ("tuning", "validation_sci.csv", "tuned")),
-    "ofmpc": ("ofmpc", ("beyond", "ofmpc")),
-    "ofmpc-adaptive": ("ofmpc-adaptive", None),
-    "nmpc-of": ("nmpc-of", None),
+    label: (name, CLEAN_VALIDATION[name]) for label, name in (
+        ("C1", "c1"), ("rmpc, the paper's parameters", "rmpc"), ("rmpc, tuned", "rmpc tuned"),
+        ("rmpc-sci, tuned", "rmpc-sci tuned"), ("ofmpc", "ofmpc"),
+        ("ofmpc-adaptive", "ofmpc-adaptive"), ("nmpc-of", "nmpc-of"))
 }
 
 #: The columns of :func:`headline_table`: J against C2 unless said otherwise.
@@ -144,6 +156,47 @@ def validation_j(source: tuple, against: str = "C2", *,
     # a controller the study ran, but not on the validation scenarios: runs = 0, median NaN
     median, below = _median_and_count(rows[col])
     return ValidationJ(median, int(below) if np.isfinite(below) else 0, len(rows))
+
+
+def validation_table(names: Sequence[str], against: str = "C2", **dirs) -> pd.DataFrame:
+    """Median J and count below 1 over the validation scenarios, clean and under the sensor
+    noise, of controllers of the noise study, to set beside their ``pid2018`` J.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Labels of the noise study (keys of :data:`CLEAN_VALIDATION`).
+    against : {"C2", "C1"}
+        The baseline J is relative to.
+    **dirs
+        ``tuning_dir``, ``beyond_dir``, ``noise_dir`` as for :func:`validation_j`.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Indexed by ``names``; columns ``validation clean: median``, ``validation clean: < 1``,
+        ``validation noise: median``, ``validation noise: < 1``; NaN in a setting the
+        controller was not run in (the counts are then NaN too, not 0).
+
+    Raises
+    ------
+    ValueError
+        If a name is not a controller of the noise study.
+    """
+    unknown = [n for n in names if n not in CLEAN_VALIDATION]
+    if unknown:
+        raise ValueError(f"names {unknown} are not controllers of the noise study "
+                         f"({list(CLEAN_VALIDATION)})")
+    rows = {}
+    for name in names:
+        row = {}
+        for setting, source in (("clean", CLEAN_VALIDATION[name]), ("noise", ("noise", name))):
+            v = validation_j(source, against, **dirs) if source is not None else None
+            run = v is not None and v.runs > 0
+            row[f"validation {setting}: median"] = v.median if run else np.nan
+            row[f"validation {setting}: < 1"] = float(v.below_1) if run else np.nan
+        rows[name] = row
+    return pd.DataFrame.from_dict(rows, orient="index")
 
 
 def _clean_validation(source: tuple | None, tuning_dir: Path, beyond_dir: Path) -> tuple[float, float]:
