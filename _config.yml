@@ -89,6 +89,9 @@ sphinx:
     # linked anyway (no intersphinx: the build is offline). Members in the order of the source.
     autodoc_typehints: none
     autodoc_member_order: bysource
+    # Defaults as written in the source (PLANT_PARAMETERS_FILE), not as evaluated: a path under
+    # the repository would print the folder of the clone that built the book.
+    autodoc_preserve_defaults: true
     napoleon_google_docstring: false
     napoleon_numpy_docstring: true
     # An "Attributes" section becomes :ivar: fields: the dataclass fields that autodoc documents

@@ -1,5 +1,6 @@
-"""Jobs for :func:`refrig.plant.compiled.build_in_child` in the tests: module-level functions
-that the build process imports (this folder is on the tests' ``sys.path``)."""
+"""Jobs that run in other processes in the tests (a build process of
+:func:`refrig.plant.compiled.build_in_child`, a worker of a sweep's pool): module-level
+functions that those processes import (this folder is on the tests' ``sys.path``)."""
 
 from __future__ import annotations
 
@@ -53,3 +54,13 @@ def cleans_up(root: str, key: str, marker: str) -> None:
         time.sleep(60)
     finally:
         folder.rmdir()
+
+
+def cache_warning_action() -> str:
+    """What this process does with a CacheWarning: 'ignored', 'raised' or 'shown'."""
+    with warnings.catch_warnings(record=True) as caught:
+        try:
+            warnings.warn("a notice", CacheWarning)
+        except CacheWarning:
+            return "raised"
+    return "shown" if caught else "ignored"

@@ -358,3 +358,23 @@ def test_ctrl_c_ends_the_pool_workers(tmp_path, monkeypatch):
         time.sleep(0.05)
     assert proc.exitcode is not None and lazy._pool is None
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("action, expected", [("ignore", "ignored"), ("error", "raised")])
+def test_the_workers_take_the_parents_warning_filters(action, expected):
+    """A warning silenced (or made an error) where the runs are started, in a notebook say, is
+    silenced in the pool's workers too, which are spawned with Python's defaults."""
+    import warnings
+
+    import build_jobs
+
+    from refrig.benchmark.sweeps import default_executor
+    from refrig.errors import CacheWarning
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings(action, category=CacheWarning)
+        pool = default_executor(1)
+    try:
+        assert pool.submit(build_jobs.cache_warning_action).result(timeout=120) == expected
+    finally:
+        pool.shutdown()

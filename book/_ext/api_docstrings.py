@@ -7,11 +7,20 @@ comment such as ``#: Operating point: inputs and outputs`` would be shown as an 
 "Operating point" and, under ``-n``, warn that no class "Operating point" exists. This project
 writes those docstrings as prose (the type is in the value), so they are passed on unchanged;
 functions, classes, methods and modules still go through napoleon.
+
+It also shows the value of a constant that holds a path under the repository (``DATA_DIR``) as
+``<repository>/data``: the value is computed where the package is, and the book must not print
+the folder of the clone that built it.
 """
 
 from __future__ import annotations
 
-from sphinx.ext import napoleon
+from pathlib import Path
+
+from sphinx.ext import autodoc, napoleon
+
+#: The repository's root (this file is ``book/_ext/api_docstrings.py``).
+REPOSITORY = Path(__file__).resolve().parents[2]
 
 #: Kinds of object whose docstring is prose, not ``type: description``.
 PROSE = ("data", "attribute", "property")
@@ -23,10 +32,21 @@ def process_docstring(app, what, name, obj, options, lines) -> None:
         napoleon._process_docstring(app, what, name, obj, options, lines)
 
 
+def _describe(describe):
+    """``describe`` (autodoc's ``object_description``) with the repository's root replaced."""
+    def description(obj, *args, **kwargs) -> str:
+        return describe(obj, *args, **kwargs).replace(str(REPOSITORY), "<repository>")
+
+    return description
+
+
 def setup(app):
     app.setup_extension("sphinx.ext.napoleon")
     for listener in list(app.events.listeners.get("autodoc-process-docstring", ())):
         if listener.handler is napoleon._process_docstring:
             app.disconnect(listener.id)
     app.connect("autodoc-process-docstring", process_docstring)
+    if not getattr(autodoc.object_description, "_repository_relative", False):
+        autodoc.object_description = _describe(autodoc.object_description)
+        autodoc.object_description._repository_relative = True
     return {"parallel_read_safe": True, "parallel_write_safe": True}

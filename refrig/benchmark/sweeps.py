@@ -39,6 +39,7 @@ time per step) are measurements, not results: they are cached with the run they 
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -47,6 +48,7 @@ import os
 import platform
 import threading
 import traceback
+import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
@@ -632,15 +634,27 @@ def default_executor(n_tasks: int) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(max_workers=workers,
                                mp_context=multiprocessing.get_context("spawn"),
                                initializer=_init_worker,
-                               initargs=(added_entries(), os.getpid(), main))
+                               initargs=(added_entries(), os.getpid(), main,
+                                         _warning_filters()))
 
 
-def _init_worker(added: dict, parent_pid: int | None = None, main: bool = False) -> None:
+def _warning_filters() -> list:
+    """This process's warning filters that a spawned worker can rebuild (a filter of a
+    category defined in ``__main__``, such as a notebook's, or inside a function cannot be:
+    it is left out)."""
+    return [entry for entry in warnings.filters
+            if getattr(entry[2], "__module__", "__main__") != "__main__"
+            and "<locals>" not in getattr(entry[2], "__qualname__", "<locals>")]
+
+
+def _init_worker(added: dict, parent_pid: int | None = None, main: bool = False,
+                 filters: list | None = None) -> None:
     """Workers ignore Ctrl-C: the parent handles it (one line) and ends them (:func:`_abort`,
     with SIGTERM, which they keep at its default), instead of every worker printing its own
     KeyboardInterrupt traceback. They die with their parent (:func:`refrig.processes.die_with_parent`: a parent killed
     with SIGKILL leaves no worker running). They register the controllers the parent
-    registered at run time (a spawned process starts without them)."""
+    registered at run time (a spawned process starts without them), and take the parent's
+    warning filters (a warning silenced in a notebook stays silent in the runs it starts)."""
     import signal
 
     import tqdm.std
@@ -656,6 +670,14 @@ def _init_worker(added: dict, parent_pid: int | None = None, main: bool = False)
     # lines after the one-line message. A worker's bars need no lock shared between processes.
     tqdm.std.tqdm.set_lock(threading.RLock())
     restore_entries(added)
+    if filters is not None:
+        warnings.resetwarnings()
+        for action, message, category, module, lineno in filters:
+            # a pattern is kept compiled or as text, depending on how it was added
+            with contextlib.suppress(TypeError, ValueError, AssertionError):
+                warnings.filterwarnings(action, getattr(message, "pattern", message) or "",
+                                        category, getattr(module, "pattern", module) or "",
+                                        lineno, append=True)
 
 
 def _abort(pool: Executor) -> None:
