@@ -39,6 +39,11 @@ lint: $(STAMP)
 # two-core machine, and its output is printed after pytest's. Lint, conversion
 # and pytest all run even if an earlier one fails, so one run shows every failure; the exit code is
 # non-zero if any failed (pytest's "no tests collected" is exit code 5, a failure too).
+# A command started with & by a non-interactive shell ignores SIGINT, and a signal ignored on entry
+# stays ignored in every process it starts (the shell cannot reset it): the tests of Ctrl-C would
+# see no KeyboardInterrupt. This runs its arguments with SIGINT back at its default.
+export DEFAULT_SIGINT := import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); os.execvp(sys.argv[1], sys.argv[1:])
+
 test: $(STAMP)
 	@status=0; \
 	echo "== ruff"; $(BIN)/ruff check refrig tests bench || status=1; \
@@ -46,7 +51,7 @@ test: $(STAMP)
 	$(BIN)/python .ci/chapters_to_ipynb.py $(NBVAL_DIR) || status=1; \
 	echo "== ruff on the chapters ($(NBVAL_DIR)/)"; $(BIN)/ruff check $(NBVAL_DIR) || status=1; \
 	newest_log="$$(mktemp "$${TMPDIR:-/tmp}/refrig-newest-log.XXXXXX")"; \
-	bash .ci/unit_newest.sh > "$$newest_log" 2>&1 & newest=$$!; \
+	$(BIN)/python -c "$$DEFAULT_SIGINT" bash .ci/unit_newest.sh > "$$newest_log" 2>&1 & newest=$$!; \
 	echo "== pytest (the unit tests on the newest Python run beside it)"; \
 	$(BIN)/python -m pytest --doctest-modules refrig tests $(NBVAL_DIR) --nbval-lax \
 		--nbval-cell-timeout=600 || status=1; \

@@ -29,28 +29,31 @@ def dies() -> None:
     os._exit(3)
 
 
-def _start(root: str, key: str, marker: str) -> Path:
-    """A build folder of this process under ``root`` and a 'compiler' in its process group
-    (a ``sleep`` whose command line carries ``marker``)."""
-    folder = Path(root) / f".build-{key[:12]}-{os.getpid()}-x"
-    folder.mkdir(parents=True)
-    subprocess.Popen(["sleep", marker])
-    return folder
+def _folder(root: str, key: str) -> Path:
+    """Where a build process of this pid keeps its work under ``root``."""
+    return Path(root) / f".build-{key[:12]}-{os.getpid()}-x"
 
 
 def stuck(root: str, key: str, marker: str) -> None:
     """Like a build process inside a long call of a C++ library: SIGTERM is held off (blocked)
-    and the build folder is never removed by this process."""
+    and the build folder is never removed by this process; its 'compiler' (a ``sleep`` whose
+    command line carries ``marker``) is in its process group."""
     signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
-    _start(root, key, marker)
+    _folder(root, key).mkdir(parents=True)
+    subprocess.Popen(["sleep", marker])
     time.sleep(60)
 
 
 def cleans_up(root: str, key: str, marker: str) -> None:
     """Like a build process waiting for its compilers: acts on SIGTERM (SystemExit) at once and
-    removes its build folder."""
-    folder = _start(root, key, marker)
+    removes its build folder (made with SIGTERM held off, so that no signal comes between the
+    folder and the clean-up that removes it)."""
+    folder = _folder(root, key)
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+    folder.mkdir(parents=True)
     try:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
+        subprocess.Popen(["sleep", marker])
         time.sleep(60)
     finally:
         folder.rmdir()

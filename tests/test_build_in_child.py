@@ -90,8 +90,8 @@ def test_a_job_that_cannot_be_sent_runs_here(root, tmp_path):
 
 @pytest.mark.parametrize("job", [build_jobs.stuck, build_jobs.cleans_up])
 def test_ctrl_c_stops_the_child_at_once_with_its_folder_and_compilers(root, job):
-    """A child that acts on SIGTERM ends by itself; one that holds it off (as in a long CasADi
-    call) is killed with its whole process group after the grace period."""
+    """A child is killed with its whole process group at once, whether it would act on SIGTERM
+    or hold it off (as inside a long CasADi call); its build folder is removed for it."""
     marker = f"{61 + os.getpid() % 1000 / 1000:.3f}"
     sent = []
 
@@ -108,8 +108,8 @@ def test_ctrl_c_stops_the_child_at_once_with_its_folder_and_compilers(root, job)
     with pytest.raises(KeyboardInterrupt):
         compiled.build_in_child(job, (str(root), KEY, marker))
     took = time.monotonic() - sent[0]
-    # the grace period and a kill; 1.5 s more for a loaded machine
-    assert took < compiled.STOP_GRACE_S + 1.5, took
+    # a kill at once; 1.5 s for a loaded machine
+    assert took < 1.5, took
     assert list(root.glob(".build-*")) == []
     assert _gone(marker, 2.0) == []
 

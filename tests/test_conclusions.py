@@ -67,8 +67,8 @@ def test_a_setting_not_run_is_empty_and_an_early_end_is_not_below_one(tmp_path, 
 def test_against_bound_divides_by_the_bound_and_by_the_causal_bound():
     from refrig.report.conclusions import BOUND_FORMS, against_bound
 
-    bound_J = dict(zip(BOUND_FORMS, (0.2, 0.25, 0.4, 0.5), strict=True))
-    t = against_bound({"C1": 2.0, "rmpc": 0.8}, bound_J)
+    bound_J = dict(zip(BOUND_FORMS, (0.3, 0.375, 0.6, 0.75), strict=True))
+    t = against_bound({"C1": 3.0, "rmpc": 1.2}, bound_J)
     assert list(t.index) == [*BOUND_FORMS, "C1", "rmpc"]
     assert t.loc["bound", "÷ bound"] == 1.0
     assert t.loc["rmpc", "÷ bound"] == pytest.approx(4.0)

@@ -31,7 +31,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                   "PlantParameters"),
     "model": ("ZONE_MIN_FRACTION", "Linearization", "Plant", "PlantSimulator", "SteadyState",
               "default_plant"),
-    "compiled": ("CFLAGS", "FORMAT", "MANIFEST", "OPT", "PLANT", "STOP_GRACE_S", "Kind",
+    "compiled": ("CFLAGS", "FORMAT", "MANIFEST", "OPT", "PLANT", "Kind",
                  "UnsafeCache", "artefact_key", "build", "build_in_child", "cache_root",
                  "check_private", "keep_interrupts", "load", "private_folder",
                  "sweep_stale_builds"),

@@ -33,7 +33,7 @@ processes (never through C's ``system()``, which would hold off Ctrl-C until the
 The plant and nmpc make their cold builds in a child process (:func:`build_in_child`): the
 symbolic equations, their Jacobians and their C code are long calls into CasADi's C++ library
 during which Python cannot act on a Ctrl-C, so the process that the user interrupts only waits,
-and stops the build process (compilers included) within :data:`STOP_GRACE_S`.
+and kills the build process and its compilers at once, removing what they leave.
 
 On loading, the manifest and its hash, the versions, the libraries' hashes and their functions
 are checked; an artefact that is missing, unreadable, incomplete or wrong is (re)built, with
@@ -63,7 +63,6 @@ import subprocess
 import sys
 import tempfile
 import threading
-import time
 import traceback
 import warnings
 from contextlib import contextmanager
@@ -75,7 +74,7 @@ import casadi as ca
 from refrig.errors import CacheWarning
 from refrig.files import file_sha256
 
-__all__ = ["CFLAGS", "FORMAT", "MANIFEST", "OPT", "PLANT", "STOP_GRACE_S", "Kind", "UnsafeCache",
+__all__ = ["CFLAGS", "FORMAT", "MANIFEST", "OPT", "PLANT", "Kind", "UnsafeCache",
            "artefact_key", "build", "build_in_child", "cache_root", "check_private",
            "keep_interrupts", "load", "private_folder", "sweep_stale_builds"]
 
@@ -518,12 +517,10 @@ def _build_in(root: Path, key: str, groups: dict, extra: dict, parts: dict, fini
 #: True in a process started by :func:`build_in_child` (which builds in place, not in a
 #: grandchild, and leaves its compilers in its own process group).
 _IN_BUILD_PROCESS = False
-#: How long a build process is given to clean up after SIGTERM before it is killed (s).
-STOP_GRACE_S = 1.0
 
 #: The build process: reads the parent's ``sys.path`` and then the job (two pickles) from
 #: stdin, and writes the outcome (one pickle) to what was its stdout; anything else that writes
-#: to stdout (a library, a compiler) goes to stderr.
+#: to stdout (a library) goes to stderr, which the parent reads.
 _CHILD = ("import pickle, sys\nsys.path[:] = pickle.load(sys.stdin.buffer)\n"
           "import refrig.plant.compiled as c\nc._child_main()\n")
 
@@ -539,11 +536,11 @@ def _child_main() -> None:
     def terminate(signum, frame):
         raise SystemExit(128 + signum)
 
+    # if the parent dies (killed: it would have killed this process itself), the kernel sends
+    # SIGTERM, and the build stops its compilers and removes its folder on the way out
     signal.signal(signal.SIGTERM, terminate)
     from refrig.processes import die_with_parent
 
-    # SIGTERM, not SIGKILL, when the parent dies: the build folder is removed, the compilers
-    # stopped
     die_with_parent(os.getppid(), signum=signal.SIGTERM)
     try:
         job, args = pickle.load(sys.stdin.buffer)
@@ -565,34 +562,17 @@ def _child_main() -> None:
     out.flush()
 
 
-def _exited(pid: int) -> bool:
-    """Whether the child ``pid`` has ended, without reaping it (its process and group ids
-    stay reserved until it is waited for)."""
-    try:
-        return os.waitid(os.P_PID, pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) is not None
-    except ChildProcessError:
-        return True
-
-
 def _stop(proc: subprocess.Popen) -> None:
-    """Stop a build process and everything it started: SIGTERM (it then stops its compilers
-    and removes its build folder), at most :data:`STOP_GRACE_S` to do so (a process inside one
-    of CasADi's long calls acts on it only when the call returns), then SIGKILL to its whole
-    process group; the process is reaped last, so that its group id cannot be someone else's
-    when it is killed."""
-    if proc.returncode is not None:  # ended and reaped by itself: nothing of it is left
-        return
-    try:
-        os.kill(proc.pid, signal.SIGTERM)
-    except ProcessLookupError:
-        pass
-    end = time.monotonic() + STOP_GRACE_S
-    while not _exited(proc.pid) and time.monotonic() < end:
-        time.sleep(0.01)
-    try:
-        os.killpg(proc.pid, signal.SIGKILL)
-    except (ProcessLookupError, PermissionError):
-        pass
+    """Kill a build process and everything it started, at once: SIGKILL to its process group
+    (it leads one; its compilers are in it), then reap it. Nothing is asked of the process
+    itself (one inside a long CasADi call could act on a signal only when the call returns,
+    and a handler raising inside a library's callback prints an "Exception ignored" report);
+    the caller removes the build folders it leaves."""
+    if proc.returncode is None:  # not reaped: its group id is still its own
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
     proc.wait()
 
 
@@ -603,11 +583,12 @@ def build_in_child(job, args: tuple, kinds: tuple[Kind, ...] = (PLANT,)):
     differentiating them and generating their C code are long calls into CasADi's C++ library,
     during which Python cannot act on a Ctrl-C (or on SIGTERM), and which may swallow the
     ``KeyboardInterrupt``. Here the parent only waits, so a Ctrl-C (or a SIGTERM that the
-    program turns into an exception) takes effect at once: the child is stopped (SIGTERM,
-    then SIGKILL to its process group after :data:`STOP_GRACE_S`), the build folders it
-    leaves under the caches of ``kinds`` are removed, and the exception goes on. ``job`` is a module-level function and ``args`` pickle (with this process's
-    ``sys.path`` the child imports them); the job installs what it builds in the cache, where
-    the caller then loads it.
+    program turns into an exception) takes effect at once: the child and its compilers are
+    killed (SIGKILL to its process group), the build folders they leave under the caches of
+    ``kinds`` are removed, and the exception goes on. ``job`` is a module-level function and
+    ``args`` pickle (with this process's ``sys.path`` the child imports them); the job installs
+    what it builds in the cache, where the caller then loads it. What the child prints to
+    stderr is passed on when it is done.
 
     The child's warnings are issued again here, and an exception of the job is raised again
     here (with the child's traceback as a note). When the job cannot be sent (it does not
@@ -637,14 +618,17 @@ def _run_child(payload: bytes, kinds: tuple[Kind, ...]):
     could not load the job."""
     with _sigterm_as_exit():  # a SIGTERM (a pool ending its workers) stops the child, too
         proc = subprocess.Popen([sys.executable, "-c", _CHILD], stdin=subprocess.PIPE,
-                                stdout=subprocess.PIPE, start_new_session=True)
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                start_new_session=True)
         try:
-            out = proc.communicate(payload)[0]
+            out, err = proc.communicate(payload)
         except BaseException:
             _stop(proc)
             for kind in kinds:
                 sweep_stale_builds(cache_root(kind))
             raise
+    if err:  # what the child printed (a library's message), passed on once it is done
+        sys.stderr.write(err.decode(errors="replace"))
     if not out:
         raise RuntimeError(f"the build process ended without an answer (exit code "
                            f"{proc.returncode})")

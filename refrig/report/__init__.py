@@ -52,8 +52,9 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     # the study's file names and constants stay beyond.RUNS_FILE, ...: not package-level names
     # its file names and controller list are reached as final_test.RUNS_FILE, ... (as beyond's)
     "final_test": ("final_conditions", "load_stored", "recheck", "run_and_store", "summary"),
-    "conclusions": ("CLEAN_VALIDATION", "HEADLINE", "HEADLINE_COLUMNS", "QUESTIONS",
-                    "ValidationJ", "headline_table", "validation_j", "validation_table"),
+    "conclusions": ("BOUND_FORMS", "CLEAN_VALIDATION", "HEADLINE", "HEADLINE_COLUMNS",
+                    "QUESTIONS", "ValidationJ", "against_bound", "headline_table",
+                    "validation_j", "validation_table"),
     "beyond": ("CONTROLLERS", "LINEAR_CONTROLLERS", "SCI_CANDIDATES", "choose_sci_candidate",
                "compare_runs", "compare_sci_candidates", "convert_wide_runs", "distribution",
                "index_medians_by_outcome", "load_stored", "long_indices", "reachable_segments",
