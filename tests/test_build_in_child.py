@@ -14,6 +14,7 @@ from pathlib import Path
 import build_jobs
 import pytest
 from cache_copies import REPO
+from process_table import gone, processes_with
 
 from refrig.errors import CacheWarning
 from refrig.plant import compiled
@@ -25,31 +26,6 @@ KEY = "0123456789abcdef" * 4
 def root(tmp_path, monkeypatch):
     monkeypatch.setenv("REFRIG_CACHE", str(tmp_path / "cache"))
     return compiled.cache_root()
-
-
-def _pids_with(marker: str) -> dict[int, str]:
-    """The live processes whose command line holds ``marker``: pid -> command line."""
-    found = {}
-    for proc in Path("/proc").iterdir():
-        if proc.name.isdigit():
-            try:
-                line = (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-                if marker in line and "zombie" not in (proc / "status").read_text():
-                    found[int(proc.name)] = line
-            except OSError:
-                continue
-    return found
-
-
-def _with(marker: str) -> list[str]:
-    return list(_pids_with(marker).values())
-
-
-def _gone(marker: str, within_s: float) -> list[str]:
-    deadline = time.monotonic() + within_s
-    while (left := _with(marker)) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    return left
 
 
 def test_the_answer_and_the_warnings_come_back_from_another_process(root):
@@ -97,7 +73,7 @@ def test_ctrl_c_stops_the_child_at_once_with_its_folder_and_compilers(root, job)
 
     def interrupt_when_started():
         deadline = time.monotonic() + 30
-        while not (list(root.glob(".build-*")) and _with(marker)):
+        while not (list(root.glob(".build-*")) and processes_with(marker, "cmdline")):
             if time.monotonic() > deadline:
                 return
             time.sleep(0.02)
@@ -111,7 +87,7 @@ def test_ctrl_c_stops_the_child_at_once_with_its_folder_and_compilers(root, job)
     # a kill at once; 1.5 s for a loaded machine
     assert took < 1.5, took
     assert list(root.glob(".build-*")) == []
-    assert _gone(marker, 2.0) == []
+    assert gone(marker, 2.0, "cmdline") == []
 
 
 _PARENT = """
@@ -128,7 +104,7 @@ def test_a_killed_parent_takes_its_build_process_with_it(root):
     parent = subprocess.Popen([sys.executable, "-c", _PARENT.format(key=KEY), str(REPO),
                                str(Path(build_jobs.__file__).parent), str(root), marker])
     deadline = time.monotonic() + 30
-    while not (list(root.glob(".build-*")) and _with(marker)):
+    while not (list(root.glob(".build-*")) and processes_with(marker, "cmdline")):
         assert parent.poll() is None and time.monotonic() < deadline
         time.sleep(0.02)
     parent.kill()
@@ -138,5 +114,6 @@ def test_a_killed_parent_takes_its_build_process_with_it(root):
     while list(root.glob(".build-*")) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert list(root.glob(".build-*")) == []
-    for pid in _pids_with(marker):  # the test's 'compiler', which ends by itself in a minute
+    # the test's 'compiler', which would end by itself in a minute
+    for pid in processes_with(marker, "cmdline"):
         os.kill(pid, signal.SIGKILL)

@@ -9,11 +9,11 @@ import subprocess
 import sys
 import time
 import warnings
-from pathlib import Path
 
 import casadi as ca
 import pytest
 from cache_copies import REPO, copy_cache
+from process_table import gone, processes_with
 from terminal import popen_like_a_terminal
 
 from refrig.errors import CacheWarning
@@ -235,20 +235,6 @@ except KeyboardInterrupt:
 """
 
 
-def _processes_with(marker: str) -> list[str]:
-    """Command lines of the processes whose environment holds ``marker``."""
-    found = []
-    for proc in Path("/proc").iterdir():
-        if not proc.name.isdigit() or int(proc.name) == os.getpid():
-            continue
-        try:
-            if marker.encode() in (proc / "environ").read_bytes():
-                found.append((proc / "cmdline").read_bytes().replace(b"\0", b" ").decode())
-        except OSError:
-            continue
-    return found
-
-
 @pytest.mark.parametrize("sig, code, handler", [(signal.SIGINT, 130, []),
                                                (signal.SIGTERM, 143, []),
                                                (signal.SIGTERM, 143, ["handled"])])
@@ -264,7 +250,7 @@ def test_a_signal_during_the_compile_stops_the_compiler_and_removes_the_build(tm
     proc = popen_like_a_terminal([sys.executable, "-c", _SLOW_BUILD, *handler], env=env,
                                  stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
-    while not [c for c in _processes_with(str(cache)) if c.startswith("sleep")]:
+    while not [c for c in processes_with(str(cache)).values() if c.startswith("sleep")]:
         assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
         time.sleep(0.05)
     proc.send_signal(sig)
@@ -277,15 +263,7 @@ def test_a_signal_during_the_compile_stops_the_compiler_and_removes_the_build(tm
     # no compiler driver, no child of it: the group was sent SIGKILL and the driver reaped
     # before the exit; its child (here `sleep`) is torn down by the kernel a moment later, which
     # on a loaded machine can be after this process looks (once seen in CI), so look for up to 2 s
-    assert _gone(str(cache), 2.0) == []
-
-
-def _gone(marker: str, within_s: float) -> list[str]:
-    """The processes of ``marker`` still there after at most ``within_s`` seconds."""
-    deadline = time.monotonic() + within_s
-    while (left := _processes_with(marker)) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    return left
+    assert gone(str(cache), 2.0) == []
 
 
 def test_ctrl_c_to_the_process_group_of_tune_from_an_empty_cache_leaves_no_build(tmp_path):
@@ -308,11 +286,11 @@ def test_ctrl_c_to_the_process_group_of_tune_from_an_empty_cache_leaves_no_build
     assert proc.returncode == 130, err
     assert err.strip().splitlines()[-1] == "refrig tune: interrupted (Ctrl-C); nothing written"
     deadline = time.monotonic() + 10  # the workers end just after their parent
-    while (list(cache.glob("plant/.build-*")) or _processes_with(str(cache))) \
+    while (list(cache.glob("plant/.build-*")) or processes_with(str(cache))) \
             and time.monotonic() < deadline:
         time.sleep(0.1)
     assert list(cache.glob("plant/.build-*")) == []
-    assert _processes_with(str(cache)) == []
+    assert processes_with(str(cache)) == {}
 
 
 def _interrupted_here():

@@ -7,11 +7,11 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 from cache_copies import REPO, copy_cache, run_python
+from process_table import processes_with
 from terminal import popen_like_a_terminal
 
 from refrig.control import nmpc
@@ -109,19 +109,5 @@ def test_ctrl_c_during_a_cold_start_stops_at_once_and_leaves_nothing(tmp_path, a
     assert took < 3.0, took
     assert not out.exists()
     assert [p for p in cache.rglob(".*") if p.name.startswith((".build-", ".bad-"))] == []
-    assert _children_of(cache) == []
+    assert processes_with(f"REFRIG_CACHE={cache}\0") == {}
 
-
-def _children_of(cache: Path) -> list[str]:
-    """Command lines of the processes started with ``REFRIG_CACHE=cache``."""
-    marker = f"REFRIG_CACHE={cache}\0".encode()
-    found = []
-    for proc in Path("/proc").iterdir():
-        if not proc.name.isdigit():
-            continue
-        try:
-            if marker in (proc / "environ").read_bytes():
-                found.append((proc / "cmdline").read_bytes().replace(b"\0", b" ").decode())
-        except OSError:
-            continue
-    return found

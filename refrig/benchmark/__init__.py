@@ -33,7 +33,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "runner": ("COLUMNS", "PartialRunError", "PlantLoop", "RunResult", "check_runnable",
                "make_plant", "new_simulator", "real_pair", "run_closed_loop", "solver_failures",
                "write_csv_atomic"),
-    "indices": ("OUTPUT_COLUMNS", "WEIGHTS", "combined_index", "iae", "iavu", "itae",
+    "indices": ("OUTPUT_COLUMNS", "WEIGHTS", "combined_index", "iae", "iavu", "in_window", "itae",
                 "output_columns", "ratio", "raw_indices", "relative_indices", "relative_table",
                 "weight_of"),
     "baselines": ("C1_RULE", "C2_RULE", "Baseline", "StepTest", "TuningRule", "baselines_dir",

@@ -36,7 +36,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from refrig.benchmark.indices import WEIGHTS, raw_indices
+from refrig.benchmark.indices import WEIGHTS, in_window, raw_indices
 from refrig.benchmark.runner import run_closed_loop
 from refrig.control.nmpc import NonlinearMPC
 
@@ -92,7 +92,7 @@ def j_matched_weights(reference: dict, typical: dict, scenario) -> tuple[np.ndar
     for i in (1, 2):
         q[:, i - 1] = Ts * WEIGHTS["RIAE"] / (2 * typical[f"IAE{i}"] * reference[f"IAE{i}"])
     for key, w in zip(scenario.ritae_keys(), scenario.ritae, strict=True):
-        inside = (t >= w.t_c_s - 1e-9) & (t <= w.t_c_s + scenario.ritae_window_s + 1e-9)
+        inside = in_window(t, w.t_c_s, scenario.ritae_window_s)
         q[inside, w.output - 1] += (Ts * WEIGHTS["RITAE"] * (t[inside] - w.t_c_s)
                                     / (2 * typical[key] * reference[key]))
     rho = np.array([WEIGHTS["RIAVU"] / (2 * typical[f"IAVU{j}"] * reference[f"IAVU{j}"])

@@ -34,6 +34,7 @@ __all__ = [
     "combined_index",
     "iae",
     "iavu",
+    "in_window",
     "itae",
     "output_columns",
     "ratio",
@@ -73,6 +74,14 @@ def iae(e: np.ndarray, Ts_s: float) -> float:
     return float(np.sum(np.abs(np.asarray(e, dtype=float))) * Ts_s)
 
 
+def in_window(t_s: np.ndarray, t_c_s: float, window_s: float) -> np.ndarray:
+    """Which samples belong to the ITAE window ``[t_c, t_c + window]`` (boolean array),
+    up to a nanosecond: recorded times are ``k * Ts`` in floating point, possibly read back
+    from text."""
+    t = np.asarray(t_s, dtype=float)
+    return (t >= t_c_s - _WINDOW_ATOL_S) & (t <= t_c_s + window_s + _WINDOW_ATOL_S)
+
+
 def itae(t_s: np.ndarray, e: np.ndarray, t_c_s: float, window_s: float, Ts_s: float) -> float:
     """Integral of the time-weighted absolute error over one window.
 
@@ -98,7 +107,7 @@ def itae(t_s: np.ndarray, e: np.ndarray, t_c_s: float, window_s: float, Ts_s: fl
     """
     t = np.asarray(t_s, dtype=float)
     e = np.asarray(e, dtype=float)
-    inside = (t >= t_c_s - _WINDOW_ATOL_S) & (t <= t_c_s + window_s + _WINDOW_ATOL_S)
+    inside = in_window(t, t_c_s, window_s)
     return float(np.sum((t[inside] - t_c_s) * np.abs(e[inside])) * Ts_s)
 
 

@@ -144,14 +144,17 @@ def functions_key_parts(plant: Plant) -> dict:
             "functions": hashlib.sha256(source.encode()).hexdigest()}
 
 
+#: The functions of nmpc's compiled artefact, in the order they are stored.
+_COMPILED_NAMES = ("nmpc_interval", "nmpc_outputs")
+
+
 def compiled_functions(plant: Plant) -> dict[str, ca.Function]:
     """``_nmpc_functions`` compiled to C, from refrig's cache of compiled code (built once,
     checked at every load: :mod:`refrig.plant.compiled`), or interpreted if no compiler works
     or the cache cannot be used (one warning line)."""
     parts = functions_key_parts(plant)
     key = _artefacts.artefact_key(parts, NMPC_ARTEFACTS)
-    names = ("nmpc_interval", "nmpc_outputs")
-    loaded = _artefacts.load(key, names, NMPC_ARTEFACTS)
+    loaded = _artefacts.load(key, _COMPILED_NAMES, NMPC_ARTEFACTS)
     if loaded is not None:
         return loaded[0]
     try:
@@ -160,7 +163,7 @@ def compiled_functions(plant: Plant) -> dict[str, ca.Function]:
                                       (plant.params, plant.Ts_s, plant.substeps,
                                        plant.compiled_key is not None, key, parts),
                                       (_artefacts.PLANT, NMPC_ARTEFACTS))
-            loaded = _artefacts.load(key, names, NMPC_ARTEFACTS)
+            loaded = _artefacts.load(key, _COMPILED_NAMES, NMPC_ARTEFACTS)
             if loaded is not None:
                 return loaded[0]
         with _artefacts.keep_interrupts():
@@ -175,8 +178,7 @@ def compiled_functions(plant: Plant) -> dict[str, ca.Function]:
 def _build_functions(plant: Plant, key: str, parts: dict) -> dict[str, ca.Function]:
     """Compile ``_nmpc_functions(plant)`` and install them as artefact ``key``."""
     funcs = _nmpc_functions(plant)
-    names = ("nmpc_interval", "nmpc_outputs")
-    return _artefacts.build(key, {"functions": [funcs[n] for n in names]}, {}, parts,
+    return _artefacts.build(key, {"functions": [funcs[n] for n in _COMPILED_NAMES]}, {}, parts,
                             kind=NMPC_ARTEFACTS)[0]
 
 
