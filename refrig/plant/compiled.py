@@ -345,17 +345,23 @@ def _compile(cc: str, tmp: Path, groups: dict, kind: Kind) -> None:
         for f in fs:
             gen.add(f)
         gen.generate(str(tmp) + os.sep)
+    from refrig.processes import signals_deferred
+
     procs = []
     try:
-        for lib in groups:
-            cmd = [cc, kind.opt[lib], *CFLAGS, str(tmp / f"{lib}.c"), "-o",
-                   str(tmp / f"{lib}.so"), "-lm"]
-            # in a process group of its own, so that stopping it stops the compiler proper
-            # (cc1) that the driver started, too
-            # (in a build process, in that process's group: the parent stops them all at once)
-            procs.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL,
-                                          stderr=subprocess.PIPE, text=True,
-                                          start_new_session=not _IN_BUILD_PROCESS))
+        # Ctrl-C and SIGTERM wait until every compiler is started and listed: one that came
+        # while Popen was starting a compiler would leave that compiler out of ``procs``, and
+        # running after the clean-up
+        with signals_deferred():
+            for lib in groups:
+                cmd = [cc, kind.opt[lib], *CFLAGS, str(tmp / f"{lib}.c"), "-o",
+                       str(tmp / f"{lib}.so"), "-lm"]
+                # in a process group of its own, so that stopping it stops the compiler proper
+                # (cc1) that the driver started, too (in a build process, in that process's
+                # group: the parent stops them all at once)
+                procs.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL,
+                                              stderr=subprocess.PIPE, text=True,
+                                              start_new_session=not _IN_BUILD_PROCESS))
         for proc in procs:
             err = proc.communicate()[1]
             if proc.returncode != 0:
