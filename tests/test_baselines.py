@@ -139,3 +139,40 @@ def test_baseline_loops_table_one_row_per_loop():
     assert table.loc[("C2", "2"), "Kc"] == c2.gains[1].Kc
     assert table.loc[("C1", "1"), "tau_c (s)"] == c1.loop_design[0]["tau_c_s"]
     assert table.loc[("C2", "1"), "tuned on"] == c2.loop_models[0]
+
+
+def test_sequential_rule_tunes_loop_1_on_the_closed_tsh_loop():
+    # On a linear plant with integral action in the TSH loop, TSH returns to its operating
+    # point and the step of N moves Tsec_evap_out, at steady state, by the closed form of the
+    # loop-2-closed gain g11 - g12 g21 / g22 of the pairing (N on Tsec, Av on TSH). 600 s leave
+    # at most exp(-600/80) ~ 6e-4 of the fake plant's slowest transient unsettled.
+    from refrig.benchmark.baselines import SEQUENTIAL_MODEL
+
+    rule = TuningRule(tau_c_factor=3.0, c1_loop1_model="loop2-closed")
+    b = tune_c1(FakeFOPDTPlant(), rule)
+    st = next(t for t in b.step_tests if t.name == "N_Hz, TSH loop closed")
+    K = K_FAKE
+    closed_form = K[0, 1] - K[0, 0] * K[1, 1] / K[1, 0]
+    assert (st.y[-1, 0] - st.y[0, 0]) / rule.step_N_Hz == pytest.approx(closed_form, rel=2e-3)
+    assert abs(st.y[-1, 1] - st.y[0, 1]) < 1e-3 * abs(K[1, 1] * rule.step_N_Hz)
+    assert b.loop_models == (SEQUENTIAL_MODEL, "TSH_K <- Av_pct")
+    # loop 2 is the open-loop rule's; loop 1 is SIMC on the fit of the closed-loop test
+    open_rule = TuningRule(tau_c_factor=3.0)
+    assert b.gains[1] == tune_c1(FakeFOPDTPlant(), open_rule).gains[1]
+    g, _, _ = rule.loop_gains(b.models[SEQUENTIAL_MODEL].model, 1.0, 0)
+    assert b.gains[0] == g
+    assert b.models[SEQUENTIAL_MODEL].model.K == pytest.approx(closed_form, rel=2e-3)
+
+
+def test_sequential_rule_is_checked_and_written_only_when_used(tmp_path):
+    with pytest.raises(ValueError, match=r"c1_loop1_model must be one of \('open-loop', "
+                                         r"'loop2-closed'\); got 'closed'"):
+        TuningRule(c1_loop1_model="closed")
+    rule = TuningRule(c1_loop1_model="loop2-closed")
+    b = tune_c1(FakeFOPDTPlant(), rule)
+    b.save(tmp_path)
+    assert Baseline.load(tmp_path / "c1.toml").rule == rule
+    # the open-loop rule's files carry no such entry (they were frozen before it existed)
+    tune_c1(FakeFOPDTPlant(), TuningRule()).save(tmp_path)
+    assert "c1_loop1_model" not in (tmp_path / "c1.toml").read_text()
+    assert Baseline.load(tmp_path / "c1.toml").rule == TuningRule()

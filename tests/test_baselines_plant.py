@@ -93,3 +93,28 @@ def test_retuning_reproduces_the_frozen_baselines():
             np.testing.assert_allclose([m.K, m.tau_s, m.theta_s],
                                        [fit.model.K, fit.model.tau_s, fit.model.theta_s],
                                        rtol=1e-6, atol=1e-9)
+
+
+def test_sequential_rule_fits_the_response_loop_1_acts_on():
+    # The open-loop Tsec_evap_out <- N response is a dip that mostly recovers (r2 of its FOPDT
+    # fit ~ 0.05); with the TSH loop closed it is a first-order-like response (SIMC can be
+    # applied to its fit without a floor on tau_c).
+    from refrig.benchmark.baselines import C1_SEQUENTIAL_RULE, SEQUENTIAL_MODEL
+
+    b = tune_c1(rule=C1_SEQUENTIAL_RULE)
+    assert b.models["Tsec_evap_out_C <- N_Hz"].r2 < 0.9 <= b.models[SEQUENTIAL_MODEL].r2
+    tests = {st.name: st for st in b.step_tests}
+    gain = {name: (st.y[-1] - st.y[0]) / st.size for name, st in tests.items()}
+    # The closed form g11 - g12 g21 / g22 of the open-loop steps' final values: the 5 % and
+    # 2 Hz steps are not infinitesimal and the valve moves about 2 % in the closed test, so
+    # the plant's curvature leaves a difference of 1.5 %; 3 % bounds it.
+    av, n = gain["Av_pct"], gain["N_Hz"]
+    closed_form = n[0] - av[0] * n[1] / av[1]
+    seq = gain["N_Hz, TSH loop closed"]
+    assert seq[0] == pytest.approx(closed_form, rel=0.03)
+    assert abs(tests["N_Hz, TSH loop closed"].y[-1, 1] - b.y0[1]) < 1e-6  # integral action
+    # about 1 / lambda times the open-loop gain: the valve, moved by the TSH loop, does most
+    assert abs(seq[0]) > 5 * abs(n[0])
+    np.testing.assert_allclose([b.gains[1].Kc, b.gains[1].Ti_s],
+                               [load_baseline("c1").gains[1].Kc, load_baseline("c1").gains[1].Ti_s],
+                               rtol=1e-6)

@@ -81,3 +81,23 @@ def test_plot_runs_draws_every_run_with_references_and_limits(stacked):
                     if line.get_linestyle() == "--")
     assert limits == sorted([U_MIN[0], U_MAX[0], U_MIN[1], U_MAX[1]])
     plt.close(fig)
+
+
+def test_plot_fits_draws_each_response_with_its_fit():
+    from fakes import FakeFOPDTPlant
+
+    from refrig.benchmark.baselines import TuningRule, tune_c1
+    from refrig.report.benchmark_figures import plot_fits
+
+    b = tune_c1(FakeFOPDTPlant(), TuningRule(c1_loop1_model="loop2-closed"))
+    fig = plot_fits(b, [("Tsec_evap_out_C <- N_Hz", "N_Hz", 0),
+                        ("Tsec_evap_out_C <- N_Hz, TSH loop closed", "N_Hz, TSH loop closed", 0)],
+                    t_max_s=100.0)
+    assert len(fig.axes) == 2
+    for ax in fig.axes:
+        plant, fit = ax.get_lines()
+        assert len(plant.get_xdata()) == 101  # the samples up to t_max_s
+        # the fake plant is exactly FOPDT: the fit passes through the samples at the end
+        assert fit.get_ydata()[-1] == pytest.approx(plant.get_ydata()[-1], rel=1e-3)
+        assert "R² = 1.00" in ax.get_legend().get_texts()[1].get_text()
+    plt.close(fig)

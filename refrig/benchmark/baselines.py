@@ -15,7 +15,11 @@ The rule (:class:`TuningRule`):
    (:func:`refrig.identification.fopdt.fit_fopdt`).
 2. C1: pair N with Tsec_evap_out and Av with TSH; tune each loop with SIMC PI (Skogestad 2003)
    from its paired model, with the sampled loop's effective delay ``theta + Ts/2`` (zero-order
-   hold) and ``tau_c = max(tau_c_factor * theta_eff, tau_c_min_s[i])`` for loop ``i``.
+   hold) and ``tau_c = max(tau_c_factor * theta_eff, tau_c_min_s[i])`` for loop ``i``. With
+   ``c1_loop1_model = "loop2-closed"`` (sequential loop closing, Skogestad and Postlethwaite
+   2005, on the design of decentralized control) the TSH loop is tuned first and closed, N is stepped with it closed
+   (:func:`sequential_step_test`) and loop 1 is tuned on the FOPDT fit of that response: the
+   plant loop 1 acts on once the fast loop is closed.
 3. C2: a static decoupler ``M = G0^-1 diag(G0[i, p(i)])`` from the four fitted gains
    (:func:`refrig.control.pid.static_decoupler`); step each decoupled loop input (the inputs move
    along ``M[:, i]``, scaled so that the input that moves most, relative to its step size,
@@ -41,6 +45,7 @@ from refrig.control.pid import (
     DecentralizedPID,
     MultivariablePID,
     PIDGains,
+    PIDLoop,
     pairing_matrix,
     simc_pi,
     static_decoupler,
@@ -51,8 +56,11 @@ from refrig.identification.fopdt import FOPDT, FOPDTFit, fit_fopdt
 from refrig.plant.signals import D0, INPUTS, OUTPUTS, U0
 
 __all__ = [
+    "C1_LOOP1_MODELS",
     "C1_RULE",
+    "C1_SEQUENTIAL_RULE",
     "C2_RULE",
+    "SEQUENTIAL_MODEL",
     "Baseline",
     "StepTest",
     "TuningRule",
@@ -65,10 +73,18 @@ __all__ = [
     "make_c2",
     "open_loop_models",
     "rga",
+    "sequential_step_test",
     "step_test",
     "tune_c1",
     "tune_c2",
 ]
+
+
+#: The models loop 1 of C1 can be tuned from (:attr:`TuningRule.c1_loop1_model`).
+C1_LOOP1_MODELS = ("open-loop", "loop2-closed")
+
+#: Name of the model of the step of N with C1's TSH loop closed.
+SEQUENTIAL_MODEL = "Tsec_evap_out_C <- N_Hz, TSH loop closed"
 
 
 @dataclass(frozen=True)
@@ -90,6 +106,9 @@ class TuningRule:
         For C2, the model each loop is tuned from: ``"decoupled"`` (the step test of the
         decoupled loop) or ``"paired"`` (the open-loop model of the loop's paired element, the
         plant the loop acts on when the other input is saturated). Not used by C1.
+    c1_loop1_model : {'open-loop', 'loop2-closed'}
+        For C1, the model loop 1 (Tsec_evap_out <- N) is tuned from: the open-loop step test of
+        N, or the step of N with the TSH loop closed (sequential loop closing). Not used by C2.
     """
 
     step_Av_pct: float = 5.0
@@ -98,8 +117,12 @@ class TuningRule:
     tau_c_factor: float = 1.0
     tau_c_min_s: float | tuple[float, float] = 0.0
     c2_loop_models: tuple[str, str] = ("decoupled", "decoupled")
+    c1_loop1_model: str = "open-loop"
 
     def __post_init__(self):
+        if self.c1_loop1_model not in C1_LOOP1_MODELS:
+            raise ValueError(f"TuningRule.c1_loop1_model must be one of {C1_LOOP1_MODELS}; "
+                             f"got {self.c1_loop1_model!r}")
         models = tuple(self.c2_loop_models)
         if len(models) != 2 or any(m not in ("decoupled", "paired") for m in models):
             raise ValueError("TuningRule.c2_loop_models must be two of 'decoupled', 'paired'; "
@@ -130,6 +153,8 @@ class TuningRule:
             f"{self.tau_c_min_s[0]:g} s (loop 1, Tsec_evap_out), {self.tau_c_min_s[1]:g} s "
             "(loop 2, TSH); C2 loops tuned on the "
             f"{self.c2_loop_models[0]} (loop 1) and {self.c2_loop_models[1]} (loop 2) models"
+            + ("; C1's loop 1 tuned on the step of N with its TSH loop closed (sequential loop "
+               "closing)" if self.c1_loop1_model == "loop2-closed" else "")
         )
 
     def loop_gains(self, model: FOPDT, Ts_s: float, loop: int) -> tuple[PIDGains, float, float]:
@@ -169,6 +194,13 @@ C1_RULE = TuningRule(tau_c_factor=1.0, tau_c_min_s=(200.0, 0.0))
 C2_RULE = TuningRule(tau_c_factor=1.0, tau_c_min_s=(5.0, 0.0),
                      c2_loop_models=("decoupled", "paired"))
 
+#: C1 by sequential loop closing: the TSH loop SIMC tight on TSH <- Av as in :data:`C1_RULE`,
+#: then loop 1 SIMC tight on the step of N with that loop closed, the plant loop 1 acts on.
+#: Its fit describes the response (R^2 about 0.92 against 0.05 for the open-loop Tsec <- N
+#: fit), so no floor on tau_c is needed: SIMC's own tau_c = theta_eff applies.
+C1_SEQUENTIAL_RULE = TuningRule(tau_c_factor=1.0, tau_c_min_s=(0.0, 0.0),
+                                c1_loop1_model="loop2-closed")
+
 
 @dataclass
 class StepTest:
@@ -204,6 +236,40 @@ def step_test(plant, du, duration_s: float, name: str, size: float, u0=U0, d0=D0
     y = [y0] + [np.asarray(plant.step(u, np.array(d0, dtype=float))) for _ in range(n)]
     return StepTest(name=name, du=np.asarray(du, dtype=float), size=float(size),
                     t_s=np.arange(n + 1) * plant.Ts_s, y=np.array(y))
+
+
+def sequential_step_test(plant, loop2_gains: PIDGains, step_N_Hz: float, duration_s: float,
+                         u0=U0, d0=D0) -> StepTest:
+    """Step N by ``step_N_Hz`` from the steady state at ``(u0, d0)`` with C1's TSH loop closed.
+
+    The TSH loop is the PI ``loop2_gains`` on the valve (reference: TSH at the operating point,
+    the valve held in its limits with the loop's anti-windup), as C1 runs it; loop 1 is open.
+    The recorded Tsec_evap_out response is what loop 1 acts on once the TSH loop is closed
+    (sequential loop closing). The returned test's ``du`` is the N step; the valve's moves are
+    the loop's.
+    """
+    from refrig.plant.signals import U_MAX, U_MIN
+
+    u_op = np.array(u0, dtype=float)
+    d = np.array(d0, dtype=float)
+    y0 = np.asarray(plant.reset(u_op.copy(), d.copy()), dtype=float)
+    loop = PIDLoop(loop2_gains, plant.Ts_s)
+    loop.reset(y0[1])
+    n = round(duration_s / plant.Ts_s)
+    av = C1_PAIRING[1]
+    y, out = y0, [y0]
+    for _ in range(n):
+        u = u_op.copy()
+        u[1 - av] += step_N_Hz
+        v = loop.output(y0[1], y[1])
+        u[av] = np.clip(u_op[av] + v, U_MIN[av], U_MAX[av])
+        loop.update(u[av] - u_op[av])
+        y = np.asarray(plant.step(u, d.copy()), dtype=float)
+        out.append(y)
+    du = np.zeros(2)
+    du[1 - av] = step_N_Hz
+    return StepTest(name="N_Hz, TSH loop closed", du=du, size=float(step_N_Hz),
+                    t_s=np.arange(n + 1) * plant.Ts_s, y=np.array(out))
 
 
 @dataclass
@@ -276,7 +342,7 @@ class Baseline:
             "rule": self.rule.describe(),
             "Ts_s": self.Ts_s,
             "M": self.M.tolist(),
-            "tuning_rule": asdict(self.rule),
+            "tuning_rule": self._rule_mapping(),
             "operating_point": {
                 "u0": list(map(float, self.u0)), "y0": list(map(float, self.y0)),
                 "d0": list(map(float, self.d0)),
@@ -304,6 +370,15 @@ class Baseline:
                 ],
             },
         }
+
+    def _rule_mapping(self) -> dict:
+        # c1_loop1_model came after the baselines were first frozen: at its default it is left
+        # out, so that a baseline frozen by the open-loop rule is written as it always was
+        # (the run cache hashes these files)
+        rule = asdict(self.rule)
+        if rule["c1_loop1_model"] == TuningRule.c1_loop1_model:
+            del rule["c1_loop1_model"]
+        return rule
 
     def save(self, folder: str | Path) -> tuple[Path, Path]:
         """Write ``<name>.toml`` and ``<name>_step_tests.csv`` into ``folder`` (atomically)."""
@@ -426,13 +501,19 @@ def tune_c1(plant=None, rule: TuningRule | None = None, u0=U0, d0=D0) -> Baselin
     plant = new_simulator() if plant is None else plant
     rule = C1_RULE if rule is None else rule
     models, tests, y0 = open_loop_models(plant, rule, u0, d0)
-    gains, design, keys = [], [], []
-    for i in range(2):
+    gains, design, keys = [None, None], [None, None], [None, None]
+    # the TSH loop first: with the sequential rule loop 1 is tuned with it closed
+    for i in (1, 0):
         key = _model_key(i, C1_PAIRING[i])
+        if i == 0 and rule.c1_loop1_model == "loop2-closed":
+            st = sequential_step_test(plant, gains[1], rule.step_N_Hz, rule.duration_s, u0, d0)
+            tests.append(st)
+            key = SEQUENTIAL_MODEL
+            models[key] = fit_fopdt(st.t_s, st.y[:, 0], st.size)
         g, theta_eff, tau_c = rule.loop_gains(models[key].model, plant.Ts_s, i)
-        gains.append(g)
-        design.append({"theta_eff_s": theta_eff, "tau_c_s": tau_c})
-        keys.append(key)
+        gains[i] = g
+        design[i] = {"theta_eff_s": theta_eff, "tau_c_s": tau_c}
+        keys[i] = key
     return Baseline(
         name="c1", kind="decentralized", gains=tuple(gains), M=pairing_matrix(C1_PAIRING),
         rule=rule, Ts_s=plant.Ts_s, models=models, loop_models=tuple(keys), loop_design=design,

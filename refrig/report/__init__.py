@@ -22,7 +22,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "results": ("TABLE2_KEYS", "Episode", "published_table2", "saturated_in_segment",
                 "saturation_episodes", "saturation_lines", "saturation_summary", "step_response",
                 "table2_beside", "table2_side_by_side"),
-    "benchmark_figures": ("baseline_loops_table", "comparison_table", "plot_runs",
+    "benchmark_figures": ("baseline_loops_table", "comparison_table", "plot_fits", "plot_runs",
                           "plot_scenario"),
     "mpc_diagnostics": ("SolverAgreement", "VariantRuns", "ci_segment_table", "ci_trace",
                         "output_estimates", "plan_vs_realised", "run_variants",

@@ -6,7 +6,7 @@ the book's chapter stays narrative and a user can draw the same figures for thei
 
 from __future__ import annotations
 
-__all__ = ["baseline_loops_table", "comparison_table", "plot_runs", "plot_scenario"]
+__all__ = ["baseline_loops_table", "comparison_table", "plot_fits", "plot_runs", "plot_scenario"]
 
 import numpy as np
 import pandas as pd
@@ -109,3 +109,36 @@ def baseline_loops_table(baselines) -> pd.DataFrame:
                          "tuned on": b.loop_models[i], "theta_eff (s)": d["theta_eff_s"],
                          "tau_c (s)": d["tau_c_s"], "Kc": g.Kc, "Ti (s)": g.Ti_s})
     return pd.DataFrame(rows).set_index(["baseline", "loop"])
+
+
+def plot_fits(baseline, panels, t_max_s: float = 60.0, fig=None):
+    """Step tests of a baseline with the FOPDT fits made of them, one panel per fit, stacked.
+
+    Parameters
+    ----------
+    baseline : refrig.benchmark.baselines.Baseline
+    panels : sequence of (str, str, int)
+        ``(model, test, output)``: the key of ``baseline.models``, the name of the step test
+        it was fitted to and the output's index (0: Tsec_evap_out, 1: TSH).
+    t_max_s : float
+        Time shown after the step, s (the fits differ from the responses in the first
+        seconds; both are settled well before 600 s).
+    """
+    import matplotlib.pyplot as plt
+
+    tests = {st.name: st for st in baseline.step_tests}
+    fig = fig or plt.figure(figsize=(7, 2.6 * len(panels)), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(len(panels), 1, sharex=True))
+    for ax, (key, test, i) in zip(axes, panels, strict=True):
+        st, fit = tests[test], baseline.models[key]
+        keep = st.t_s <= t_max_s
+        t = st.t_s[keep]
+        ax.plot(t, st.y[keep, i] - st.y[0, i], "o", ms=3, color="k", label="plant")
+        fine = np.linspace(0.0, t_max_s, 600)
+        ax.plot(fine, fit.model.step_response(fine, st.size), color="C1",
+                label=f"FOPDT fit, R² = {fit.r2:.2f}")
+        ax.set_ylabel(f"Δ {OUTPUT_LABELS[i]}")
+        ax.set_title(key, fontsize=9)
+        ax.legend(fontsize=8, loc="best")
+    axes[-1].set_xlabel("time after the step (s)")
+    return fig
