@@ -12,7 +12,7 @@ STAMP := $(VENV)/.refrig-installed
 NBVAL_DIR := .nbval
 
 .PHONY: book test test-newest lint venv clean data data-properties data-baselines data-model data-variants data-scenarios \
-	tuning-data tuning-data-13 data-beyond data-peers noise-tuning data-noise data-final
+	tuning-data tuning-data-13 data-beyond data-c1-rules data-peers noise-tuning data-noise data-final
 
 venv: $(STAMP)
 
@@ -93,6 +93,10 @@ data-scenarios: $(STAMP)
 
 data-beyond: data
 	$(BIN)/refrig data beyond --workers 2
+
+# C1 by sequential loop closing against C1 and C2 (the benchmark chapter), a few minutes.
+data-c1-rules: data
+	$(BIN)/refrig data c1-rules --workers 2
 
 data-peers: data
 	$(BIN)/python bench/peers.py --write

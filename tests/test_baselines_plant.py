@@ -81,7 +81,10 @@ def test_retuning_reproduces_the_frozen_baselines():
     # integrator's and the least-squares solver's rounding. The tolerance (1e-6 relative) leaves
     # room for the FOPDT fit of N -> Tsec_evap_out, whose response is far from first order
     # (r2 ~ 0.05) and whose fit is therefore ill-conditioned.
-    for name, tune, rule in (("c1", tune_c1, C1_RULE), ("c2", tune_c2, C2_RULE)):
+    from refrig.benchmark.baselines import C1_SEQUENTIAL_RULE
+
+    for name, tune, rule in (("c1", tune_c1, C1_RULE), ("c2", tune_c2, C2_RULE),
+                             ("c1-sequential", tune_c1, C1_SEQUENTIAL_RULE)):
         frozen = load_baseline(name)
         assert frozen.rule == rule
         fresh = tune(rule=rule)

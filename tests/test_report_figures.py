@@ -87,10 +87,10 @@ def test_plot_fits_draws_each_response_with_its_fit():
     from fakes import FakeFOPDTPlant
 
     from refrig.benchmark.baselines import TuningRule, tune_c1
-    from refrig.report.benchmark_figures import plot_fits
+    from refrig.report.benchmark_figures import plot_step_fits
 
     b = tune_c1(FakeFOPDTPlant(), TuningRule(c1_loop1_model="loop2-closed"))
-    fig = plot_fits(b, [("Tsec_evap_out_C <- N_Hz", "N_Hz", 0),
+    fig = plot_step_fits(b, [("Tsec_evap_out_C <- N_Hz", "N_Hz", 0),
                         ("Tsec_evap_out_C <- N_Hz, TSH loop closed", "N_Hz, TSH loop closed", 0)],
                     t_max_s=100.0)
     assert len(fig.axes) == 2
@@ -101,3 +101,29 @@ def test_plot_fits_draws_each_response_with_its_fit():
         assert fit.get_ydata()[-1] == pytest.approx(plant.get_ydata()[-1], rel=1e-3)
         assert "R² = 1.00" in ax.get_legend().get_texts()[1].get_text()
     plt.close(fig)
+
+
+def test_baseline_rules_summary_reads_each_comparison():
+    from refrig.report import baseline_rules
+
+    raw = {"IAE1": 2.0, "IAE2": 4.0, "ITAE1": 8.0, "ITAE2_540": 1.0, "IAVU1": 3.0, "IAVU2": 5.0}
+    rows = []
+    for scenario, scale in (("pid2018", 1.0), ("seed-1001", 2.0), ("seed-1002", 0.5)):
+        for controller, j_c1, j_c2, f in (("c1", 1.0, 2.0, 1.0), ("c2", 0.5, 1.0, scale),
+                                          ("c1-sequential", 0.9 * scale, 1.8, 2.0)):
+            rows.append({"controller": controller, "scenario": scenario, "ok": True,
+                         "J_c1": j_c1, "J_c2": j_c2, **{k: v * f for k, v in raw.items()},
+                         "ITAE2_840": np.nan})
+    table = baseline_rules.summary(pd.DataFrame(rows))
+    seq = table.loc["c1-sequential vs C1"]
+    assert seq["pid2018"] == pytest.approx(0.9)
+    assert seq["validation: median"] == pytest.approx((1.8 + 0.45) / 2)
+    assert seq["validation: < 1"] == 1 and seq["validation: runs"] == 2
+    assert table.loc["C2 vs C1", "validation: median"] == pytest.approx(0.5)
+    # C2 against the sequential C1 from the raw indices: every entry of C2 is scale / 2 times
+    # the sequential C1's (the NaN window is not an index of that scenario), so J is scale / 2
+    assert table.loc["C2 vs c1-sequential", "pid2018"] == pytest.approx(0.5)
+    assert table.loc["C2 vs c1-sequential", "validation: median"] == pytest.approx(
+        (2.0 / 2 + 0.5 / 2) / 2)
+    with pytest.raises(ValueError, match="'seed-9999' is not in the stored comparison"):
+        baseline_rules.recheck(pd.DataFrame(rows), "seed-9999")

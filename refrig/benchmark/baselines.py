@@ -34,7 +34,7 @@ The frozen rules are :data:`C1_RULE` and :data:`C2_RULE`; their comments say why
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -58,6 +58,7 @@ from refrig.plant.signals import D0, INPUTS, OUTPUTS, U0
 __all__ = [
     "C1_LOOP1_MODELS",
     "C1_RULE",
+    "C1_SEQUENTIAL_NAME",
     "C1_SEQUENTIAL_RULE",
     "C2_RULE",
     "SEQUENTIAL_MODEL",
@@ -70,6 +71,7 @@ __all__ = [
     "gain_matrix",
     "load_baseline",
     "make_c1",
+    "make_c1_sequential",
     "make_c2",
     "open_loop_models",
     "rga",
@@ -82,6 +84,9 @@ __all__ = [
 
 #: The models loop 1 of C1 can be tuned from (:attr:`TuningRule.c1_loop1_model`).
 C1_LOOP1_MODELS = ("open-loop", "loop2-closed")
+
+#: Name of C1 tuned by :data:`C1_SEQUENTIAL_RULE`, frozen beside C1 and C2.
+C1_SEQUENTIAL_NAME = "c1-sequential"
 
 #: Name of the model of the step of N with C1's TSH loop closed.
 SEQUENTIAL_MODEL = "Tsec_evap_out_C <- N_Hz, TSH loop closed"
@@ -559,13 +564,16 @@ def freeze_baselines(plant=None, rule: TuningRule | None = None, folder=None) ->
     """Tune C1 and C2 and write them to ``folder`` (``data/generated/baselines`` by default).
 
     ``rule`` applies to both; by default each gets its frozen rule (:data:`C1_RULE`,
-    :data:`C2_RULE`).
+    :data:`C2_RULE`). Without ``rule``, C1 by :data:`C1_SEQUENTIAL_RULE` is frozen beside them
+    as ``c1-sequential`` (a comparison of the benchmark chapter, not a reference of the indices).
     """
     folder = baselines_dir() if folder is None else Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    tuned = [tune_c1(plant, rule), tune_c2(plant, rule)]
+    if rule is None:
+        tuned.append(replace(tune_c1(plant, C1_SEQUENTIAL_RULE), name=C1_SEQUENTIAL_NAME))
     out = {}
-    for tune in (tune_c1, tune_c2):
-        baseline = tune(plant, rule)
+    for baseline in tuned:
         baseline.save(folder)
         out[baseline.name] = baseline
     return out
@@ -607,3 +615,10 @@ def make_c1():
 def make_c2():
     """C2, the multivariable PI baseline, from ``data/generated/baselines/c2.toml``."""
     return load_baseline("c2").controller()
+
+
+def make_c1_sequential():
+    """C1 tuned by sequential loop closing (:data:`C1_SEQUENTIAL_RULE`), from
+    ``data/generated/baselines/c1-sequential.toml``: C1's pairing and TSH loop, its loop 1
+    tuned on the step of N with the TSH loop closed."""
+    return load_baseline(C1_SEQUENTIAL_NAME).controller()

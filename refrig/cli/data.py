@@ -46,6 +46,11 @@ And the final test of the closing chapter, run once at the end (ten minutes):
 ``refrig data final [--workers N]``
     :func:`refrig.report.final_test.run_and_store`.
 
+And the comparison of the benchmark chapter's C1 by sequential loop closing (minutes):
+
+``refrig data c1-rules [--workers N]``
+    :func:`refrig.report.baseline_rules.run_and_store`.
+
 The tuning studies are made by ``refrig tune`` and ``refrig tune-validate`` (``make
 tuning-data``), the peer comparison by ``python bench/peers.py --write``. Every file is written
 atomically, after its own work succeeded.
@@ -69,6 +74,8 @@ ACTIONS = {
     "beyond": "run and store the study of 'Beyond the paper' (hours; data/results/beyond)",
     "noise": "run and store the noise-and-mismatch study's test set (an hour; data/results/noise)",
     "final": "run and store the final test, once (ten minutes; data/results/final)",
+    "c1-rules": "run and store C1 by sequential loop closing against C1 and C2 on pid2018 and "
+                "the validation scenarios (minutes; data/results/baselines)",
 }
 
 
@@ -85,7 +92,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
             _add_beyond_arguments(p)
         if name == "noise":
             _add_noise_arguments(p)
-        if name == "final":
+        if name in ("final", "c1-rules"):
             p.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
             p.add_argument("--cache-dir", default=None, help="run cache (default: refrig's)")
 
@@ -130,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
     require_source_checkout(f"refrig data {action}")  # it regenerates the checkout's data/
     return {"properties": run_properties, "baselines": run_baselines, "model": run_model, "scenarios": run_scenarios,
             "variants": run_variants, "beyond": run_beyond, "noise": run_noise,
-            "final": run_final}[action](args)
+            "final": run_final, "c1-rules": run_c1_rules}[action](args)
 
 
 def run_variants(args: argparse.Namespace) -> int:
@@ -176,6 +183,19 @@ def run_final(args: argparse.Namespace) -> int:
     table = final_test.run_and_store(args.workers, cache_dir)
     print(table.round(3).to_string())
     print(f"wrote {final_test.RUNS_FILE}, {final_test.META_FILE}")
+    return 0
+
+
+def run_c1_rules(args: argparse.Namespace) -> int:
+    from refrig.files import CommandFiles
+    from refrig.report import baseline_rules
+
+    if args.workers < 1:
+        raise ValueError(f"--workers = {args.workers}: must be >= 1")
+    cache_dir = CommandFiles().folder(args.cache_dir, "--cache-dir")  # before the runs
+    table = baseline_rules.run_and_store(args.workers, cache_dir)
+    print(table.round(3).to_string())
+    print(f"wrote {baseline_rules.RUNS_FILE}, {baseline_rules.META_FILE}")
     return 0
 
 

@@ -12,7 +12,8 @@ grids), :mod:`~refrig.report.tuning_figures` (the search history), :mod:`~refrig
 (the study of "Beyond the paper": its runs, its stored tables and their re-check),
 :mod:`~refrig.report.noise_mismatch` (the study of "Noise and model mismatch"),
 :mod:`~refrig.report.conclusions` (the closing chapter's table, from the stored studies),
-:mod:`~refrig.report.final_test` (the final test, run once).
+:mod:`~refrig.report.final_test` (the final test, run once), :mod:`~refrig.report.baseline_rules`
+(C1 by sequential loop closing against the frozen baselines).
 No module here has a command line: every regeneration is a ``refrig`` command (``refrig data``).
 """
 
@@ -22,8 +23,8 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "results": ("TABLE2_KEYS", "Episode", "published_table2", "saturated_in_segment",
                 "saturation_episodes", "saturation_lines", "saturation_summary", "step_response",
                 "table2_beside", "table2_side_by_side"),
-    "benchmark_figures": ("baseline_loops_table", "comparison_table", "plot_fits", "plot_runs",
-                          "plot_scenario"),
+    "benchmark_figures": ("baseline_loops_table", "comparison_table", "plot_runs", "plot_scenario",
+                          "plot_step_fits"),
     "mpc_diagnostics": ("SolverAgreement", "VariantRuns", "ci_segment_table", "ci_trace",
                         "output_estimates", "plan_vs_realised", "run_variants",
                         "segment_errors", "segment_of", "solver_agreement", "window_end_errors"),
@@ -52,6 +53,8 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     # the study's file names and constants stay beyond.RUNS_FILE, ...: not package-level names
     # its file names and controller list are reached as final_test.RUNS_FILE, ... (as beyond's)
     "final_test": ("final_conditions", "load_stored", "recheck", "run_and_store", "summary"),
+    # as final_test's: its file names and controller are reached as baseline_rules.RUNS_FILE, ...
+    "baseline_rules": ("conditions", "load_stored", "recheck", "run_and_store", "summary"),
     "conclusions": ("BOUND_FORMS", "CLEAN_VALIDATION", "HEADLINE", "HEADLINE_COLUMNS",
                     "QUESTIONS", "ValidationJ", "against_bound", "headline_table",
                     "validation_j", "validation_table"),

@@ -6,7 +6,8 @@ the book's chapter stays narrative and a user can draw the same figures for thei
 
 from __future__ import annotations
 
-__all__ = ["baseline_loops_table", "comparison_table", "plot_fits", "plot_runs", "plot_scenario"]
+__all__ = ["baseline_loops_table", "comparison_table", "plot_runs", "plot_scenario",
+           "plot_step_fits"]
 
 import numpy as np
 import pandas as pd
@@ -111,7 +112,7 @@ def baseline_loops_table(baselines) -> pd.DataFrame:
     return pd.DataFrame(rows).set_index(["baseline", "loop"])
 
 
-def plot_fits(baseline, panels, t_max_s: float = 60.0, fig=None):
+def plot_step_fits(baseline, panels, t_max_s: float = 60.0, fig=None):
     """Step tests of a baseline with the FOPDT fits made of them, one panel per fit, stacked.
 
     Parameters
