@@ -515,8 +515,8 @@ OFMPC_OPTIONS = Options(
 #: Options of ``ofmpc-adaptive``: ``ofmpc`` designed for a bench's noise. Its filter starts from
 #: the sensor level's σ and adapts to the σ it measures (a one-minute window: an estimate within
 #: 18 %, one quarter-octave gain step, and short against the five minutes between a schedule's
-#: changes); the output weight, horizon, intervals, the disturbances' noise and the move weights
-#: are searched (``refrig tune --controller ofmpc-adaptive``). The defaults of the searched
+#: changes); the output weight, horizon, intervals, the disturbances' noise, the filter's floor
+#: and the move weights are searched (``refrig tune --controller ofmpc-adaptive``). The defaults of the searched
 #: options are ``ofmpc``'s, the design before any search.
 OFMPC_ADAPTIVE_OPTIONS = Options(
     OFMPC_OPTIONS["disturbance"],
@@ -534,7 +534,14 @@ OFMPC_ADAPTIVE_OPTIONS = Options(
                                     "random walk of the compressor disturbance per sample"))),
     OFMPC_OPTIONS["W_target"],
     replace(OFMPC_OPTIONS["noise_window"], default=60),
-    OFMPC_OPTIONS["sigma_y_floor"],
+    # the floor matters where the measured noise is below it: on a clean bench, or on a
+    # quieter one than the sensor classes; searched from the indices' resolution (0.01, the
+    # default) down to a hundredth of it, 1e-4, far below the sensor classes' 0.05 °C and 0.1 K
+    replace(OFMPC_OPTIONS["sigma_y_floor"],
+            search=Search(0.01, 1.0, log=True, form="scale", dimension="floor_scale",
+                          base=(0.01, 0.01),
+                          meanings=(("sigma_y_floor = scale x (0.01 °C, 0.01 K), the "
+                                     "resolution the indices are read at"),))),
     replace(OFMPC_OPTIONS["W_du"], search=RMPC_OPTIONS["W_du"].search),
 )
 
