@@ -24,8 +24,20 @@ $(STAMP): environment/requirements.txt pyproject.toml
 	$(BIN)/python -m pip install --no-deps -e .
 	touch $@
 
+# Sphinx re-reads only the pages whose source changed, and jupyter-book's execution cache keys a
+# chapter on its cells only: a chapter that did not change keeps its outputs when the package or
+# a stored study under data/ changed (after `make data-noise`, say), and would show the old
+# numbers without re-checking them. Both are therefore dropped whenever the digest of refrig/
+# and data/ differs from the last build's (the run cache, keyed on both, is kept).
+INPUTS_DIGEST = _build/.inputs-digest
 book: $(STAMP)
-	$(BIN)/jupyter-book build . -W -n --keep-going
+	@digest="$$(find refrig data -type f ! -name '*.pyc' ! -path '*/__pycache__/*' -print0 \
+		| sort -z | xargs -0 sha256sum | sha256sum | cut -c1-16)"; \
+	if [ "$$(cat $(INPUTS_DIGEST) 2>/dev/null)" != "$$digest" ]; then \
+		echo "refrig/ or data/ changed since the last build: executing every chapter"; \
+		rm -rf _build/.doctrees _build/.jupyter_cache _build/jupyter_execute _build/html; fi; \
+	$(BIN)/jupyter-book build . -W -n --keep-going && mkdir -p _build && \
+		echo "$$digest" > $(INPUTS_DIGEST)
 
 lint: $(STAMP)
 	$(BIN)/ruff check refrig tests bench

@@ -27,7 +27,8 @@ exclude_patterns:
   - book/_ext
 
 execute:
-  # Executed notebooks are cached in _build/.jupyter_cache; a chapter re-runs when its code changes.
+  # Executed notebooks are cached in _build/.jupyter_cache; a chapter re-runs when its code changes
+  # (and `make book` drops the cache when refrig/ or data/ changed: see the Makefile).
   execute_notebooks: cache
   # The longest cell (a full closed-loop run) must finish within this many seconds.
   timeout: 600
