@@ -127,11 +127,13 @@ def test_top_trials_and_choose():
         "number": [0, 1, 2, 3], "state": ["COMPLETE", "FAIL", "COMPLETE", "COMPLETE"],
         "value": [0.9, np.nan, 0.5, 0.7],
         "W_y_ratio": [1.0, 2.0, 3.0, 4.0], "N_p_s": [10.0, 11, 12, 13], "N_u": [5, 6, 7, 8],
-        "sigma_d_1": [0.05] * 4, "sigma_d_2": [0.1] * 4, "W_du_1": [1e-6] * 4,
-        "W_du_2": [1e-3] * 4})
+        "sigma_d_1": [0.05] * 4, "sigma_d_2": [0.1] * 4, "floor_scale": [1.0, 0.5, 0.1, 0.01],
+        "W_du_1": [1e-6] * 4, "W_du_2": [1e-3] * 4})
     top = top_trials(trials, "ofmpc-adaptive", 2)
     assert [n for n, _ in top] == [2, 3]
     assert top[0][1]["W_y"] == (3.0, 1.0) and top[0][1]["N_u"] == 7
+    # the floor's scale multiplies (0.01 °C, 0.01 K)
+    assert top[0][1]["sigma_y_floor"] == pytest.approx((1e-3, 1e-3), rel=1e-12)
     assert top[0][1]["sigma_d"] == (0.05, 0.1) and top[0][1]["W_du"] == (1e-6, 1e-3)
     with pytest.raises(ValueError, match="no column 'W_du_1'"):
         top_trials(trials.drop(columns="W_du_1"), "ofmpc-adaptive", 2)
