@@ -153,7 +153,7 @@ def test_sequential_rule_tunes_loop_1_on_the_closed_tsh_loop():
     st = next(t for t in b.step_tests if t.name == "N_Hz, TSH loop closed")
     K = K_FAKE
     closed_form = K[0, 1] - K[0, 0] * K[1, 1] / K[1, 0]
-    assert (st.y[-1, 0] - st.y[0, 0]) / rule.step_N_Hz == pytest.approx(closed_form, rel=2e-3)
+    assert st.final_gain[0] == pytest.approx(closed_form, rel=2e-3)
     assert abs(st.y[-1, 1] - st.y[0, 1]) < 1e-3 * abs(K[1, 1] * rule.step_N_Hz)
     assert b.loop_models == (SEQUENTIAL_MODEL, "TSH_K <- Av_pct")
     # loop 2 is the open-loop rule's; loop 1 is SIMC on the fit of the closed-loop test

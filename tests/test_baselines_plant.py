@@ -107,7 +107,7 @@ def test_sequential_rule_fits_the_response_loop_1_acts_on():
     b = tune_c1(rule=C1_SEQUENTIAL_RULE)
     assert b.models["Tsec_evap_out_C <- N_Hz"].r2 < 0.9 <= b.models[SEQUENTIAL_MODEL].r2
     tests = {st.name: st for st in b.step_tests}
-    gain = {name: (st.y[-1] - st.y[0]) / st.size for name, st in tests.items()}
+    gain = {name: st.final_gain for name, st in tests.items()}
     # The closed form g11 - g12 g21 / g22 of the open-loop steps' final values: the 5 % and
     # 2 Hz steps are not infinitesimal and the valve moves about 2 % in the closed test, so
     # the plant's curvature leaves a difference of 1.5 %; 3 % bounds it.

@@ -17,9 +17,9 @@ The rule (:class:`TuningRule`):
    from its paired model, with the sampled loop's effective delay ``theta + Ts/2`` (zero-order
    hold) and ``tau_c = max(tau_c_factor * theta_eff, tau_c_min_s[i])`` for loop ``i``. With
    ``c1_loop1_model = "loop2-closed"`` (sequential loop closing, Skogestad and Postlethwaite
-   2005, on the design of decentralized control) the TSH loop is tuned first and closed, N is stepped with it closed
-   (:func:`sequential_step_test`) and loop 1 is tuned on the FOPDT fit of that response: the
-   plant loop 1 acts on once the fast loop is closed.
+   2005, on the design of decentralized control) the TSH loop is tuned first and closed, N is
+   stepped with it closed (:func:`sequential_step_test`) and loop 1 is tuned on the FOPDT fit of
+   that response: the plant loop 1 acts on once the fast loop is closed.
 3. C2: a static decoupler ``M = G0^-1 diag(G0[i, p(i)])`` from the four fitted gains
    (:func:`refrig.control.pid.static_decoupler`); step each decoupled loop input (the inputs move
    along ``M[:, i]``, scaled so that the input that moves most, relative to its step size,
@@ -53,7 +53,7 @@ from refrig.control.pid import (
 from refrig.control.protocol import ControllerError
 from refrig.files import dumps_toml, write_text_atomic
 from refrig.identification.fopdt import FOPDT, FOPDTFit, fit_fopdt
-from refrig.plant.signals import D0, INPUTS, OUTPUTS, U0
+from refrig.plant.signals import D0, INPUTS, OUTPUTS, U0, U_MAX, U_MIN
 
 __all__ = [
     "C1_LOOP1_MODELS",
@@ -232,6 +232,12 @@ class StepTest:
     t_s: np.ndarray
     y: np.ndarray
 
+    @property
+    def final_gain(self) -> np.ndarray:
+        """The change of both outputs at the test's end per unit of ``size`` (their steady-state
+        gains, once the response has settled)."""
+        return (self.y[-1] - self.y[0]) / self.size
+
 
 def step_test(plant, du, duration_s: float, name: str, size: float, u0=U0, d0=D0) -> StepTest:
     """Step the inputs by ``du`` from the steady state at ``(u0, d0)`` and record the outputs."""
@@ -253,26 +259,23 @@ def sequential_step_test(plant, loop2_gains: PIDGains, step_N_Hz: float, duratio
     (sequential loop closing). The returned test's ``du`` is the N step; the valve's moves are
     the loop's.
     """
-    from refrig.plant.signals import U_MAX, U_MIN
-
     u_op = np.array(u0, dtype=float)
     d = np.array(d0, dtype=float)
     y0 = np.asarray(plant.reset(u_op.copy(), d.copy()), dtype=float)
     loop = PIDLoop(loop2_gains, plant.Ts_s)
     loop.reset(y0[1])
     n = round(duration_s / plant.Ts_s)
-    av = C1_PAIRING[1]
+    av, speed = C1_PAIRING[1], C1_PAIRING[0]  # the TSH loop's input, loop 1's
+    du = np.zeros(2)
+    du[speed] = step_N_Hz
     y, out = y0, [y0]
     for _ in range(n):
-        u = u_op.copy()
-        u[1 - av] += step_N_Hz
+        u = u_op + du
         v = loop.output(y0[1], y[1])
         u[av] = np.clip(u_op[av] + v, U_MIN[av], U_MAX[av])
         loop.update(u[av] - u_op[av])
         y = np.asarray(plant.step(u, d.copy()), dtype=float)
         out.append(y)
-    du = np.zeros(2)
-    du[1 - av] = step_N_Hz
     return StepTest(name="N_Hz, TSH loop closed", du=du, size=float(step_N_Hz),
                     t_s=np.arange(n + 1) * plant.Ts_s, y=np.array(out))
 

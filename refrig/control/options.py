@@ -516,8 +516,8 @@ OFMPC_OPTIONS = Options(
 #: the sensor level's σ and adapts to the σ it measures (a one-minute window: an estimate within
 #: 18 %, one quarter-octave gain step, and short against the five minutes between a schedule's
 #: changes); the output weight, horizon, intervals, the disturbances' noise, the filter's floor
-#: and the move weights are searched (``refrig tune --controller ofmpc-adaptive``). The defaults of the searched
-#: options are ``ofmpc``'s, the design before any search.
+#: and the move weights are searched (``refrig tune --controller ofmpc-adaptive``). The defaults
+#: of the searched options are ``ofmpc``'s, the design before any search.
 OFMPC_ADAPTIVE_OPTIONS = Options(
     OFMPC_OPTIONS["disturbance"],
     replace(OFMPC_OPTIONS["W_y"], search=RMPC_OPTIONS["W_y"].search),

@@ -10,13 +10,13 @@ each validation scenario, clean, and stores the table in ``data/results/baseline
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from refrig.paths import RESULTS_DIR
+from refrig.report import _stored
 
 __all__ = ["CONTROLLER", "META_FILE", "RESULTS", "RUNS_FILE", "conditions", "load_stored",
            "recheck", "run_and_store", "summary"]
@@ -46,30 +46,16 @@ def run_and_store(workers: int = 2, cache_dir=None, folder: str | Path = RESULTS
     pandas.DataFrame
         :func:`summary` of the runs.
     """
-    from refrig.benchmark.sweeps import LazyProcessPool
-    from refrig.benchmark.uncertainty import run_conditions
-    from refrig.files import write_text_atomic
-
-    pool = LazyProcessPool(workers)
-    try:
-        runs = run_conditions({CONTROLLER: (CONTROLLER, {})}, conditions(), executor=pool,
-                              cache_dir=cache_dir)
-    finally:
-        pool.shutdown()
     meta = {"study": "C1 by sequential loop closing", "command": command,
             "controllers": ["c1", "c2", CONTROLLER]}
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(runs.to_csv(index=False, float_format="%.10g"), folder / RUNS_FILE.name)
-    write_text_atomic(json.dumps(meta, indent=2) + "\n", folder / META_FILE.name)
+    runs = _stored.run_and_store({CONTROLLER: (CONTROLLER, {})}, conditions(), meta, folder,
+                                 RUNS_FILE.name, META_FILE.name, workers, cache_dir)
     return summary(runs)
 
 
 def load_stored(folder: str | Path = RESULTS) -> tuple[pd.DataFrame, dict]:
     """The stored comparison: its runs and its metadata."""
-    folder = Path(folder)
-    return (pd.read_csv(folder / RUNS_FILE.name),
-            json.loads((folder / META_FILE.name).read_text()))
+    return _stored.load(folder, RUNS_FILE.name, META_FILE.name)
 
 
 def _raw(row: pd.Series) -> dict:

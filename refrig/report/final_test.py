@@ -9,7 +9,6 @@ the sensor noise at the scenario's own seed, and stores the table in ``data/resu
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -17,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from refrig.paths import FINAL_RESULTS_DIR
+from refrig.report import _stored
 
 __all__ = ["CONTROLLERS", "META_FILE", "RUNS_FILE", "final_conditions", "load_stored",
            "recheck", "run_and_store", "summary"]
@@ -51,30 +51,18 @@ def run_and_store(workers: int = 2, cache_dir=None, folder: str | Path = FINAL_R
     pandas.DataFrame
         :func:`summary` of the runs.
     """
-    from refrig.benchmark.sweeps import LazyProcessPool
-    from refrig.benchmark.uncertainty import run_conditions
-    from refrig.files import write_text_atomic
     from refrig.report.noise_mismatch import controller_params
 
     entries = {label: controller_params(label) for label in CONTROLLERS}
-    pool = LazyProcessPool(workers)
-    try:
-        runs = run_conditions(entries, final_conditions(), executor=pool, cache_dir=cache_dir)
-    finally:
-        pool.shutdown()
     meta = {"study": "final test", "command": command, "controllers": list(CONTROLLERS)}
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(runs.to_csv(index=False, float_format="%.10g"), folder / RUNS_FILE.name)
-    write_text_atomic(json.dumps(meta, indent=2) + "\n", folder / META_FILE.name)
+    runs = _stored.run_and_store(entries, final_conditions(), meta, folder, RUNS_FILE.name,
+                                 META_FILE.name, workers, cache_dir)
     return summary(runs)
 
 
 def load_stored(folder: str | Path = FINAL_RESULTS_DIR) -> tuple[pd.DataFrame, dict]:
     """The stored final test: its runs and its metadata."""
-    folder = Path(folder)
-    return (pd.read_csv(folder / RUNS_FILE.name),
-            json.loads((folder / META_FILE.name).read_text()))
+    return _stored.load(folder, RUNS_FILE.name, META_FILE.name)
 
 
 def summary(runs: pd.DataFrame) -> pd.DataFrame:
