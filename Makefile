@@ -106,7 +106,7 @@ data-scenarios: $(STAMP)
 data-beyond: data
 	$(BIN)/refrig data beyond --workers 2
 
-# C1 by sequential loop closing against C1 and C2 (the benchmark chapter), a few minutes.
+# C1 by the open-loop rule (the earlier C1) against C1 and C2 (the benchmark chapter), a few minutes.
 data-c1-rules: data
 	$(BIN)/refrig data c1-rules --workers 2
 

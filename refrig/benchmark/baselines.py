@@ -17,7 +17,7 @@ The rule (:class:`TuningRule`):
    from its paired model, with the sampled loop's effective delay ``theta + Ts/2`` (zero-order
    hold) and ``tau_c = max(tau_c_factor * theta_eff, tau_c_min_s[i])`` for loop ``i``. With
    ``c1_loop1_model = "loop2-closed"`` (sequential loop closing, Skogestad and Postlethwaite
-   2005, on the design of decentralized control) the TSH loop is tuned first and closed, N is
+   2005, on the design of decentralized control; C1's frozen rule) the TSH loop is tuned first and closed, N is
    stepped with it closed (:func:`sequential_step_test`) and loop 1 is tuned on the FOPDT fit of
    that response: the plant loop 1 acts on once the fast loop is closed.
 3. C2: a static decoupler ``M = G0^-1 diag(G0[i, p(i)])`` from the four fitted gains
@@ -28,7 +28,8 @@ The rule (:class:`TuningRule`):
    so (``c2_loop_models``), from the open-loop model of the loop's paired element.
 
 The frozen rules are :data:`C1_RULE` and :data:`C2_RULE`; their comments say why each
-``tau_c`` is what it is.
+``tau_c`` is what it is. :data:`C1_OPEN_LOOP_RULE`, loop 1 tuned on the open-loop step of N, is
+frozen beside them as ``c1-open-loop`` (the C1 of the study's earlier versions), for comparison.
 """
 
 from __future__ import annotations
@@ -57,9 +58,9 @@ from refrig.plant.signals import D0, INPUTS, OUTPUTS, U0, U_MAX, U_MIN
 
 __all__ = [
     "C1_LOOP1_MODELS",
+    "C1_OPEN_LOOP_NAME",
+    "C1_OPEN_LOOP_RULE",
     "C1_RULE",
-    "C1_SEQUENTIAL_NAME",
-    "C1_SEQUENTIAL_RULE",
     "C2_RULE",
     "SEQUENTIAL_MODEL",
     "Baseline",
@@ -71,7 +72,7 @@ __all__ = [
     "gain_matrix",
     "load_baseline",
     "make_c1",
-    "make_c1_sequential",
+    "make_c1_open_loop",
     "make_c2",
     "open_loop_models",
     "rga",
@@ -85,8 +86,8 @@ __all__ = [
 #: The models loop 1 of C1 can be tuned from (:attr:`TuningRule.c1_loop1_model`).
 C1_LOOP1_MODELS = ("open-loop", "loop2-closed")
 
-#: Name of C1 tuned by :data:`C1_SEQUENTIAL_RULE`, frozen beside C1 and C2.
-C1_SEQUENTIAL_NAME = "c1-sequential"
+#: Name of C1 tuned by :data:`C1_OPEN_LOOP_RULE`, frozen beside C1 and C2.
+C1_OPEN_LOOP_NAME = "c1-open-loop"
 
 #: Name of the model of the step of N with C1's TSH loop closed.
 SEQUENTIAL_MODEL = "Tsec_evap_out_C <- N_Hz, TSH loop closed"
@@ -170,18 +171,15 @@ class TuningRule:
         return simc_pi(model.K, model.tau_s, theta_eff, tau_c), theta_eff, tau_c
 
 
-#: C1's frozen rule. Loop 2 (TSH <- Av) is SIMC "tight" (tau_c = theta_eff). Loop 1
-#: (Tsec_evap_out <- N) is the weak element of C1's pairing: its RGA element is about 0.12, so
-#: with the TSH loop closed the gain N -> Tsec_evap_out is about 1/0.12 = 8.7 times the
-#: open-loop gain the SIMC formula is given (the valve, moved by the TSH loop, does most of the
-#: work), and the first seconds of the open-loop response are also about 8 times its final
-#: value. SIMC's tau_c = theta_eff on that model makes the loop unstable on the plant. The
-#: closed-loop time constant actually obtained is about lambda_11 (tau_c + theta_eff); asking
-#: for 200 s makes it about 25 s, twice the lag tau + theta ~ 11 s of the valve's path to
-#: Tsec_evap_out, the slowest path inside the loop. (On the plant, tau_c = 20 s oscillates,
-#: 100 s overshoots by about 20 % of a 0.3 K step, 200 s settles in about 40 s without
-#: overshoot.)
-C1_RULE = TuningRule(tau_c_factor=1.0, tau_c_min_s=(200.0, 0.0))
+#: C1's frozen rule: sequential loop closing. Loop 2 (TSH <- Av) is SIMC "tight" (tau_c =
+#: theta_eff) on the open-loop model TSH <- Av and is closed first; loop 1 (Tsec_evap_out <- N)
+#: is then SIMC tight on the step of N with loop 2 closed, the plant loop 1 acts on. That fit
+#: describes the response (R^2 about 0.92); the open-loop fit of Tsec_evap_out <- N does not
+#: (R^2 about 0.05: the valve, moved by the TSH loop, does most of the work once it is closed,
+#: and the open-loop response starts at about 8 times its final value), so a rule tuned on it
+#: needs a hand-set floor on tau_c (:data:`C1_OPEN_LOOP_RULE`). With a fit that holds, SIMC's
+#: own tau_c = theta_eff applies and no floor is needed.
+C1_RULE = TuningRule(tau_c_factor=1.0, tau_c_min_s=(0.0, 0.0), c1_loop1_model="loop2-closed")
 
 #: C2's frozen rule. Loop 1 (Tsec_evap_out) is tuned on the step test of the decoupled loop:
 #: the static decoupler removes the interaction at steady state, so tau_c needs no allowance
@@ -199,12 +197,19 @@ C1_RULE = TuningRule(tau_c_factor=1.0, tau_c_min_s=(200.0, 0.0))
 C2_RULE = TuningRule(tau_c_factor=1.0, tau_c_min_s=(5.0, 0.0),
                      c2_loop_models=("decoupled", "paired"))
 
-#: C1 by sequential loop closing: the TSH loop SIMC tight on TSH <- Av as in :data:`C1_RULE`,
-#: then loop 1 SIMC tight on the step of N with that loop closed, the plant loop 1 acts on.
-#: Its fit describes the response (R^2 about 0.92 against 0.05 for the open-loop Tsec <- N
-#: fit), so no floor on tau_c is needed: SIMC's own tau_c = theta_eff applies.
-C1_SEQUENTIAL_RULE = TuningRule(tau_c_factor=1.0, tau_c_min_s=(0.0, 0.0),
-                                c1_loop1_model="loop2-closed")
+#: C1 by the open-loop rule, frozen beside the baselines as ``c1-open-loop`` (the C1 of the
+#: earlier versions of this study, a comparison of the benchmark chapter). Loop 2 (TSH <- Av) is SIMC "tight" (tau_c = theta_eff). Loop 1
+#: (Tsec_evap_out <- N) is the weak element of C1's pairing: its RGA element is about 0.12, so
+#: with the TSH loop closed the gain N -> Tsec_evap_out is about 1/0.12 = 8.7 times the
+#: open-loop gain the SIMC formula is given (the valve, moved by the TSH loop, does most of the
+#: work), and the first seconds of the open-loop response are also about 8 times its final
+#: value. SIMC's tau_c = theta_eff on that model makes the loop unstable on the plant. The
+#: closed-loop time constant actually obtained is about lambda_11 (tau_c + theta_eff); asking
+#: for 200 s makes it about 25 s, twice the lag tau + theta ~ 11 s of the valve's path to
+#: Tsec_evap_out, the slowest path inside the loop. (On the plant, tau_c = 20 s oscillates,
+#: 100 s overshoots by about 20 % of a 0.3 K step, 200 s settles in about 40 s without
+#: overshoot.)
+C1_OPEN_LOOP_RULE = TuningRule(tau_c_factor=1.0, tau_c_min_s=(200.0, 0.0))
 
 
 @dataclass
@@ -567,14 +572,14 @@ def freeze_baselines(plant=None, rule: TuningRule | None = None, folder=None) ->
     """Tune C1 and C2 and write them to ``folder`` (``data/generated/baselines`` by default).
 
     ``rule`` applies to both; by default each gets its frozen rule (:data:`C1_RULE`,
-    :data:`C2_RULE`). Without ``rule``, C1 by :data:`C1_SEQUENTIAL_RULE` is frozen beside them
-    as ``c1-sequential`` (a comparison of the benchmark chapter, not a reference of the indices).
+    :data:`C2_RULE`). Without ``rule``, C1 by :data:`C1_OPEN_LOOP_RULE` is frozen beside them
+    as ``c1-open-loop`` (a comparison of the benchmark chapter, not a reference of the indices).
     """
     folder = baselines_dir() if folder is None else Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     tuned = [tune_c1(plant, rule), tune_c2(plant, rule)]
     if rule is None:
-        tuned.append(replace(tune_c1(plant, C1_SEQUENTIAL_RULE), name=C1_SEQUENTIAL_NAME))
+        tuned.append(replace(tune_c1(plant, C1_OPEN_LOOP_RULE), name=C1_OPEN_LOOP_NAME))
     out = {}
     for baseline in tuned:
         baseline.save(folder)
@@ -595,7 +600,8 @@ def load_baseline(name: str, folder=None) -> Baseline:
 
 
 def make_c1():
-    """C1, the decentralized PI baseline, from ``data/generated/baselines/c1.toml``.
+    """C1, the decentralized PI baseline tuned by sequential loop closing (:data:`C1_RULE`), from
+    ``data/generated/baselines/c1.toml``.
 
     Examples
     --------
@@ -620,8 +626,8 @@ def make_c2():
     return load_baseline("c2").controller()
 
 
-def make_c1_sequential():
-    """C1 tuned by sequential loop closing (:data:`C1_SEQUENTIAL_RULE`), from
-    ``data/generated/baselines/c1-sequential.toml``: C1's pairing and TSH loop, its loop 1
-    tuned on the step of N with the TSH loop closed."""
-    return load_baseline(C1_SEQUENTIAL_NAME).controller()
+def make_c1_open_loop():
+    """C1 tuned by the open-loop rule (:data:`C1_OPEN_LOOP_RULE`), from
+    ``data/generated/baselines/c1-open-loop.toml``: C1's pairing and TSH loop, its loop 1 tuned
+    on the open-loop step of N with a floor of 200 s on tau_c."""
+    return load_baseline(C1_OPEN_LOOP_NAME).controller()

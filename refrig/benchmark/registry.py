@@ -66,7 +66,7 @@ _REGISTRY: dict[str, ControllerEntry] = {
     "open-loop": ControllerEntry(OpenLoop),
     "c1": ControllerEntry("refrig.benchmark.baselines:make_c1"),
     "c2": ControllerEntry("refrig.benchmark.baselines:make_c2"),
-    "c1-sequential": ControllerEntry("refrig.benchmark.baselines:make_c1_sequential"),
+    "c1-open-loop": ControllerEntry("refrig.benchmark.baselines:make_c1_open_loop"),
     "rmpc": ControllerEntry("refrig.control.rmpc:make_rmpc", RMPC_OPTIONS),
     "ofmpc": ControllerEntry("refrig.control.ofmpc:make_ofmpc", OFMPC_OPTIONS),
     "ofmpc-adaptive": ControllerEntry("refrig.control.ofmpc:make_ofmpc_adaptive",

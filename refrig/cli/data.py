@@ -46,7 +46,7 @@ And the final test of the closing chapter, run once at the end (ten minutes):
 ``refrig data final [--workers N]``
     :func:`refrig.report.final_test.run_and_store`.
 
-And the comparison of the benchmark chapter's C1 by sequential loop closing (minutes):
+And the comparison of the benchmark chapter's C1 by the open-loop rule with the frozen C1 (minutes):
 
 ``refrig data c1-rules [--workers N]``
     :func:`refrig.report.baseline_rules.run_and_store`.
@@ -74,7 +74,7 @@ ACTIONS = {
     "beyond": "run and store the study of 'Beyond the paper' (hours; data/results/beyond)",
     "noise": "run and store the noise-and-mismatch study's test set (an hour; data/results/noise)",
     "final": "run and store the final test, once (ten minutes; data/results/final)",
-    "c1-rules": "run and store C1 by sequential loop closing against C1 and C2 on pid2018 and "
+    "c1-rules": "run and store C1 by the open-loop rule against C1 and C2 on pid2018 and "
                 "the validation scenarios (minutes; data/results/baselines)",
 }
 

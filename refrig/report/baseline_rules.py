@@ -1,8 +1,10 @@
-"""C1 by sequential loop closing against the frozen C1 and C2, on the 50 validation schedules.
+"""C1 by the open-loop rule against the frozen C1 (sequential loop closing) and C2, on the 50
+validation schedules.
 
-The benchmark chapter asks whether C1's weakness comes from its failed open-loop fit. C1 tuned
-by sequential loop closing (``c1-sequential``, :data:`refrig.benchmark.baselines.C1_SEQUENTIAL_RULE`),
-whose fits hold, answers it. :func:`run_and_store` runs it with C1 and C2 on ``pid2018`` and
+The benchmark chapter asks what tuning C1 on a fit that holds changed. C1 tuned by the
+open-loop rule (``c1-open-loop``, :data:`refrig.benchmark.baselines.C1_OPEN_LOOP_RULE`, loop 1
+on a failed fit with a hand-set floor on tau_c), the C1 of the study's earlier versions, answers
+it beside the frozen C1. :func:`run_and_store` runs it with C1 and C2 on ``pid2018`` and
 each validation scenario, clean, and stores the table in ``data/results/baselines/``
 (``refrig data c1-rules``); the chapter reads it (:func:`load_stored`), summarizes it
 (:func:`summary`) and runs ``pid2018`` again (:func:`recheck`).
@@ -22,7 +24,7 @@ __all__ = ["CONTROLLER", "META_FILE", "RESULTS", "RUNS_FILE", "conditions", "loa
            "recheck", "run_and_store", "summary"]
 
 #: The compared controller (its label and registered name).
-CONTROLLER = "c1-sequential"
+CONTROLLER = "c1-open-loop"
 
 RESULTS = RESULTS_DIR / "baselines"
 RUNS_FILE = RESULTS / "c1_rules_runs.csv"
@@ -46,7 +48,7 @@ def run_and_store(workers: int = 2, cache_dir=None, folder: str | Path = RESULTS
     pandas.DataFrame
         :func:`summary` of the runs.
     """
-    meta = {"study": "C1 by sequential loop closing", "command": command,
+    meta = {"study": "C1 by the open-loop rule", "command": command,
             "controllers": ["c1", "c2", CONTROLLER]}
     runs = _stored.run_and_store({CONTROLLER: (CONTROLLER, {})}, conditions(), meta, folder,
                                  RUNS_FILE.name, META_FILE.name, workers, cache_dir)
@@ -67,8 +69,8 @@ def _raw(row: pd.Series) -> dict:
 def summary(runs: pd.DataFrame) -> pd.DataFrame:
     """Per comparison, ``pid2018`` and the validation schedules' median, count below 1, runs.
 
-    Rows: ``c1-sequential vs C1``, ``c1-sequential vs C2``, ``C2 vs C1``, ``C2 vs
-    c1-sequential`` (the last from the stored raw indices).
+    Rows: ``c1-open-loop vs C1``, ``c1-open-loop vs C2``, ``C2 vs C1``, ``C2 vs
+    c1-open-loop`` (the last from the stored raw indices).
     """
     from refrig.benchmark.indices import relative_indices
 
