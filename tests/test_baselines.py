@@ -106,7 +106,7 @@ def test_decoupled_step_size_and_rga():
 
 
 def test_tuning_rule_checks_and_round_trip(tmp_path):
-    from refrig.benchmark.baselines import C1_RULE, C2_RULE
+    from refrig.benchmark.baselines import C1_OPEN_LOOP_RULE, C1_RULE, C2_RULE
 
     with pytest.raises(ValueError, match="tau_c_min_s"):
         TuningRule(tau_c_min_s=(1.0, -1.0))
@@ -115,7 +115,7 @@ def test_tuning_rule_checks_and_round_trip(tmp_path):
     with pytest.raises(ValueError, match="duration_s"):
         TuningRule(duration_s=0.0)
     assert TuningRule(tau_c_min_s=3.0).tau_c_min_s == (3.0, 3.0)
-    for rule in (C1_RULE, C2_RULE):
+    for rule in (C1_RULE, C2_RULE, C1_OPEN_LOOP_RULE):
         back = tomllib.loads(dumps_toml({"r": __import__("dataclasses").asdict(rule)}))["r"]
         assert TuningRule(**back) == rule
 

@@ -81,10 +81,10 @@ def test_retuning_reproduces_the_frozen_baselines():
     # integrator's and the least-squares solver's rounding. The tolerance (1e-6 relative) leaves
     # room for the FOPDT fit of N -> Tsec_evap_out, whose response is far from first order
     # (r2 ~ 0.05) and whose fit is therefore ill-conditioned.
-    from refrig.benchmark.baselines import C1_SEQUENTIAL_RULE
+    from refrig.benchmark.baselines import C1_OPEN_LOOP_RULE
 
     for name, tune, rule in (("c1", tune_c1, C1_RULE), ("c2", tune_c2, C2_RULE),
-                             ("c1-sequential", tune_c1, C1_SEQUENTIAL_RULE)):
+                             ("c1-open-loop", tune_c1, C1_OPEN_LOOP_RULE)):
         frozen = load_baseline(name)
         assert frozen.rule == rule
         fresh = tune(rule=rule)
@@ -98,13 +98,15 @@ def test_retuning_reproduces_the_frozen_baselines():
                                        rtol=1e-6, atol=1e-9)
 
 
-def test_sequential_rule_fits_the_response_loop_1_acts_on():
+def test_c1_is_tuned_on_the_response_loop_1_acts_on():
     # The open-loop Tsec_evap_out <- N response is a dip that mostly recovers (r2 of its FOPDT
     # fit ~ 0.05); with the TSH loop closed it is a first-order-like response (SIMC can be
-    # applied to its fit without a floor on tau_c).
-    from refrig.benchmark.baselines import C1_SEQUENTIAL_RULE, SEQUENTIAL_MODEL
+    # applied to its fit without a floor on tau_c): C1's rule tunes loop 1 on that one.
+    from refrig.benchmark.baselines import C1_OPEN_LOOP_NAME, SEQUENTIAL_MODEL
 
-    b = tune_c1(rule=C1_SEQUENTIAL_RULE)
+    b = tune_c1()
+    assert b.loop_models[0] == SEQUENTIAL_MODEL and b.loop_design[0]["tau_c_s"] == pytest.approx(
+        b.loop_design[0]["theta_eff_s"])  # SIMC tight, no floor
     assert b.models["Tsec_evap_out_C <- N_Hz"].r2 < 0.9 <= b.models[SEQUENTIAL_MODEL].r2
     tests = {st.name: st for st in b.step_tests}
     gain = {name: st.final_gain for name, st in tests.items()}
@@ -118,6 +120,7 @@ def test_sequential_rule_fits_the_response_loop_1_acts_on():
     assert abs(tests["N_Hz, TSH loop closed"].y[-1, 1] - b.y0[1]) < 1e-6  # integral action
     # about 1 / lambda times the open-loop gain: the valve, moved by the TSH loop, does most
     assert abs(seq[0]) > 5 * abs(n[0])
+    # the open-loop rule's C1 has the same TSH loop
+    open_loop = load_baseline(C1_OPEN_LOOP_NAME)
     np.testing.assert_allclose([b.gains[1].Kc, b.gains[1].Ti_s],
-                               [load_baseline("c1").gains[1].Kc, load_baseline("c1").gains[1].Ti_s],
-                               rtol=1e-6)
+                               [open_loop.gains[1].Kc, open_loop.gains[1].Ti_s], rtol=1e-6)

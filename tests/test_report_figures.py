@@ -110,20 +110,20 @@ def test_baseline_rules_summary_reads_each_comparison():
     rows = []
     for scenario, scale in (("pid2018", 1.0), ("seed-1001", 2.0), ("seed-1002", 0.5)):
         for controller, j_c1, j_c2, f in (("c1", 1.0, 2.0, 1.0), ("c2", 0.5, 1.0, scale),
-                                          ("c1-sequential", 0.9 * scale, 1.8, 2.0)):
+                                          ("c1-open-loop", 0.9 * scale, 1.8, 2.0)):
             rows.append({"controller": controller, "scenario": scenario, "ok": True,
                          "J_c1": j_c1, "J_c2": j_c2, **{k: v * f for k, v in raw.items()},
                          "ITAE2_840": np.nan})
     table = baseline_rules.summary(pd.DataFrame(rows))
-    seq = table.loc["c1-sequential vs C1"]
-    assert seq["pid2018"] == pytest.approx(0.9)
-    assert seq["validation: median"] == pytest.approx((1.8 + 0.45) / 2)
-    assert seq["validation: < 1"] == 1 and seq["validation: runs"] == 2
+    other = table.loc["c1-open-loop vs C1"]
+    assert other["pid2018"] == pytest.approx(0.9)
+    assert other["validation: median"] == pytest.approx((1.8 + 0.45) / 2)
+    assert other["validation: < 1"] == 1 and other["validation: runs"] == 2
     assert table.loc["C2 vs C1", "validation: median"] == pytest.approx(0.5)
-    # C2 against the sequential C1 from the raw indices: every entry of C2 is scale / 2 times
-    # the sequential C1's (the NaN window is not an index of that scenario), so J is scale / 2
-    assert table.loc["C2 vs c1-sequential", "pid2018"] == pytest.approx(0.5)
-    assert table.loc["C2 vs c1-sequential", "validation: median"] == pytest.approx(
+    # C2 against the open-loop C1 from the raw indices: every entry of C2 is scale / 2 times
+    # the open-loop C1's (the NaN window is not an index of that scenario), so J is scale / 2
+    assert table.loc["C2 vs c1-open-loop", "pid2018"] == pytest.approx(0.5)
+    assert table.loc["C2 vs c1-open-loop", "validation: median"] == pytest.approx(
         (2.0 / 2 + 0.5 / 2) / 2)
     with pytest.raises(ValueError, match="'seed-9999' is not in the stored comparison"):
         baseline_rules.recheck(pd.DataFrame(rows), "seed-9999")
