@@ -43,6 +43,27 @@ def table(study) -> pd.DataFrame:
     return ot.trials_table(study)
 
 
+def test_a_search_records_its_objective_only_and_another_c1_changes_none_of_it(monkeypatch):
+    """The searches minimize J against C2: re-freezing C1 must leave every trial, value and
+    best set as it is, and no J against the old C1 may stay in the record."""
+    from refrig.benchmark import registry
+
+    params = ot.to_params(ot.from_params(PAPER_PARAMS))
+    with ThreadPoolExecutor(2) as pool:  # in this process: the registry patch reaches the runs
+        first = table(search(4, pool))
+        j_first = ot.Evaluator(scenarios=(SCENARIO,), plant=FAKE_PLANT, executor=pool,
+                               cache=False).evaluate([params])[0].J
+        monkeypatch.setitem(registry._REGISTRY, "c1", registry._REGISTRY["c1-open-loop"])
+        second = table(search(4, pool))
+        j_second = ot.Evaluator(scenarios=(SCENARIO,), plant=FAKE_PLANT, executor=pool,
+                                cache=False).evaluate([params])[0].J
+    # the other C1 is seen by the runs (J against C1 moves), not by the search
+    assert j_first["J_c1"] != pytest.approx(j_second["J_c1"], rel=1e-3)
+    assert j_first["J_c2"] == j_second["J_c2"]
+    pd.testing.assert_frame_equal(first, second)
+    assert "J_c2" in first.columns and "J_c1" not in first.columns
+
+
 # --- the search space -----------------------------------------------------------------------
 
 
@@ -318,7 +339,7 @@ def test_cli_tune_resumes_to_the_trial_count_and_benchmark_reads_the_result(tmp_
 
     report = json.loads(js.read_text())
     assert report["relative"]["c2"]["J"] == pytest.approx(prov["J_c2"], abs=1e-9)
-    assert report["relative"]["c1"]["J"] == pytest.approx(prov["J_c1"], abs=1e-9)
+    assert "J_c1" not in prov and "J_c1" not in trials  # only the objective's J is recorded
     assert report["params"]["N_u"] == params["N_u"]
 
 

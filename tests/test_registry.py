@@ -97,7 +97,7 @@ def test_the_registered_controller_is_tuned_and_benchmarked_with_the_result(toy,
                  SCENARIO, *FAKE, "--json", str(report)]) == 0
     rel = json.loads(report.read_text())["relative"]
     assert rel["c2"]["J"] == pytest.approx(prov["J_c2"], abs=1e-9)
-    assert rel["c1"]["J"] == pytest.approx(prov["J_c1"], abs=1e-9)
+    assert "J_c1" not in prov  # a search records J against its objective's baseline only
 
 
 def test_every_registered_controller_has_options_and_its_defaults_are_the_declared_ones():

@@ -204,8 +204,9 @@ def run(args: argparse.Namespace) -> int:
         "seed": settings.seed, "batch_size": settings.batch_size,
         "objective": settings.objective, "aggregate": settings.aggregate,
         "scenarios": list(settings.scenarios),
-        "plant": settings.plant, **_plant_provenance(settings), "J_c2": best.user_attrs["J_c2"],
-        "J_c1": best.user_attrs["J_c1"], "search_space": space_reference(settings.space),
+        "plant": settings.plant, **_plant_provenance(settings),
+        settings.objective: best.user_attrs[settings.objective],
+        "search_space": space_reference(settings.space),
     }
     per = best.user_attrs.get("per_scenario", [])
     detailed = settings.noise is not None or settings.plant_files
@@ -213,7 +214,7 @@ def run(args: argparse.Namespace) -> int:
         provenance.update(_conditions_provenance(settings, per))
     elif len(per) > 1:
         # in the order of `scenarios`
-        provenance["per_scenario_J_c2"] = [r["J_c2"] for r in per]
+        provenance[f"per_scenario_{settings.objective}"] = [r[settings.objective] for r in per]
     if command:
         provenance["command"] = command
     text = params_toml(args.controller, to_params(best.params, settings.space),
@@ -233,8 +234,7 @@ def run(args: argparse.Namespace) -> int:
                   f"{r['scenario']} on {r['plant_file']}" for r in lost), file=sys.stderr)
     print(f"{settings.study_name}: {len(table)} trials ({failed} failed) in {wall_s:.0f} s; "
           f"best trial {best.number}: {settings.objective} = {best.value:.6f} "
-          f"(J_c2 {best.user_attrs['J_c2']:.6f}, J_c1 {best.user_attrs['J_c1']:.6f}) -> "
-          f"{args.out}")
+          f"-> {args.out}")
     return 0
 
 
@@ -284,7 +284,7 @@ def _conditions_provenance(settings, per: list) -> dict:
         out["plant_files"] = [{"path": p, "sha256": h} for p, h in
                               zip(settings.plant_files, settings.plant_files_sha256,
                                   strict=True)]
-    keys = ("scenario", "noise_seed", "plant_file", "J_c1", "J_c2", "solver_failures",
+    keys = ("scenario", "noise_seed", "plant_file", settings.objective, "solver_failures",
             "unreachable")
     out["per_condition"] = [{k: r[k] for k in keys if r.get(k) is not None} for r in per]
     return out

@@ -13,6 +13,12 @@ parameters and told, and the search goes on until the study has the number of tr
 for. A failed parameter set is a *failed* trial (``TrialState.FAIL``, with its reason in the
 user attribute ``fail_reason``).
 
+What a trial records: its parameters, its value, J against the objective's baseline (C2 by
+default; with the ``mean`` aggregate that J is the value), per scenario too, and why it failed.
+J against the other baseline is not recorded: the search never reads it, and a record of it would
+go stale whenever that baseline is re-frozen, while the trials, values and best set would not
+change. It is measured where it is reported, on the chosen sets (``refrig tune-validate``).
+
 Its results: :func:`best_trial`, :func:`~refrig.tuning.search.trials_table` (one row per trial, as ``refrig tune
 --trials-csv`` writes it), :func:`importances`, :func:`study_from_table` (a study from such a
 table, for Optuna's analyses).
@@ -32,7 +38,7 @@ import pandas as pd
 from refrig.benchmark.sweeps import RunOutcome, RunSpec, run_spec
 from refrig.tuning.evaluation import Evaluation, Evaluator
 from refrig.tuning.space import SearchError, distributions, space_dimensions, spaces, to_params
-from refrig.tuning.storage import SearchSettings, batch_sampler, open_study, trial_seed
+from refrig.tuning.storage import OBJECTIVES, SearchSettings, batch_sampler, open_study, trial_seed
 from refrig.tuning.storage_files import check_storage_file, study_lock
 from refrig.tuning.validation import check_training_scenarios
 
@@ -179,12 +185,17 @@ def _tell(study, frozen, res: Evaluation) -> None:
     from optuna.trial import TrialState
 
     storage = study._storage
-    for k, v in res.J.items():
-        storage.set_trial_user_attr(frozen._trial_id, k, None if math.isnan(v) else v)
-    storage.set_trial_user_attr(frozen._trial_id, "per_scenario", [
-        {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in r.items()}
-        for r in res.per_scenario])
     objective = study.user_attrs["settings"]["objective"]
+    # Only J against the objective's baseline is recorded: the search never reads the other,
+    # and a record of it would go stale when that baseline is re-frozen, while the search
+    # itself (its trials, values and best set) would not change.
+    other = set(OBJECTIVES) - {objective}
+    v = res.J[objective]
+    storage.set_trial_user_attr(frozen._trial_id, objective, None if math.isnan(v) else v)
+    storage.set_trial_user_attr(frozen._trial_id, "per_scenario", [
+        {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in r.items()
+         if k not in other}
+        for r in res.per_scenario])
     if res.fail_reason is not None:
         storage.set_trial_user_attr(frozen._trial_id, "fail_reason", res.fail_reason)
         study.tell(frozen.number, state=TrialState.FAIL)
@@ -219,16 +230,17 @@ def best_trial(study, n_trials: int | None = None, missing_ok: bool = False):
 
 
 def trials_table(study, n_trials: int | None = None) -> pd.DataFrame:
-    """One row per trial: ``number``, ``state``, the searched values, ``J_c2``, ``J_c1``,
-    ``fail_reason`` and ``best_so_far`` (the running minimum of the objective)."""
+    """One row per trial: ``number``, ``state``, the searched values, ``value``, J against the
+    objective's baseline (``J_c2`` or ``J_c1``, the study's objective), ``fail_reason``,
+    ``origin`` and ``best_so_far`` (the running minimum of the objective)."""
+    objective = study.user_attrs["settings"]["objective"]
     rows = []
     for t in sorted(study.get_trials(deepcopy=False), key=lambda t: t.number):
         if n_trials is not None and t.number >= n_trials:
             continue
         rows.append({"number": t.number, "state": t.state.name, **t.params,
                      "value": t.value if t.value is not None else math.nan,
-                     "J_c2": _num(t.user_attrs.get("J_c2")),
-                     "J_c1": _num(t.user_attrs.get("J_c1")),
+                     objective: _num(t.user_attrs.get(objective)),
                      "fail_reason": t.user_attrs.get("fail_reason", ""),
                      "origin": t.user_attrs.get("origin", "sampler")})
     table = pd.DataFrame(rows)
