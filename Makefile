@@ -12,7 +12,7 @@ STAMP := $(VENV)/.refrig-installed
 NBVAL_DIR := .nbval
 
 .PHONY: book test test-newest lint venv clean data data-properties data-baselines data-model data-variants data-scenarios \
-	tuning-data tuning-data-13 data-beyond data-c1-rules data-peers noise-tuning data-noise data-final
+	tuning-data tuning-data-13 tuning-validate data-beyond data-c1-rules data-peers noise-tuning data-noise data-final
 
 venv: $(STAMP)
 
@@ -185,6 +185,21 @@ tuning-data-13: $(STAMP)
 		--out $(TUNING)/rmpc-sci_best.toml --trials-csv $(TUNING)/rmpc-sci_trials.csv
 	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc-sci_best.toml \
 		--guideline $(TUNING)/guideline_best.toml --workers 2 --out $(TUNING)/validation_sci.csv
+	$(BIN)/refrig data beyond --sci-candidates --workers 2
+
+# The stored searches record J against C2 only, the baseline they minimize against; what
+# depends on C1 is measured on the chosen sets. After C1 is re-frozen, this re-runs those
+# (minutes): the guideline procedure, every tune-validate table and rmpc-sci's candidate settings.
+VALIDATE := $(BIN)/refrig tune-validate --guideline $(TUNING)/guideline_best.toml --workers 2
+tuning-validate: data
+	rm -f $(TUNING)/guideline_best.toml
+	$(VALIDATE) --tuned $(TUNING)/rmpc_pid2018_best.toml --out $(TUNING)/validation_pid2018.csv
+	$(VALIDATE) --tuned $(TUNING)/rmpc_train_best.toml --out $(TUNING)/validation_train.csv
+	$(VALIDATE) --tuned $(TUNING)/rmpc_balanced_best.toml --out $(TUNING)/validation_balanced.csv
+	$(VALIDATE) --tuned $(TUNING)/rmpc_guarded_best.toml --out $(TUNING)/validation_guarded.csv
+	$(VALIDATE) --tuned $(TUNING)/rmpc-moves_best.toml --out $(TUNING)/validation_moves.csv
+	$(VALIDATE) --tuned $(TUNING)/rmpc_best.toml --out $(TUNING)/validation.csv
+	$(VALIDATE) --tuned $(TUNING)/rmpc-sci_best.toml --out $(TUNING)/validation_sci.csv
 	$(BIN)/refrig data beyond --sci-candidates --workers 2
 
 # The noise-and-mismatch study (data/results/noise/), which the chapter "Noise and model
