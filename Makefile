@@ -123,6 +123,8 @@ data-peers: data
 # data/generated/scenarios/training (random scenarios under the margin rule, `make
 # data-scenarios`) to pid2018 in the objective.
 TUNING := data/results/tuning
+# the chosen sets on the 50 validation scenarios beside the paper's and the guideline's
+VALIDATE := $(BIN)/refrig tune-validate --guideline $(TUNING)/guideline_best.toml --workers 2
 TRAINING := data/generated/scenarios/training
 TRAINING_SEEDS := 2001 2002 2003 2004
 tuning-data: data
@@ -131,15 +133,12 @@ tuning-data: data
 	$(BIN)/refrig tune --controller rmpc --trials 400 --workers 2 --seed 0 \
 		--storage $(TUNING)/rmpc_pid2018_study.journal --out $(TUNING)/rmpc_pid2018_best.toml \
 		--trials-csv $(TUNING)/rmpc_pid2018_trials.csv
-	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc_pid2018_best.toml \
-		--guideline $(TUNING)/guideline_best.toml --workers 2 \
-		--out $(TUNING)/validation_pid2018.csv
+	$(VALIDATE) --tuned $(TUNING)/rmpc_pid2018_best.toml --out $(TUNING)/validation_pid2018.csv
 	$(BIN)/refrig tune --controller rmpc --trials 120 --workers 2 --seed 0 --scenario pid2018 \
 		$(foreach s,$(TRAINING_SEEDS),--scenario $(TRAINING)/seed-$(s).toml) \
 		--storage $(TUNING)/rmpc_train_study.journal --out $(TUNING)/rmpc_train_best.toml \
 		--trials-csv $(TUNING)/rmpc_train_trials.csv
-	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc_train_best.toml \
-		--guideline $(TUNING)/guideline_best.toml --workers 2 --out $(TUNING)/validation_train.csv
+	$(VALIDATE) --tuned $(TUNING)/rmpc_train_best.toml --out $(TUNING)/validation_train.csv
 	$(MAKE) tuning-data-13
 
 # The searches on pid2018 and the twelve training scenarios seed-2001..2012: rmpc with the
@@ -158,39 +157,31 @@ tuning-data-13: $(STAMP)
 	$(BIN)/refrig tune --controller rmpc --aggregate balanced --trials 160 --workers 2 --seed 0 \
 		$(TRAINING_13) --storage $(TUNING)/rmpc_balanced_study.journal \
 		--out $(TUNING)/rmpc_balanced_best.toml --trials-csv $(TUNING)/rmpc_balanced_trials.csv
-	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc_balanced_best.toml \
-		--guideline $(TUNING)/guideline_best.toml --workers 2 \
-		--out $(TUNING)/validation_balanced.csv
+	$(VALIDATE) --tuned $(TUNING)/rmpc_balanced_best.toml --out $(TUNING)/validation_balanced.csv
 	$(BIN)/refrig tune --controller rmpc --aggregate guarded --trials 160 --workers 2 --seed 0 \
 		$(TRAINING_13) --storage $(TUNING)/rmpc_guarded_study.journal \
 		--out $(TUNING)/rmpc_guarded_best.toml --trials-csv $(TUNING)/rmpc_guarded_trials.csv
-	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc_guarded_best.toml \
-		--guideline $(TUNING)/guideline_best.toml --workers 2 \
-		--out $(TUNING)/validation_guarded.csv
+	$(VALIDATE) --tuned $(TUNING)/rmpc_guarded_best.toml --out $(TUNING)/validation_guarded.csv
 	$(BIN)/refrig tune --controller rmpc --space rmpc-moves --aggregate balanced --trials 160 \
 		--workers 2 --seed 0 $(TRAINING_13) --storage $(TUNING)/rmpc-moves_study.journal \
 		--out $(TUNING)/rmpc-moves_best.toml --trials-csv $(TUNING)/rmpc-moves_trials.csv
-	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc-moves_best.toml \
-		--guideline $(TUNING)/guideline_best.toml --workers 2 --out $(TUNING)/validation_moves.csv
+	$(VALIDATE) --tuned $(TUNING)/rmpc-moves_best.toml --out $(TUNING)/validation_moves.csv
 	$(BIN)/refrig tune --controller rmpc --space rmpc-moves --aggregate guarded --trials 480 \
 		--workers 2 --seed 0 $(TRAINING_13) --storage $(TUNING)/rmpc_study.journal \
 		--out $(TUNING)/rmpc_best.toml --trials-csv $(TUNING)/rmpc_trials.csv
-	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc_best.toml \
-		--guideline $(TUNING)/guideline_best.toml --workers 2 --out $(TUNING)/validation.csv
+	$(VALIDATE) --tuned $(TUNING)/rmpc_best.toml --out $(TUNING)/validation.csv
 	$(BIN)/refrig tune-front --trials-csv $(TUNING)/rmpc_pid2018_trials.csv --max-J 0.758 \
 		$(foreach s,$(TRAINING_SEEDS_13),--scenario $(TRAINING)/seed-$(s).toml) \
 		--workers 2 --out $(TUNING)/pid2018_front.csv
 	$(BIN)/refrig tune --controller rmpc-sci --aggregate worst --trials 200 --workers 2 --seed 0 \
 		$(TRAINING_13) --storage $(TUNING)/rmpc-sci_study.journal \
 		--out $(TUNING)/rmpc-sci_best.toml --trials-csv $(TUNING)/rmpc-sci_trials.csv
-	$(BIN)/refrig tune-validate --tuned $(TUNING)/rmpc-sci_best.toml \
-		--guideline $(TUNING)/guideline_best.toml --workers 2 --out $(TUNING)/validation_sci.csv
+	$(VALIDATE) --tuned $(TUNING)/rmpc-sci_best.toml --out $(TUNING)/validation_sci.csv
 	$(BIN)/refrig data beyond --sci-candidates --workers 2
 
 # The stored searches record J against C2 only, the baseline they minimize against; what
 # depends on C1 is measured on the chosen sets. After C1 is re-frozen, this re-runs those
 # (minutes): the guideline procedure, every tune-validate table and rmpc-sci's candidate settings.
-VALIDATE := $(BIN)/refrig tune-validate --guideline $(TUNING)/guideline_best.toml --workers 2
 tuning-validate: data
 	rm -f $(TUNING)/guideline_best.toml
 	$(VALIDATE) --tuned $(TUNING)/rmpc_pid2018_best.toml --out $(TUNING)/validation_pid2018.csv

@@ -17,9 +17,9 @@ The rule (:class:`TuningRule`):
    from its paired model, with the sampled loop's effective delay ``theta + Ts/2`` (zero-order
    hold) and ``tau_c = max(tau_c_factor * theta_eff, tau_c_min_s[i])`` for loop ``i``. With
    ``c1_loop1_model = "loop2-closed"`` (sequential loop closing, Skogestad and Postlethwaite
-   2005, on the design of decentralized control; C1's frozen rule) the TSH loop is tuned first and closed, N is
-   stepped with it closed (:func:`sequential_step_test`) and loop 1 is tuned on the FOPDT fit of
-   that response: the plant loop 1 acts on once the fast loop is closed.
+   2005, on the design of decentralized control; C1's frozen rule) the TSH loop is tuned first
+   and closed, N is stepped with it closed (:func:`sequential_step_test`) and loop 1 is tuned
+   on the FOPDT fit of that response: the plant loop 1 acts on once the fast loop is closed.
 3. C2: a static decoupler ``M = G0^-1 diag(G0[i, p(i)])`` from the four fitted gains
    (:func:`refrig.control.pid.static_decoupler`); step each decoupled loop input (the inputs move
    along ``M[:, i]``, scaled so that the input that moves most, relative to its step size,
@@ -198,8 +198,8 @@ C2_RULE = TuningRule(tau_c_factor=1.0, tau_c_min_s=(5.0, 0.0),
                      c2_loop_models=("decoupled", "paired"))
 
 #: C1 by the open-loop rule, frozen beside the baselines as ``c1-open-loop`` (the C1 of the
-#: earlier versions of this study, a comparison of the benchmark chapter). Loop 2 (TSH <- Av) is SIMC "tight" (tau_c = theta_eff). Loop 1
-#: (Tsec_evap_out <- N) is the weak element of C1's pairing: its RGA element is about 0.12, so
+#: earlier versions of this study, a comparison of the benchmark chapter). Loop 2 (TSH <- Av)
+#: is SIMC "tight" (tau_c = theta_eff). Loop 1 (Tsec_evap_out <- N) is the weak element of C1's pairing: its RGA element is about 0.12, so
 #: with the TSH loop closed the gain N -> Tsec_evap_out is about 1/0.12 = 8.7 times the
 #: open-loop gain the SIMC formula is given (the valve, moved by the TSH loop, does most of the
 #: work), and the first seconds of the open-loop response are also about 8 times its final

@@ -13,7 +13,7 @@ grids), :mod:`~refrig.report.tuning_figures` (the search history), :mod:`~refrig
 :mod:`~refrig.report.noise_mismatch` (the study of "Noise and model mismatch"),
 :mod:`~refrig.report.conclusions` (the closing chapter's table, from the stored studies),
 :mod:`~refrig.report.final_test` (the final test, run once), :mod:`~refrig.report.baseline_rules`
-(C1 by sequential loop closing against the frozen baselines).
+(C1 by the open-loop rule against the frozen baselines).
 No module here has a command line: every regeneration is a ``refrig`` command (``refrig data``).
 """
 

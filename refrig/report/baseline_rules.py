@@ -7,7 +7,8 @@ on a failed fit with a hand-set floor on tau_c), the C1 of the study's earlier v
 it beside the frozen C1. :func:`run_and_store` runs it with C1 and C2 on ``pid2018`` and
 each validation scenario, clean, and stores the table in ``data/results/baselines/``
 (``refrig data c1-rules``); the chapter reads it (:func:`load_stored`), summarizes it
-(:func:`summary`) and runs ``pid2018`` again (:func:`recheck`).
+(:func:`summary`) and compares its stored ``pid2018`` row with its own run; :func:`recheck`
+runs any stored scenario again.
 """
 
 from __future__ import annotations

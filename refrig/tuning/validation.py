@@ -232,8 +232,9 @@ def recheck_stored(params_file: str | Path, executor: Executor | None = None,
     repository or absolute), the plant, the plant files and the noise of its conditions (each
     plant file must still have the SHA-256 stored) and the aggregate (nothing is imported from it: its
     ``search_space`` is a note for the reader); J against the objective's baseline (the one
-    J a search records) must agree with the stored one to ``tol``. The runs are deterministic, so a difference means that the plant,
-    the controller or its solver changed since the study was made.
+    J a search records) must agree with the stored one to ``tol``. The runs are deterministic,
+    so a difference means that the plant, the controller or its solver changed since the study
+    was made.
 
     A file is data: no module it names is imported on its word. A study on another plant than
     the project's (provenance ``plant = "module:attr"``) is re-checked only if the caller names
@@ -280,10 +281,10 @@ def recheck_stored(params_file: str | Path, executor: Executor | None = None,
     res = ev.evaluate([params], desc=f"re-check {path.name}")[0]
     if res.fail_reason is not None:
         raise SearchError(f"{path}: the stored parameters now fail: {res.fail_reason}")
-    for k in (prov.get("objective", "J_c2"),):
-        if not abs(res.J[k] - float(prov[k])) <= tol:
-            raise SearchError(f"{path}: {k} is now {res.J[k]:.9g}, stored {prov[k]:.9g} "
-                              f"(more than {tol:g} apart): regenerate the study")
+    k = prov.get("objective", "J_c2")
+    if not abs(res.J[k] - float(prov[k])) <= tol:
+        raise SearchError(f"{path}: {k} is now {res.J[k]:.9g}, stored {prov[k]:.9g} "
+                          f"(more than {tol:g} apart): regenerate the study")
     return res
 
 
