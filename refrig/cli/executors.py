@@ -15,6 +15,7 @@ module must be importable by the workers.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import os
 import sys
@@ -81,6 +82,14 @@ def _registered_call(entries: dict, path: list[str], fn, /, *args, **kwargs):
     return fn(*args, **kwargs)
 
 
+def _quiet_distributed_logs() -> None:
+    """In a Dask worker about to be closed: its ``distributed`` loggers report nothing below
+    CRITICAL (the closing's comm errors are not the user's concern)."""
+    for name in ("distributed", "distributed.worker", "distributed.nanny", "distributed.core",
+                 "distributed.comm", "distributed.utils_comm"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
+
+
 def local_pool(workers: int):
     """The local process pool of ``--workers`` (:class:`refrig.benchmark.sweeps.LazyProcessPool`),
     saying in one warning line when it runs fewer workers than asked (one per core at most)."""
@@ -141,6 +150,13 @@ def executor_from_args(args: argparse.Namespace, command: str = "refrig"):
         # cancel what is left (after Ctrl-C) before closing: closing the client under
         # waiting futures makes distributed log a traceback per future
         executor.shutdown(wait=False)
+        if cluster is not None:
+            # a worker of the cluster started here whose heartbeat meets the closing scheduler
+            # logs that as an error with a traceback (a race of the closing, seen about once in
+            # ten Ctrl-Cs): the closing is ours, so its workers stop reporting before it. A run's
+            # own failure still reaches the command through its future.
+            with contextlib.suppress(Exception):
+                client.run(_quiet_distributed_logs, wait=True)
         client.close()
         if cluster is not None:
             cluster.close()
