@@ -90,6 +90,58 @@ def test_kalman_filter_error_is_stable():
         kalman_gain(aug, (0.01, 0.01), 1e-4, (0.0, 0.05))
 
 
+def _riccati_iteration_gain(aug, sigma_y, sigma_x, sigma_d, steps=5000):
+    """The filter's gain from the Riccati recursion run to its fixed point (an independent
+    solution: no Schur form)."""
+    A, C = aug.Ad_aug, aug.C_aug
+    n = A.shape[0]
+    Q = np.diag(np.concatenate([np.full(n - len(sigma_d), sigma_x), sigma_d]) ** 2)
+    R = np.diag(np.asarray(sigma_y) ** 2)
+    P = Q.copy()
+    for _ in range(steps):
+        K = P @ C.T @ np.linalg.inv(C @ P @ C.T + R)
+        P = A @ (P - K @ C @ P) @ A.T + Q
+        P = 0.5 * (P + P.T)
+    return P @ C.T @ np.linalg.inv(C @ P @ C.T + R)
+
+
+def test_kalman_gain_where_the_covariances_span_eight_decades():
+    # the identified model, a measurement σ of 1.2e-5 °C and 3.1e-5 K (an adaptive filter's
+    # floor on a clean bench) and random walks of 0.3 % and 0.02 Hz: SciPy 1.17's Schur
+    # reordering fails on this equation (a search's trial stopped on it); the gain must
+    # still be the filter's, as the Riccati recursion gives it (5000 steps: the slowest error
+    # mode, 0.974 per sample, has decayed by 1e-57)
+    aug = make_controller("ofmpc-adaptive").aug
+    sigma_y, sigma_d = 2.0 ** (np.array([-65, -60]) / 4), np.array([0.3, 0.02])
+    L = kalman_gain(aug, sigma_y, 1e-4, sigma_d)
+    np.testing.assert_allclose(L, _riccati_iteration_gain(aug, sigma_y, 1e-4, sigma_d),
+                               rtol=0, atol=1e-9 * np.abs(L).max())
+    E = aug.Ad_aug @ (np.eye(aug.n_states) - L @ aug.C_aug)
+    assert np.abs(np.linalg.eigvals(E)).max() < 1 - 1e-6
+
+
+def test_kalman_gain_when_the_direct_solve_fails_is_the_direct_gain(monkeypatch):
+    # the fallback (the equation in scaled states and outputs) on a case both forms solve:
+    # the same gain to rounding
+    from refrig.control import ofmpc
+
+    aug = make_controller("ofmpc-adaptive").aug
+    direct = kalman_gain(aug, (0.05, 0.1), 1e-4, (0.07, 0.09))
+    solve = ofmpc.sla.solve_discrete_are
+    calls = []
+
+    def fail_once(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 1:
+            raise ValueError("Reordering of (A, B) failed")
+        return solve(*args, **kwargs)
+
+    monkeypatch.setattr(ofmpc.sla, "solve_discrete_are", fail_once)
+    fallback = kalman_gain(aug, (0.05, 0.1), 1e-4, (0.07, 0.09))
+    assert len(calls) == 2
+    np.testing.assert_allclose(fallback, direct, rtol=1e-9, atol=1e-12 * np.abs(direct).max())
+
+
 def _brute_force_box_qp(H, g, lb, ub, n_grid=401):
     grids = [np.linspace(lo, hi, n_grid) for lo, hi in zip(lb, ub)]
     U = np.array(list(itertools.product(*grids)))

@@ -237,11 +237,24 @@ def kalman_gain(aug: AugmentedModel, sigma_y, sigma_x, sigma_d) -> np.ndarray:
     for name, s in (("sigma_y", sy), ("sigma_x", sx), ("sigma_d", sd)):
         if not (np.all(np.isfinite(s)) and np.all(s > 0)):
             raise ValueError(f"{name} must be positive, got {s}")
-    Qw = np.diag(np.concatenate([sx, sd]) ** 2)
-    R = np.diag(sy ** 2)
+    sz = np.concatenate([sx, sd])
     Ad, C = aug.Ad_aug, aug.C_aug
-    P = sla.solve_discrete_are(Ad.T, C.T, Qw, R)
-    return P @ C.T @ np.linalg.inv(C @ P @ C.T + R)
+    try:
+        R = np.diag(sy ** 2)
+        P = sla.solve_discrete_are(Ad.T, C.T, np.diag(sz ** 2), R)
+        return P @ C.T @ np.linalg.inv(C @ P @ C.T + R)
+    except (ValueError, np.linalg.LinAlgError):
+        # With a measurement σ of 1e-5 and disturbances' random walks of 0.1 the covariances
+        # span 8 decades, and SciPy's reordering of the generalized Schur form can fail. The
+        # same equation in states and outputs scaled by their σ (every covariance the
+        # identity) is well conditioned; its gain, scaled back, is the same L. Only the cases
+        # that fail take this path, so every gain the direct solve gives stays bit for bit.
+        A_s = Ad * sz[None, :] / sz[:, None]  # diag(1/sz) Ad diag(sz)
+        C_s = C * sz[None, :] / sy[:, None]  # diag(1/sy) C diag(sz)
+        eye_y = np.eye(p)
+        P_s = sla.solve_discrete_are(A_s.T, C_s.T, np.eye(n + nd), eye_y)
+        L_s = P_s @ C_s.T @ np.linalg.inv(C_s @ P_s @ C_s.T + eye_y)
+        return L_s * sz[:, None] / sy[None, :]  # diag(sz) L_s diag(1/sy)
 
 
 def solve_box_qp(H, g, lb, ub) -> np.ndarray:
