@@ -125,20 +125,30 @@ data-peers: data
 TUNING := data/results/tuning
 # the chosen sets on the 50 validation scenarios beside the paper's and the guideline's
 VALIDATE := $(BIN)/refrig tune-validate --guideline $(TUNING)/guideline_best.toml --workers 2
+# ... all of them, the guideline procedure afresh, and rmpc-sci's candidate settings (the
+# recipe of tuning-validate, also the last step of tuning-data-13)
+define VALIDATE_ALL
+rm -f $(TUNING)/guideline_best.toml
+$(VALIDATE) --tuned $(TUNING)/rmpc_pid2018_best.toml --out $(TUNING)/validation_pid2018.csv
+$(VALIDATE) --tuned $(TUNING)/rmpc_train_best.toml --out $(TUNING)/validation_train.csv
+$(VALIDATE) --tuned $(TUNING)/rmpc_balanced_best.toml --out $(TUNING)/validation_balanced.csv
+$(VALIDATE) --tuned $(TUNING)/rmpc_guarded_best.toml --out $(TUNING)/validation_guarded.csv
+$(VALIDATE) --tuned $(TUNING)/rmpc-moves_best.toml --out $(TUNING)/validation_moves.csv
+$(VALIDATE) --tuned $(TUNING)/rmpc_best.toml --out $(TUNING)/validation.csv
+$(VALIDATE) --tuned $(TUNING)/rmpc-sci_best.toml --out $(TUNING)/validation_sci.csv
+$(BIN)/refrig data beyond --sci-candidates --workers 2
+endef
 TRAINING := data/generated/scenarios/training
 TRAINING_SEEDS := 2001 2002 2003 2004
 tuning-data: data
-	rm -f $(TUNING)/rmpc_pid2018_study.journal $(TUNING)/rmpc_train_study.journal \
-		$(TUNING)/guideline_best.toml
+	rm -f $(TUNING)/rmpc_pid2018_study.journal $(TUNING)/rmpc_train_study.journal
 	$(BIN)/refrig tune --controller rmpc --trials 400 --workers 2 --seed 0 \
 		--storage $(TUNING)/rmpc_pid2018_study.journal --out $(TUNING)/rmpc_pid2018_best.toml \
 		--trials-csv $(TUNING)/rmpc_pid2018_trials.csv
-	$(VALIDATE) --tuned $(TUNING)/rmpc_pid2018_best.toml --out $(TUNING)/validation_pid2018.csv
 	$(BIN)/refrig tune --controller rmpc --trials 120 --workers 2 --seed 0 --scenario pid2018 \
 		$(foreach s,$(TRAINING_SEEDS),--scenario $(TRAINING)/seed-$(s).toml) \
 		--storage $(TUNING)/rmpc_train_study.journal --out $(TUNING)/rmpc_train_best.toml \
 		--trials-csv $(TUNING)/rmpc_train_trials.csv
-	$(VALIDATE) --tuned $(TUNING)/rmpc_train_best.toml --out $(TUNING)/validation_train.csv
 	$(MAKE) tuning-data-13
 
 # The searches on pid2018 and the twelve training scenarios seed-2001..2012: rmpc with the
@@ -146,8 +156,9 @@ tuning-data: data
 # (max of J on pid2018 and the others' median / 1.25), rmpc with the move weights (balanced),
 # rmpc with the move weights (guarded, 480 trials: the tuned rmpc, rmpc_best.toml),
 # and rmpc-sci (its space adds the settled condition and the move weights) with the worst J over
-# the thirteen; the pid2018-only trials with J <= 0.758 run on the twelve (tune-front); the
-# comparison of rmpc-sci's candidate default settings. About 55 min on two quiet cores.
+# the thirteen; the pid2018-only trials with J <= 0.758 run on the twelve (tune-front); then
+# tuning-validate (every chosen set on the validation scenarios, the guideline procedure, the
+# comparison of rmpc-sci's candidate default settings). About 55 min on two quiet cores.
 TRAINING_SEEDS_13 := $(shell seq 2001 2012)
 TRAINING_13 := --scenario pid2018 $(foreach s,$(TRAINING_SEEDS_13),--scenario $(TRAINING)/seed-$(s).toml)
 tuning-data-13: $(STAMP)
@@ -157,41 +168,28 @@ tuning-data-13: $(STAMP)
 	$(BIN)/refrig tune --controller rmpc --aggregate balanced --trials 160 --workers 2 --seed 0 \
 		$(TRAINING_13) --storage $(TUNING)/rmpc_balanced_study.journal \
 		--out $(TUNING)/rmpc_balanced_best.toml --trials-csv $(TUNING)/rmpc_balanced_trials.csv
-	$(VALIDATE) --tuned $(TUNING)/rmpc_balanced_best.toml --out $(TUNING)/validation_balanced.csv
 	$(BIN)/refrig tune --controller rmpc --aggregate guarded --trials 160 --workers 2 --seed 0 \
 		$(TRAINING_13) --storage $(TUNING)/rmpc_guarded_study.journal \
 		--out $(TUNING)/rmpc_guarded_best.toml --trials-csv $(TUNING)/rmpc_guarded_trials.csv
-	$(VALIDATE) --tuned $(TUNING)/rmpc_guarded_best.toml --out $(TUNING)/validation_guarded.csv
 	$(BIN)/refrig tune --controller rmpc --space rmpc-moves --aggregate balanced --trials 160 \
 		--workers 2 --seed 0 $(TRAINING_13) --storage $(TUNING)/rmpc-moves_study.journal \
 		--out $(TUNING)/rmpc-moves_best.toml --trials-csv $(TUNING)/rmpc-moves_trials.csv
-	$(VALIDATE) --tuned $(TUNING)/rmpc-moves_best.toml --out $(TUNING)/validation_moves.csv
 	$(BIN)/refrig tune --controller rmpc --space rmpc-moves --aggregate guarded --trials 480 \
 		--workers 2 --seed 0 $(TRAINING_13) --storage $(TUNING)/rmpc_study.journal \
 		--out $(TUNING)/rmpc_best.toml --trials-csv $(TUNING)/rmpc_trials.csv
-	$(VALIDATE) --tuned $(TUNING)/rmpc_best.toml --out $(TUNING)/validation.csv
 	$(BIN)/refrig tune-front --trials-csv $(TUNING)/rmpc_pid2018_trials.csv --max-J 0.758 \
 		$(foreach s,$(TRAINING_SEEDS_13),--scenario $(TRAINING)/seed-$(s).toml) \
 		--workers 2 --out $(TUNING)/pid2018_front.csv
 	$(BIN)/refrig tune --controller rmpc-sci --aggregate worst --trials 200 --workers 2 --seed 0 \
 		$(TRAINING_13) --storage $(TUNING)/rmpc-sci_study.journal \
 		--out $(TUNING)/rmpc-sci_best.toml --trials-csv $(TUNING)/rmpc-sci_trials.csv
-	$(VALIDATE) --tuned $(TUNING)/rmpc-sci_best.toml --out $(TUNING)/validation_sci.csv
-	$(BIN)/refrig data beyond --sci-candidates --workers 2
+	$(VALIDATE_ALL)
 
 # The stored searches record J against C2 only, the baseline they minimize against; what
 # depends on C1 is measured on the chosen sets. After C1 is re-frozen, this re-runs those
 # (minutes): the guideline procedure, every tune-validate table and rmpc-sci's candidate settings.
 tuning-validate: data
-	rm -f $(TUNING)/guideline_best.toml
-	$(VALIDATE) --tuned $(TUNING)/rmpc_pid2018_best.toml --out $(TUNING)/validation_pid2018.csv
-	$(VALIDATE) --tuned $(TUNING)/rmpc_train_best.toml --out $(TUNING)/validation_train.csv
-	$(VALIDATE) --tuned $(TUNING)/rmpc_balanced_best.toml --out $(TUNING)/validation_balanced.csv
-	$(VALIDATE) --tuned $(TUNING)/rmpc_guarded_best.toml --out $(TUNING)/validation_guarded.csv
-	$(VALIDATE) --tuned $(TUNING)/rmpc-moves_best.toml --out $(TUNING)/validation_moves.csv
-	$(VALIDATE) --tuned $(TUNING)/rmpc_best.toml --out $(TUNING)/validation.csv
-	$(VALIDATE) --tuned $(TUNING)/rmpc-sci_best.toml --out $(TUNING)/validation_sci.csv
-	$(BIN)/refrig data beyond --sci-candidates --workers 2
+	$(VALIDATE_ALL)
 
 # The noise-and-mismatch study (data/results/noise/), which the chapter "Noise and model
 # mismatch" reads and re-checks. noise-tuning: the search of ofmpc-adaptive on the training set of

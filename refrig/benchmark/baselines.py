@@ -197,18 +197,17 @@ C1_RULE = TuningRule(tau_c_factor=1.0, tau_c_min_s=(0.0, 0.0), c1_loop1_model="l
 C2_RULE = TuningRule(tau_c_factor=1.0, tau_c_min_s=(5.0, 0.0),
                      c2_loop_models=("decoupled", "paired"))
 
-#: C1 by the open-loop rule, frozen beside the baselines as ``c1-open-loop`` (the C1 of the
-#: earlier versions of this study, a comparison of the benchmark chapter). Loop 2 (TSH <- Av)
-#: is SIMC "tight" (tau_c = theta_eff). Loop 1 (Tsec_evap_out <- N) is the weak element of C1's pairing: its RGA element is about 0.12, so
-#: with the TSH loop closed the gain N -> Tsec_evap_out is about 1/0.12 = 8.7 times the
-#: open-loop gain the SIMC formula is given (the valve, moved by the TSH loop, does most of the
-#: work), and the first seconds of the open-loop response are also about 8 times its final
-#: value. SIMC's tau_c = theta_eff on that model makes the loop unstable on the plant. The
-#: closed-loop time constant actually obtained is about lambda_11 (tau_c + theta_eff); asking
-#: for 200 s makes it about 25 s, twice the lag tau + theta ~ 11 s of the valve's path to
-#: Tsec_evap_out, the slowest path inside the loop. (On the plant, tau_c = 20 s oscillates,
-#: 100 s overshoots by about 20 % of a 0.3 K step, 200 s settles in about 40 s without
-#: overshoot.)
+#: C1 by the open-loop rule, frozen beside the baselines as ``c1-open-loop`` (the C1 of the earlier
+#: versions of this study, a comparison of the benchmark chapter). Loop 2 (TSH <- Av) is SIMC
+#: "tight" (tau_c = theta_eff). Loop 1 (Tsec_evap_out <- N) is the weak element of C1's pairing: its
+#: RGA element is about 0.12, so with the TSH loop closed the gain N -> Tsec_evap_out is about
+#: 1/0.12 = 8.7 times the open-loop gain the SIMC formula is given (the valve, moved by the TSH
+#: loop, does most of the work), and the first seconds of the open-loop response are also about 8
+#: times its final value. SIMC's tau_c = theta_eff on that model makes the loop unstable on the
+#: plant. The closed-loop time constant actually obtained is about lambda_11 (tau_c + theta_eff);
+#: asking for 200 s makes it about 25 s, twice the lag tau + theta ~ 11 s of the valve's path to
+#: Tsec_evap_out, the slowest path inside the loop. (On the plant, tau_c = 20 s oscillates, 100 s
+#: overshoots by about 20 % of a 0.3 K step, 200 s settles in about 40 s without overshoot.)
 C1_OPEN_LOOP_RULE = TuningRule(tau_c_factor=1.0, tau_c_min_s=(200.0, 0.0))
 
 

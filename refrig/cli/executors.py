@@ -85,9 +85,11 @@ def _registered_call(entries: dict, path: list[str], fn, /, *args, **kwargs):
 def _quiet_distributed_logs() -> None:
     """In a Dask worker about to be closed: its ``distributed`` loggers report nothing below
     CRITICAL (the closing's comm errors are not the user's concern)."""
-    for name in ("distributed", "distributed.worker", "distributed.nanny", "distributed.core",
-                 "distributed.comm", "distributed.utils_comm"):
-        logging.getLogger(name).setLevel(logging.CRITICAL)
+    # every one the worker has, not a list of today's names: Dask's configuration may give a
+    # child its own level, which the parent's would not override
+    for name in list(logging.root.manager.loggerDict):
+        if name == "distributed" or name.startswith("distributed."):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
 
 
 def local_pool(workers: int):

@@ -186,9 +186,7 @@ def _tell(study, frozen, res: Evaluation) -> None:
 
     storage = study._storage
     objective = study.user_attrs["settings"]["objective"]
-    # Only J against the objective's baseline is recorded: the search never reads the other,
-    # and a record of it would go stale when that baseline is re-frozen, while the search
-    # itself (its trials, values and best set) would not change.
+    # only J against the objective's baseline (the module's docstring says why)
     other = set(OBJECTIVES) - {objective}
     v = res.J[objective]
     storage.set_trial_user_attr(frozen._trial_id, objective, None if math.isnan(v) else v)
