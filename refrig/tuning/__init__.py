@@ -10,7 +10,8 @@ short, repaired),
 on), :mod:`~refrig.tuning.evaluation` (parameter sets run in those conditions, J combined),
 :mod:`~refrig.tuning.search` (the batched search and its tables), :mod:`~refrig.tuning.validation`
 (sets on scenarios the search never saw, the re-check of the stored studies),
-:mod:`~refrig.tuning.selection` (a search's best trials compared on the selection set).
+:mod:`~refrig.tuning.selection` (a search's best trials compared on the selection set),
+:mod:`~refrig.tuning.sensitivity` (a chosen point moved one dimension at a time).
 """
 
 from refrig._exports import lazy_exports
@@ -36,4 +37,5 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
                    "benchmark_front", "front_sets", "recheck_stored", "guideline_tuning",
                    "numeric_column"),
     "selection": ("choose", "select_candidates", "top_trials"),
+    "sensitivity": ("BASE_LABEL", "Perturbation", "perturbations", "run_sensitivity", "summary"),
 })
