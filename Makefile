@@ -12,7 +12,8 @@ STAMP := $(VENV)/.refrig-installed
 NBVAL_DIR := .nbval
 
 .PHONY: book test test-newest lint venv clean data data-properties data-baselines data-model data-variants data-scenarios \
-	tuning-data tuning-data-13 tuning-validate data-beyond data-c1-rules data-peers noise-tuning data-noise data-final
+	tuning-data tuning-data-13 tuning-validate data-beyond data-c1-rules data-peers noise-tuning data-noise \
+	data-noise-sensitivity data-final
 
 venv: $(STAMP)
 
@@ -206,6 +207,11 @@ noise-tuning: data
 
 data-noise: data
 	$(BIN)/refrig data noise --workers 2
+
+# The chosen ofmpc-adaptive parameters moved one at a time on the training set (eight minutes):
+# after every new choice of them (make noise-tuning), since the chapter checks it is theirs.
+data-noise-sensitivity: data
+	$(BIN)/refrig data noise-sensitivity --workers 2
 
 # The final test of the closing chapter: the headline controllers on the 50 final test
 # scenarios (seeds 3001-3050, which no search or selection uses), clean and under the sensor

@@ -98,12 +98,13 @@ def test_report_export_map_is_every_modules_public_names():
     beyond = importlib.import_module("refrig.report.beyond")
     final = importlib.import_module("refrig.report.final_test")
     rules = importlib.import_module("refrig.report.baseline_rules")
-    # the beyond study's, the final test's and the C1 comparison's file names and constants are
-    # reached as beyond.RUNS_FILE, final_test.RUNS_FILE, baseline_rules.RUNS_FILE, ...
+    sens = importlib.import_module("refrig.report.noise_sensitivity")
+    # the beyond study's, the final test's, the C1 comparison's and the sensitivity study's file
+    # names and constants are reached as beyond.RUNS_FILE, final_test.RUNS_FILE, ...
     kept_in_module = ({n for n in beyond.__all__ if n.isupper()} - {
         "CONTROLLERS", "LINEAR_CONTROLLERS", "SCI_CANDIDATES"}) | {
         n for n in final.__all__ if n.isupper() and n != "CONTROLLERS"} | {
-        n for n in rules.__all__ if n.isupper()}
+        n for n in rules.__all__ if n.isupper()} | {n for n in sens.__all__ if n.isupper()}
     assert set(report.__all__) == public - kept_in_module
     for name in set(report.__all__) - {"plot_search_history"}:
         assert getattr(report, name) is not None, name

@@ -46,6 +46,11 @@ And the final test of the closing chapter, run once at the end (ten minutes):
 ``refrig data final [--workers N]``
     :func:`refrig.report.final_test.run_and_store`.
 
+And the sensitivity of the noise-designed controller's chosen parameters (minutes):
+
+``refrig data noise-sensitivity [--workers N]``
+    :func:`refrig.report.noise_sensitivity.run_and_store`.
+
 And the comparison of the benchmark chapter's C1 by the open-loop rule with the frozen C1 (minutes):
 
 ``refrig data c1-rules [--workers N]``
@@ -73,6 +78,8 @@ ACTIONS = {
     "variants": "write the plant variants of the noise-and-mismatch study (data/generated/plants)",
     "beyond": "run and store the study of 'Beyond the paper' (hours; data/results/beyond)",
     "noise": "run and store the noise-and-mismatch study's test set (an hour; data/results/noise)",
+    "noise-sensitivity": "run and store ofmpc-adaptive's chosen parameters, each halved and "
+                         "doubled, on the training set (minutes; data/results/noise)",
     "final": "run and store the final test, once (ten minutes; data/results/final)",
     "c1-rules": "run and store C1 by the open-loop rule against C1 and C2 on pid2018 and "
                 "the validation scenarios (minutes; data/results/baselines)",
@@ -92,7 +99,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
             _add_beyond_arguments(p)
         if name == "noise":
             _add_noise_arguments(p)
-        if name in ("final", "c1-rules"):
+        if name in ("final", "c1-rules", "noise-sensitivity"):
             p.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
             p.add_argument("--cache-dir", default=None, help="run cache (default: refrig's)")
 
@@ -137,7 +144,8 @@ def run(args: argparse.Namespace) -> int:
     require_source_checkout(f"refrig data {action}")  # it regenerates the checkout's data/
     return {"properties": run_properties, "baselines": run_baselines, "model": run_model, "scenarios": run_scenarios,
             "variants": run_variants, "beyond": run_beyond, "noise": run_noise,
-            "final": run_final, "c1-rules": run_c1_rules}[action](args)
+            "noise-sensitivity": run_noise_sensitivity, "final": run_final,
+            "c1-rules": run_c1_rules}[action](args)
 
 
 def run_variants(args: argparse.Namespace) -> int:
@@ -183,6 +191,19 @@ def run_final(args: argparse.Namespace) -> int:
     table = final_test.run_and_store(args.workers, cache_dir)
     print(table.round(3).to_string())
     print(f"wrote {final_test.RUNS_FILE}, {final_test.META_FILE}")
+    return 0
+
+
+def run_noise_sensitivity(args: argparse.Namespace) -> int:
+    from refrig.files import CommandFiles
+    from refrig.report import noise_sensitivity
+
+    if args.workers < 1:
+        raise ValueError(f"--workers = {args.workers}: must be >= 1")
+    cache_dir = CommandFiles().folder(args.cache_dir, "--cache-dir")  # before the runs
+    table = noise_sensitivity.run_and_store(args.workers, cache_dir)
+    print(table.round(4).to_string())
+    print(f"wrote {noise_sensitivity.RUNS_FILE}, {noise_sensitivity.META_FILE}")
     return 0
 
 

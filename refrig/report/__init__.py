@@ -13,7 +13,8 @@ grids), :mod:`~refrig.report.tuning_figures` (the search history), :mod:`~refrig
 :mod:`~refrig.report.noise_mismatch` (the study of "Noise and model mismatch"),
 :mod:`~refrig.report.conclusions` (the closing chapter's table, from the stored studies),
 :mod:`~refrig.report.final_test` (the final test, run once), :mod:`~refrig.report.baseline_rules`
-(C1 by the open-loop rule against the frozen baselines).
+(C1 by the open-loop rule against the frozen baselines), :mod:`~refrig.report.noise_sensitivity`
+(the noise-designed controller's chosen parameters moved one at a time).
 No module here has a command line: every regeneration is a ``refrig`` command (``refrig data``).
 """
 
@@ -55,6 +56,8 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "final_test": ("final_conditions", "load_stored", "recheck", "run_and_store", "summary"),
     # as final_test's: its file names and controller are reached as baseline_rules.RUNS_FILE, ...
     "baseline_rules": ("conditions", "load_stored", "recheck", "run_and_store", "summary"),
+    # as final_test's: its file names and settings are reached as noise_sensitivity.RUNS_FILE, ...
+    "noise_sensitivity": ("is_current", "load_stored", "recheck", "run_and_store"),
     "conclusions": ("BOUND_FORMS", "CLEAN_VALIDATION", "HEADLINE", "HEADLINE_COLUMNS",
                     "QUESTIONS", "ValidationJ", "against_bound", "headline_table",
                     "validation_j", "validation_table"),
