@@ -179,45 +179,42 @@ def run_noise(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_final(args: argparse.Namespace) -> int:
-    from refrig.benchmark.final_test import final_test_scenarios
+def _run_stored_study(args: argparse.Namespace, study, digits: int = 3, check=None) -> int:
+    """Run and store one of the studies of :mod:`refrig.report` whose module has
+    ``run_and_store(workers, cache_dir)``, ``RUNS_FILE`` and ``META_FILE``; ``check()``, if
+    given, runs after the arguments' checks and before any run."""
     from refrig.files import CommandFiles
-    from refrig.report import final_test
 
     if args.workers < 1:
         raise ValueError(f"--workers = {args.workers}: must be >= 1")
     cache_dir = CommandFiles().folder(args.cache_dir, "--cache-dir")  # before the runs
-    final_test_scenarios()  # every scenario there, before any run
-    table = final_test.run_and_store(args.workers, cache_dir)
-    print(table.round(3).to_string())
-    print(f"wrote {final_test.RUNS_FILE}, {final_test.META_FILE}")
+    if check is not None:
+        check()
+    table = study.run_and_store(args.workers, cache_dir)
+    print(table.round(digits).to_string())
+    print(f"wrote {study.RUNS_FILE}, {study.META_FILE}")
     return 0
+
+
+def run_final(args: argparse.Namespace) -> int:
+    from refrig.benchmark.final_test import final_test_scenarios
+    from refrig.report import final_test
+
+    # every scenario there, before any run
+    return _run_stored_study(args, final_test, check=final_test_scenarios)
 
 
 def run_noise_sensitivity(args: argparse.Namespace) -> int:
-    from refrig.files import CommandFiles
     from refrig.report import noise_sensitivity
 
-    if args.workers < 1:
-        raise ValueError(f"--workers = {args.workers}: must be >= 1")
-    cache_dir = CommandFiles().folder(args.cache_dir, "--cache-dir")  # before the runs
-    table = noise_sensitivity.run_and_store(args.workers, cache_dir)
-    print(table.round(4).to_string())
-    print(f"wrote {noise_sensitivity.RUNS_FILE}, {noise_sensitivity.META_FILE}")
-    return 0
+    # four digits: the changes it is read for are thousandths
+    return _run_stored_study(args, noise_sensitivity, digits=4)
 
 
 def run_c1_rules(args: argparse.Namespace) -> int:
-    from refrig.files import CommandFiles
     from refrig.report import baseline_rules
 
-    if args.workers < 1:
-        raise ValueError(f"--workers = {args.workers}: must be >= 1")
-    cache_dir = CommandFiles().folder(args.cache_dir, "--cache-dir")  # before the runs
-    table = baseline_rules.run_and_store(args.workers, cache_dir)
-    print(table.round(3).to_string())
-    print(f"wrote {baseline_rules.RUNS_FILE}, {baseline_rules.META_FILE}")
-    return 0
+    return _run_stored_study(args, baseline_rules)
 
 
 def run_properties(args: argparse.Namespace) -> int:
