@@ -53,8 +53,9 @@ def test_each_dimension_is_halved_and_doubled_alone():
 
 
 def test_an_integer_dimension_moves_by_at_least_one_and_never_below_one():
-    params = {"W_y": (2.0, 1.0), "K_I": (0.5, 0.1), "e_th": (0.1, 0.2), "N_p_s": 12.0,
-              "N_u": 1, "observer_poles": (-1, -2, -3, -4)}
+    from refrig.tuning.guideline import PAPER_PARAMS
+
+    params = {**PAPER_PARAMS, "N_u": 1}
     n_u = [p for p in perturbations(params, "rmpc", factor=1.2) if p.dimension == "N_u"]
     assert [(p.label, p.value) for p in n_u] == [("N_u x 1.2", 2)]
 

@@ -63,13 +63,12 @@ def perturbations(params: Mapping, space: str, factor: float = 2.0) -> list[Pert
 
     Examples
     --------
-    >>> ps = perturbations({"W_y": (2.0, 1.0), "K_I": (0.5, 0.1), "e_th": (0.1, 0.2),
-    ...                     "N_p_s": 12.0, "N_u": 6, "observer_poles": (-1, -2, -3, -4)},
-    ...                    "rmpc", factor=2.0)
+    >>> from refrig.tuning.guideline import PAPER_PARAMS
+    >>> ps = perturbations(PAPER_PARAMS, "rmpc", factor=2.0)
     >>> [p.label for p in ps][:3]
     ['chosen', 'W_y_ratio / 2', 'W_y_ratio x 2']
     >>> [(p.value, p.params["N_u"]) for p in ps if p.dimension == "N_u"]
-    [(3, 3), (12, 12)]
+    [(5, 5), (20, 20)]
     """
     if not (isinstance(factor, (int, float)) and math.isfinite(factor) and factor > 1):
         raise ValueError(f"factor must be a number > 1, got {factor!r}")
