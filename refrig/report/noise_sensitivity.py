@@ -24,8 +24,9 @@ from refrig.paths import NOISE_RESULTS_DIR, REPO_ROOT
 from refrig.report import _stored
 
 #: The study's controller (a label of :data:`refrig.report.noise_mismatch.CONTROLLERS`), the
-#: space it was searched in, the set it is moved on and the step: halved and doubled, a step
-#: large enough to leave the seeds' spread on the training set's mean J (a few thousandths).
+#: space it was searched in, the set it is moved on and the step: halved and doubled, a step a
+#: hand-tuner would try (0.3 of a decade on the log-scaled quantities, whose ranges span two to
+#: four decades; half or double a horizon).
 CONTROLLER = "ofmpc-adaptive"
 SPACE = "ofmpc-adaptive"
 SET = "training"

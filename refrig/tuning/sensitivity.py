@@ -137,7 +137,7 @@ def run_sensitivity(params: Mapping, space: str, set_name: str = "training",
 
 def summary(runs: pd.DataFrame, value: str = "J_c2") -> pd.DataFrame:
     """Per point: the mean of ``value`` over each kind of condition and over all (reachable
-    runs), the change of each from the chosen point's, the failed runs and solver failures.
+    runs), the change of each from the chosen point's, and the solver failures.
 
     Raises
     ------
