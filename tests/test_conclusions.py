@@ -6,6 +6,7 @@ must be those of its own summary. A setting a controller was not run in stays em
 """
 
 import math
+import shutil
 
 import numpy as np
 import pandas as pd
@@ -58,6 +59,7 @@ def test_a_setting_not_run_is_empty_and_an_early_end_is_not_below_one(tmp_path, 
     edited.loc[pick, ["J_c2", "J_c1"]] = np.nan
     edited.loc[pick, "ok"] = False
     edited.to_csv(tmp_path / "noise_test_runs.csv", index=False)
+    shutil.copy(noise_mismatch.VALIDATION_CLEAN_FILE, tmp_path)  # the rest of the study
     fewer = headline_table(noise_dir=tmp_path)
     before = table.loc["ofmpc-adaptive", "variants: < 1"]
     was_below = stored.loc[pick, "J_c2"] < 1
@@ -113,6 +115,11 @@ def test_validation_j_tells_a_controller_not_run_from_a_name_it_does_not_know():
         validation_j(("noise", "nmpc-off"))
     with pytest.raises(ValueError, match="source must be"):
         validation_j(("tuning", "validation.csv"))
+    with pytest.raises(ValueError, match="source must be"):
+        validation_j(("noise", "ofmpc-adaptive", "4x"))
+    # the noise study's own clean validation runs are of VALIDATION_CLEAN only
+    with pytest.raises(ValueError, match="no run of 'rmpc tuned'"):
+        validation_j(("noise", "rmpc tuned", "clean"))
     with pytest.raises(ValueError, match="against must be"):
         validation_j(("beyond", "rmpc"), against="c3")
 
@@ -132,9 +139,14 @@ def test_validation_table_covers_the_noise_study_and_leaves_unrun_settings_empty
     # C2 against itself: J = 1 on every schedule, so none below 1
     assert t.loc["c2", "validation clean: median"] == pytest.approx(1.0)
     assert t.loc["c2", "validation clean: < 1"] == 0
-    # nmpc-of: run on neither; ofmpc-adaptive: under noise only
+    # nmpc-of: run on neither; ofmpc-adaptive: clean by the noise study itself
     assert t.loc["nmpc-of"].isna().all()
-    assert math.isnan(t.loc["ofmpc-adaptive", "validation clean: < 1"])
+    clean = noise_mismatch.load_stored()["validation_clean"]
+    own = clean[clean["controller"] == "ofmpc-adaptive"]["J_c2"]
+    assert len(own) == 50
+    assert t.loc["ofmpc-adaptive", "validation clean: median"] == pytest.approx(own.median(),
+                                                                                rel=1e-12)
+    assert t.loc["ofmpc-adaptive", "validation clean: < 1"] == int((own < 1).sum())
     assert t.loc["ofmpc-adaptive", "validation noise: < 1"] >= 0
     with pytest.raises(ValueError, match="not controllers of the noise study"):
         validation_table(["rmpc", "rmpc-tuned"])

@@ -115,3 +115,39 @@ def test_ended_at_reads_the_time_of_the_runs_that_ended_early():
         "PartialRunError: plant left its valid region in the step from t = 13.5 s (...)"]})
     assert nm.ended_at_s(rows).tolist() == [844.0, 13.5]
     assert nm.ended_at_s(rows.iloc[:1]).empty
+
+
+def test_validation_clean_runs_the_test_sets_validation_scenarios_clean():
+    from refrig.benchmark.uncertainty import set_conditions
+
+    clean = nm.validation_clean_conditions()
+    noisy = [c for c in set_conditions("test", kinds=("sensor",)) if c.scenario != "pid2018"]
+    assert len(clean) == 50
+    assert [c.scenario for c in clean] == [c.scenario for c in noisy]
+    assert {c.kind for c in clean} == {"clean"}
+    assert all(c.plant_params is None and c.seed is None for c in clean)
+    # the controllers run there clean are the noise study's and no other study has them clean
+    from refrig.report.conclusions import CLEAN_VALIDATION
+
+    assert set(nm.VALIDATION_CLEAN) <= set(nm.CONTROLLERS)
+    assert all(CLEAN_VALIDATION[lab][0] == "noise" for lab in nm.VALIDATION_CLEAN)
+
+
+def test_stored_clean_validation_runs_are_whole_and_of_the_stored_parameter_files():
+    from refrig.files import file_sha256
+    from refrig.paths import REPO_ROOT
+
+    study = nm.load_stored()
+    clean, meta = study["validation_clean"], study["meta"]
+    assert meta["clean_on_validation"] == list(nm.VALIDATION_CLEAN)
+    for label in nm.VALIDATION_CLEAN:
+        rows = clean[clean["controller"] == label]
+        assert len(rows) == 50 and rows["ok"].all() and (rows["kind"] == "clean").all()
+        assert rows["solver_failures"].fillna(0).sum() == 0
+    # the study is of the parameter files stored beside it (a file edited after the study, even
+    # by its comments, is caught here and asks for `refrig data noise`)
+    for label, (_, path) in nm.CONTROLLERS.items():
+        want = None if path is None else file_sha256(REPO_ROOT / path)
+        assert meta["controllers"][label]["sha256"] == want, label
+    # C2, the reference of J, is 1 on every schedule
+    assert np.allclose(clean[clean["controller"] == "c2"]["J_c2"], 1.0)

@@ -174,7 +174,8 @@ def run_noise(args: argparse.Namespace) -> int:
     summary = noise_mismatch.run_and_store(args.workers, args.controllers, cache_dir,
                                            command=f"refrig data noise {given}".strip())
     print(summary.round(3).to_string())
-    print(f"wrote {noise_mismatch.RUNS_FILE}, {noise_mismatch.MECHANISMS_FILE}, "
+    print(f"wrote {noise_mismatch.RUNS_FILE}, {noise_mismatch.VALIDATION_CLEAN_FILE}, "
+          f"{noise_mismatch.MECHANISMS_FILE}, {noise_mismatch.VARIANTS_FILE}, "
           f"{noise_mismatch.META_FILE}")
     return 0
 

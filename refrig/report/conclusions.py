@@ -30,7 +30,8 @@ from refrig.benchmark.scenario import VALIDATION_SEEDS
 from refrig.paths import BEYOND_RESULTS_DIR, NOISE_RESULTS_DIR, TUNING_RESULTS_DIR
 
 __all__ = ["BOUND_FORMS", "CLEAN_VALIDATION", "HEADLINE", "HEADLINE_COLUMNS", "QUESTIONS",
-           "ValidationJ", "against_bound", "headline_table", "validation_j", "validation_table"]
+           "ValidationJ", "against_bound", "headline_table", "validation_j", "validation_runs",
+           "validation_table"]
 
 #: The study's questions, in the order the closing chapter answers them.
 QUESTIONS = (
@@ -42,7 +43,9 @@ QUESTIONS = (
 
 #: Where each controller of the noise study (its labels) was run clean on the validation
 #: scenarios: ``("tuning", file, params)`` (the tuning study's validation runs of that parameter
-#: set) or ``("beyond", controller)`` (the beyond study's, defaults); None: not run there clean.
+#: set), ``("beyond", controller)`` (the beyond study's, defaults) or ``("noise", label,
+#: "clean")`` (the noise study's own clean runs there,
+#: :data:`refrig.report.noise_mismatch.VALIDATION_CLEAN`); None: not run there clean.
 CLEAN_VALIDATION: dict[str, tuple | None] = {
     "c1": ("beyond", "c1"),
     "c2": ("beyond", "c2"),
@@ -52,7 +55,7 @@ CLEAN_VALIDATION: dict[str, tuple | None] = {
     "rmpc-fci": ("beyond", "rmpc-fci"),
     "ofmpc": ("beyond", "ofmpc"),
     "nmpc-of": None,
-    "ofmpc-adaptive": None,
+    "ofmpc-adaptive": ("noise", "ofmpc-adaptive", "clean"),
 }
 
 #: The headline controllers: ``{label: (label in the noise study, clean validation source)}``
@@ -99,20 +102,20 @@ class ValidationJ(NamedTuple):
     runs: int
 
 
-def validation_j(source: tuple, against: str = "C2", *,
-                 tuning_dir: str | Path = TUNING_RESULTS_DIR,
-                 beyond_dir: str | Path = BEYOND_RESULTS_DIR,
-                 noise_dir: str | Path = NOISE_RESULTS_DIR) -> ValidationJ:
-    """A controller's median J over the validation scenarios and its count below 1, from a
-    stored study (nothing is run).
+def validation_runs(source: tuple, against: str = "C2", *,
+                    tuning_dir: str | Path = TUNING_RESULTS_DIR,
+                    beyond_dir: str | Path = BEYOND_RESULTS_DIR,
+                    noise_dir: str | Path = NOISE_RESULTS_DIR) -> pd.Series:
+    """A controller's J on each validation scenario, from a stored study (nothing is run).
 
     Parameters
     ----------
     source : tuple
         Which stored runs: ``("tuning", file, params)`` (a validation file of the tuning study,
         e.g. ``("tuning", "validation.csv", "paper")``), ``("beyond", controller)`` (the beyond
-        study's runs with a controller's defaults) or ``("noise", controller)`` (the noise
-        study's runs under the sensor noise, its controller labels, e.g. ``"rmpc tuned"``).
+        study's runs with a controller's defaults), ``("noise", controller)`` (the noise
+        study's runs under the sensor noise, its controller labels, e.g. ``"rmpc tuned"``) or
+        ``("noise", controller, "clean")`` (its clean runs of the validation scenarios).
     against : {"C2", "C1"}
         The baseline J is relative to.
     tuning_dir, beyond_dir, noise_dir : str or Path
@@ -120,9 +123,9 @@ def validation_j(source: tuple, against: str = "C2", *,
 
     Returns
     -------
-    ValidationJ
-        ``runs`` is 0 (and ``median`` NaN) for a controller the study ran, but not on the
-        validation scenarios.
+    pandas.Series
+        J (no unit) indexed by scenario name (``seed-1001``, ...); NaN for a run that ended
+        early; empty for a controller the study ran, but not on the validation scenarios.
 
     Raises
     ------
@@ -148,14 +151,47 @@ def validation_j(source: tuple, against: str = "C2", *,
         runs = pd.read_csv(Path(noise_dir) / "noise_test_runs.csv")
         named = runs[runs["controller"] == source[1]]
         rows = named[(named["kind"] == "sensor") & named["scenario"].isin(validation)]
+    elif kind == "noise" and len(source) == 3 and source[2] == "clean":
+        runs = pd.read_csv(Path(noise_dir) / "noise_validation_clean.csv")
+        named = runs[runs["controller"] == source[1]]
+        rows = named[(named["kind"] == "clean") & named["scenario"].isin(validation)]
     else:
-        raise ValueError(f"source must be ('tuning', file, params), ('beyond', controller) or "
-                         f"('noise', controller), not {source!r}")
+        raise ValueError(f"source must be ('tuning', file, params), ('beyond', controller), "
+                         f"('noise', controller) or ('noise', controller, 'clean'), not "
+                         f"{source!r}")
     if named.empty:
-        raise ValueError(f"the stored study has no run of {source[-1]!r} (source {source!r})")
+        what = source[2] if kind == "tuning" else source[1]
+        raise ValueError(f"the stored study has no run of {what!r} (source {source!r})")
+    if rows["scenario"].duplicated().any():
+        raise ValueError(f"the stored study has two runs of one validation scenario (source "
+                         f"{source!r})")
+    return rows.set_index("scenario")[col].astype(float).rename(col)
+
+
+def validation_j(source: tuple, against: str = "C2", **dirs) -> ValidationJ:
+    """A controller's median J over the validation scenarios and its count below 1, from a
+    stored study (nothing is run).
+
+    Parameters
+    ----------
+    source, against, **dirs
+        As for :func:`validation_runs`.
+
+    Returns
+    -------
+    ValidationJ
+        ``runs`` is 0 (and ``median`` NaN) for a controller the study ran, but not on the
+        validation scenarios.
+
+    Raises
+    ------
+    ValueError
+        As :func:`validation_runs`.
+    """
+    j = validation_runs(source, against, **dirs)
     # a controller the study ran, but not on the validation scenarios: runs = 0, median NaN
-    median, below = _median_and_count(rows[col])
-    return ValidationJ(median, int(below) if np.isfinite(below) else 0, len(rows))
+    median, below = _median_and_count(j)
+    return ValidationJ(median, int(below) if np.isfinite(below) else 0, len(j))
 
 
 def validation_table(names: Sequence[str], against: str = "C2", **dirs) -> pd.DataFrame:
@@ -199,10 +235,10 @@ def validation_table(names: Sequence[str], against: str = "C2", **dirs) -> pd.Da
     return pd.DataFrame.from_dict(rows, orient="index")
 
 
-def _clean_validation(source: tuple | None, tuning_dir: Path, beyond_dir: Path) -> tuple[float, float]:
+def _clean_validation(source: tuple | None, **dirs) -> tuple[float, float]:
     if source is None:
         return float("nan"), float("nan")
-    v = validation_j(source, tuning_dir=tuning_dir, beyond_dir=beyond_dir)
+    v = validation_j(source, **dirs)
     return v.median, float(v.below_1)
 
 
@@ -235,7 +271,7 @@ def headline_table(noise_dir: str | Path = NOISE_RESULTS_DIR,
                "pid2018 noise: mean": float(noise["J_c2"].mean()) if len(noise) else np.nan,
                "pid2018 noise vs C1: mean": float(noise["J_c1"].mean()) if len(noise) else np.nan}
         row["validation clean: median"], row["validation clean: < 1"] = _clean_validation(
-            source, tuning_dir, beyond_dir)
+            source, tuning_dir=tuning_dir, beyond_dir=beyond_dir, noise_dir=noise_dir)
         row["validation noise: median"], row["validation noise: < 1"] = (
             _median_and_count(val_noise["J_c2"]) if len(val_noise) else (np.nan, np.nan))
         row["variants: median"], row["variants: < 1"] = _median_and_count(variants["J_c2"])

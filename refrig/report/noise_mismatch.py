@@ -3,18 +3,20 @@ of :mod:`refrig.benchmark.uncertainty`, stored under :data:`refrig.paths.NOISE_R
 re-checked at build time.
 
 Regenerate it (9 controllers on the 61 conditions of ``pid2018``, all but the nonlinear MPC on
-the 50 validation scenarios under noise, and the mechanism comparison, the nonlinear MPC's with
-and without its output biases also on the 50 variants; about 40 minutes, most of it the nonlinear
-MPC; run it in the background)::
+the 50 validation scenarios under noise, the noise-designed controller on them clean, and the
+mechanism comparison, the nonlinear MPC's with and without its output biases also on the 50
+variants; about 40 minutes, most of it the nonlinear MPC; run it in the background)::
 
     refrig data noise --workers 2
 
 which writes ``noise_variants.csv`` (where each test variant starts on ``pid2018``, and the
-segments in which it breaks the margin rule), ``noise_test_runs.csv`` (one row per controller and condition,
-:func:`refrig.benchmark.uncertainty.run_conditions`), ``noise_mechanisms.csv`` (the mechanism
-comparison on ``pid2018`` clean and under the sensor noise at seeds 1-5) and
-``noise_meta.json`` (the command, the controllers and their parameter files with their
-SHA-256). :func:`recheck` re-runs a few stored rows and compares them.
+segments in which it breaks the margin rule), ``noise_test_runs.csv`` (one row per controller
+and condition, :func:`refrig.benchmark.uncertainty.run_conditions`),
+``noise_validation_clean.csv`` (the controllers of :data:`VALIDATION_CLEAN` clean on the 50
+validation scenarios), ``noise_mechanisms.csv`` (the mechanism comparison on ``pid2018``
+clean and under the sensor noise at seeds 1-5) and ``noise_meta.json`` (the command, the
+controllers and their parameter files with their SHA-256). :func:`recheck` re-runs a few stored
+rows and compares them.
 """
 
 from __future__ import annotations
@@ -28,6 +30,8 @@ __all__ = [
     "RECHECK_COLUMNS",
     "RECHECK_RTOL",
     "RUNS_FILE",
+    "VALIDATION_CLEAN",
+    "VALIDATION_CLEAN_FILE",
     "VARIANTS_FILE",
     "VARIANT_MECHANISMS",
     "controller_params",
@@ -40,6 +44,7 @@ __all__ = [
     "plot_j_distributions",
     "recheck",
     "run_and_store",
+    "validation_clean_conditions",
 ]
 
 import json
@@ -80,6 +85,12 @@ CONTROLLERS: dict[str, tuple[str, str | None]] = {
 #: reference, not a contender (its clean validation runs are in the beyond study).
 NO_VALIDATION = ("nmpc-of",)
 
+#: The controllers also run clean on the 50 validation scenarios: those whose clean runs there
+#: no other stored study has (the other controllers' are the tuning and beyond studies',
+#: :data:`refrig.report.conclusions.CLEAN_VALIDATION`). The noise-designed controller's clean
+#: J on ``pid2018`` is one schedule; these runs say whether its clean price is that schedule's.
+VALIDATION_CLEAN = ("ofmpc-adaptive",)
+
 #: What each mechanism buys: ``{label: (controller label of CONTROLLERS, changed options)}``,
 #: run on :func:`mechanism_conditions`. The first group takes one mechanism away from the
 #: noise-designed controller at a time; the second adds them to the tuned RMPC one by one.
@@ -104,6 +115,7 @@ MECHANISMS: dict[str, tuple[str, dict]] = {
 VARIANT_MECHANISMS = ("nmpc-of", "  no output biases (nmpc)")
 
 RUNS_FILE = NOISE_RESULTS_DIR / "noise_test_runs.csv"
+VALIDATION_CLEAN_FILE = NOISE_RESULTS_DIR / "noise_validation_clean.csv"
 MECHANISMS_FILE = NOISE_RESULTS_DIR / "noise_mechanisms.csv"
 META_FILE = NOISE_RESULTS_DIR / "noise_meta.json"
 #: Where the test set's variants start on pid2018 and how many segments break the margin rule
@@ -141,6 +153,14 @@ def mechanism_conditions(variants: bool = False) -> list[Condition]:
     return set_conditions("test", kinds=kinds, validation=False)
 
 
+def validation_clean_conditions() -> list[Condition]:
+    """The 50 validation scenarios, clean, on the nominal plant (the scenarios the test set runs
+    under the sensor noise, :func:`refrig.benchmark.uncertainty.set_conditions`)."""
+    from refrig.benchmark.scenario import validation_scenarios
+
+    return [Condition(str(path)) for path in validation_scenarios()]
+
+
 def _mechanism_entries(labels: Sequence[str] = tuple(MECHANISMS)) -> dict[str, tuple[str, dict]]:
     out = {}
     for label in labels:
@@ -174,6 +194,10 @@ def run_and_store(workers: int = 2, labels: Sequence[str] | None = None, cache_d
                                     if c.scenario != "pid2018"],
                              executor=pool, cache_dir=cache_dir)
         runs = pd.concat([runs, val], ignore_index=True)
+        clean_val = run_conditions({lab: e for lab, e in entries.items()
+                                    if lab in VALIDATION_CLEAN},
+                                   validation_clean_conditions(), executor=pool,
+                                   cache_dir=cache_dir)
         mech = run_conditions(_mechanism_entries(), mechanism_conditions(), executor=pool,
                               cache_dir=cache_dir)
         mech_var = run_conditions(_mechanism_entries(VARIANT_MECHANISMS),
@@ -191,6 +215,7 @@ def run_and_store(workers: int = 2, labels: Sequence[str] | None = None, cache_d
     files = {lab: path for lab, (_, path) in CONTROLLERS.items() if path and lab in labels}
     meta = {"study": "noise-and-mismatch", "command": command or "refrig data noise",
             "not_on_validation": [lab for lab in labels if lab in NO_VALIDATION],
+            "clean_on_validation": [lab for lab in labels if lab in VALIDATION_CLEAN],
             "controllers": {lab: {"name": CONTROLLERS[lab][0], "params": CONTROLLERS[lab][1],
                                   "sha256": (file_sha256(REPO_ROOT / files[lab])
                                              if lab in files else None)}
@@ -201,6 +226,8 @@ def run_and_store(workers: int = 2, labels: Sequence[str] | None = None, cache_d
     folder.mkdir(parents=True, exist_ok=True)
     # every file is written after all the runs, so a failure leaves the stored study whole
     write_text_atomic(runs.to_csv(index=False, float_format="%.10g"), folder / RUNS_FILE.name)
+    write_text_atomic(clean_val.to_csv(index=False, float_format="%.10g"),
+                      folder / VALIDATION_CLEAN_FILE.name)
     write_text_atomic(mech.to_csv(index=False, float_format="%.10g"),
                       folder / MECHANISMS_FILE.name)
     write_text_atomic(variants.to_csv(float_format="%.10g"), folder / VARIANTS_FILE.name)
@@ -209,9 +236,11 @@ def run_and_store(workers: int = 2, labels: Sequence[str] | None = None, cache_d
 
 
 def load_stored(folder: str | Path = NOISE_RESULTS_DIR) -> dict:
-    """The stored study: ``{"runs", "mechanisms", "variants"}`` tables and its ``"meta"``."""
+    """The stored study: ``{"runs", "validation_clean", "mechanisms", "variants"}`` tables and
+    its ``"meta"``."""
     folder = Path(folder)
     return {"runs": pd.read_csv(folder / RUNS_FILE.name),
+            "validation_clean": pd.read_csv(folder / VALIDATION_CLEAN_FILE.name),
             "mechanisms": pd.read_csv(folder / MECHANISMS_FILE.name),
             "variants": pd.read_csv(folder / VARIANTS_FILE.name, index_col=0),
             "meta": json.loads((folder / META_FILE.name).read_text())}
