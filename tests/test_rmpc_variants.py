@@ -56,3 +56,26 @@ def test_settled_condition_removes_an_offset_the_papers_law_keeps():
     offset_settled = np.abs(ys_s[-10:].mean(axis=0) - Y0)
     assert offset_paper.max() > 5e-3
     assert offset_settled.max() < 1e-4
+
+
+def test_the_noise_design_of_rmpc_sci_differs_from_it_by_its_estimator_only():
+    # rmpc-sci-kalman is rmpc-sci with the Kalman filter for its estimator: told to use the
+    # Luenberger observer it runs exactly as rmpc-sci, and with its default it does not
+    from refrig.benchmark.registry import controller_options
+    from refrig.tuning.space import space_dimensions
+
+    model = synthetic_model()
+    plant = LinearModel(model.A, 1.2 * model.B, model.C, model.D, u_op=U0, y_op=Y0)
+    kal = make_controller("rmpc-sci-kalman", model=model)
+    assert kal.name == "rmpc-sci-kalman" and kal.estimator == "kalman"
+    _, u_sci, _ = run_loop(make_controller("rmpc-sci", model=model), plant, 200, _reference)
+    _, u_luen, _ = run_loop(make_controller("rmpc-sci-kalman", model=model,
+                                            estimator="luenberger"), plant, 200, _reference)
+    _, u_kal, _ = run_loop(kal, plant, 200, _reference)
+    np.testing.assert_array_equal(u_luen, u_sci)
+    assert np.max(np.abs(u_kal - u_sci)) > 1e-3
+    # its search space: rmpc-sci's without the observer poles, with the filter's two settings
+    names = {d.name for d in space_dimensions("rmpc-sci-kalman")}
+    assert {"kalman_q", "ci_filter_s", "settle_window", "W_du_1"} <= names
+    assert "pole_scale" not in names
+    assert controller_options("rmpc-sci-kalman").defaults()["estimator"] == "kalman"

@@ -26,6 +26,7 @@ from refrig.control.options import (
     OFMPC_OPTIONS,
     RMPC_FCI_OPTIONS,
     RMPC_OPTIONS,
+    RMPC_SCI_KALMAN_OPTIONS,
     RMPC_SCI_OPTIONS,
     Options,
 )
@@ -72,6 +73,8 @@ _REGISTRY: dict[str, ControllerEntry] = {
     "ofmpc-adaptive": ControllerEntry("refrig.control.ofmpc:make_ofmpc_adaptive",
                                       OFMPC_ADAPTIVE_OPTIONS),
     "rmpc-sci": ControllerEntry("refrig.control.rmpc_variants:make_rmpc_sci", RMPC_SCI_OPTIONS),
+    "rmpc-sci-kalman": ControllerEntry("refrig.control.rmpc_variants:make_rmpc_sci_kalman",
+                                       RMPC_SCI_KALMAN_OPTIONS),
     "rmpc-fci": ControllerEntry("refrig.control.rmpc_variants:make_rmpc_fci", RMPC_FCI_OPTIONS),
     "nmpc": ControllerEntry("refrig.control.nmpc:make_nmpc", NMPC_OPTIONS),
     "nmpc-of": ControllerEntry("refrig.control.nmpc:make_nmpc_offset_free", NMPC_OF_OPTIONS),

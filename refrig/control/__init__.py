@@ -6,7 +6,7 @@ Modules: :mod:`~refrig.control.protocol` (what a controller is), :mod:`~refrig.c
 the observer's place), :mod:`~refrig.control.conditional_integral`,
 :mod:`~refrig.control.integrals` (generalized conditional integrals), :mod:`~refrig.control.ocp`
 (optimal-control problems and their solvers), :mod:`~refrig.control.rmpc` (the paper's RMPC),
-:mod:`~refrig.control.rmpc_variants` (``rmpc-sci``, ``rmpc-fci``), :mod:`~refrig.control.ofmpc`
+:mod:`~refrig.control.rmpc_variants` (``rmpc-sci``, ``rmpc-sci-kalman``, ``rmpc-fci``), :mod:`~refrig.control.ofmpc`
 (offset-free MPC, and ``ofmpc-adaptive``), :mod:`~refrig.control.noise_scale` (an online
 estimate of the measurement noise), :mod:`~refrig.control.nmpc` (nonlinear MPC), :mod:`~refrig.control._common`
 (what the MPCs share), :mod:`~refrig.control.options` (each controller option declared once),
@@ -30,7 +30,8 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "van_loan": ("VAN_LOAN_MAX_RHO_H", "van_loan_gramian"),
     "_common": ("StepRecord", "load_default_model"),
     "rmpc": ("RMPC", "make_rmpc"),
-    "rmpc_variants": ("RMPCGeneralizedCI", "make_rmpc_sci", "make_rmpc_fci"),
+    "rmpc_variants": ("RMPCGeneralizedCI", "make_rmpc_sci", "make_rmpc_sci_kalman",
+                      "make_rmpc_fci"),
     "ofmpc": ("OffsetFreeMPC", "make_ofmpc", "make_ofmpc_adaptive"),
     "noise_scale": ("MAD_TO_SIGMA", "NoiseScaleEstimator"),
     "nmpc": ("NonlinearMPC", "make_nmpc", "make_nmpc_offset_free"),

@@ -43,6 +43,7 @@ __all__ = [
     "OFMPC_OPTIONS",
     "RMPC_FCI_OPTIONS",
     "RMPC_OPTIONS",
+    "RMPC_SCI_KALMAN_OPTIONS",
     "RMPC_SCI_OPTIONS",
     "SCI_TOL_RATIO",
     "Option",
@@ -471,6 +472,21 @@ RMPC_SCI_OPTIONS = Options(
            doc=f"largest range of a settled error; None: {SCI_TOL_RATIO:g} e_th",
            search=Search(0.05, 2.0, log=True, form="relative", of="e_th",
                          start=SCI_TOL_RATIO, meanings=("settle_tol = ratio x e_th",))),
+)
+
+#: Options of ``rmpc-sci-kalman``: ``rmpc-sci`` designed for a bench's noise, the rmpc family's
+#: counterpart of ``ofmpc-adaptive``. Its estimator is the steady-state Kalman filter
+#: (:mod:`refrig.control.kalman`) for the sensor classes' σ, and besides ``rmpc-sci``'s options
+#: its process noise ``kalman_q`` and the time constant of the filter on the error its condition
+#: reads, ``ci_filter_s``, are searched (``refrig tune --controller rmpc-sci-kalman``). The
+#: observer poles are neither used nor searched.
+RMPC_SCI_KALMAN_OPTIONS = Options(
+    RMPC_SCI_OPTIONS,
+    replace(RMPC_SCI_OPTIONS["estimator"], default="kalman",
+            doc="state estimator: the steady-state Kalman filter (default) or the paper's "
+                "Luenberger observer"),
+    _unsearched("observer_poles", doc="eigenvalues of a Luenberger observer's A - G C "
+                                      "(estimator = 'luenberger' only); the paper's"),
 )
 
 #: Options of ``rmpc-fci``: ``rmpc``'s (not searched: no search space has them) and the order of

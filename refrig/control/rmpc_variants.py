@@ -16,6 +16,11 @@ the identified model, the Luenberger observer, the QP, the bounds, Ts). Two regi
     stored in ``data/results/beyond/beyond_sci_candidates.csv`` by ``refrig data beyond
     --sci-candidates``). The validation scenarios were not looked at. ``settle_tol = 0`` is
     the paper's law.
+``rmpc-sci-kalman`` (settled conditional integral, designed for noise)
+    ``rmpc-sci`` with the steady-state Kalman filter of :mod:`refrig.control.kalman` for the
+    sensor classes' σ as its estimator; its condition reads a filtered error when
+    ``ci_filter_s > 0``. Its defaults are ``rmpc-sci``'s otherwise; its process noise and
+    filter are searched with the rest (:data:`~refrig.control.options.RMPC_SCI_KALMAN_OPTIONS`).
 ``rmpc-fci`` (fractional conditional integral)
     The paper's condition with the Grünwald-Letnikov sum of order ``alpha`` (default 0.5, the
     middle of the range; the chapter "Beyond the paper" sweeps it) over the whole run
@@ -29,10 +34,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from refrig.control.integrals import GeneralizedConditionalIntegral
-from refrig.control.options import RMPC_FCI_OPTIONS, RMPC_SCI_OPTIONS, SCI_TOL_RATIO
+from refrig.control.options import (
+    RMPC_FCI_OPTIONS,
+    RMPC_SCI_KALMAN_OPTIONS,
+    RMPC_SCI_OPTIONS,
+    SCI_TOL_RATIO,
+)
 from refrig.control.rmpc import RMPC
 
-__all__ = ["RMPCGeneralizedCI", "make_rmpc_fci", "make_rmpc_sci"]
+__all__ = ["RMPCGeneralizedCI", "make_rmpc_fci", "make_rmpc_sci", "make_rmpc_sci_kalman"]
 
 
 @dataclass
@@ -81,6 +91,14 @@ def make_rmpc_sci(**kwargs) -> RMPCGeneralizedCI:
     kwargs.setdefault("settle_tol", tuple(SCI_TOL_RATIO * e_th))
     kwargs.setdefault("name", "rmpc-sci")
     return RMPCGeneralizedCI(**kwargs)
+
+
+def make_rmpc_sci_kalman(**kwargs) -> RMPCGeneralizedCI:
+    """``rmpc-sci-kalman``: ``rmpc-sci`` (:func:`make_rmpc_sci`) whose estimator is the
+    steady-state Kalman filter unless ``estimator`` says otherwise."""
+    kwargs.setdefault("estimator", RMPC_SCI_KALMAN_OPTIONS["estimator"].default)
+    kwargs.setdefault("name", "rmpc-sci-kalman")
+    return make_rmpc_sci(**kwargs)
 
 
 def make_rmpc_fci(**kwargs) -> RMPCGeneralizedCI:
