@@ -12,7 +12,8 @@ STAMP := $(VENV)/.refrig-installed
 NBVAL_DIR := .nbval
 
 .PHONY: book test test-newest lint venv clean data data-properties data-baselines data-model data-variants data-scenarios \
-	tuning-data tuning-data-13 tuning-validate data-beyond data-c1-rules data-peers noise-tuning data-noise \
+	tuning-data tuning-data-13 tuning-validate data-beyond data-c1-rules data-peers noise-tuning \
+	noise-tuning-kalman data-noise \
 	data-noise-sensitivity data-final
 
 venv: $(STAMP)
@@ -204,6 +205,15 @@ noise-tuning: data
 	rm -f $(NOISE)/ofmpc-adaptive_study.journal
 	$(BIN)/refrig tune --controller ofmpc-adaptive --space ofmpc-adaptive --trials 100 --workers 2 --seed 0 --scenario $(TRAINING)/seed-2001.toml --scenario $(TRAINING)/seed-2002.toml --scenario $(TRAINING)/seed-2003.toml --scenario $(TRAINING)/seed-2004.toml --noise sensor --noise-seeds 5001,5002 --plant-params $(PLANTS)/variant-0101.toml --plant-params $(PLANTS)/variant-0102.toml --storage $(NOISE)/ofmpc-adaptive_study.journal --out $(NOISE)/ofmpc-adaptive_search.toml --trials-csv $(NOISE)/ofmpc-adaptive_trials.csv
 	$(BIN)/refrig tune-select --controller ofmpc-adaptive --space ofmpc-adaptive --trials-csv $(NOISE)/ofmpc-adaptive_trials.csv --top 5 --workers 2 --table $(NOISE)/ofmpc-adaptive_selection.csv --out $(NOISE)/ofmpc-adaptive_best.toml
+
+# The rmpc family's design for noise (rmpc-sci-kalman: rmpc-sci with a Kalman filter and a
+# filtered condition) searched as ofmpc-adaptive is, on the same training set, and its five best
+# compared on the selection set; about 25 min. Twice ofmpc-adaptive's trials: its space has 13
+# dimensions to ofmpc-adaptive's 8, and a first search of 100 found its best at the last trial.
+noise-tuning-kalman: data
+	rm -f $(NOISE)/rmpc-sci-kalman_study.journal
+	$(BIN)/refrig tune --controller rmpc-sci-kalman --space rmpc-sci-kalman --trials 200 --workers 2 --seed 0 --scenario $(TRAINING)/seed-2001.toml --scenario $(TRAINING)/seed-2002.toml --scenario $(TRAINING)/seed-2003.toml --scenario $(TRAINING)/seed-2004.toml --noise sensor --noise-seeds 5001,5002 --plant-params $(PLANTS)/variant-0101.toml --plant-params $(PLANTS)/variant-0102.toml --storage $(NOISE)/rmpc-sci-kalman_study.journal --out $(NOISE)/rmpc-sci-kalman_search.toml --trials-csv $(NOISE)/rmpc-sci-kalman_trials.csv
+	$(BIN)/refrig tune-select --controller rmpc-sci-kalman --space rmpc-sci-kalman --trials-csv $(NOISE)/rmpc-sci-kalman_trials.csv --top 5 --workers 2 --table $(NOISE)/rmpc-sci-kalman_selection.csv --out $(NOISE)/rmpc-sci-kalman_best.toml
 
 data-noise: data
 	$(BIN)/refrig data noise --workers 2

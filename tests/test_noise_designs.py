@@ -1,0 +1,65 @@
+"""The two designs for noise side by side (refrig.report.noise_designs): the table is the stored
+searches' and selections', a chosen trial that is not the selection's is refused, and a search's
+best trial re-run on a training condition gives its stored J (and a changed J is caught)."""
+
+from __future__ import annotations
+
+import shutil
+
+import pandas as pd
+import pytest
+
+from refrig.control.parameters import read_provenance
+from refrig.report import noise_designs as nd
+
+
+def test_design_table_is_the_stored_searches_and_selections():
+    table = nd.design_table()
+    assert list(table.index) == list(nd.DESIGNS)
+    for controller in nd.DESIGNS:
+        files = nd.design_files(controller)
+        best, search = read_provenance(files["best"]), read_provenance(files["search"])
+        row = table.loc[controller]
+        assert row["chosen trial"] == int(best["trial"])
+        assert row["selection: mean"] == pytest.approx(best["selection_mean_J_c2"], rel=1e-9)
+        assert row["selection: worst"] == pytest.approx(best["selection_max_J_c2"], rel=1e-9)
+        assert row["training: best J"] == search["J_c2"] and row["trials"] == search["trials"]
+        # the per-kind means average to the mean when every kind has as many conditions
+        kinds = row[["selection: clean", "selection: noise", "selection: variants"]]
+        assert kinds.min() <= row["selection: mean"] <= kinds.max()
+
+
+def test_a_chosen_trial_that_is_not_the_selections_is_refused(tmp_path):
+    for controller in nd.DESIGNS:
+        for path in nd.design_files(controller).values():
+            shutil.copy(path, tmp_path)
+    files = nd.design_files("rmpc-sci-kalman", tmp_path)
+    sel = pd.read_csv(files["selection"])
+    chosen = int(read_provenance(files["best"])["trial"])
+    other = sel.index[sel["trial"] != chosen][0]
+    sel.loc[other, "mean_J_c2"] = sel["mean_J_c2"].min() / 2
+    sel.to_csv(files["selection"], index=False)
+    with pytest.raises(ValueError, match=f"trial {chosen} is not the one"):
+        nd.design_table(tmp_path)
+
+
+def test_unknown_design_and_condition_are_refused():
+    with pytest.raises(ValueError, match="is not a design for noise .designs: ofmpc-adaptive"):
+        nd.design_files("rmpc-sci")
+    with pytest.raises(ValueError, match=r"index = 99: must be an integer in \[0, 19\]"):
+        nd.recheck_training("ofmpc-adaptive", 99)
+
+
+def test_recheck_training_reproduces_the_stored_J_and_catches_a_change(tmp_path):
+    check = nd.recheck_training("rmpc-sci-kalman", 0)
+    assert check["agree"], check
+    # the same search file with its first stored J changed by one part in a thousand
+    for controller in nd.DESIGNS:
+        for path in nd.design_files(controller).values():
+            shutil.copy(path, tmp_path)
+    path = nd.design_files("rmpc-sci-kalman", tmp_path)["search"]
+    stored = read_provenance(path)["per_condition"][0]["J_c2"]
+    text = path.read_text()
+    assert text.count(f"J_c2 = {stored!r}") == 1
+    path.write_text(text.replace(f"J_c2 = {stored!r}", f"J_c2 = {stored * 1.001!r}"))
+    assert not nd.recheck_training("rmpc-sci-kalman", 0, folder=tmp_path)["agree"]
