@@ -1,7 +1,8 @@
 """What the stored studies of run conditions share (:mod:`~refrig.report.final_test`,
 :mod:`~refrig.report.baseline_rules`, :mod:`~refrig.report.noise_sensitivity`): the runs on a
 process pool, then the runs' table and the metadata written atomically, both after all the runs,
-and read back."""
+and read back; and one stored run made again, to re-check it (also
+:mod:`~refrig.report.noise_mismatch`, :mod:`~refrig.report.noise_designs`)."""
 
 from __future__ import annotations
 
@@ -46,6 +47,15 @@ def store(runs: pd.DataFrame, meta: dict, folder: str | Path, runs_name: str,
     folder.mkdir(parents=True, exist_ok=True)
     write_text_atomic(runs.to_csv(index=False, float_format="%.10g"), folder / runs_name)
     write_text_atomic(json.dumps(meta, indent=2) + "\n", folder / meta_name)
+
+
+def rerun(label: str, entry: tuple[str, Mapping], condition) -> pd.Series:
+    """The fresh row of ``label`` (a controller ``entry``, ``(name, params)``) run on one
+    condition of :mod:`refrig.benchmark.uncertainty` (C1 and C2 with it, for its J)."""
+    from refrig.benchmark.uncertainty import run_conditions
+
+    table = run_conditions({label: entry}, [condition], progress=False)
+    return table[table["controller"] == label].iloc[0]
 
 
 def load(folder: str | Path, runs_name: str, meta_name: str) -> tuple[pd.DataFrame, dict]:

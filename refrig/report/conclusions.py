@@ -147,14 +147,15 @@ def validation_runs(source: tuple, against: str = "C2", *,
         named = runs[runs["controller"] == source[1]]
         rows = named[named["scenario"].isin(validation)]
         rows = rows.rename(columns={"J_vs_C2": "J_c2", "J_vs_C1": "J_c1"})
-    elif kind == "noise" and len(source) == 2:
-        runs = pd.read_csv(Path(noise_dir) / "noise_test_runs.csv")
+    elif kind == "noise" and (len(source) == 2 or tuple(source[2:]) == ("clean",)):
+        from refrig.report.noise_mismatch import RUNS_FILE, VALIDATION_CLEAN_FILE
+
+        # under noise: the test set's runs; clean: the study's own clean validation runs
+        setting, file = ("sensor", RUNS_FILE) if len(source) == 2 else ("clean",
+                                                                         VALIDATION_CLEAN_FILE)
+        runs = pd.read_csv(Path(noise_dir) / file.name)
         named = runs[runs["controller"] == source[1]]
-        rows = named[(named["kind"] == "sensor") & named["scenario"].isin(validation)]
-    elif kind == "noise" and len(source) == 3 and source[2] == "clean":
-        runs = pd.read_csv(Path(noise_dir) / "noise_validation_clean.csv")
-        named = runs[runs["controller"] == source[1]]
-        rows = named[(named["kind"] == "clean") & named["scenario"].isin(validation)]
+        rows = named[(named["kind"] == setting) & named["scenario"].isin(validation)]
     else:
         raise ValueError(f"source must be ('tuning', file, params), ('beyond', controller), "
                          f"('noise', controller) or ('noise', controller, 'clean'), not "

@@ -91,7 +91,7 @@ def recheck(stored: pd.DataFrame, scenario: str, labels: Sequence[str],
         One row per stored row: controller, kind, stored and fresh ``J_c2`` and ``J_c1``, and
         whether both agree to ``rtol``.
     """
-    from refrig.benchmark.uncertainty import condition_of_row, run_conditions
+    from refrig.benchmark.uncertainty import condition_of_row
     from refrig.report.noise_mismatch import controller_params
 
     rows = []
@@ -101,8 +101,7 @@ def recheck(stored: pd.DataFrame, scenario: str, labels: Sequence[str],
     for _, row in pick.iterrows():
         cond = condition_of_row(row.to_dict())
         label = row["controller"]
-        fresh = run_conditions({label: controller_params(label)}, [cond], progress=False)
-        fresh = fresh[fresh["controller"] == label].iloc[0]
+        fresh = _stored.rerun(label, controller_params(label), cond)
         agree = all(np.isclose(float(row[c]), float(fresh[c]), rtol=rtol, atol=1e-12)
                     for c in ("J_c2", "J_c1"))
         rows.append({"controller": label, "kind": row["kind"], "stored J_c2": row["J_c2"],

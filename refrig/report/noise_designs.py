@@ -20,14 +20,13 @@ from pathlib import Path
 
 import pandas as pd
 
-from refrig.paths import NOISE_RESULTS_DIR
+from refrig.paths import NOISE_RESULTS_DIR, REPO_ROOT
+from refrig.report import _stored
 
-#: The designs for noise: ``{registered controller: what it is}``; each was searched in its own
-#: space (the controller's name) and has its files under :data:`refrig.paths.NOISE_RESULTS_DIR`.
-DESIGNS: dict[str, str] = {
-    "ofmpc-adaptive": "offset-free MPC, adaptive Kalman filter, move weight",
-    "rmpc-sci-kalman": "paper's RMPC, settled CI on a filtered error, Kalman filter, move weight",
-}
+#: The designs for noise, as registered controllers (see the module's description); each was
+#: searched in its own space (the controller's name) and has its files under
+#: :data:`refrig.paths.NOISE_RESULTS_DIR`.
+DESIGNS: tuple[str, ...] = ("ofmpc-adaptive", "rmpc-sci-kalman")
 
 #: Relative tolerance of :func:`recheck_training`: the runs are deterministic, and the stored J
 #: is written with every digit, so a re-run agrees to rounding.
@@ -120,9 +119,8 @@ def recheck_training(controller: str, index: int = 0,
         If ``index`` is not an entry of the list.
     """
     from refrig.benchmark.registry import controller_options
-    from refrig.benchmark.uncertainty import Condition, run_conditions
+    from refrig.benchmark.uncertainty import Condition
     from refrig.control.parameters import read_params, read_provenance
-    from refrig.paths import REPO_ROOT
 
     path = design_files(controller, folder)["search"]
     prov = read_provenance(path)
@@ -137,8 +135,7 @@ def recheck_training(controller: str, index: int = 0,
                      tuple(prov["noise"]) if seed is not None else None, seed,
                      str(REPO_ROOT / plant) if plant is not None else None)
     params = read_params(path, controller, controller_options(controller))
-    table = run_conditions({controller: (controller, params)}, [cond], progress=False)
-    fresh = float(table[table["controller"] == controller]["J_c2"].iloc[0])
+    fresh = float(_stored.rerun(controller, (controller, params), cond)["J_c2"])
     stored = float(entry["J_c2"])
     return {"condition": entry, "stored": stored, "fresh": fresh,
             "agree": math.isclose(stored, fresh, rel_tol=RECHECK_RTOL, abs_tol=1e-12)}

@@ -62,6 +62,7 @@ from refrig.benchmark.uncertainty import (
     summarize,
 )
 from refrig.paths import NOISE_RESULTS_DIR, REPO_ROOT, TUNING_RESULTS_DIR
+from refrig.report import _stored
 
 #: The controllers of the study, in table order: ``{label: (registered name, parameter file
 #: relative to the repository or None for the defaults)}``.
@@ -275,8 +276,7 @@ def recheck(stored: pd.DataFrame, picks: Sequence[tuple[str, int]],
         entry = ((controllers or {}).get(label)
                  or (_mechanism_entries()[label] if label in MECHANISMS
                      else controller_params(label)))
-        fresh = run_conditions({label: entry}, [cond], progress=False)
-        fresh = fresh[fresh["controller"] == label].iloc[0]
+        fresh = _stored.rerun(label, entry, cond)
         for col in RECHECK_COLUMNS:
             a, b = float(row[col]), float(fresh[col])
             same = (np.isnan(a) and np.isnan(b)) or bool(

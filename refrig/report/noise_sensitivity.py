@@ -87,7 +87,7 @@ def recheck(stored: pd.DataFrame, point: str, row: int = 0, rtol: float = 1e-6) 
         The condition's label, the stored and fresh ``J_c2``, and whether they agree to
         ``rtol`` (the runs are deterministic; the stored numbers have ten digits).
     """
-    from refrig.benchmark.uncertainty import condition_of_row, run_conditions
+    from refrig.benchmark.uncertainty import condition_of_row
     from refrig.report.noise_mismatch import controller_params
     from refrig.tuning.sensitivity import perturbations
     from refrig.tuning.space import space_controller
@@ -104,9 +104,7 @@ def recheck(stored: pd.DataFrame, point: str, row: int = 0, rtol: float = 1e-6) 
         raise ValueError(f"{point!r} is not a point of the study as it is now "
                          f"({', '.join(moved)})")
     cond = condition_of_row(stored_row.to_dict())
-    fresh = run_conditions({point: (space_controller(SPACE), moved[point])}, [cond],
-                           progress=False)
-    fresh = float(fresh.loc[fresh["controller"] == point, "J_c2"].iloc[0])
+    fresh = float(_stored.rerun(point, (space_controller(SPACE), moved[point]), cond)["J_c2"])
     return {"condition": cond.label, "stored J_c2": float(stored_row["J_c2"]),
             "fresh J_c2": fresh,
             "agree": bool(np.isclose(fresh, float(stored_row["J_c2"]), rtol=rtol, atol=0))}
