@@ -148,12 +148,12 @@ def validation_runs(source: tuple, against: str = "C2", *,
         rows = named[named["scenario"].isin(validation)]
         rows = rows.rename(columns={"J_vs_C2": "J_c2", "J_vs_C1": "J_c1"})
     elif kind == "noise" and (len(source) == 2 or tuple(source[2:]) == ("clean",)):
-        from refrig.report.noise_mismatch import RUNS_FILE, VALIDATION_CLEAN_FILE
-
-        # under noise: the test set's runs; clean: the study's own clean validation runs
-        setting, file = ("sensor", RUNS_FILE) if len(source) == 2 else ("clean",
-                                                                         VALIDATION_CLEAN_FILE)
-        runs = pd.read_csv(Path(noise_dir) / file.name)
+        # under noise: the test set's runs; clean: the study's own clean validation runs (the
+        # names of noise_mismatch.RUNS_FILE and VALIDATION_CLEAN_FILE, spelled here so that
+        # reading a table does not import the study's runner)
+        setting, name = (("sensor", "noise_test_runs.csv") if len(source) == 2
+                         else ("clean", "noise_validation_clean.csv"))
+        runs = pd.read_csv(Path(noise_dir) / name)
         named = runs[runs["controller"] == source[1]]
         rows = named[(named["kind"] == setting) & named["scenario"].isin(validation)]
     else:
