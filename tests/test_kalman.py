@@ -335,3 +335,89 @@ def test_the_input_shaped_filter_tends_to_the_zeros_and_the_modal_one_moves_the_
         assert rho_input.max() > 0.97
         if q >= 1e-3:  # the modal filter's slowest mode: a time constant below 4.5 s
             assert rho_modal.max() < 0.8
+
+
+# --- the adaptive filter --------------------------------------------------------------------
+
+def _adaptive(model, window=20, floor=(1e-3, 1e-3), q=1e-3):
+    from refrig.control.kalman import AdaptiveKalmanFilter
+
+    return AdaptiveKalmanFilter(model, q=q, sigma_y_floor=floor, window=window)
+
+
+def _feed(est, ys, u):
+    out = []
+    for y in ys:
+        out.append(est.update(y).copy())
+        est.hold(u)
+    return np.array(out)
+
+
+def test_adaptive_filter_is_the_design_filter_until_its_window_is_full():
+    model = synthetic_model()
+    rng = np.random.default_rng(3)
+    ys = model.y_op + rng.normal(0.0, 0.05, size=(21, 2))  # 21 samples: 19 second differences
+    fixed = SteadyStateKalmanFilter(model, q=1e-3)
+    fixed.reset(u0=model.u_op)
+    ada = _adaptive(model, window=20)
+    ada.reset(u0=model.u_op)
+    np.testing.assert_array_equal(_feed(ada, ys, model.u_op), _feed(fixed, ys, model.u_op))
+    assert ada.sigma_hat is None and ada.active is ada.design
+
+
+def test_adaptive_filter_takes_the_floor_without_noise_and_the_noise_with_it():
+    model = synthetic_model()
+    ada = _adaptive(model, window=60, floor=(1e-3, 1e-3))
+    ada.reset(u0=model.u_op)
+    _feed(ada, [model.y_op] * 80, model.u_op)
+    # no noise measured: the filter of the floor, rounded to a quarter octave (2^-10 = 0.00098)
+    np.testing.assert_allclose(ada.sigma_hat, [2.0 ** -10] * 2)
+    floor_kf = SteadyStateKalmanFilter(model, q=1e-3, sigma_y=ada.sigma_hat)
+    np.testing.assert_allclose(ada.Phi, floor_kf.Phi, rtol=1e-12, atol=1e-14)
+    # white noise of the sensor classes: its σ, within the estimate's spread (18 % for 60 second
+    # differences, tests/test_noise_scale.py) and the quarter-octave rounding (9 %)
+    ada = _adaptive(model, window=2000)
+    ada.reset(u0=model.u_op)
+    rng = np.random.default_rng(5)
+    ys = model.y_op + rng.normal(0.0, 1.0, size=(2100, 2)) * np.asarray(SENSOR_SIGMA)
+    _feed(ada, ys, model.u_op)
+    np.testing.assert_allclose(ada.sigma_hat, SENSOR_SIGMA, rtol=0.15)
+    # the switch keeps one filter per rounded σ, each the steady-state filter of that σ
+    assert all(np.allclose(kf.R, np.diag(kf.sigma_y ** 2)) for kf in ada._filters.values())
+    # after a reset it starts from the design again
+    ada.reset(u0=model.u_op)
+    assert ada.sigma_hat is None and ada.active is ada.design
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"sigma_y_floor": (0.0, 0.01)}, "sigma_y_floor"),
+    ({"sigma_y_floor": (0.01,)}, "sigma_y_floor"),
+    ({"window": 3}, "window must be an integer number of samples >= 5"),
+    ({"q": -1.0}, "q = -1.0"),
+])
+def test_adaptive_filter_bad_settings(kw, match):
+    from refrig.control.kalman import AdaptiveKalmanFilter
+
+    args = {"q": 1e-3, "sigma_y_floor": (0.01, 0.01), "window": 60, **kw}
+    with pytest.raises(ValueError, match=match):
+        AdaptiveKalmanFilter(synthetic_model(), **args)
+
+
+def test_rmpc_uses_the_adaptive_filter_when_told_to():
+    from refrig.benchmark.registry import controller_options, make_controller
+    from refrig.control.kalman import AdaptiveKalmanFilter
+    from refrig.tuning.space import space_dimensions
+
+    model = synthetic_model()
+    assert isinstance(RMPC(model=model, estimator="kalman").observer, SteadyStateKalmanFilter)
+    ada = RMPC(model=model, estimator="kalman", kalman_noise_window=30,
+               kalman_sigma_floor=(0.002, 0.003))
+    assert isinstance(ada.observer, AdaptiveKalmanFilter)
+    np.testing.assert_array_equal(ada.observer.sigma_y_floor, [0.002, 0.003])
+    # the window is an estimator's setting: the Luenberger observer ignores it
+    assert isinstance(RMPC(model=model, kalman_noise_window=30).observer, LuenbergerObserver)
+    reg = make_controller("rmpc-sci-adaptive", model=model)
+    assert reg.name == "rmpc-sci-adaptive" and isinstance(reg.observer, AdaptiveKalmanFilter)
+    assert controller_options("rmpc-sci-adaptive").defaults()["kalman_noise_window"] == 60
+    names = {d.name for d in space_dimensions("rmpc-sci-adaptive")}
+    assert names == {d.name for d in space_dimensions("rmpc-sci-kalman")} | {"floor_scale"}

@@ -138,7 +138,7 @@ def test_trial_seeds_differ_per_trial_and_repeat():
     ({"sampler": "cmaes", "batch_size": 3}, "CMA-ES needs a batch"),
     ({"controller": "c2"},
          ("no search space .controllers with one: ofmpc-adaptive, rmpc, rmpc-sci, "
-          "rmpc-sci-kalman")),
+          "rmpc-sci-adaptive, rmpc-sci-kalman")),
     ({"aggregate": "median"}, "--aggregate must be one of"),
     ({"space": "rmpc-sci"}, "not a search space of rmpc .those that are: rmpc, rmpc-moves"),
     ({"scenarios": ()}, "at least one training scenario"),

@@ -6,7 +6,7 @@ Modules: :mod:`~refrig.control.protocol` (what a controller is), :mod:`~refrig.c
 the observer's place), :mod:`~refrig.control.conditional_integral`,
 :mod:`~refrig.control.integrals` (generalized conditional integrals), :mod:`~refrig.control.ocp`
 (optimal-control problems and their solvers), :mod:`~refrig.control.rmpc` (the paper's RMPC),
-:mod:`~refrig.control.rmpc_variants` (``rmpc-sci``, ``rmpc-sci-kalman``, ``rmpc-fci``), :mod:`~refrig.control.ofmpc`
+:mod:`~refrig.control.rmpc_variants` (``rmpc-sci``, ``rmpc-sci-kalman``, ``rmpc-sci-adaptive``, ``rmpc-fci``), :mod:`~refrig.control.ofmpc`
 (offset-free MPC, and ``ofmpc-adaptive``), :mod:`~refrig.control.noise_scale` (an online
 estimate of the measurement noise), :mod:`~refrig.control.nmpc` (nonlinear MPC), :mod:`~refrig.control._common`
 (what the MPCs share), :mod:`~refrig.control.options` (each controller option declared once),
@@ -22,8 +22,8 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "lti": ("LinearModel", "zoh_discretize"),
     "pid": ("PIDGains", "PIDLoop", "DecentralizedPID", "MultivariablePID", "simc_pi", "simc_pid"),
     "observer": ("DISCRETIZATIONS", "LinearEstimator", "LuenbergerObserver", "observer_gain"),
-    "kalman": ("KALMAN_FORMS", "NOISE_SHAPES", "SteadyStateKalmanFilter", "kalman_form",
-               "noise_input"),
+    "kalman": ("AdaptiveKalmanFilter", "KALMAN_FORMS", "NOISE_SHAPES", "SteadyStateKalmanFilter",
+               "kalman_form", "noise_input"),
     "conditional_integral": ("ConditionalIntegral",),
     "ocp": ("LinearQuadraticOCP", "MultipleShootingSolver", "CondensedQP", "condense",
             "solve_nlp"),
@@ -31,7 +31,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "_common": ("StepRecord", "load_default_model"),
     "rmpc": ("RMPC", "make_rmpc"),
     "rmpc_variants": ("RMPCGeneralizedCI", "make_rmpc_sci", "make_rmpc_sci_kalman",
-                      "make_rmpc_fci"),
+                      "make_rmpc_sci_adaptive", "make_rmpc_fci"),
     "ofmpc": ("OffsetFreeMPC", "make_ofmpc", "make_ofmpc_adaptive"),
     "noise_scale": ("MAD_TO_SIGMA", "NoiseScaleEstimator"),
     "nmpc": ("NonlinearMPC", "make_nmpc", "make_nmpc_offset_free"),

@@ -70,8 +70,8 @@ from refrig.control.observer import LinearEstimator
 from refrig.plant.sensors import SENSOR_SIGMA
 from refrig.plant.signals import U_MAX, U_MIN
 
-__all__ = ["KALMAN_FORMS", "NOISE_SHAPES", "SteadyStateKalmanFilter", "kalman_form",
-           "noise_input"]
+__all__ = ["KALMAN_FORMS", "NOISE_SHAPES", "AdaptiveKalmanFilter", "SteadyStateKalmanFilter",
+           "kalman_form", "noise_input"]
 
 #: The forms of the filter (see the module docstring).
 KALMAN_FORMS = ("current", "predictor")
@@ -221,3 +221,90 @@ class SteadyStateKalmanFilter(LinearEstimator):
         if self.form == "current":
             return (np.eye(self.model.n_states) - self.M @ self.model.C) @ self.P
         return self.P
+
+
+class AdaptiveKalmanFilter(LinearEstimator):
+    """A steady-state Kalman filter whose measurement noise σ follows the noise it measures.
+
+    The filter of :class:`SteadyStateKalmanFilter` for a σ estimated online from the
+    measurements (:class:`refrig.control.noise_scale.NoiseScaleEstimator`, the last ``window``
+    second differences), bounded below by ``sigma_y_floor`` and rounded to a quarter octave
+    (factors of 2^(1/4)): the rule of ``ofmpc-adaptive``'s filter
+    (:mod:`refrig.control.ofmpc`), here for the RMPC's state estimate. Until the window is full
+    the filter is the design ``sigma_y``'s. Each rounded σ's filter is solved once and kept;
+    a switch changes the gain and keeps the estimate (the usual suboptimal adaptive filter).
+
+    Parameters
+    ----------
+    model, q, sigma_y, Ts_s, form, shape, input_scale
+        As for :class:`SteadyStateKalmanFilter`; ``sigma_y`` is the design the filter starts
+        from (°C, K).
+    sigma_y_floor : sequence of float
+        Smallest σ per output the filter is designed for, ``> 0`` (°C, K).
+    window : int
+        Number of second differences the σ estimate uses (samples, ``>= 5``).
+
+    Attributes
+    ----------
+    sigma_hat : ndarray or None
+        The σ (rounded, floored) of the filter in use, or None while it is the design's.
+    active : SteadyStateKalmanFilter
+        The filter in use.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from refrig.control import load_default_model
+    >>> model = load_default_model()
+    >>> kf = AdaptiveKalmanFilter(model, q=1e-3, sigma_y_floor=(1e-3, 1e-3), window=20)
+    >>> kf.reset(u0=model.u_op)
+    >>> for k in range(30):
+    ...     _ = kf.update(model.y_op)   # a noise-free, constant measurement
+    ...     kf.hold(model.u_op)
+    >>> kf.sigma_hat.tolist()   # no noise measured: the floor
+    [0.0009765625, 0.0009765625]
+    """
+
+    def __init__(self, model: LinearModel, q: float, sigma_y=SENSOR_SIGMA,
+                 sigma_y_floor=(0.01, 0.01), window: int = 60, Ts_s: float = 1.0,
+                 form: str = "current", shape: str = "modal", input_scale=None):
+        from refrig.control.noise_scale import NoiseScaleEstimator
+
+        p = model.n_outputs
+        floor = np.asarray(sigma_y_floor, dtype=float).ravel()
+        if floor.shape != (p,) or not np.all(np.isfinite(floor) & (floor > 0)):
+            raise ValueError(f"sigma_y_floor = {floor.tolist()}: expected {p} finite numbers > 0 "
+                             "(°C, K)")
+        self._noise = NoiseScaleEstimator(p, window)
+        self._options = {"q": q, "Ts_s": Ts_s, "form": form, "shape": shape,
+                         "input_scale": input_scale}
+        self.design = SteadyStateKalmanFilter(model, sigma_y=sigma_y, **self._options)
+        self.model, self.Ts_s, self.sigma_y_floor = model, float(Ts_s), floor
+        self._filters: dict[tuple, SteadyStateKalmanFilter] = {}
+        self._use(self.design, None)
+        self.reset()
+
+    def _use(self, kf: SteadyStateKalmanFilter, sigma_hat) -> None:
+        self.active, self.sigma_hat = kf, sigma_hat
+        self.Phi, self.Gamma_u = kf.Phi, kf.Gamma_u
+        self.Gamma_y0, self.Gamma_y1 = kf.Gamma_y0, kf.Gamma_y1
+
+    def reset(self, x_hat0=None, u0=None) -> None:
+        """Start again (as :meth:`LinearEstimator.reset`) with the design filter and no
+        measured noise."""
+        self._noise.reset()
+        self._use(self.design, None)
+        super().reset(x_hat0=x_hat0, u0=u0)
+
+    def update(self, y) -> np.ndarray:
+        """Take ``y(t_k)``, choose the filter of the noise measured up to it, return the
+        estimate at ``t_k``."""
+        sigma = self._noise.update(y)
+        if sigma is not None:
+            sigma = np.maximum(sigma, self.sigma_y_floor)
+            key = tuple(int(v) for v in np.round(4.0 * np.log2(sigma)))
+            if key not in self._filters:
+                self._filters[key] = SteadyStateKalmanFilter(
+                    self.model, sigma_y=2.0 ** (np.array(key) / 4.0), **self._options)
+            self._use(self._filters[key], 2.0 ** (np.array(key) / 4.0))
+        return super().update(y)

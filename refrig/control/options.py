@@ -43,6 +43,7 @@ __all__ = [
     "OFMPC_OPTIONS",
     "RMPC_FCI_OPTIONS",
     "RMPC_OPTIONS",
+    "RMPC_SCI_ADAPTIVE_OPTIONS",
     "RMPC_SCI_KALMAN_OPTIONS",
     "RMPC_SCI_OPTIONS",
     "SCI_TOL_RATIO",
@@ -449,6 +450,12 @@ RMPC_OPTIONS = Options(
     Option("kalman_sigma", "vector", SENSOR_SIGMA, 0.0, 10.0, size=2, low_open=True,
            unit="(°C, K)",
            doc="Kalman filter's measurement noise σ (R = diag σ²); the sensor level's"),
+    Option("kalman_noise_window", "int", 0, 0, 100000, unit="samples",
+           doc="second differences over which the measurement noise σ is estimated online "
+               "and the Kalman filter redesigned for it (refrig.control.kalman."
+               "AdaptiveKalmanFilter); 0: the fixed design kalman_sigma"),
+    Option("kalman_sigma_floor", "vector", (0.01, 0.01), 0.0, 10.0, size=2, low_open=True,
+           unit="(°C, K)", doc="smallest σ the adaptive Kalman filter is designed for"),
     Option("ci_filter_s", "float", 0.0, 0.0, 3600.0, unit="s",
            doc="time constant of the low-pass on the measured output in the error that decides "
                "the conditional integral's condition; 0: the paper's law (raw error)",
@@ -487,6 +494,20 @@ RMPC_SCI_KALMAN_OPTIONS = Options(
                 "Luenberger observer"),
     _unsearched("observer_poles", doc="eigenvalues of a Luenberger observer's A - G C "
                                       "(estimator = 'luenberger' only); the paper's"),
+)
+
+#: Options of ``rmpc-sci-adaptive``: ``rmpc-sci-kalman`` whose Kalman filter adapts to the noise
+#: it measures, by the rule and with the one-minute window of ``ofmpc-adaptive``'s filter
+#: (:class:`refrig.control.kalman.AdaptiveKalmanFilter`). Its floor is searched as
+#: ``ofmpc-adaptive``'s is, with ``rmpc-sci-kalman``'s quantities.
+RMPC_SCI_ADAPTIVE_OPTIONS = Options(
+    RMPC_SCI_KALMAN_OPTIONS,
+    replace(RMPC_SCI_KALMAN_OPTIONS["kalman_noise_window"], default=60),
+    replace(RMPC_SCI_KALMAN_OPTIONS["kalman_sigma_floor"],
+            search=Search(0.01, 1.0, log=True, form="scale", dimension="floor_scale",
+                          base=(0.01, 0.01),
+                          meanings=(("kalman_sigma_floor = scale x (0.01 °C, 0.01 K), the "
+                                     "resolution the indices are read at"),))),
 )
 
 #: Options of ``rmpc-fci``: ``rmpc``'s (not searched: no search space has them) and the order of

@@ -46,7 +46,7 @@ from refrig.control._common import (
     run_summary,
 )
 from refrig.control.conditional_integral import ConditionalIntegral
-from refrig.control.kalman import SteadyStateKalmanFilter, kalman_form
+from refrig.control.kalman import AdaptiveKalmanFilter, SteadyStateKalmanFilter, kalman_form
 from refrig.control.lti import LinearModel
 from refrig.control.observer import LinearEstimator, LuenbergerObserver, zoh_discretize
 from refrig.control.ocp import CondensedQP, LinearQuadraticOCP, MultipleShootingSolver, condense
@@ -119,6 +119,12 @@ class RMPC:
         The Kalman filter's process-noise intensity (K² per sample for ``'modal'``).
     kalman_sigma : tuple
         The Kalman filter's measurement noise σ (°C, K); the sensor level by default.
+    kalman_noise_window : int
+        With ``estimator='kalman'``: 0 (the default) keeps the filter of ``kalman_sigma``;
+        ``n > 0`` redesigns it for the σ measured over the last ``n`` second differences, never
+        below ``kalman_sigma_floor`` (:class:`refrig.control.kalman.AdaptiveKalmanFilter`).
+    kalman_sigma_floor : tuple
+        Smallest σ (°C, K) the adaptive filter is designed for.
     ci_filter_s : float
         Time constant (s) of the first-order low-pass on the measured output in the error that
         decides the conditional integral's condition; 0, the paper's law
@@ -169,6 +175,8 @@ class RMPC:
     kalman_shape: str = _D["kalman_shape"]
     kalman_q: float = _D["kalman_q"]
     kalman_sigma: tuple = _D["kalman_sigma"]
+    kalman_noise_window: int = _D["kalman_noise_window"]
+    kalman_sigma_floor: tuple = _D["kalman_sigma_floor"]
     ci_filter_s: float = _D["ci_filter_s"]
     keep_predictions: bool = True
     name: str = "rmpc"
@@ -223,6 +231,12 @@ class RMPC:
     def _make_estimator(self) -> LinearEstimator:
         if self.estimator not in ESTIMATORS:
             raise ValueError(f"estimator must be one of {ESTIMATORS}, got {self.estimator!r}")
+        if self.estimator == "kalman" and self.kalman_noise_window:
+            return AdaptiveKalmanFilter(
+                self.model, q=self.kalman_q, sigma_y=self.kalman_sigma,
+                sigma_y_floor=self.kalman_sigma_floor, window=int(self.kalman_noise_window),
+                Ts_s=self.Ts_s, form=kalman_form(self.observer_discretization),
+                shape=self.kalman_shape, input_scale=self.u_max - self.u_min)
         if self.estimator == "kalman":
             return SteadyStateKalmanFilter(
                 self.model, q=self.kalman_q, sigma_y=self.kalman_sigma, Ts_s=self.Ts_s,

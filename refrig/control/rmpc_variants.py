@@ -21,6 +21,11 @@ the identified model, the Luenberger observer, the QP, the bounds, Ts). Two regi
     sensor classes' σ as its estimator; its condition reads a filtered error when
     ``ci_filter_s > 0``. Its defaults are ``rmpc-sci``'s otherwise; its process noise and
     filter are searched with the rest (:data:`~refrig.control.options.RMPC_SCI_KALMAN_OPTIONS`).
+``rmpc-sci-adaptive`` (settled conditional integral, a filter that adapts to the noise)
+    ``rmpc-sci-kalman`` whose Kalman filter is redesigned for the noise σ it measures
+    (:class:`refrig.control.kalman.AdaptiveKalmanFilter`, ``ofmpc-adaptive``'s rule); the
+    filter's floor is searched with the rest
+    (:data:`~refrig.control.options.RMPC_SCI_ADAPTIVE_OPTIONS`).
 ``rmpc-fci`` (fractional conditional integral)
     The paper's condition with the Grünwald-Letnikov sum of order ``alpha`` (default 0.5, the
     middle of the range; the chapter "Beyond the paper" sweeps it) over the whole run
@@ -36,13 +41,15 @@ import numpy as np
 from refrig.control.integrals import GeneralizedConditionalIntegral
 from refrig.control.options import (
     RMPC_FCI_OPTIONS,
+    RMPC_SCI_ADAPTIVE_OPTIONS,
     RMPC_SCI_KALMAN_OPTIONS,
     RMPC_SCI_OPTIONS,
     SCI_TOL_RATIO,
 )
 from refrig.control.rmpc import RMPC
 
-__all__ = ["RMPCGeneralizedCI", "make_rmpc_fci", "make_rmpc_sci", "make_rmpc_sci_kalman"]
+__all__ = ["RMPCGeneralizedCI", "make_rmpc_fci", "make_rmpc_sci", "make_rmpc_sci_adaptive",
+           "make_rmpc_sci_kalman"]
 
 
 @dataclass
@@ -99,6 +106,16 @@ def make_rmpc_sci_kalman(**kwargs) -> RMPCGeneralizedCI:
     kwargs.setdefault("estimator", RMPC_SCI_KALMAN_OPTIONS["estimator"].default)
     kwargs.setdefault("name", "rmpc-sci-kalman")
     return make_rmpc_sci(**kwargs)
+
+
+def make_rmpc_sci_adaptive(**kwargs) -> RMPCGeneralizedCI:
+    """``rmpc-sci-adaptive``: ``rmpc-sci-kalman`` (:func:`make_rmpc_sci_kalman`) whose Kalman
+    filter adapts to the noise it measures (a one-minute window unless
+    ``kalman_noise_window`` says otherwise)."""
+    kwargs.setdefault("kalman_noise_window",
+                      RMPC_SCI_ADAPTIVE_OPTIONS["kalman_noise_window"].default)
+    kwargs.setdefault("name", "rmpc-sci-adaptive")
+    return make_rmpc_sci_kalman(**kwargs)
 
 
 def make_rmpc_fci(**kwargs) -> RMPCGeneralizedCI:
