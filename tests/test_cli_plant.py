@@ -12,7 +12,7 @@ import pytest
 from refrig.cli.main import main
 from refrig.cli.plant import format_table, unit_of
 from refrig.plant.model import default_plant
-from refrig.plant.signals import DISTURBANCES, INPUTS, OUTPUTS, U0, Y0
+from refrig.plant.signals import D0, DISTURBANCES, INPUTS, OUTPUTS, U0, Y0
 
 REQUIRED = [
     "Av_pct", "N_Hz", *DISTURBANCES, "Tsec_evap_out_C", "TSH_K", "P_evap_Pa", "P_cond_Pa",
@@ -144,3 +144,44 @@ def test_calibrate_rejects_a_missing_file_writing_nothing(tmp_path, capsys):
     out = tmp_path / "p.toml"
     assert main(["calibrate", "--parameters", str(tmp_path / "none.toml"), "--out", str(out)]) == 2
     assert "--parameters" in capsys.readouterr().err and not out.exists()
+
+
+# --- a variant's plant (--plant-params) -----------------------------------------------------
+
+VARIANT = "data/generated/plants/variant-0001.toml"
+
+
+def test_steady_state_and_step_response_of_a_variant(tmp_path):
+    from refrig.benchmark.mismatch import PlantFile
+    from refrig.paths import REPO_ROOT
+
+    variant = str(REPO_ROOT / VARIANT)
+    out = tmp_path / "ss.json"
+    assert main(["steady-state", "--plant-params", variant, "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    # the variant's own steady state at the nominal inputs and fluxes, as its plant gives it
+    ss = PlantFile(variant).plant.steady_state(U0, D0)
+    assert data["Tsec_evap_out_C"] == pytest.approx(float(ss.y[0]), abs=1e-9)
+    assert data["TSH_K"] == pytest.approx(float(ss.y[1]), abs=1e-9)
+    # a variant is another plant: at the same inputs its condensing pressure is not the
+    # nominal one (by 3 % for this variant; the nominal point holds P_cond to 1e-10)
+    nominal = default_plant().steady_state(U0, D0)
+    assert abs(data["P_cond_Pa"] / nominal.cycle["P_cond_Pa"] - 1) > 0.01
+    assert data["Q_evap_W"] + data["W_comp_W"] == pytest.approx(data["Q_cond_W"], rel=1e-6)
+    csv = tmp_path / "step.csv"
+    assert main(["step-response", "--input", "n", "--step", "1", "--duration", "30",
+                 "--plant-params", variant, "--out", str(csv)]) == 0
+    df = pd.read_csv(csv)
+    # it starts from the variant's steady state
+    assert df["TSH_K"].iloc[0] == pytest.approx(data["TSH_K"], abs=1e-6)
+
+
+@pytest.mark.parametrize("command", [["steady-state"],
+                                     ["step-response", "--input", "av", "--step", "1"]])
+def test_a_missing_plant_file_exits_2_and_writes_nothing(tmp_path, capsys, command):
+    out = tmp_path / "out.csv"
+    flag = "--json" if command[0] == "steady-state" else "--out"
+    assert main([*command, "--plant-params", str(tmp_path / "none.toml"), flag, str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "--plant-params" in err and "none.toml" in err
+    assert not out.exists()

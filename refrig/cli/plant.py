@@ -1,21 +1,28 @@
 """The ``refrig steady-state``, ``refrig step-response`` and ``refrig calibrate`` subcommands.
 
-``refrig steady-state [--av PCT] [--n HZ] [--json FILE]`` solves the plant's steady state for
-the inputs (default: the nominal operating point) and the nominal secondary fluxes, prints the
-outputs and the cycle variables as a table with units, and optionally writes them to JSON.
+``refrig steady-state [--av PCT] [--n HZ] [--plant-params FILE] [--json FILE]`` solves the
+plant's steady state for the inputs (default: the nominal operating point) and the nominal
+secondary fluxes, prints the outputs and the cycle variables as a table with units, and
+optionally writes them to JSON.
 
 ``refrig calibrate [--parameters FILE] [--out FILE]`` recomputes the calibrated entries of the
 parameter file (valve coefficient, displacement, charge: :func:`refrig.plant.calibration.calibrate`)
 and writes them into it (or into a copy), leaving every other line as it is.
 
-``refrig step-response --input {av,n} --step DELTA [--duration S] --out FILE.csv`` runs an
-open-loop step of one input from the nominal steady state (the step at t = 10 s) and writes the
-record: ``t`` and every input, disturbance, output and cycle variable at each sample.
+``refrig step-response --input {av,n} --step DELTA [--duration S] [--plant-params FILE] --out
+FILE.csv`` runs an open-loop step of one input from the steady state at the nominal inputs (the
+step at t = 10 s) and writes the record: ``t`` and every input, disturbance, output and cycle
+variable at each sample.
+
+Both take ``--plant-params FILE.toml``: the plant of that parameter file (a variant of ``refrig
+plant sample``) instead of the nominal one, at the same inputs and secondary fluxes, so that a
+variant's operating point and step response can be set beside the nominal plant's.
 
 ``refrig plant sample --seed S --out FILE.toml`` writes the plant variant of seed ``S``
 (:func:`refrig.plant.variants.write_parameter_file`): a full parameter file, each parameter with
 a ``variation`` range in the nominal file multiplied by a log-uniform factor in that range;
-``--plant-params FILE.toml`` on ``simulate``, ``benchmark`` and ``scenario check`` runs it.
+``--plant-params FILE.toml`` on ``simulate``, ``benchmark``, ``scenario check``, ``steady-state``
+and ``step-response`` runs it.
 
 Bad input (an input outside [10, 100] % or [30, 50] Hz, a non-finite number, an unwritable
 file) and a plant leaving its valid region are reported as one line with exit code 2, and
@@ -89,21 +96,41 @@ def add_steady_state_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", type=Path, default=None, metavar="FILE",
                         help="also write the inputs, disturbances, outputs and cycle variables "
                              "to this JSON file")
+    _add_plant_params(parser)
 
 
-def steady_state_record(av_pct: float, n_hz: float) -> dict[str, float]:
-    """Inputs, nominal disturbances, outputs and cycle variables of the steady state.
+def _add_plant_params(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--plant-params", type=Path, default=None, metavar="FILE.toml",
+                        help="the plant of this parameter file (format of "
+                             "data/input/plant/parameters.toml, e.g. from `refrig plant "
+                             "sample`) instead of the nominal one")
+
+
+def _plant(plant_params: Path | None):
+    """The nominal plant, or the one of the parameter file ``plant_params``."""
+    if plant_params is None:
+        from refrig.plant.model import default_plant
+
+        return default_plant()
+    from refrig.benchmark.mismatch import PlantFile
+
+    return PlantFile(plant_params).plant
+
+
+def steady_state_record(av_pct: float, n_hz: float,
+                        plant_params: Path | None = None) -> dict[str, float]:
+    """Inputs, nominal disturbances, outputs and cycle variables of the steady state, of the
+    nominal plant or of the one of the parameter file ``plant_params``.
 
     Raises
     ------
     ValueError
-        If an input is outside its range or not finite, or the plant has no valid steady state.
+        If an input is outside its range or not finite, the parameter file is missing or
+        invalid, or the plant has no valid steady state.
     """
-    from refrig.plant.model import default_plant
-
     av = _check_range("--av", av_pct, U_MIN[0], U_MAX[0], "%")
     n = _check_range("--n", n_hz, U_MIN[1], U_MAX[1], "Hz")
-    plant = default_plant()
+    plant = _plant(plant_params)
     try:
         ss = plant.steady_state(np.array([av, n]), D0)
     except ValueError as exc:  # ValidRegionError included
@@ -117,18 +144,23 @@ def steady_state_record(av_pct: float, n_hz: float) -> dict[str, float]:
     return record
 
 
-def _nominal_plant_files() -> CommandFiles:
-    """The files of a command on the nominal plant: its parameter file is an input."""
+def _plant_files(plant_params: Path | None = None) -> CommandFiles:
+    """The files of a command on a plant: its parameter file (the nominal one, or
+    ``--plant-params``) is an input."""
     from refrig.paths import PLANT_PARAMETERS_FILE
 
     files = CommandFiles()
-    files.input(PLANT_PARAMETERS_FILE, "the plant's parameter file")
+    if plant_params is None:
+        files.input(PLANT_PARAMETERS_FILE, "the plant's parameter file")
+    else:
+        files.input(plant_params, "--plant-params")
     return files
 
 
 def run_steady_state(args: argparse.Namespace) -> int:
-    out = None if args.json is None else _nominal_plant_files().output(args.json, "--json")
-    record = steady_state_record(args.av, args.n)
+    files = _plant_files(args.plant_params)
+    out = None if args.json is None else files.output(args.json, "--json")
+    record = steady_state_record(args.av, args.n, args.plant_params)
     print(format_table(record))
     if out is not None:
         write_text_atomic(json.dumps(record, indent=2, allow_nan=False) + "\n", out)
@@ -150,10 +182,13 @@ def add_step_response_arguments(parser: argparse.ArgumentParser) -> None:
                              f"t = {STEP_TIME_S:g} s)")
     parser.add_argument("--out", required=True, type=Path, metavar="FILE.csv",
                         help="CSV file of the record")
+    _add_plant_params(parser)
 
 
-def step_response_record(input_name: str, step: float, duration_s: float):
-    """The open-loop step response as a DataFrame (see :func:`refrig.plant.responses.step_response`).
+def step_response_record(input_name: str, step: float, duration_s: float,
+                         plant_params: Path | None = None):
+    """The open-loop step response as a DataFrame (see :func:`refrig.plant.responses.step_response`),
+    of the nominal plant or of the one of the parameter file ``plant_params``.
 
     Raises
     ------
@@ -162,7 +197,6 @@ def step_response_record(input_name: str, step: float, duration_s: float):
         in [STEP_TIME_S + TS_S, MAX_DURATION_S] or not a whole number of samples, or if the
         plant leaves its valid region (the message gives the time).
     """
-    from refrig.plant.model import default_plant
     from refrig.plant.responses import step_response
 
     j = {"av": 0, "n": 1}[input_name]
@@ -182,13 +216,13 @@ def step_response_record(input_name: str, step: float, duration_s: float):
     if abs(samples - round(samples)) > 1e-9 * max(1.0, samples):
         raise ValueError(f"--duration = {duration_s:g} is not a whole number of samples "
                          f"(Ts = {TS_S:g} s); give e.g. {round(samples) * TS_S:g}")
-    return step_response(default_plant(), input_name, step, duration_s=duration_s,
+    return step_response(_plant(plant_params), input_name, step, duration_s=duration_s,
                          step_time_s=STEP_TIME_S, cycle=True)
 
 
 def run_step_response(args: argparse.Namespace) -> int:
-    out = _nominal_plant_files().output(args.out, "--out")
-    df = step_response_record(args.input, args.step, args.duration)
+    out = _plant_files(args.plant_params).output(args.out, "--out")
+    df = step_response_record(args.input, args.step, args.duration, args.plant_params)
     write_text_atomic(df.to_csv(index=False), out)
     print(f"wrote {args.out}: {len(df)} samples, {df.shape[1]} columns")
     return 0
@@ -261,7 +295,7 @@ def run_plant(args: argparse.Namespace) -> int:
     from refrig.plant.variants import check_seed, write_parameter_file
 
     seed = check_seed(args.seed, "--seed")
-    files = _nominal_plant_files()
+    files = _plant_files()
     files.input(args.parameters, "--parameters")
     _existing_parameters(args)
     out = files.output(args.out, "--out")
