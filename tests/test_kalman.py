@@ -421,3 +421,28 @@ def test_rmpc_uses_the_adaptive_filter_when_told_to():
     assert controller_options("rmpc-sci-adaptive").defaults()["kalman_noise_window"] == 60
     names = {d.name for d in space_dimensions("rmpc-sci-adaptive")}
     assert names == {d.name for d in space_dimensions("rmpc-sci-kalman")} | {"floor_scale"}
+    for window in (3, 2.5, -1):
+        with pytest.raises(ValueError, match="kalman_noise_window must be 0 .the fixed filter. "
+                                             "or a number of samples >= 5"):
+            RMPC(model=model, estimator="kalman", kalman_noise_window=window)
+
+
+def test_adaptive_rmpc_measures_the_sensor_noise_on_the_plant():
+    # closed loop on the plant: the filter in use at the end is the one of the sensor classes'
+    # σ under that noise (the plant's own curvature does not bias the estimate), and of the
+    # floor without noise
+    from pathlib import Path
+
+    from refrig.benchmark.registry import make_controller
+    from refrig.benchmark.runner import run_closed_loop
+    from refrig.benchmark.scenario import load_scenario
+
+    scenario = load_scenario(str(Path(__file__).parent / "data" / "short_two_events.toml"))
+    noisy = make_controller("rmpc-sci-adaptive", kalman_sigma_floor=(1e-3, 1e-3))
+    run_closed_loop(noisy, scenario, noise_std=SENSOR_SIGMA, seed=7)
+    # the 60-sample estimate's spread (18 %) and the quarter-octave rounding (9 %)
+    np.testing.assert_allclose(noisy.observer.sigma_hat, SENSOR_SIGMA, rtol=0.3)
+    clean = make_controller("rmpc-sci-adaptive", kalman_sigma_floor=(1e-3, 1e-3))
+    run_closed_loop(clean, scenario)
+    np.testing.assert_allclose(clean.observer.sigma_hat, [2.0 ** -10] * 2)
+    assert noisy.n_failures == clean.n_failures == 0

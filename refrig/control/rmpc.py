@@ -231,7 +231,11 @@ class RMPC:
     def _make_estimator(self) -> LinearEstimator:
         if self.estimator not in ESTIMATORS:
             raise ValueError(f"estimator must be one of {ESTIMATORS}, got {self.estimator!r}")
-        if self.estimator == "kalman" and self.kalman_noise_window:
+        window = self.kalman_noise_window
+        if not (isinstance(window, (int, np.integer)) and (window == 0 or window >= 5)):
+            raise ValueError("kalman_noise_window must be 0 (the fixed filter) or a number of "
+                             f"samples >= 5, got {window!r}")
+        if self.estimator == "kalman" and window:
             return AdaptiveKalmanFilter(
                 self.model, q=self.kalman_q, sigma_y=self.kalman_sigma,
                 sigma_y_floor=self.kalman_sigma_floor, window=int(self.kalman_noise_window),
