@@ -44,6 +44,23 @@ def test_j_table_is_mean_and_spread_over_the_seeds(table):
     assert jt.loc["c2", "clean"] == "1.000"
 
 
+def test_j_contributions_are_the_entries_whose_weighted_mean_is_j(table):
+    scenario = table["scenario"].iloc[0]
+    parts = nm.j_contributions(table, ["rmpc", "c1"], kind="clean", scenario=scenario)
+    clean = table[table["kind"] == "clean"].set_index("controller")
+    # the shares add up to the J the runs stored, against C2 (C1's too)
+    for label in ("rmpc", "c1"):
+        assert parts[f"{label}: share"].sum() == pytest.approx(clean.loc[label, "J_c2"],
+                                                               rel=1e-12)
+        assert parts.loc["RIAE1", label] == pytest.approx(
+            clean.loc[label, "IAE1"] / clean.loc["c2", "IAE1"], rel=1e-12)
+    # the entries are the scenario's: IAE, one ITAE per window, IAVU, with their weights
+    assert parts.index[0] == "RIAE1" and parts.index[-1] == "RIAVU2"
+    assert set(parts["weight"]) == {1.0, 0.75, 0.25}
+    with pytest.raises(ValueError, match="'c2' has 2 runs of kind 'sensor'"):
+        nm.j_contributions(table, ["rmpc"], kind="sensor", scenario=scenario)
+
+
 def test_recheck_agrees_with_the_table_and_catches_a_change(table, tmp_path):
     stored = pd.read_csv(_csv(table, tmp_path))
     i = int(stored.index[(stored["controller"] == "rmpc") & (stored["kind"] == "sensor")][0])

@@ -36,6 +36,7 @@ __all__ = [
     "VARIANT_MECHANISMS",
     "controller_params",
     "ended_at_s",
+    "j_contributions",
     "j_table",
     "load_stored",
     "mechanism_conditions",
@@ -312,6 +313,62 @@ def mechanism_table(mech: pd.DataFrame) -> pd.DataFrame:
     table["variants ended early"] = pd.Series([r["variants ended early"] for r in rows],
                                               index=table.index, dtype=object)
     return table
+
+
+def j_contributions(runs: pd.DataFrame, labels: Sequence[str], against: str = "c2",
+                    kind: str = "clean", scenario: str = "pid2018") -> pd.DataFrame:
+    """Where each controller's J of one condition comes from: its relative entries against
+    ``against`` and each entry's share of J.
+
+    Parameters
+    ----------
+    runs : pandas.DataFrame
+        Rows of :func:`refrig.benchmark.uncertainty.run_conditions` (the raw indices
+        ``IAE1`` ... ``IAVU2`` on the true outputs).
+    labels : sequence of str
+        The controllers (``controller`` column).
+    against : str
+        The reference controller's label.
+    kind, scenario : str
+        The condition: exactly one run of each controller must match it (a clean one, or a
+        single noise seed or variant is not told apart here).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Indexed by the relative entries (``RIAE1`` ... ``RIAVU2``); column ``weight`` (the
+        entry's weight in J, :data:`refrig.benchmark.indices.WEIGHTS`), and per label the ratio
+        (``label``) and the share of J, ``label: share`` = ``w_k R_k / sum w`` (the shares sum
+        to J).
+
+    Raises
+    ------
+    ValueError
+        If a controller has not exactly one run of the condition.
+    """
+    from refrig.benchmark.indices import ratio, weight_of
+
+    part = runs[(runs["kind"] == kind) & (runs["scenario"] == scenario)]
+
+    def one(label):
+        rows = part[part["controller"] == label]
+        if len(rows) != 1:
+            raise ValueError(f"{label!r} has {len(rows)} runs of kind {kind!r} on {scenario!r}; "
+                             "expected exactly one")
+        return rows.iloc[0]
+
+    ref = one(against)
+    keys = [k for k in runs.columns if k.startswith(("IAE", "ITAE", "IAVU"))
+            and pd.notna(ref[k])]
+    entries = [f"R{k}" for k in keys]
+    weights = np.array([weight_of(e) for e in entries])
+    out = pd.DataFrame({"weight": weights}, index=pd.Index(entries, name="entry"))
+    for label in labels:
+        row = one(label)
+        rel = np.array([ratio(float(row[k]), float(ref[k])) for k in keys])
+        out[label] = rel
+        out[f"{label}: share"] = weights * rel / weights.sum()
+    return out
 
 
 def j_table(runs: pd.DataFrame, value: str = "J_c2", kinds: Sequence[str] | None = None,
