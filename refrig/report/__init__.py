@@ -40,7 +40,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     # are reached as noise_mismatch.RUNS_FILE, ...
     "noise_mismatch": ("MECHANISMS", "MECHANISMS_FILE", "NO_VALIDATION", "VALIDATION_CLEAN",
                        "VALIDATION_CLEAN_FILE", "VARIANTS_FILE", "VARIANT_MECHANISMS",
-                       "controller_params", "ended_at_s", "j_table", "load_stored",
+                       "controller_params", "ended_at_s", "j_contributions", "j_table", "load_stored",
                        "mechanism_conditions",
                        "mechanism_table",
                        "plot_input_activity", "plot_j_distributions", "recheck",
