@@ -13,7 +13,7 @@ NBVAL_DIR := .nbval
 
 .PHONY: book test test-newest lint venv clean data data-properties data-baselines data-model data-variants data-scenarios \
 	tuning-data tuning-data-13 tuning-validate data-beyond data-c1-rules data-peers noise-tuning \
-	noise-tuning-kalman data-noise \
+	noise-tuning-kalman noise-tuning-adaptive-rmpc data-noise \
 	data-noise-sensitivity data-final
 
 venv: $(STAMP)
@@ -214,6 +214,15 @@ noise-tuning-kalman: data
 	rm -f $(NOISE)/rmpc-sci-kalman_study.journal
 	$(BIN)/refrig tune --controller rmpc-sci-kalman --space rmpc-sci-kalman --trials 200 --workers 2 --seed 0 --scenario $(TRAINING)/seed-2001.toml --scenario $(TRAINING)/seed-2002.toml --scenario $(TRAINING)/seed-2003.toml --scenario $(TRAINING)/seed-2004.toml --noise sensor --noise-seeds 5001,5002 --plant-params $(PLANTS)/variant-0101.toml --plant-params $(PLANTS)/variant-0102.toml --storage $(NOISE)/rmpc-sci-kalman_study.journal --out $(NOISE)/rmpc-sci-kalman_search.toml --trials-csv $(NOISE)/rmpc-sci-kalman_trials.csv
 	$(BIN)/refrig tune-select --controller rmpc-sci-kalman --space rmpc-sci-kalman --trials-csv $(NOISE)/rmpc-sci-kalman_trials.csv --top 5 --workers 2 --table $(NOISE)/rmpc-sci-kalman_selection.csv --out $(NOISE)/rmpc-sci-kalman_best.toml
+
+# The same search of the rmpc family with the adaptive filter of ofmpc-adaptive
+# (rmpc-sci-adaptive: rmpc-sci-kalman whose filter follows the noise it measures, its floor
+# searched as ofmpc-adaptive's); 200 trials as rmpc-sci-kalman's, its space having one more
+# dimension; about 35 min.
+noise-tuning-adaptive-rmpc: data
+	rm -f $(NOISE)/rmpc-sci-adaptive_study.journal
+	$(BIN)/refrig tune --controller rmpc-sci-adaptive --space rmpc-sci-adaptive --trials 200 --workers 2 --seed 0 --scenario $(TRAINING)/seed-2001.toml --scenario $(TRAINING)/seed-2002.toml --scenario $(TRAINING)/seed-2003.toml --scenario $(TRAINING)/seed-2004.toml --noise sensor --noise-seeds 5001,5002 --plant-params $(PLANTS)/variant-0101.toml --plant-params $(PLANTS)/variant-0102.toml --storage $(NOISE)/rmpc-sci-adaptive_study.journal --out $(NOISE)/rmpc-sci-adaptive_search.toml --trials-csv $(NOISE)/rmpc-sci-adaptive_trials.csv
+	$(BIN)/refrig tune-select --controller rmpc-sci-adaptive --space rmpc-sci-adaptive --trials-csv $(NOISE)/rmpc-sci-adaptive_trials.csv --top 5 --workers 2 --table $(NOISE)/rmpc-sci-adaptive_selection.csv --out $(NOISE)/rmpc-sci-adaptive_best.toml
 
 data-noise: data
 	$(BIN)/refrig data noise --workers 2
