@@ -1,4 +1,4 @@
-"""The two designs for noise side by side (refrig.report.noise_designs): the table is the stored
+"""The designs for noise side by side (refrig.report.noise_designs): the table is the stored
 searches' and selections', a chosen trial that is not the selection's is refused, and a search's
 best trial re-run on a training condition gives its stored J (and a changed J is caught)."""
 
@@ -53,6 +53,9 @@ def test_unknown_design_and_condition_are_refused():
 def test_recheck_training_reproduces_the_stored_J_and_catches_a_change(tmp_path):
     check = nd.recheck_training("rmpc-sci-kalman", 0)
     assert check["agree"], check
+    # the adaptive design on a noisy condition: its filter switches during the run
+    check = nd.recheck_training("rmpc-sci-adaptive", 4)
+    assert check["agree"] and check["condition"]["noise_seed"] is not None, check
     # the same search file with its first stored J changed by one part in a thousand
     for controller in nd.DESIGNS:
         for path in nd.design_files(controller).values():

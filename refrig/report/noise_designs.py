@@ -1,14 +1,15 @@
-"""Two designs for a noisy bench, searched the same way and compared where a choice among them
+"""Designs for a noisy bench, searched the same way and compared where a choice among them
 would be made: the selection set, never the test set.
 
 ``ofmpc-adaptive`` (the offset-free MPC with a filter that adapts to the noise it measures and a
-move weight) and ``rmpc-sci-kalman`` (the paper's RMPC with the settled conditional integral,
-a steady-state Kalman filter for the sensor classes' σ and a condition on a filtered error) are
-each searched by ``refrig tune`` on the training set of :mod:`refrig.benchmark.uncertainty`,
+move weight), ``rmpc-sci-kalman`` (the paper's RMPC with the settled conditional integral, a
+steady-state Kalman filter for the sensor classes' σ and a condition on a filtered error) and
+``rmpc-sci-adaptive`` (the same RMPC with ``ofmpc-adaptive``'s filter that adapts to the noise)
+are each searched by ``refrig tune`` on the training set of :mod:`refrig.benchmark.uncertainty`,
 and their five best trials run on the selection set by ``refrig tune-select`` (``make
-noise-tuning`` and ``make noise-tuning-kalman``). :func:`design_table` sets the stored results
-side by side; :func:`recheck_training` runs a search's best trial again on one of its training
-conditions and compares J with the stored one.
+noise-tuning``, ``make noise-tuning-kalman`` and ``make noise-tuning-adaptive-rmpc``).
+:func:`design_table` sets the stored results side by side; :func:`recheck_training` runs a
+search's best trial again on one of its training conditions and compares J with the stored one.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from refrig.report import _stored
 #: The designs for noise, as registered controllers (see the module's description); each was
 #: searched in its own space (the controller's name) and has its files under
 #: :data:`refrig.paths.NOISE_RESULTS_DIR`.
-DESIGNS: tuple[str, ...] = ("ofmpc-adaptive", "rmpc-sci-kalman")
+DESIGNS: tuple[str, ...] = ("ofmpc-adaptive", "rmpc-sci-kalman", "rmpc-sci-adaptive")
 
 #: Relative tolerance of :func:`recheck_training`: the runs are deterministic, and the stored J
 #: is written with every digit, so a re-run agrees to rounding.
