@@ -290,8 +290,8 @@ class AdaptiveKalmanFilter(LinearEstimator):
         self.Gamma_y0, self.Gamma_y1 = kf.Gamma_y0, kf.Gamma_y1
 
     def reset(self, x_hat0=None, u0=None) -> None:
-        """Start again (as :meth:`LinearEstimator.reset`) with the design filter and no
-        measured noise."""
+        """Start again (as :meth:`refrig.control.observer.LinearEstimator.reset`) with the
+        design filter and no measured noise."""
         self._noise.reset()
         self._use(self.design, None)
         super().reset(x_hat0=x_hat0, u0=u0)
