@@ -496,6 +496,15 @@ RMPC_SCI_KALMAN_OPTIONS = Options(
                                       "(estimator = 'luenberger' only); the paper's"),
 )
 
+def _floor_search(option: str) -> Search:
+    """The search of an adaptive filter's floor ``option``: one scale of (0.01 °C, 0.01 K), the
+    resolution the indices are read at, from 1 down to 0.01 (a floor of 1e-4, far below the
+    sensor classes' 0.05 °C and 0.1 K)."""
+    return Search(0.01, 1.0, log=True, form="scale", dimension="floor_scale", base=(0.01, 0.01),
+                  meanings=((f"{option} = scale x (0.01 °C, 0.01 K), the resolution the indices "
+                             "are read at"),))
+
+
 #: Options of ``rmpc-sci-adaptive``: ``rmpc-sci-kalman`` whose Kalman filter adapts to the noise
 #: it measures, by the rule and with the one-minute window of ``ofmpc-adaptive``'s filter
 #: (:class:`refrig.control.kalman.AdaptiveKalmanFilter`). Its floor is searched as
@@ -504,10 +513,7 @@ RMPC_SCI_ADAPTIVE_OPTIONS = Options(
     RMPC_SCI_KALMAN_OPTIONS,
     replace(RMPC_SCI_KALMAN_OPTIONS["kalman_noise_window"], default=60),
     replace(RMPC_SCI_KALMAN_OPTIONS["kalman_sigma_floor"],
-            search=Search(0.01, 1.0, log=True, form="scale", dimension="floor_scale",
-                          base=(0.01, 0.01),
-                          meanings=(("kalman_sigma_floor = scale x (0.01 °C, 0.01 K), the "
-                                     "resolution the indices are read at"),))),
+            search=_floor_search("kalman_sigma_floor")),
 )
 
 #: Options of ``rmpc-fci``: ``rmpc``'s (not searched: no search space has them) and the order of
@@ -574,11 +580,7 @@ OFMPC_ADAPTIVE_OPTIONS = Options(
     # the floor matters where the measured noise is below it: on a clean bench, or on a
     # quieter one than the sensor classes; searched from the indices' resolution (0.01, the
     # default) down to a hundredth of it, 1e-4, far below the sensor classes' 0.05 °C and 0.1 K
-    replace(OFMPC_OPTIONS["sigma_y_floor"],
-            search=Search(0.01, 1.0, log=True, form="scale", dimension="floor_scale",
-                          base=(0.01, 0.01),
-                          meanings=(("sigma_y_floor = scale x (0.01 °C, 0.01 K), the "
-                                     "resolution the indices are read at"),))),
+    replace(OFMPC_OPTIONS["sigma_y_floor"], search=_floor_search("sigma_y_floor")),
     replace(OFMPC_OPTIONS["W_du"], search=RMPC_OPTIONS["W_du"].search),
 )
 
