@@ -6,9 +6,9 @@ Modules: :mod:`~refrig.control.protocol` (what a controller is), :mod:`~refrig.c
 the observer's place), :mod:`~refrig.control.conditional_integral`,
 :mod:`~refrig.control.integrals` (generalized conditional integrals), :mod:`~refrig.control.ocp`
 (optimal-control problems and their solvers), :mod:`~refrig.control.rmpc` (the paper's RMPC),
-:mod:`~refrig.control.rmpc_variants` (``rmpc-sci``, ``rmpc-sci-kalman``, ``rmpc-sci-adaptive``, ``rmpc-fci``), :mod:`~refrig.control.ofmpc`
-(offset-free MPC, and ``ofmpc-adaptive``), :mod:`~refrig.control.noise_scale` (an online
-estimate of the measurement noise), :mod:`~refrig.control.nmpc` (nonlinear MPC), :mod:`~refrig.control._common`
+:mod:`~refrig.control.rmpc_variants` (``rmpc-sci``, ``rmpc-sci-kalman``, ``rmpc-sci-adaptive``,
+``rmpc-fci``), :mod:`~refrig.control.ofmpc` (offset-free MPC, and ``ofmpc-adaptive``),
+:mod:`~refrig.control.noise_scale` (an online estimate of the measurement noise), :mod:`~refrig.control.nmpc` (nonlinear MPC), :mod:`~refrig.control._common`
 (what the MPCs share), :mod:`~refrig.control.options` (each controller option declared once),
 :mod:`~refrig.control.parameters` (controller parameter files, ``--params``). The named
 controllers behind ``--controller`` are in :mod:`refrig.benchmark.registry`.
@@ -33,7 +33,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "rmpc_variants": ("RMPCGeneralizedCI", "make_rmpc_sci", "make_rmpc_sci_kalman",
                       "make_rmpc_sci_adaptive", "make_rmpc_fci"),
     "ofmpc": ("OffsetFreeMPC", "make_ofmpc", "make_ofmpc_adaptive"),
-    "noise_scale": ("MAD_TO_SIGMA", "NoiseScaleEstimator"),
+    "noise_scale": ("MAD_TO_SIGMA", "NoiseScaleEstimator", "design_sigma"),
     "nmpc": ("NonlinearMPC", "make_nmpc", "make_nmpc_offset_free"),
     "options": ("ESTIMATORS", "Option", "Options", "Search", "RMPC_OPTIONS", "RMPC_SCI_OPTIONS",
                 "RMPC_FCI_OPTIONS", "OFMPC_OPTIONS", "OFMPC_ADAPTIVE_OPTIONS",

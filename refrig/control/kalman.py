@@ -66,6 +66,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from refrig.control.lti import LinearModel, zoh_discretize
+from refrig.control.noise_scale import NoiseScaleEstimator, design_sigma
 from refrig.control.observer import LinearEstimator
 from refrig.plant.sensors import SENSOR_SIGMA
 from refrig.plant.signals import U_MAX, U_MIN
@@ -268,8 +269,6 @@ class AdaptiveKalmanFilter(LinearEstimator):
     def __init__(self, model: LinearModel, q: float, sigma_y=SENSOR_SIGMA,
                  sigma_y_floor=(0.01, 0.01), window: int = 60, Ts_s: float = 1.0,
                  form: str = "current", shape: str = "modal", input_scale=None):
-        from refrig.control.noise_scale import NoiseScaleEstimator
-
         p = model.n_outputs
         floor = np.asarray(sigma_y_floor, dtype=float).ravel()
         if floor.shape != (p,) or not np.all(np.isfinite(floor) & (floor > 0)):
@@ -301,10 +300,9 @@ class AdaptiveKalmanFilter(LinearEstimator):
         estimate at ``t_k``."""
         sigma = self._noise.update(y)
         if sigma is not None:
-            sigma = np.maximum(sigma, self.sigma_y_floor)
-            key = tuple(int(v) for v in np.round(4.0 * np.log2(sigma)))
+            key, design = design_sigma(sigma, self.sigma_y_floor)
             if key not in self._filters:
-                self._filters[key] = SteadyStateKalmanFilter(
-                    self.model, sigma_y=2.0 ** (np.array(key) / 4.0), **self._options)
-            self._use(self._filters[key], 2.0 ** (np.array(key) / 4.0))
+                self._filters[key] = SteadyStateKalmanFilter(self.model, sigma_y=design,
+                                                             **self._options)
+            self._use(self._filters[key], design)
         return super().update(y)

@@ -37,7 +37,7 @@ from collections import deque
 
 import numpy as np
 
-__all__ = ["MAD_TO_SIGMA", "NoiseScaleEstimator"]
+__all__ = ["MAD_TO_SIGMA", "NoiseScaleEstimator", "design_sigma"]
 
 #: Factor from the median absolute deviation of a Gaussian to its σ, 1 / Φ⁻¹(3/4).
 MAD_TO_SIGMA = 1.482602218505602
@@ -101,3 +101,25 @@ class NoiseScaleEstimator:
         if len(self._d2) < self.window:
             return None
         return MAD_TO_SIGMA * np.median(np.abs(np.array(self._d2)), axis=0) / np.sqrt(6.0)
+
+
+def design_sigma(sigma, floor) -> tuple[tuple[int, ...], np.ndarray]:
+    """The σ an adaptive filter is designed for, from the measured σ̂: at least ``floor``, rounded
+    to a quarter octave (a factor of 2^(1/4)), so that a run uses a handful of designs, each
+    solved once and kept.
+
+    Returns
+    -------
+    key : tuple of int
+        The exponents ``k`` of the design, ``σ = 2^(k/4)`` per output: the key of its filter.
+    sigma : ndarray
+        The design σ per output (output units).
+
+    Examples
+    --------
+    >>> design_sigma([0.05, 0.0], floor=[1e-3, 1e-3])
+    ((-17, -40), array([0.05255603, 0.00097656]))
+    """
+    floored = np.maximum(np.asarray(sigma, dtype=float), np.asarray(floor, dtype=float))
+    key = tuple(int(v) for v in np.round(4.0 * np.log2(floored)))
+    return key, 2.0 ** (np.array(key) / 4.0)

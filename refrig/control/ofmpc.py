@@ -79,7 +79,7 @@ import scipy.linalg as sla
 
 from refrig.control._common import StepRecord, diag_weight, load_default_model, run_summary
 from refrig.control.lti import LinearModel, zoh_discretize
-from refrig.control.noise_scale import NoiseScaleEstimator
+from refrig.control.noise_scale import NoiseScaleEstimator, design_sigma
 from refrig.control.ocp import CondensedQP, LinearQuadraticOCP
 from refrig.control.options import OFMPC_ADAPTIVE_OPTIONS, OFMPC_OPTIONS
 from refrig.plant.signals import U_MAX, U_MIN
@@ -526,9 +526,7 @@ class OffsetFreeMPC:
         sigma = self._noise.update(y)
         if sigma is None:
             return self.L
-        sigma = np.maximum(sigma, self._floor)
-        key = tuple(int(v) for v in np.round(4.0 * np.log2(sigma)))
-        self.sigma_hat = 2.0 ** (np.array(key) / 4.0)
+        key, self.sigma_hat = design_sigma(sigma, self._floor)
         if key not in self._gains:
             self._gains[key] = kalman_gain(self.aug, self.sigma_hat, self.sigma_x, self.sigma_d)
         return self._gains[key]

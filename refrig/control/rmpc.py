@@ -235,17 +235,14 @@ class RMPC:
         if not (isinstance(window, (int, np.integer)) and (window == 0 or window >= 5)):
             raise ValueError("kalman_noise_window must be 0 (the fixed filter) or a number of "
                              f"samples >= 5, got {window!r}")
-        if self.estimator == "kalman" and window:
-            return AdaptiveKalmanFilter(
-                self.model, q=self.kalman_q, sigma_y=self.kalman_sigma,
-                sigma_y_floor=self.kalman_sigma_floor, window=int(self.kalman_noise_window),
-                Ts_s=self.Ts_s, form=kalman_form(self.observer_discretization),
-                shape=self.kalman_shape, input_scale=self.u_max - self.u_min)
         if self.estimator == "kalman":
-            return SteadyStateKalmanFilter(
-                self.model, q=self.kalman_q, sigma_y=self.kalman_sigma, Ts_s=self.Ts_s,
-                form=kalman_form(self.observer_discretization), shape=self.kalman_shape,
-                input_scale=self.u_max - self.u_min)
+            design = {"q": self.kalman_q, "sigma_y": self.kalman_sigma, "Ts_s": self.Ts_s,
+                      "form": kalman_form(self.observer_discretization),
+                      "shape": self.kalman_shape, "input_scale": self.u_max - self.u_min}
+            if window:
+                return AdaptiveKalmanFilter(self.model, sigma_y_floor=self.kalman_sigma_floor,
+                                            window=int(window), **design)
+            return SteadyStateKalmanFilter(self.model, **design)
         return LuenbergerObserver(self.model, poles=self.observer_poles, Ts_s=self.Ts_s,
                                   discretization=self.observer_discretization)
 

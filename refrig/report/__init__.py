@@ -15,7 +15,7 @@ grids), :mod:`~refrig.report.tuning_figures` (the search history), :mod:`~refrig
 :mod:`~refrig.report.final_test` (the final test, run once), :mod:`~refrig.report.baseline_rules`
 (C1 by the open-loop rule against the frozen baselines), :mod:`~refrig.report.noise_sensitivity`
 (the noise-designed controller's chosen parameters moved one at a time),
-:mod:`~refrig.report.noise_designs` (two designs for noise, searched alike, on the selection set).
+:mod:`~refrig.report.noise_designs` (the designs for noise, searched alike, on the selection set).
 No module here has a command line: every regeneration is a ``refrig`` command (``refrig data``).
 """
 
@@ -40,9 +40,8 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     # are reached as noise_mismatch.RUNS_FILE, ...
     "noise_mismatch": ("MECHANISMS", "MECHANISMS_FILE", "NO_VALIDATION", "VALIDATION_CLEAN",
                        "VALIDATION_CLEAN_FILE", "VARIANTS_FILE", "VARIANT_MECHANISMS",
-                       "controller_params", "ended_at_s", "j_contributions", "j_table", "load_stored",
-                       "mechanism_conditions",
-                       "mechanism_table",
+                       "controller_params", "ended_at_s", "j_contributions", "j_table",
+                       "load_stored", "mechanism_conditions", "mechanism_table",
                        "plot_input_activity", "plot_j_distributions", "recheck",
                        "run_and_store", "validation_clean_conditions"),
     "guideline_figures": ("plot_grid_heat",),
