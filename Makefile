@@ -13,7 +13,7 @@ NBVAL_DIR := .nbval
 
 .PHONY: book test test-newest lint venv clean data data-properties data-baselines data-model data-variants data-scenarios \
 	tuning-data tuning-data-13 tuning-validate data-beyond data-c1-rules data-peers noise-tuning \
-	noise-tuning-kalman noise-tuning-adaptive-rmpc data-noise \
+	noise-tuning-kalman noise-tuning-adaptive-rmpc noise-tuning-clean data-noise \
 	data-noise-sensitivity data-final
 
 venv: $(STAMP)
@@ -223,6 +223,13 @@ noise-tuning-adaptive-rmpc: data
 	rm -f $(NOISE)/rmpc-sci-adaptive_study.journal
 	$(BIN)/refrig tune --controller rmpc-sci-adaptive --space rmpc-sci-adaptive --trials 200 --workers 2 --seed 0 --scenario $(TRAINING)/seed-2001.toml --scenario $(TRAINING)/seed-2002.toml --scenario $(TRAINING)/seed-2003.toml --scenario $(TRAINING)/seed-2004.toml --noise sensor --noise-seeds 5001,5002 --plant-params $(PLANTS)/variant-0101.toml --plant-params $(PLANTS)/variant-0102.toml --storage $(NOISE)/rmpc-sci-adaptive_study.journal --out $(NOISE)/rmpc-sci-adaptive_search.toml --trials-csv $(NOISE)/rmpc-sci-adaptive_trials.csv
 	$(BIN)/refrig tune-select --controller rmpc-sci-adaptive --space rmpc-sci-adaptive --trials-csv $(NOISE)/rmpc-sci-adaptive_trials.csv --top 5 --workers 2 --table $(NOISE)/rmpc-sci-adaptive_selection.csv --out $(NOISE)/rmpc-sci-adaptive_best.toml
+
+# Does designing for noise cost clean J? The same search of ofmpc-adaptive (space, budget, seed,
+# batches, training schedules) on the training schedules clean alone, no noise and no variant;
+# the chapter runs its best trial beside the chosen design (about 4 min).
+noise-tuning-clean: data
+	rm -f $(NOISE)/ofmpc-adaptive-clean_study.journal
+	$(BIN)/refrig tune --controller ofmpc-adaptive --space ofmpc-adaptive --trials 100 --workers 2 --seed 0 --scenario $(TRAINING)/seed-2001.toml --scenario $(TRAINING)/seed-2002.toml --scenario $(TRAINING)/seed-2003.toml --scenario $(TRAINING)/seed-2004.toml --storage $(NOISE)/ofmpc-adaptive-clean_study.journal --out $(NOISE)/ofmpc-adaptive-clean_search.toml --trials-csv $(NOISE)/ofmpc-adaptive-clean_trials.csv
 
 data-noise: data
 	$(BIN)/refrig data noise --workers 2

@@ -66,3 +66,48 @@ def test_recheck_training_reproduces_the_stored_J_and_catches_a_change(tmp_path)
     assert text.count(f"J_c2 = {stored!r}") == 1
     path.write_text(text.replace(f"J_c2 = {stored!r}", f"J_c2 = {stored * 1.001!r}"))
     assert not nd.recheck_training("rmpc-sci-kalman", 0, folder=tmp_path)["agree"]
+
+
+def _copy_searches(tmp_path):
+    for path in [*nd.design_files("ofmpc-adaptive").values(), *nd.clean_search_files().values()]:
+        shutil.copy(path, tmp_path)
+
+
+def test_the_clean_search_is_the_designs_search_without_noise_or_variants():
+    clean = nd.clean_search_check()
+    design = read_provenance(nd.design_files("ofmpc-adaptive")["search"])
+    assert clean["scenarios"] == design["scenarios"] and len(clean["scenarios"]) == 4
+    assert "noise" not in clean and not clean.get("plant_files")
+    # one clean nominal condition per schedule, whose mean is the search's J
+    assert "per_condition" not in clean and len(clean["per_scenario_J_c2"]) == 4
+    assert sum(clean["per_scenario_J_c2"]) / 4 == pytest.approx(clean["J_c2"], rel=1e-12)
+    # its best trial is in its trials table, with the J it stores
+    trials = pd.read_csv(nd.clean_search_files()["trials"])
+    best = trials.set_index("number").loc[int(clean["trial"])]
+    assert best["J_c2"] == pytest.approx(clean["J_c2"], rel=1e-12)
+    assert best["J_c2"] == trials.loc[trials["state"] == "COMPLETE", "J_c2"].min()
+
+
+@pytest.mark.parametrize(("old", "new", "field"), [
+    ("seed = 0", "seed = 1", "seed"),
+    ("trials = 100", "trials = 50", "trials"),
+    ("[provenance]", "[provenance]\nnoise = [0.05, 0.1]", "noise"),
+])
+def test_a_clean_search_that_differs_from_the_designs_is_refused(tmp_path, old, new, field):
+    _copy_searches(tmp_path)
+    path = nd.clean_search_files(tmp_path)["search"]
+    text = path.read_text()
+    assert text.count(f"\n{old}\n") == 1, old
+    path.write_text(text.replace(f"\n{old}\n", f"\n{new}\n"))
+    with pytest.raises(ValueError, match=f"provenance {field} = "):
+        nd.clean_search_check(tmp_path)
+
+
+def test_reachable_means_leave_out_the_unreachable_variants():
+    table = pd.DataFrame({
+        "controller": ["a", "a", "a", "a", "b"],
+        "kind": ["clean", "sensor", "variant", "variant", "clean"],
+        "unreachable": [False, False, False, True, False],
+        "J_c2": [0.5, 0.3, 0.7, None, 9.0]})
+    means = nd._reachable_means(table, "a")
+    assert means == pytest.approx({"clean": 0.5, "sensor": 0.3, "variant": 0.7, "mean": 0.5})

@@ -15,7 +15,8 @@ grids), :mod:`~refrig.report.tuning_figures` (the search history), :mod:`~refrig
 :mod:`~refrig.report.final_test` (the final test, run once), :mod:`~refrig.report.baseline_rules`
 (C1 by the open-loop rule against the frozen baselines), :mod:`~refrig.report.noise_sensitivity`
 (the noise-designed controller's chosen parameters moved one at a time),
-:mod:`~refrig.report.noise_designs` (the designs for noise, searched alike, on the selection set).
+:mod:`~refrig.report.noise_designs` (the designs for noise, searched alike, on the selection set,
+and what designing for noise costs clean).
 No module here has a command line: every regeneration is a ``refrig`` command (``refrig data``).
 """
 
@@ -59,7 +60,9 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     # as final_test's: its file names and settings are reached as noise_sensitivity.RUNS_FILE, ...
     "noise_sensitivity": ("is_current", "load_stored", "recheck", "run_and_store"),
     # its RECHECK_RTOL shares its name with noise_mismatch's: noise_designs.RECHECK_RTOL
-    "noise_designs": ("DESIGNS", "design_files", "design_table", "recheck_training"),
+    "noise_designs": ("CLEAN_SEARCH", "COST_ROWS", "DESIGNS", "clean_search_check",
+                      "clean_search_files", "design_files", "design_table", "noise_design_cost",
+                      "recheck_training"),
     "conclusions": ("BOUND_FORMS", "CLEAN_VALIDATION", "HEADLINE", "HEADLINE_COLUMNS",
                     "QUESTIONS", "ValidationJ", "against_bound", "headline_table",
                     "validation_j", "validation_runs", "validation_table"),
