@@ -239,3 +239,72 @@ def test_solver_failure_holds_the_last_input():
     u = ctrl.step(0.0, Y0 + 0.1, Y0)
     np.testing.assert_array_equal(u, U0)
     assert ctrl.n_failures == 1 and ctrl.summary()["failures"] == 1
+
+
+def test_no_conditional_integral_by_default_and_at_zero_gain():
+    # ofmpc and ofmpc-adaptive have none; K_I = (0, 0) is ofmpc without it, to the last bit
+    assert make_controller("ofmpc")._ci is None
+    assert make_controller("ofmpc-adaptive")._ci is None
+    model = synthetic_model()
+    plant = LinearModel(model.A, 1.3 * model.B, model.C, model.D, u_op=U0, y_op=Y0)
+    r_step = Y0 + np.array([-0.5, 0.4])
+    runs = [run_loop(OffsetFreeMPC(model=model, **kw), plant, 200,
+                     lambda k: Y0 if k < 10 else r_step)
+            for kw in ({}, {"K_I": (0.0, 0.0), "e_th": (0.2, 1.0), "ci_filter_s": 5.0})]
+    for a, b in zip(runs[0], runs[1], strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_conditional_integral_moves_the_target_by_the_papers_sum():
+    # fed a given output sequence (no loop), the target the MPC tracks is, while reachable,
+    # r + K_I * (the sum of the errors below e_th so far), output by output
+    model = synthetic_model()
+    K_I, e_th = np.array([0.05, 0.2]), np.array([0.2, 0.5])
+    ctrl = OffsetFreeMPC(model=model, K_I=tuple(K_I), e_th=tuple(e_th))
+    ctrl.reset(Y0, U0)
+    rng = np.random.default_rng(3)
+    r = Y0 + np.array([-0.1, 0.2])
+    total = np.zeros(2)
+    for k in range(40):
+        y = r + rng.normal(0.0, [0.15, 0.4])
+        e = r - y
+        total += np.where(np.abs(e) < e_th, e, 0.0)
+        ctrl.step(float(k), y, r)
+        np.testing.assert_allclose(ctrl.history[-1].r_mpc, r + K_I * total, rtol=0,
+                                   atol=1e-9)
+    # some samples of each output were summed and some left out
+    assert 0 < np.abs(total).sum()
+
+
+def test_conditional_integral_keeps_the_loop_offset_free():
+    # the sum decays once the output settles: still no offset on the mismatched plant
+    model = synthetic_model()
+    plant = LinearModel(model.A, 1.3 * model.B, model.C, model.D, u_op=U0, y_op=Y0)
+    ctrl = OffsetFreeMPC(model=model, K_I=(0.05, 0.1), e_th=(0.2, 1.0), ci_filter_s=5.0)
+    r_step = Y0 + np.array([-0.5, 0.4])
+    ys, us, _ = run_loop(ctrl, plant, 1500, lambda k: Y0 if k < 10 else r_step,
+                         d_out_of_k=lambda k: np.array([0.1, -0.2]) if k > 400 else np.zeros(2))
+    np.testing.assert_allclose(ys[-10:].mean(axis=0), r_step, atol=1e-4)
+    np.testing.assert_allclose(ctrl.history[-1].r_mpc, r_step, atol=1e-4)
+    assert ctrl.n_failures == 0
+    assert np.all(us >= U_MIN - 1e-9) and np.all(us <= U_MAX + 1e-9)
+
+
+def test_ofmpc_adaptive_ci_is_registered_with_its_search(tmp_path):
+    from refrig.benchmark.registry import controller_options
+    from refrig.control.parameters import ParamsFileError, read_params
+    from refrig.tuning.space import space_dimensions
+
+    c = make_controller("ofmpc-adaptive-ci")
+    assert c.name == "ofmpc-adaptive-ci" and c.noise_window == 60 and c._ci is not None
+    names = [d.name for d in space_dimensions("ofmpc-adaptive-ci")]
+    adaptive = [d.name for d in space_dimensions("ofmpc-adaptive")]
+    assert names == adaptive + ["K_I_1", "K_I_2", "e_th_1", "e_th_2", "ci_filter_s"]
+    path = tmp_path / "bad.toml"
+    path.write_text('controller = "ofmpc-adaptive-ci"\n[params]\nK_I = [-1.0, 0.1]\n')
+    with pytest.raises(ParamsFileError, match=r"params.K_I = .*each in \[0, 1000\]"):
+        read_params(path, "ofmpc-adaptive-ci", controller_options("ofmpc-adaptive-ci"))
+    with pytest.raises(ValueError, match="K_I must be 2 finite gains >= 0"):
+        OffsetFreeMPC(model=synthetic_model(), K_I=(0.1,))
+    with pytest.raises(ValueError, match="filter_s"):
+        OffsetFreeMPC(model=synthetic_model(), K_I=(0.1, 0.1), ci_filter_s=-1.0)

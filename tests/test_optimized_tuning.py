@@ -137,7 +137,7 @@ def test_trial_seeds_differ_per_trial_and_repeat():
     ({"batch_size": 0}, "batch size must be an integer"),
     ({"sampler": "cmaes", "batch_size": 3}, "CMA-ES needs a batch"),
     ({"controller": "c2"},
-         ("no search space .controllers with one: ofmpc-adaptive, rmpc, rmpc-sci, "
+         ("no search space .controllers with one: ofmpc-adaptive, ofmpc-adaptive-ci, rmpc, rmpc-sci, "
           "rmpc-sci-adaptive, rmpc-sci-kalman")),
     ({"aggregate": "median"}, "--aggregate must be one of"),
     ({"space": "rmpc-sci"}, "not a search space of rmpc .those that are: rmpc, rmpc-moves"),

@@ -32,11 +32,12 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "rmpc": ("RMPC", "make_rmpc"),
     "rmpc_variants": ("RMPCGeneralizedCI", "make_rmpc_sci", "make_rmpc_sci_kalman",
                       "make_rmpc_sci_adaptive", "make_rmpc_fci"),
-    "ofmpc": ("OffsetFreeMPC", "make_ofmpc", "make_ofmpc_adaptive"),
+    "ofmpc": ("OffsetFreeMPC", "make_ofmpc", "make_ofmpc_adaptive", "make_ofmpc_adaptive_ci"),
     "noise_scale": ("MAD_TO_SIGMA", "NoiseScaleEstimator", "design_sigma"),
     "nmpc": ("NonlinearMPC", "make_nmpc", "make_nmpc_offset_free"),
     "options": ("ESTIMATORS", "Option", "Options", "Search", "RMPC_OPTIONS", "RMPC_SCI_OPTIONS",
                 "RMPC_FCI_OPTIONS", "OFMPC_OPTIONS", "OFMPC_ADAPTIVE_OPTIONS",
+                "OFMPC_ADAPTIVE_CI_OPTIONS",
                 "NMPC_OPTIONS", "NMPC_OF_OPTIONS", "BOUND_OPTIONS"),
     "parameters": ("ParamsFileError", "read_params", "params_toml"),
 })

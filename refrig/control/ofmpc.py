@@ -66,6 +66,17 @@ exactly. It is a two-variable box QP, solved exactly by enumerating its active s
 the prediction) with the reachable target output ``y_s`` as reference. With the target
 reachable and the prediction started at the steady state, applying ``u_s`` keeps ``y = r`` and
 costs zero, so the steady state of the loop is offset-free.
+
+**The paper's conditional integral on top** (``K_I`` not zero, ``ofmpc-adaptive-ci``). The
+reference given to the target problem can be the paper's ``r_MPC = r + K_I Σ e`` of
+:class:`refrig.control.conditional_integral.ConditionalIntegral`, the error summed while it is
+below ``e_th`` (read through the low-pass ``ci_filter_s`` if set). The disturbance estimate
+already removes every steady offset, so here the sum has another role than in the paper: the
+loop holds ``y = r_MPC``, the error ``r - y = -K_I Σ`` is summed, and the sum decays back to zero
+once the output has settled. What it adds is a push in the direction of a small lingering
+error, while the model's prediction is that the error is already being removed: where the
+identified model is faster than the plant (its slow modes), the tail after a reference change
+is shortened. ``K_I = (0, 0)`` (the default) is ``ofmpc`` without it, to the last bit.
 """
 
 from __future__ import annotations
@@ -78,10 +89,15 @@ import numpy as np
 import scipy.linalg as sla
 
 from refrig.control._common import StepRecord, diag_weight, load_default_model, run_summary
+from refrig.control.conditional_integral import ConditionalIntegral
 from refrig.control.lti import LinearModel, zoh_discretize
 from refrig.control.noise_scale import NoiseScaleEstimator, design_sigma
 from refrig.control.ocp import CondensedQP, LinearQuadraticOCP
-from refrig.control.options import OFMPC_ADAPTIVE_OPTIONS, OFMPC_OPTIONS
+from refrig.control.options import (
+    OFMPC_ADAPTIVE_CI_OPTIONS,
+    OFMPC_ADAPTIVE_OPTIONS,
+    OFMPC_OPTIONS,
+)
 from refrig.plant.signals import U_MAX, U_MIN
 
 __all__ = [
@@ -92,6 +108,7 @@ __all__ = [
     "kalman_gain",
     "make_ofmpc",
     "make_ofmpc_adaptive",
+    "make_ofmpc_adaptive_ci",
     "solve_box_qp",
     "steady_state_target",
 ]
@@ -373,6 +390,10 @@ class OffsetFreeMPC:
     W_du : tuple, optional
         Weight of the input moves ``sum_j du_j' W_du du_j`` (1/%², 1/Hz²); None: the paper's
         cost, without it.
+    K_I, e_th, ci_filter_s
+        The paper's conditional integral on the reference (dimensionless gains, thresholds in
+        °C and K, the condition's low-pass in s; see the module docstring); ``K_I = (0, 0)``:
+        none.
     keep_predictions : bool
         Keep the predicted outputs of every step.
     name : str
@@ -395,6 +416,9 @@ class OffsetFreeMPC:
     noise_window: int = _D["noise_window"]
     sigma_y_floor: tuple = _D["sigma_y_floor"]
     W_du: tuple | None = _D["W_du"]
+    K_I: tuple = _D["K_I"]
+    e_th: tuple = _D["e_th"]
+    ci_filter_s: float = _D["ci_filter_s"]
     keep_predictions: bool = False
     name: str = "ofmpc"
 
@@ -427,6 +451,11 @@ class OffsetFreeMPC:
                        if self.noise_window else None)
         self._gains: dict[tuple, np.ndarray] = {}
         self._R_du = None if self.W_du is None else diag_weight(self.W_du, m.n_inputs, "W_du")
+        k_i = np.asarray(self.K_I, dtype=float).ravel()
+        if k_i.shape != (p,) or not np.all(np.isfinite(k_i)) or np.any(k_i < 0):
+            raise ValueError(f"K_I must be {p} finite gains >= 0, got {self.K_I}")
+        self._ci = (ConditionalIntegral(k_i, self.e_th, self.ci_filter_s, self.Ts_s)
+                    if np.any(k_i > 0) else None)
         # the paper's problem on the augmented model: the disturbance is a constant state
         self.lq = LinearQuadraticOCP(
             A=self.aug.A_aug, B=self.aug.B_aug, Cz=self.aug.C_aug, Dz=m.D, Q=self._W_y,
@@ -454,6 +483,8 @@ class OffsetFreeMPC:
         self._u_prev = u0.copy()
         if self._noise is not None:
             self._noise.reset()
+        if self._ci is not None:
+            self._ci.reset()
         self.sigma_hat = None
         self._qp.reset()
         self.history = []
@@ -484,7 +515,8 @@ class OffsetFreeMPC:
         z_hat = self._z_pred + self._gain(y) @ innovation
         n = m.n_states
         d_hat = z_hat[n:]
-        target = steady_state_target(self.aug, d_hat, r - m.y_op, self.u_min - m.u_op,
+        r_target = r if self._ci is None else self._ci.update(r, y)
+        target = steady_state_target(self.aug, d_hat, r_target - m.y_op, self.u_min - m.u_op,
                                      self.u_max - m.u_op, self._W_target)
         sol, status = None, ""
         try:
@@ -546,4 +578,11 @@ def make_ofmpc_adaptive(**kwargs) -> OffsetFreeMPC:
     :data:`~refrig.control.options.OFMPC_ADAPTIVE_OPTIONS` (the sensor level's σ, a filter that
     adapts to the noise it measures over 60 samples)."""
     return OffsetFreeMPC(**{**OFMPC_ADAPTIVE_OPTIONS.defaults(), "name": "ofmpc-adaptive",
+                            **kwargs})
+
+
+def make_ofmpc_adaptive_ci(**kwargs) -> OffsetFreeMPC:
+    """``ofmpc-adaptive-ci``: ``ofmpc-adaptive`` with the paper's conditional integral on its
+    reference, the defaults of :data:`~refrig.control.options.OFMPC_ADAPTIVE_CI_OPTIONS`."""
+    return OffsetFreeMPC(**{**OFMPC_ADAPTIVE_CI_OPTIONS.defaults(), "name": "ofmpc-adaptive-ci",
                             **kwargs})

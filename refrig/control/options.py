@@ -39,6 +39,7 @@ __all__ = [
     "NMPC_OF_SIGMA_DY",
     "NMPC_OPTIONS",
     "NO_MOVE_WEIGHT",
+    "OFMPC_ADAPTIVE_CI_OPTIONS",
     "OFMPC_ADAPTIVE_OPTIONS",
     "OFMPC_OPTIONS",
     "RMPC_FCI_OPTIONS",
@@ -553,6 +554,10 @@ OFMPC_OPTIONS = Options(
            unit="(°C, K)", doc="smallest σ the adaptive filter is designed for"),
     Option("W_du", "vector", None, 0.0, 1e6, size=2, unit="(1/%², 1/Hz²)",
            doc="weight of the input moves; None: no such term, the paper's cost"),
+    replace(RMPC_OPTIONS["K_I"], default=(0.0, 0.0), search=None,
+            doc="gains of the paper's conditional integral on the reference; (0, 0): none"),
+    replace(RMPC_OPTIONS["e_th"], search=None),
+    replace(RMPC_OPTIONS["ci_filter_s"], search=None),
 )
 
 #: Options of ``ofmpc-adaptive``: ``ofmpc`` designed for a bench's noise. Its filter starts from
@@ -582,6 +587,20 @@ OFMPC_ADAPTIVE_OPTIONS = Options(
     # default) down to a hundredth of it, 1e-4, far below the sensor classes' 0.05 °C and 0.1 K
     replace(OFMPC_OPTIONS["sigma_y_floor"], search=_floor_search("sigma_y_floor")),
     replace(OFMPC_OPTIONS["W_du"], search=RMPC_OPTIONS["W_du"].search),
+)
+
+#: Options of ``ofmpc-adaptive-ci``: ``ofmpc-adaptive`` with the paper's conditional integral on
+#: its reference, its gains, thresholds and the condition's filter searched with the rest. The
+#: gains' range reaches ten times below rmpc's (1e-3), where the integral does nothing over a
+#: run, so that the search can switch it off output by output; the thresholds' and the filter's
+#: ranges are rmpc-sci-kalman's.
+OFMPC_ADAPTIVE_CI_OPTIONS = Options(
+    OFMPC_ADAPTIVE_OPTIONS,
+    replace(OFMPC_OPTIONS["K_I"], default=(1e-3, 1e-3),
+            search=Search(1e-3, 3.0, log=True, form="entries",
+                          meanings=("K_I entry 1 (Tsec_evap_out)", "K_I entry 2 (TSH)"))),
+    replace(OFMPC_OPTIONS["e_th"], search=RMPC_OPTIONS["e_th"].search),
+    replace(OFMPC_OPTIONS["ci_filter_s"], search=RMPC_OPTIONS["ci_filter_s"].search),
 )
 
 #: Options of ``nmpc`` (:class:`refrig.control.nmpc.NonlinearMPC`). Its defaults are the
