@@ -13,7 +13,7 @@ NBVAL_DIR := .nbval
 
 .PHONY: book test test-newest lint venv clean data data-properties data-baselines data-model data-variants data-scenarios \
 	tuning-data tuning-data-13 tuning-validate data-beyond data-c1-rules data-peers noise-tuning \
-	noise-tuning-kalman noise-tuning-adaptive-rmpc noise-tuning-clean data-noise \
+	noise-tuning-kalman noise-tuning-adaptive-rmpc noise-tuning-ci noise-tuning-clean data-noise \
 	data-noise-sensitivity data-final
 
 venv: $(STAMP)
@@ -223,6 +223,15 @@ noise-tuning-adaptive-rmpc: data
 	rm -f $(NOISE)/rmpc-sci-adaptive_study.journal
 	$(BIN)/refrig tune --controller rmpc-sci-adaptive --space rmpc-sci-adaptive --trials 200 --workers 2 --seed 0 --scenario $(TRAINING)/seed-2001.toml --scenario $(TRAINING)/seed-2002.toml --scenario $(TRAINING)/seed-2003.toml --scenario $(TRAINING)/seed-2004.toml --noise sensor --noise-seeds 5001,5002 --plant-params $(PLANTS)/variant-0101.toml --plant-params $(PLANTS)/variant-0102.toml --storage $(NOISE)/rmpc-sci-adaptive_study.journal --out $(NOISE)/rmpc-sci-adaptive_search.toml --trials-csv $(NOISE)/rmpc-sci-adaptive_trials.csv
 	$(BIN)/refrig tune-select --controller rmpc-sci-adaptive --space rmpc-sci-adaptive --trials-csv $(NOISE)/rmpc-sci-adaptive_trials.csv --top 5 --workers 2 --table $(NOISE)/rmpc-sci-adaptive_selection.csv --out $(NOISE)/rmpc-sci-adaptive_best.toml
+
+# ofmpc-adaptive with the paper's conditional integral on its reference (ofmpc-adaptive-ci), its
+# gains, thresholds and the condition's filter searched with ofmpc-adaptive's quantities, on the
+# same training set, sampler, seed and batches, and its five best compared on the selection set.
+# 200 trials, as the rmpc designs, whose spaces have as many dimensions (13); about 55 min.
+noise-tuning-ci: data
+	rm -f $(NOISE)/ofmpc-adaptive-ci_study.journal
+	$(BIN)/refrig tune --controller ofmpc-adaptive-ci --space ofmpc-adaptive-ci --trials 200 --workers 2 --seed 0 --scenario $(TRAINING)/seed-2001.toml --scenario $(TRAINING)/seed-2002.toml --scenario $(TRAINING)/seed-2003.toml --scenario $(TRAINING)/seed-2004.toml --noise sensor --noise-seeds 5001,5002 --plant-params $(PLANTS)/variant-0101.toml --plant-params $(PLANTS)/variant-0102.toml --storage $(NOISE)/ofmpc-adaptive-ci_study.journal --out $(NOISE)/ofmpc-adaptive-ci_search.toml --trials-csv $(NOISE)/ofmpc-adaptive-ci_trials.csv
+	$(BIN)/refrig tune-select --controller ofmpc-adaptive-ci --space ofmpc-adaptive-ci --trials-csv $(NOISE)/ofmpc-adaptive-ci_trials.csv --top 5 --workers 2 --table $(NOISE)/ofmpc-adaptive-ci_selection.csv --out $(NOISE)/ofmpc-adaptive-ci_best.toml
 
 # Does designing for noise cost clean J? The same search of ofmpc-adaptive (space, budget, seed,
 # batches, training schedules) on the training schedules clean alone, no noise and no variant;

@@ -2,12 +2,14 @@
 would be made: the selection set, never the test set.
 
 ``ofmpc-adaptive`` (the offset-free MPC with a filter that adapts to the noise it measures and a
-move weight), ``rmpc-sci-kalman`` (the paper's RMPC with the settled conditional integral, a
+move weight), ``ofmpc-adaptive-ci`` (the same with the paper's conditional integral on its
+reference), ``rmpc-sci-kalman`` (the paper's RMPC with the settled conditional integral, a
 steady-state Kalman filter for the sensor classes' σ and a condition on a filtered error) and
 ``rmpc-sci-adaptive`` (the same RMPC with ``ofmpc-adaptive``'s filter that adapts to the noise)
 are each searched by ``refrig tune`` on the training set of :mod:`refrig.benchmark.uncertainty`,
 and their five best trials run on the selection set by ``refrig tune-select`` (``make
-noise-tuning``, ``make noise-tuning-kalman`` and ``make noise-tuning-adaptive-rmpc``).
+noise-tuning``, ``make noise-tuning-ci``, ``make noise-tuning-kalman`` and ``make
+noise-tuning-adaptive-rmpc``).
 :func:`design_table` sets the stored results side by side; :func:`recheck_training` runs a
 search's best trial again on one of its training conditions and compares J with the stored one.
 
@@ -34,7 +36,8 @@ from refrig.report import _stored
 #: The designs for noise, as registered controllers (see the module's description); each was
 #: searched in its own space (the controller's name) and has its files under
 #: :data:`refrig.paths.NOISE_RESULTS_DIR`.
-DESIGNS: tuple[str, ...] = ("ofmpc-adaptive", "rmpc-sci-kalman", "rmpc-sci-adaptive")
+DESIGNS: tuple[str, ...] = ("ofmpc-adaptive", "ofmpc-adaptive-ci", "rmpc-sci-kalman",
+                            "rmpc-sci-adaptive")
 
 #: The stem of the files of ``ofmpc-adaptive``'s search on the training schedules clean alone
 #: (``make noise-tuning-clean``): its space, budget, seed and scenarios, without noise or plant
