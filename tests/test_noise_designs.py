@@ -11,7 +11,6 @@ import pytest
 
 from refrig.control.parameters import read_provenance
 from refrig.report import noise_designs as nd
-from refrig.tuning.selection import reachable_means
 
 
 def test_design_table_is_the_stored_searches_and_selections():
@@ -110,5 +109,5 @@ def test_reachable_means_leave_out_the_unreachable_variants():
         "kind": ["clean", "sensor", "variant", "variant", "clean"],
         "unreachable": [False, False, False, True, False],
         "J_c2": [0.5, 0.3, 0.7, None, 9.0]})
-    means = reachable_means(table, "a")
+    means = nd._reachable_means(table, "a")
     assert means == pytest.approx({"clean": 0.5, "sensor": 0.3, "variant": 0.7, "mean": 0.5})

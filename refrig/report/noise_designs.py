@@ -205,6 +205,13 @@ def clean_search_check(folder: str | Path = NOISE_RESULTS_DIR) -> dict:
     return clean
 
 
+def _reachable_means(table: pd.DataFrame, label: str) -> dict[str, float]:
+    g = table[(table["controller"] == label) & ~table["unreachable"]]
+    out = {kind: float(gk["J_c2"].astype(float).mean()) for kind, gk in g.groupby("kind")}
+    out["mean"] = float(g["J_c2"].astype(float).mean())
+    return out
+
+
 def noise_design_cost(executor=None, cache_dir=None, progress: bool = False,
                       folder: str | Path = NOISE_RESULTS_DIR,
                       tuning_folder: str | Path = TUNING_RESULTS_DIR) -> pd.DataFrame:
@@ -239,7 +246,6 @@ def noise_design_cost(executor=None, cache_dir=None, progress: bool = False,
     from refrig.benchmark.registry import controller_options
     from refrig.benchmark.uncertainty import run_conditions, set_conditions
     from refrig.control.parameters import read_params
-    from refrig.tuning.selection import reachable_means
 
     clean_search_check(folder)
     files = (("ofmpc-adaptive", design_files("ofmpc-adaptive", folder)["best"]),
@@ -256,7 +262,7 @@ def noise_design_cost(executor=None, cache_dir=None, progress: bool = False,
         table = run_conditions(entries, conditions, executor=executor, cache_dir=cache_dir,
                                progress=progress)
         for label in COST_ROWS:
-            means = reachable_means(table, label)
+            means = _reachable_means(table, label)
             for kind, name in names.items():
                 if kind in means:
                     rows[label][f"{part}: {name}"] = means[kind]

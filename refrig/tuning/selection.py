@@ -10,7 +10,7 @@ chosen. The test set, which the book reports, plays no part in either step.
 
 from __future__ import annotations
 
-__all__ = ["choose", "reachable_means", "select_candidates", "top_trials"]
+__all__ = ["choose", "select_candidates", "top_trials"]
 
 import math
 from collections.abc import Sequence
@@ -79,23 +79,13 @@ def select_candidates(controller: str, candidates: Sequence[tuple[int, dict]],
     for (n, _), label in zip(candidates, entries, strict=True):
         g = table[(table["controller"] == label) & ~table["unreachable"]]
         j = g["J_c2"].astype(float)
-        means = reachable_means(table, label)
-        row = {"trial": n, "mean_J_c2": means.pop("mean"), "median_J_c2": j.median(),
+        row = {"trial": n, "mean_J_c2": j.mean(), "median_J_c2": j.median(),
                "max_J_c2": j.max(), "failed": int((~g["ok"]).sum()),
                "solver_failures": int(g["solver_failures"].fillna(0).sum())}
-        row.update({f"mean_J_c2_{kind}": v for kind, v in means.items()})
+        for kind, gk in g.groupby("kind"):
+            row[f"mean_J_c2_{kind}"] = gk["J_c2"].astype(float).mean()
         rows.append(row)
     return pd.DataFrame(rows)
-
-
-def reachable_means(table: pd.DataFrame, label: str) -> dict[str, float]:
-    """The mean J against C2 of ``label``'s rows of a :func:`~refrig.benchmark.uncertainty.
-    run_conditions` table over the reachable conditions: ``mean`` over all of them, and one
-    entry per kind of condition present (``clean``, ``sensor``, ...)."""
-    g = table[(table["controller"] == label) & ~table["unreachable"]]
-    out = {kind: float(gk["J_c2"].astype(float).mean()) for kind, gk in g.groupby("kind")}
-    out["mean"] = float(g["J_c2"].astype(float).mean())
-    return out
 
 
 def choose(selection: pd.DataFrame) -> int:
