@@ -267,7 +267,12 @@ def test_the_new_options_are_declared_off_by_default_and_outside_the_named_space
         d = options.defaults()
         assert d["estimator"] == "luenberger" and d["ci_filter_s"] == 0.0
         assert d["kalman_sigma"] == SENSOR_SIGMA
-    for _controller, names in NAMED_SPACES.values():
+    # the rmpc family's named spaces stay those of its stored searches (ofmpc-adaptive-ci's
+    # integral space searches its own ci_filter_s)
+    rmpc_spaces = [names for controller, names in NAMED_SPACES.values()
+                   if controller in ("rmpc", "rmpc-sci")]
+    assert len(rmpc_spaces) == 3
+    for names in rmpc_spaces:
         assert not set(NEW_OPTIONS) & set(names)
     # the search ranges the noise-aware tuning will use lie inside the allowed ranges
     for name in ("kalman_q", "ci_filter_s"):

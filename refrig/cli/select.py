@@ -27,6 +27,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the search space of the trials (as refrig tune --space)")
     parser.add_argument("--trials-csv", required=True, metavar="FILE.csv",
                         help="the trials table of the search (refrig tune --trials-csv)")
+    parser.add_argument("--params", default=None, metavar="FILE.toml",
+                        help="the fixed parameters of the search (refrig tune --params): every "
+                             "candidate runs them with its trial's point; --out holds both")
     parser.add_argument("--top", type=int, default=5, metavar="K",
                         help="number of best trials to compare (default 5)")
     parser.add_argument("--workers", type=int, default=2, metavar="W",
@@ -46,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     from refrig.cli.tune import read_trials_csv
     from refrig.control.parameters import params_toml
     from refrig.files import file_sha256
-    from refrig.tuning.selection import choose, select_candidates, top_trials
+    from refrig.tuning.selection import choose, fixed_params, select_candidates, top_trials
     from refrig.tuning.space import space_controller
 
     if args.controller not in controller_names():
@@ -61,7 +64,11 @@ def run(args: argparse.Namespace) -> int:
     out = files.output(args.out, "--out")
     table_path = files.output(args.table, "--table")
     trials_path = files.input(args.trials_csv, "--trials-csv")
-    candidates = top_trials(read_trials_csv(trials_path), args.space, args.top)
+    fixed = {}
+    if args.params is not None:
+        fixed = fixed_params(files.input(args.params, "--params"), args.controller, args.space)
+    candidates = [(n, {**fixed, **p}) for n, p in
+                  top_trials(read_trials_csv(trials_path), args.space, args.top)]
     pool = local_pool(args.workers)
     try:
         table = select_candidates(args.controller, candidates, executor=pool,
@@ -74,7 +81,10 @@ def run(args: argparse.Namespace) -> int:
     command = "refrig tune-select " + " ".join(shlex.quote(a) for a in sys.argv[2:]) \
         if len(sys.argv) > 2 and sys.argv[1] == "tune-select" else ""
     provenance = {"trials_csv": trials_path.name, "trials_csv_sha256": file_sha256(trials_path),
-                  "space": args.space, "trial": chosen, "candidates": [n for n, _ in candidates],
+                  "space": args.space,
+                  **({"base_params": {"path": args.params,
+                                      "sha256": file_sha256(args.params)}} if fixed else {}),
+                  "trial": chosen, "candidates": [n for n, _ in candidates],
                   "selection_set": "refrig.benchmark.uncertainty.set_conditions('selection')",
                   "selection_mean_J_c2": float(row["mean_J_c2"]),
                   "selection_max_J_c2": float(row["max_J_c2"])}

@@ -36,7 +36,11 @@ scenario it cannot hold out of the distribution (its rows have that ``fail_reaso
 scenario also under that measurement noise at every seed (the references C1 and C2 with the
 same seed), and ``--plant-params`` given twice or more runs every scenario clean on the nominal
 plant and on each file (one file keeps the behaviour above); J is the aggregate over all these
-conditions, on the true outputs. A condition a plant file cannot hold is left out of J and
+conditions, on the true outputs. ``--params FILE.toml`` fixes the options a parameter file sets
+(another controller's too, if its options are the searched controller's) and searches the
+space's on top: a staged search, e.g. the chosen ``ofmpc-adaptive`` and the integral of
+``ofmpc-adaptive-ci`` over it (``--space ofmpc-adaptive-ci-integral``); ``--out`` holds both,
+and the provenance the file (path and SHA-256). A condition a plant file cannot hold is left out of J and
 reported. The seeds the judged sets use (the benchmark's 1-1000, the validation family's
 1001-1050) are refused. The best file's provenance records the noise, the seeds, the plant
 files (path and SHA-256) and the best trial's J in every condition (``per_condition``).
@@ -124,6 +128,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the noise seeds of --noise: a comma list of integers and ranges "
                              "(e.g. 5001-5005); the judged sets' seeds (1-1000, 1001-1050) "
                              "are refused")
+    parser.add_argument("--params", default=None, metavar="FILE.toml",
+                        help="fix the options this parameter file sets (it may be another "
+                             "controller's, e.g. the chosen ofmpc-adaptive under a search of "
+                             "ofmpc-adaptive-ci) and search the space's on top; --out holds "
+                             "both")
     parser.add_argument("--no-warm-start", action="store_true",
                         help="do not make trial 0 the paper's parameters")
     parser.add_argument("--no-cache", action="store_true",
@@ -159,6 +168,8 @@ def run(args: argparse.Namespace) -> int:
                               "with suffix .journal)", streams=False)
     csv = declared.output(args.trials_csv, "--trials-csv") if args.trials_csv else None
     cache_dir = declared.folder(args.cache_dir, "--cache-dir")
+    if args.params is not None:
+        declared.input(args.params, "--params")
     declare_inputs(declared, argparse.Namespace(scenario=args.scenario or ["pid2018"],
                                                 plant_params=args.plant_params,
                                                 plant=args.plant))
@@ -179,7 +190,8 @@ def run(args: argparse.Namespace) -> int:
                               plant=args.plant, warm_start=not args.no_warm_start,
                               aggregate=args.aggregate, space=args.space,
                               plant_params=single, noise=noise, noise_seeds=seeds,
-                              plant_files=tuple(files) if len(files) > 1 else ())
+                              plant_files=tuple(files) if len(files) > 1 else (),
+                              base_params=args.params)
     _check_provenance_text(settings, storage)
     plant = plant_file(argparse.Namespace(plant_params=single, plant=args.plant))
     if plant is not None and _unreachable(plant, settings.scenarios, "tune"):
@@ -204,7 +216,7 @@ def run(args: argparse.Namespace) -> int:
         "seed": settings.seed, "batch_size": settings.batch_size,
         "objective": settings.objective, "aggregate": settings.aggregate,
         "scenarios": list(settings.scenarios),
-        "plant": settings.plant, **_plant_provenance(settings),
+        "plant": settings.plant, **_plant_provenance(settings), **_base_provenance(settings),
         settings.objective: best.user_attrs[settings.objective],
         "search_space": space_reference(settings.space),
     }
@@ -217,7 +229,8 @@ def run(args: argparse.Namespace) -> int:
         provenance[f"per_scenario_{settings.objective}"] = [r[settings.objective] for r in per]
     if command:
         provenance["command"] = command
-    text = params_toml(args.controller, to_params(best.params, settings.space),
+    text = params_toml(args.controller,
+                       {**settings.fixed_params(), **to_params(best.params, settings.space)},
                        controller_options(args.controller), provenance,
                        comment=f"Best parameters of {args.controller} found by `refrig tune`: "
                                f"trial {best.number} of the study in {storage.name} "
@@ -245,6 +258,8 @@ def _check_provenance_text(settings, storage: Path) -> None:
     given = [("--scenario", s) for s in settings.scenarios]
     given += [("--plant-params", str(f)) for f in (settings.plant_params, *settings.plant_files)
               if f is not None]
+    if settings.base_params is not None:
+        given.append(("--params", settings.base_params))
     given += [("--plant", settings.plant), ("--storage", storage.name)]
     given += [("the command line", a) for a in sys.argv[2:]]
     for option, text in given:
@@ -270,6 +285,14 @@ def _plant_provenance(settings) -> dict:
         return {}
     return {"plant_params": {"path": settings.plant_params,
                              "sha256": settings.plant_params_sha256}}
+
+
+def _base_provenance(settings) -> dict:
+    """``base_params = {path, sha256}`` of a search with fixed parameters, else nothing."""
+    if settings.base_params is None:
+        return {}
+    return {"base_params": {"path": settings.base_params,
+                            "sha256": settings.base_params_sha256}}
 
 
 def _conditions_provenance(settings, per: list) -> dict:

@@ -87,15 +87,29 @@ def check_params(controller: str, params: Mapping[str, Any], options: Options,
     return out
 
 
-def read_params(path: str | Path, controller: str, options: Options) -> dict:
+def read_params(path: str | Path, controller: str, options: Options,
+                other_controller: bool = False) -> dict:
     """Read a parameter file for ``controller`` (whose options are ``options``): its checked
     keyword arguments.
+
+    Parameters
+    ----------
+    path : str or Path
+    controller : str
+    options : Options
+        ``controller``'s options.
+    other_controller : bool
+        Also take a file written for another controller, as long as every one of its
+        parameters is an option of ``controller`` in range (``refrig tune --params``: the
+        chosen parameters of ``ofmpc-adaptive`` as the fixed part of a search of
+        ``ofmpc-adaptive-ci``, whose options extend them).
 
     Raises
     ------
     ParamsFileError
-        If the file cannot be read, is not TOML, is for another controller, has unknown keys
-        or a value out of range; the message names the file and the field.
+        If the file cannot be read, is not TOML, is for another controller (unless
+        ``other_controller``), has unknown keys or a value out of range; the message names the
+        file and the field.
     """
     path = Path(path)
     try:
@@ -113,7 +127,7 @@ def read_params(path: str | Path, controller: str, options: Options) -> dict:
         raise ParamsFileError(f"{path}: unknown top-level key {unknown[0]!r} (allowed: "
                               f"{', '.join(_TOP_KEYS)})")
     named = data.get("controller")
-    if named is not None and named != controller:
+    if named is not None and named != controller and not other_controller:
         raise ParamsFileError(f"{path}: controller = {named!r}, but the parameters are given "
                               f"to {controller!r}")
     params = data.get("params")

@@ -13,6 +13,9 @@ parameters and told, and the search goes on until the study has the number of tr
 for. A failed parameter set is a *failed* trial (``TrialState.FAIL``, with its reason in the
 user attribute ``fail_reason``).
 
+With fixed parameters (:attr:`~refrig.tuning.storage.SearchSettings.base_params`), every trial
+runs them with its point of the space on top; the trial records its point only.
+
 What a trial records: its parameters, its value, J against the objective's baseline (C2 by
 default; with the ``mean`` aggregate that J is the value), per scenario too, and why it failed.
 J against the other baseline is not recorded: the search never reads it, and a record of it would
@@ -140,6 +143,7 @@ def _search(settings: SearchSettings, n_trials: int, study, evaluator: Evaluator
     from tqdm.auto import tqdm
 
     dists = distributions(space_dimensions(settings.space))
+    fixed = settings.fixed_params()
     B = settings.batch_size
     trials = study.get_trials(deepcopy=False)
     done = sum(_finished(t) for t in trials)
@@ -167,7 +171,8 @@ def _search(settings: SearchSettings, n_trials: int, study, evaluator: Evaluator
             todo = [t for t in trials
                     if start <= t.number < end and t.state == TrialState.RUNNING]
             todo.sort(key=lambda t: t.number)
-            results = evaluator.evaluate([to_params(t.params, settings.space) for t in todo],
+            results = evaluator.evaluate([{**fixed, **to_params(t.params, settings.space)}
+                                          for t in todo],
                                          desc=f"trials {start}-{end - 1}")
             for t, res in zip(todo, results, strict=True):
                 _tell(study, t, res)

@@ -10,7 +10,7 @@ chosen. The test set, which the book reports, plays no part in either step.
 
 from __future__ import annotations
 
-__all__ = ["choose", "select_candidates", "top_trials"]
+__all__ = ["choose", "fixed_params", "select_candidates", "top_trials"]
 
 import math
 from collections.abc import Sequence
@@ -18,7 +18,7 @@ from collections.abc import Sequence
 import pandas as pd
 
 from refrig.benchmark.uncertainty import run_conditions, set_conditions
-from refrig.tuning.space import space_dimensions, to_params
+from refrig.tuning.space import SearchError, space_dimensions, spaces, to_params
 from refrig.tuning.validation import numeric_column
 
 
@@ -54,6 +54,32 @@ def top_trials(trials: pd.DataFrame, space: str, k: int) -> list[tuple[int, dict
                   for n, d in zip(names, space_dimensions(space), strict=True)}
         out.append((int(row["number"]), to_params(values, space)))
     return out
+
+
+def fixed_params(path, controller: str, space: str) -> dict:
+    """The fixed parameters of a staged search (``refrig tune|tune-select --params``): the
+    parameter file's, checked as options of ``controller``, none of them searched in ``space``.
+
+    Raises
+    ------
+    SearchError
+        Naming the file and the field: a file that cannot be used for ``controller``, or a
+        parameter ``space`` searches.
+    """
+    from refrig.benchmark.registry import controller_options
+    from refrig.control.parameters import read_params
+
+    try:
+        fixed = read_params(path, controller, controller_options(controller),
+                            other_controller=True)
+    except ValueError as exc:
+        raise SearchError(str(exc)) from None
+    searched = [o.name for o in spaces()[space][1]]
+    both = [k for k in fixed if k in searched]
+    if both:
+        raise SearchError(f"--params {path}: params.{both[0]} is searched in space {space!r} "
+                          f"({', '.join(searched)}); a parameter is either fixed or searched")
+    return fixed
 
 
 def select_candidates(controller: str, candidates: Sequence[tuple[int, dict]],

@@ -22,6 +22,11 @@ flags) and how a point of the space maps to the option's value. The named spaces
 ``rmpc-moves`` (:data:`RMPC_MOVES_SPACE`)
     ``rmpc``'s with the two move weights: the paper's controller with the one knob its cost
     lacks (``refrig tune --space rmpc-moves``).
+``ofmpc-adaptive-ci-integral``
+    The conditional integral of ``ofmpc-adaptive-ci`` alone: ``K_I``, ``e_th`` and the
+    condition's filter ``ci_filter_s``, five dimensions. With ``refrig tune --params`` fixing the
+    rest at a chosen ``ofmpc-adaptive``, it asks what the integral adds to that design, without
+    spending the search on the eight quantities already chosen.
 
 Any other registered controller whose options have search ranges has its own space, named
 after it: those options in their declared order.
@@ -87,6 +92,7 @@ NAMED_SPACES: dict[str, tuple[str, tuple[str, ...]]] = {
     "rmpc": ("rmpc", _RMPC),
     "rmpc-sci": ("rmpc-sci", (*_RMPC, "settle_window", "settle_tol", "W_du")),
     "rmpc-moves": ("rmpc", (*_RMPC, "W_du")),
+    "ofmpc-adaptive-ci-integral": ("ofmpc-adaptive-ci", ("K_I", "e_th", "ci_filter_s")),
 }
 
 #: The space whose options :func:`to_params` and :func:`from_params` use when none is named

@@ -111,6 +111,15 @@ class SearchSettings:
         scenario also runs clean on each, besides the nominal plant. Excludes ``plant_params``.
     plant_files_sha256 : tuple of str
         SHA-256 of each plant file; computed from the files (a value passed is replaced).
+    base_params : str, optional
+        A parameter file (``refrig tune --params``): the controller's options it sets are fixed
+        at its values in every trial, and the space's options are searched on top of them
+        (:meth:`fixed_params`). It may be written for another controller whose options are
+        ``controller``'s (the chosen ``ofmpc-adaptive`` under a search of
+        ``ofmpc-adaptive-ci``'s integral); an option both fixed and searched is refused. Stored
+        with its content hash, as ``plant_params``.
+    base_params_sha256 : str, optional
+        SHA-256 of ``base_params``'s bytes; computed from the file (a value passed is replaced).
 
     Notes
     -----
@@ -134,6 +143,8 @@ class SearchSettings:
     noise_seeds: tuple = ()
     plant_files: tuple = ()
     plant_files_sha256: tuple = ()
+    base_params: str | None = None
+    base_params_sha256: str | None = None
 
     def __post_init__(self):
         space_of(self.controller)
@@ -176,6 +187,41 @@ class SearchSettings:
                                   f"{exc}") from None
         object.__setattr__(self, "plant_params_sha256", digest)
         self._check_conditions()
+        self._check_base()
+
+    def _check_base(self) -> None:
+        digest = None
+        if self.base_params is not None:
+            object.__setattr__(self, "base_params", str(self.base_params))
+            try:
+                digest = file_sha256(self.base_params)
+            except OSError as exc:
+                raise SearchError(f"--params {self.base_params}: cannot read it: "
+                                  f"{exc}") from None
+        object.__setattr__(self, "base_params_sha256", digest)
+        self.fixed_params()  # refused here, before any storage, if it cannot be used
+
+    def fixed_params(self) -> dict:
+        """The controller's options every trial fixes (``base_params``'s; empty without it).
+
+        Raises
+        ------
+        SearchError
+            If the file cannot be read or used for ``controller``, has changed since the
+            settings were made, or fixes an option the space searches (naming it).
+        """
+        if self.base_params is None:
+            return {}
+        from refrig.tuning.selection import fixed_params
+
+        try:
+            digest = file_sha256(self.base_params)
+        except OSError as exc:
+            raise SearchError(f"--params {self.base_params}: cannot read it: {exc}") from None
+        if digest != self.base_params_sha256:
+            raise SearchError(f"--params {self.base_params}: changed since the search's "
+                              "settings were made")
+        return fixed_params(self.base_params, self.controller, self.space)
 
     def _check_conditions(self) -> None:
         from refrig.benchmark.uncertainty import check_noise_pair
@@ -246,6 +292,10 @@ class SearchSettings:
         if self.plant_files:
             d["plant_files"] = [{"path": p, "sha256": h} for p, h in
                                 zip(self.plant_files, self.plant_files_sha256, strict=True)]
+        # the fixed parameters by content and path; absent without them (the stored studies)
+        del d["base_params"], d["base_params_sha256"]
+        if self.base_params is not None:
+            d["base_params"] = {"path": self.base_params, "sha256": self.base_params_sha256}
         return d
 
 
@@ -308,8 +358,10 @@ def open_study(settings: SearchSettings, storage=None) -> optuna.Study:
     if study is not None:
         stored = study.user_attrs.get("settings")
         if stored != settings.attrs():
-            diff = sorted(k for k in settings.attrs() if (stored or {}).get(k)
-                          != settings.attrs()[k])
+            # over the keys of both: an entry only the stored study has differs too
+            given, stored = settings.attrs(), stored or {}
+            diff = sorted(k for k in given.keys() | stored.keys()
+                          if stored.get(k) != given.get(k))
             raise SearchError(
                 f"the storage holds study {settings.study_name!r} made with other settings "
                 f"({', '.join(diff)} differ); use another --storage file or the same settings")
