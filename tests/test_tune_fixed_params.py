@@ -54,12 +54,12 @@ def test_the_integral_space_is_the_conditional_integral_alone():
 
 def test_settings_record_the_fixed_file_and_only_then(files):
     plain, staged = settings(files), settings(files, base_params=str(files["base"]))
-    assert "base_params" not in plain.attrs() and plain.fixed_params() == {}
+    assert "base_params" not in plain.attrs() and plain.base() == {}
     attrs = staged.attrs()
     assert attrs.pop("base_params") == {"path": str(files["base"]),
                                         "sha256": staged.base_params_sha256}
     assert attrs == plain.attrs() and len(staged.base_params_sha256) == 64
-    assert staged.fixed_params() == BASE
+    assert staged.base() == BASE
 
 
 def test_a_fixed_parameter_that_is_searched_is_refused(files):
@@ -86,7 +86,7 @@ def test_a_fixed_file_edited_after_the_settings_is_refused(files, tmp_path):
     staged = settings(files, base_params=str(copy))
     copy.write_text(copy.read_text().replace("N_u = 8", "N_u = 9"))
     with pytest.raises(SearchError, match="changed since the search's settings were made"):
-        staged.fixed_params()
+        staged.base()
 
 
 def test_every_trial_runs_the_fixed_parameters_with_its_point(files):

@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     from refrig.cli.tune import read_trials_csv
     from refrig.control.parameters import params_toml
     from refrig.files import file_sha256
-    from refrig.tuning.selection import choose, fixed_params, select_candidates, top_trials
+    from refrig.tuning.selection import choose, read_base_params, select_candidates, top_trials
     from refrig.tuning.space import space_controller
 
     if args.controller not in controller_names():
@@ -66,7 +66,8 @@ def run(args: argparse.Namespace) -> int:
     trials_path = files.input(args.trials_csv, "--trials-csv")
     fixed = {}
     if args.params is not None:
-        fixed = fixed_params(files.input(args.params, "--params"), args.controller, args.space)
+        fixed = read_base_params(files.input(args.params, "--params"), args.controller,
+                                 args.space)
     candidates = [(n, {**fixed, **p}) for n, p in
                   top_trials(read_trials_csv(trials_path), args.space, args.top)]
     pool = local_pool(args.workers)

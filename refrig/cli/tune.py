@@ -230,7 +230,7 @@ def run(args: argparse.Namespace) -> int:
     if command:
         provenance["command"] = command
     text = params_toml(args.controller,
-                       {**settings.fixed_params(), **to_params(best.params, settings.space)},
+                       {**settings.base(), **to_params(best.params, settings.space)},
                        controller_options(args.controller), provenance,
                        comment=f"Best parameters of {args.controller} found by `refrig tune`: "
                                f"trial {best.number} of the study in {storage.name} "

@@ -36,6 +36,6 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "validation": ("check_training_scenarios", "evaluate_on", "distribution", "relative_tables",
                    "benchmark_front", "front_sets", "recheck_stored", "guideline_tuning",
                    "numeric_column"),
-    "selection": ("choose", "select_candidates", "top_trials"),
+    "selection": ("choose", "read_base_params", "select_candidates", "top_trials"),
     "sensitivity": ("BASE_LABEL", "Perturbation", "perturbations", "run_sensitivity", "summary"),
 })

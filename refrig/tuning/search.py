@@ -143,7 +143,7 @@ def _search(settings: SearchSettings, n_trials: int, study, evaluator: Evaluator
     from tqdm.auto import tqdm
 
     dists = distributions(space_dimensions(settings.space))
-    fixed = settings.fixed_params()
+    fixed = settings.base()
     B = settings.batch_size
     trials = study.get_trials(deepcopy=False)
     done = sum(_finished(t) for t in trials)

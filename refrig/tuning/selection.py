@@ -10,7 +10,7 @@ chosen. The test set, which the book reports, plays no part in either step.
 
 from __future__ import annotations
 
-__all__ = ["choose", "fixed_params", "select_candidates", "top_trials"]
+__all__ = ["choose", "read_base_params", "select_candidates", "top_trials"]
 
 import math
 from collections.abc import Sequence
@@ -56,7 +56,7 @@ def top_trials(trials: pd.DataFrame, space: str, k: int) -> list[tuple[int, dict
     return out
 
 
-def fixed_params(path, controller: str, space: str) -> dict:
+def read_base_params(path, controller: str, space: str) -> dict:
     """The fixed parameters of a staged search (``refrig tune|tune-select --params``): the
     parameter file's, checked as options of ``controller``, none of them searched in ``space``.
 

@@ -114,7 +114,7 @@ class SearchSettings:
     base_params : str, optional
         A parameter file (``refrig tune --params``): the controller's options it sets are fixed
         at its values in every trial, and the space's options are searched on top of them
-        (:meth:`fixed_params`). It may be written for another controller whose options are
+        (:meth:`base`). It may be written for another controller whose options are
         ``controller``'s (the chosen ``ofmpc-adaptive`` under a search of
         ``ofmpc-adaptive-ci``'s integral); an option both fixed and searched is refused. Stored
         with its content hash, as ``plant_params``.
@@ -199,9 +199,9 @@ class SearchSettings:
                 raise SearchError(f"--params {self.base_params}: cannot read it: "
                                   f"{exc}") from None
         object.__setattr__(self, "base_params_sha256", digest)
-        self.fixed_params()  # refused here, before any storage, if it cannot be used
+        self.base()  # refused here, before any storage, if it cannot be used
 
-    def fixed_params(self) -> dict:
+    def base(self) -> dict:
         """The controller's options every trial fixes (``base_params``'s; empty without it).
 
         Raises
@@ -212,7 +212,7 @@ class SearchSettings:
         """
         if self.base_params is None:
             return {}
-        from refrig.tuning.selection import fixed_params
+        from refrig.tuning.selection import read_base_params
 
         try:
             digest = file_sha256(self.base_params)
@@ -221,7 +221,7 @@ class SearchSettings:
         if digest != self.base_params_sha256:
             raise SearchError(f"--params {self.base_params}: changed since the search's "
                               "settings were made")
-        return fixed_params(self.base_params, self.controller, self.space)
+        return read_base_params(self.base_params, self.controller, self.space)
 
     def _check_conditions(self) -> None:
         from refrig.benchmark.uncertainty import check_noise_pair
