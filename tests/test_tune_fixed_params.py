@@ -21,10 +21,10 @@ from refrig.cli.main import main
 from refrig.control.parameters import params_toml
 from refrig.tuning.evaluation import Evaluator
 from refrig.tuning.search import run_search
-from refrig.tuning.space import SearchError, space_dimensions, to_params
+from refrig.tuning.space import SearchError, from_params, space_dimensions, to_params
 from refrig.tuning.storage import SearchSettings
 
-CONTROLLER, SPACE = "ofmpc-adaptive-ci", "ofmpc-adaptive-ci-integral"
+CONTROLLER, SPACE = "ofmpc-adaptive-ci", "ofmpc-adaptive-ci-superheat"
 
 #: A point of ofmpc-adaptive's space (not its defaults), written as ofmpc-adaptive's file: the
 #: fixed part of the staged search.
@@ -47,9 +47,25 @@ def settings(files, **kw):
                           batch_size=2, seed=3, **kw)
 
 
-def test_the_integral_space_is_the_conditional_integral_alone():
-    assert [d.name for d in space_dimensions(SPACE)] == ["K_I_1", "K_I_2", "e_th_1", "e_th_2",
-                                                         "ci_filter_s"]
+def test_the_superheat_space_is_its_conditional_integral_alone():
+    assert [d.name for d in space_dimensions(SPACE)] == ["K_I_2", "e_th_2", "ci_filter_s"]
+    params = to_params({"K_I_2": 0.1, "e_th_2": 0.5, "ci_filter_s": 5.0}, SPACE)
+    # a threshold of 0 sums nothing: the temperature has neither gain nor sum
+    assert params == {"K_I": (0.0, 0.1), "e_th": (0.0, 0.5), "ci_filter_s": 5.0}
+    assert from_params(params, SPACE) == {"K_I_2": 0.1, "e_th_2": 0.5, "ci_filter_s": 5.0}
+    # the controller's own space keeps its search of both entries
+    assert [d.name for d in space_dimensions(CONTROLLER)][-5:] == [
+        "K_I_1", "K_I_2", "e_th_1", "e_th_2", "ci_filter_s"]
+
+
+def test_the_superheat_integral_sums_the_superheat_only():
+    from refrig.control.conditional_integral import ConditionalIntegral
+
+    ci = ConditionalIntegral(K_I=(0.0, 0.1), e_th=(0.0, 0.5))
+    for _ in range(5):
+        r = ci.update((1.0, 5.0), (0.9, 4.8))  # both errors small: only the superheat's sums
+    assert ci.error_sum[0] == 0.0 and ci.error_sum[1] == pytest.approx(1.0)
+    assert r == pytest.approx((1.0, 5.1))
 
 
 def test_settings_record_the_fixed_file_and_only_then(files):
@@ -137,8 +153,8 @@ def test_cli_tune_select_runs_the_fixed_parameters_with_each_candidate(files, tm
     from refrig.tuning import selection
 
     csv = tmp_path / "trials.csv"
-    points = [{"K_I_1": 0.01, "K_I_2": 0.1, "e_th_1": 0.2, "e_th_2": 1.0, "ci_filter_s": 5.0},
-              {"K_I_1": 0.02, "K_I_2": 0.2, "e_th_1": 0.1, "e_th_2": 0.5, "ci_filter_s": 0.0}]
+    points = [{"K_I_2": 0.1, "e_th_2": 1.0, "ci_filter_s": 5.0},
+              {"K_I_2": 0.2, "e_th_2": 0.5, "ci_filter_s": 0.0}]
     pd.DataFrame([{"number": n, "state": "COMPLETE", **p, "value": 0.5 + n}
                   for n, p in enumerate(points)]).to_csv(csv, index=False)
     seen = []
@@ -160,7 +176,7 @@ def test_cli_tune_select_runs_the_fixed_parameters_with_each_candidate(files, tm
         assert params == {**BASE, **to_params(points[n], SPACE)}
     best = tomllib.loads((tmp_path / "best.toml").read_text())
     assert best["provenance"]["trial"] == 1 and best["params"]["N_u"] == BASE["N_u"]
-    assert best["params"]["K_I"] == [0.02, 0.2]
+    assert best["params"]["K_I"] == [0.0, 0.2]
     assert best["provenance"]["base_params"]["path"] == str(files["base"])
     # a fixed file that fixes a searched parameter: one line, nothing written
     (tmp_path / "best.toml").unlink()

@@ -39,7 +39,7 @@ plant and on each file (one file keeps the behaviour above); J is the aggregate 
 conditions, on the true outputs. ``--params FILE.toml`` fixes the options a parameter file sets
 (another controller's too, if its options are the searched controller's) and searches the
 space's on top: a staged search, e.g. the chosen ``ofmpc-adaptive`` and the integral of
-``ofmpc-adaptive-ci`` over it (``--space ofmpc-adaptive-ci-integral``); ``--out`` holds both,
+``ofmpc-adaptive-ci`` over it (``--space ofmpc-adaptive-ci-superheat``); ``--out`` holds both,
 and the provenance the file (path and SHA-256). A condition a plant file cannot hold is left out of J and
 reported. The seeds the judged sets use (the benchmark's 1-1000, the validation family's
 1001-1050) are refused. The best file's provenance records the noise, the seeds, the plant

@@ -299,7 +299,9 @@ class Option:
             return {names[0]: float(value[0]) / float(value[1])}
         v = np.asarray(value, dtype=float)
         base = np.asarray(s.base if s.form == "scale" else params[s.of], dtype=float)
-        scale = float(v[0] / base[0])
+        # the first entry that can be divided by (a base may hold zeros: K_I = (0, 1) x scale)
+        i = int(np.flatnonzero(base)[0]) if np.any(base) else 0
+        scale = float(v[i] / base[i])
         if not np.allclose(v, scale * base, rtol=1e-12, atol=0):
             what = tuple(s.base) if s.form == "scale" else f"{s.of} {base.tolist()}"
             raise ValueError(f"{self.name} {v.tolist()} is not a multiple of {what}")

@@ -22,7 +22,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "space": ("SearchError", "Dimension", "NAMED_SPACES", "spaces", "space_controller",
               "space_dimensions", "space_of", "space_reference", "distributions", "to_params",
               "from_params", "warm_start_params", "RMPC_SPACE", "RMPC_SCI_SPACE",
-              "RMPC_MOVES_SPACE", "TRIAL_COLUMNS", "trials_space"),
+              "RMPC_MOVES_SPACE", "SPACE_SEARCHES", "TRIAL_COLUMNS", "trials_space"),
     "storage": ("SAMPLERS", "OBJECTIVES", "DEFAULT_BATCH_SIZE", "SearchSettings", "open_storage",
                 "open_study", "trial_seed", "batch_sampler"),
     "conditions": ("check_training_noise_seeds", "check_training_plant_files",

@@ -22,11 +22,15 @@ flags) and how a point of the space maps to the option's value. The named spaces
 ``rmpc-moves`` (:data:`RMPC_MOVES_SPACE`)
     ``rmpc``'s with the two move weights: the paper's controller with the one knob its cost
     lacks (``refrig tune --space rmpc-moves``).
-``ofmpc-adaptive-ci-integral``
-    The conditional integral of ``ofmpc-adaptive-ci`` alone: ``K_I``, ``e_th`` and the
-    condition's filter ``ci_filter_s``, five dimensions. With ``refrig tune --params`` fixing the
-    rest at a chosen ``ofmpc-adaptive``, it asks what the integral adds to that design, without
-    spending the search on the eight quantities already chosen.
+``ofmpc-adaptive-ci-superheat`` (:data:`SPACE_SEARCHES`)
+    The conditional integral of ``ofmpc-adaptive-ci`` on the superheat alone: its gain
+    ``K_I = (0, K_I_2)``, its threshold ``e_th = (0, e_th_2)`` (a threshold of 0 sums nothing:
+    the temperature has no integral) and the condition's filter ``ci_filter_s``, three
+    dimensions. With ``refrig tune --params`` fixing the rest at a chosen ``ofmpc-adaptive``, it
+    asks what the integral adds to that design without spending the search on the eight
+    quantities already chosen. The temperature's entry is left out because ``ofmpc-adaptive-ci``'s
+    own search drove it to the lower end of its range (the noise chapter shows it), where a log
+    range cannot reach 0.
 
 Any other registered controller whose options have search ranges has its own space, named
 after it: those options in their declared order.
@@ -35,16 +39,18 @@ after it: those options in their declared order.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import replace
 from typing import Any, NamedTuple
 
 from refrig.benchmark.registry import controller_names, controller_options
-from refrig.control.options import Option
+from refrig.control.options import Option, Search
 
 __all__ = [
     "NAMED_SPACES",
     "RMPC_MOVES_SPACE",
     "RMPC_SCI_SPACE",
     "RMPC_SPACE",
+    "SPACE_SEARCHES",
     "TRIAL_COLUMNS",
     "Dimension",
     "SearchError",
@@ -92,7 +98,20 @@ NAMED_SPACES: dict[str, tuple[str, tuple[str, ...]]] = {
     "rmpc": ("rmpc", _RMPC),
     "rmpc-sci": ("rmpc-sci", (*_RMPC, "settle_window", "settle_tol", "W_du")),
     "rmpc-moves": ("rmpc", (*_RMPC, "W_du")),
-    "ofmpc-adaptive-ci-integral": ("ofmpc-adaptive-ci", ("K_I", "e_th", "ci_filter_s")),
+    "ofmpc-adaptive-ci-superheat": ("ofmpc-adaptive-ci", ("K_I", "e_th", "ci_filter_s")),
+}
+
+#: Searches a named space gives some of its options in place of the controller's:
+#: ``{space: {option: Search}}``.
+SPACE_SEARCHES: dict[str, dict[str, Search]] = {
+    "ofmpc-adaptive-ci-superheat": {
+        "K_I": Search(1e-3, 3.0, log=True, form="scale", dimension="K_I_2", base=(0.0, 1.0),
+                      start=(0.0, 1e-3),
+                      meanings=("K_I = (0, K_I_2): the superheat's integral gain",)),
+        "e_th": Search(0.01, 3.0, log=True, form="scale", dimension="e_th_2",
+                       base=(0.0, 1.0), start=(0.0, 0.3),
+                       meanings=("e_th = (0, e_th_2): the superheat's threshold, K",)),
+    },
 }
 
 #: The space whose options :func:`to_params` and :func:`from_params` use when none is named
@@ -103,12 +122,17 @@ _UNION = "rmpc-sci"
 def spaces() -> dict[str, tuple[str, tuple[Option, ...]]]:
     """Every search space ``refrig tune`` knows: ``{name: (controller, options)}``, the named
     ones first, then each registered controller's own (its options with a search range)."""
-    out = {name: (c, controller_options(c).select(names))
+    out = {name: (c, tuple(_searched_as(o, SPACE_SEARCHES.get(name, {}))
+                           for o in controller_options(c).select(names)))
            for name, (c, names) in NAMED_SPACES.items()}
     for c in controller_names():
         if c not in out and controller_options(c).searched():
             out[c] = (c, controller_options(c).searched())
     return out
+
+
+def _searched_as(option: Option, searches: Mapping[str, Search]) -> Option:
+    return replace(option, search=searches[option.name]) if option.name in searches else option
 
 
 def _space(name: str) -> tuple[str, tuple[Option, ...]]:
