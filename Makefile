@@ -13,7 +13,7 @@ NBVAL_DIR := .nbval
 
 .PHONY: book test test-newest lint venv clean data data-properties data-baselines data-model data-variants data-scenarios \
 	tuning-data tuning-data-13 tuning-validate data-beyond data-c1-rules data-peers noise-tuning \
-	noise-tuning-kalman noise-tuning-adaptive-rmpc noise-tuning-ci noise-tuning-clean data-noise \
+	noise-tuning-kalman noise-tuning-adaptive-rmpc noise-tuning-ci noise-tuning-ci-staged noise-tuning-clean data-noise \
 	data-noise-sensitivity data-final
 
 venv: $(STAMP)
@@ -232,6 +232,16 @@ noise-tuning-ci: data
 	rm -f $(NOISE)/ofmpc-adaptive-ci_study.journal
 	$(BIN)/refrig tune --controller ofmpc-adaptive-ci --space ofmpc-adaptive-ci --trials 200 --workers 2 --seed 0 --scenario $(TRAINING)/seed-2001.toml --scenario $(TRAINING)/seed-2002.toml --scenario $(TRAINING)/seed-2003.toml --scenario $(TRAINING)/seed-2004.toml --noise sensor --noise-seeds 5001,5002 --plant-params $(PLANTS)/variant-0101.toml --plant-params $(PLANTS)/variant-0102.toml --storage $(NOISE)/ofmpc-adaptive-ci_study.journal --out $(NOISE)/ofmpc-adaptive-ci_search.toml --trials-csv $(NOISE)/ofmpc-adaptive-ci_trials.csv
 	$(BIN)/refrig tune-select --controller ofmpc-adaptive-ci --space ofmpc-adaptive-ci --trials-csv $(NOISE)/ofmpc-adaptive-ci_trials.csv --top 5 --workers 2 --table $(NOISE)/ofmpc-adaptive-ci_selection.csv --out $(NOISE)/ofmpc-adaptive-ci_best.toml
+
+# The integral of ofmpc-adaptive-ci on the superheat alone (its gain, threshold and the
+# condition's filter, three quantities; the temperature's gain went to the lower end of its range
+# in the 13-dimensional search) searched on top of the chosen ofmpc-adaptive, whose eight stay
+# fixed. Same training set, sampler, seed and batches; 60 trials, 20 per quantity as
+# ofmpc-adaptive's search had about 12; its five best on the selection set (about 20 min).
+noise-tuning-ci-staged: data
+	rm -f $(NOISE)/ofmpc-adaptive-ci-superheat_study.journal
+	$(BIN)/refrig tune --controller ofmpc-adaptive-ci --space ofmpc-adaptive-ci-superheat --params $(NOISE)/ofmpc-adaptive_best.toml --trials 60 --workers 2 --seed 0 --scenario $(TRAINING)/seed-2001.toml --scenario $(TRAINING)/seed-2002.toml --scenario $(TRAINING)/seed-2003.toml --scenario $(TRAINING)/seed-2004.toml --noise sensor --noise-seeds 5001,5002 --plant-params $(PLANTS)/variant-0101.toml --plant-params $(PLANTS)/variant-0102.toml --storage $(NOISE)/ofmpc-adaptive-ci-superheat_study.journal --out $(NOISE)/ofmpc-adaptive-ci-superheat_search.toml --trials-csv $(NOISE)/ofmpc-adaptive-ci-superheat_trials.csv
+	$(BIN)/refrig tune-select --controller ofmpc-adaptive-ci --space ofmpc-adaptive-ci-superheat --params $(NOISE)/ofmpc-adaptive_best.toml --trials-csv $(NOISE)/ofmpc-adaptive-ci-superheat_trials.csv --top 5 --workers 2 --table $(NOISE)/ofmpc-adaptive-ci-superheat_selection.csv --out $(NOISE)/ofmpc-adaptive-ci-superheat_best.toml
 
 # Does designing for noise cost clean J? The same search of ofmpc-adaptive (space, budget, seed,
 # batches, training schedules) on the training schedules clean alone, no noise and no variant;

@@ -111,3 +111,26 @@ def test_reachable_means_leave_out_the_unreachable_variants():
         "J_c2": [0.5, 0.3, 0.7, None, 9.0]})
     means = nd._reachable_means(table, "a")
     assert means == pytest.approx({"clean": 0.5, "sensor": 0.3, "variant": 0.7, "mean": 0.5})
+
+
+def test_the_staged_design_fixes_the_chosen_ofmpc_adaptive():
+    from refrig.benchmark.registry import controller_options
+    from refrig.control.parameters import read_params
+
+    staged = nd.design_files("ofmpc-adaptive-ci-superheat")
+    chosen = nd.design_files("ofmpc-adaptive")["best"]
+    prov = read_provenance(staged["search"])
+    assert prov["base_params"]["path"] == "data/results/noise/ofmpc-adaptive_best.toml"
+    base = read_params(chosen, "ofmpc-adaptive", controller_options("ofmpc-adaptive"))
+    for which in ("search", "best"):
+        params = read_params(staged[which], "ofmpc-adaptive-ci",
+                             controller_options("ofmpc-adaptive-ci"))
+        assert {k: params[k] for k in base} == base
+        assert set(params) == set(base) | {"K_I", "e_th", "ci_filter_s"}
+    row = nd.design_table().loc["ofmpc-adaptive-ci-superheat"]
+    assert row["controller"] == "ofmpc-adaptive-ci"
+    assert (row["searched quantities"], row["fixed quantities"]) == (3, 8)
+    # the search ran on the same training conditions as the design it builds on
+    design = read_provenance(nd.design_files("ofmpc-adaptive")["search"])
+    for key in ("scenarios", "noise", "noise_seeds", "plant_files", "seed", "batch_size"):
+        assert prov[key] == design[key], key

@@ -9,7 +9,9 @@ steady-state Kalman filter for the sensor classes' σ and a condition on a filte
 are each searched by ``refrig tune`` on the training set of :mod:`refrig.benchmark.uncertainty`,
 and their five best trials run on the selection set by ``refrig tune-select`` (``make
 noise-tuning``, ``make noise-tuning-ci``, ``make noise-tuning-kalman`` and ``make
-noise-tuning-adaptive-rmpc``).
+noise-tuning-adaptive-rmpc``). A fifth, ``ofmpc-adaptive-ci-superheat``, is a staged search: the
+integral of ``ofmpc-adaptive-ci`` alone searched with the chosen ``ofmpc-adaptive`` fixed
+(``refrig tune --params``, ``make noise-tuning-ci-staged``).
 :func:`design_table` sets the stored results side by side; :func:`recheck_training` runs a
 search's best trial again on one of its training conditions and compares J with the stored one.
 
@@ -33,11 +35,13 @@ import pandas as pd
 from refrig.paths import NOISE_RESULTS_DIR, REPO_ROOT, TUNING_RESULTS_DIR
 from refrig.report import _stored
 
-#: The designs for noise, as registered controllers (see the module's description); each was
-#: searched in its own space (the controller's name) and has its files under
-#: :data:`refrig.paths.NOISE_RESULTS_DIR`.
+#: The designs for noise, by the search space each was searched in (see the module's
+#: description): the first four are registered controllers searched in their own space; the last
+#: is ``ofmpc-adaptive-ci``'s integral searched on top of the chosen ``ofmpc-adaptive``
+#: (``make noise-tuning-ci-staged``). Each has its files under
+#: :data:`refrig.paths.NOISE_RESULTS_DIR`, named after its space.
 DESIGNS: tuple[str, ...] = ("ofmpc-adaptive", "ofmpc-adaptive-ci", "rmpc-sci-kalman",
-                            "rmpc-sci-adaptive")
+                            "rmpc-sci-adaptive", "ofmpc-adaptive-ci-superheat")
 
 #: The stem of the files of ``ofmpc-adaptive``'s search on the training schedules clean alone
 #: (``make noise-tuning-clean``): its space, budget, seed and scenarios, without noise or plant
@@ -55,19 +59,25 @@ COST_ROWS = ("ofmpc-adaptive (chosen)", "ofmpc-adaptive searched clean", "rmpc-s
 RECHECK_RTOL = 1e-9
 
 
-def design_files(controller: str, folder: str | Path = NOISE_RESULTS_DIR) -> dict[str, Path]:
+def design_files(design: str, folder: str | Path = NOISE_RESULTS_DIR) -> dict[str, Path]:
     """The stored files of one design's search and selection: ``search`` (the search's best
     trial, ``refrig tune --out``), ``trials``, ``selection`` (the five best on the selection
     set) and ``best`` (the one chosen).
 
+    Parameters
+    ----------
+    design : str
+        One of :data:`DESIGNS` (a search space; the first four are also the controllers').
+
     Raises
     ------
     ValueError
-        If ``controller`` is not one of :data:`DESIGNS`.
+        If ``design`` is not one of :data:`DESIGNS`.
     """
-    if controller not in DESIGNS:
-        raise ValueError(f"controller {controller!r} is not a design for noise (designs: "
+    if design not in DESIGNS:
+        raise ValueError(f"design {design!r} is not a design for noise (designs: "
                          f"{', '.join(DESIGNS)})")
+    controller = design
     folder = Path(folder)
     return {"search": folder / f"{controller}_search.toml",
             "trials": folder / f"{controller}_trials.csv",
@@ -81,7 +91,8 @@ def design_table(folder: str | Path = NOISE_RESULTS_DIR) -> pd.DataFrame:
     Returns
     -------
     pandas.DataFrame
-        Indexed by the designs' controllers; columns ``searched quantities``, ``trials``,
+        Indexed by the designs (:data:`DESIGNS`); columns ``controller``, ``searched
+        quantities``, ``fixed quantities`` (those a staged search fixes), ``trials``,
         ``training: best J`` (the search's best mean J against C2 over its training
         conditions), ``chosen trial``, and the chosen trial's J against C2 on the selection
         set: ``selection: mean``, ``selection: worst``, and the mean ``selection: clean``,
@@ -91,11 +102,13 @@ def design_table(folder: str | Path = NOISE_RESULTS_DIR) -> pd.DataFrame:
     ------
     ValueError
         If the chosen trial of a design is not the lowest mean of its selection table among
-        the candidates without a failure (the files are not of one selection).
+        the candidates without a failure (the files are not of one selection), or a staged
+        search's fixed parameter file has changed since it ran.
     """
     from refrig.control.parameters import read_provenance
+    from refrig.files import file_sha256
     from refrig.tuning.selection import choose
-    from refrig.tuning.space import space_dimensions
+    from refrig.tuning.space import space_controller, space_dimensions
 
     rows = {}
     for controller in DESIGNS:
@@ -107,8 +120,19 @@ def design_table(folder: str | Path = NOISE_RESULTS_DIR) -> pd.DataFrame:
             raise ValueError(f"{files['best']}: trial {chosen} is not the one "
                              f"{files['selection'].name} chooses ({choose(selection)})")
         row = selection.set_index("trial").loc[chosen]
+        fixed = search.get("base_params")
+        # a staged search fixes the chosen point of another search: its space's dimensions
+        fixed_n = 0
+        if fixed is not None:
+            base = REPO_ROOT / fixed["path"]
+            if file_sha256(base) != fixed["sha256"]:
+                raise ValueError(f"{files['search']}: its fixed parameters {fixed['path']} have "
+                                 "changed since the search (SHA-256 differs): run it again")
+            fixed_n = len(space_dimensions(read_provenance(base)["space"]))
         rows[controller] = {
+            "controller": space_controller(controller),
             "searched quantities": len(space_dimensions(best["space"])),
+            "fixed quantities": fixed_n,
             "trials": int(search["trials"]), "training: best J": float(search["J_c2"]),
             "chosen trial": chosen, "selection: mean": float(row["mean_J_c2"]),
             "selection: worst": float(row["max_J_c2"]),
@@ -118,13 +142,13 @@ def design_table(folder: str | Path = NOISE_RESULTS_DIR) -> pd.DataFrame:
     return pd.DataFrame.from_dict(rows, orient="index")
 
 
-def recheck_training(controller: str, index: int = 0,
+def recheck_training(design: str, index: int = 0,
                      folder: str | Path = NOISE_RESULTS_DIR) -> dict:
     """Run a design's search-best parameters again on one of its training conditions.
 
     Parameters
     ----------
-    controller : str
+    design : str
         One of :data:`DESIGNS`.
     index : int
         Which entry of the search file's ``per_condition`` list (in the search's order).
@@ -143,8 +167,10 @@ def recheck_training(controller: str, index: int = 0,
     from refrig.benchmark.registry import controller_options
     from refrig.benchmark.uncertainty import Condition
     from refrig.control.parameters import read_params, read_provenance
+    from refrig.tuning.space import space_controller
 
-    path = design_files(controller, folder)["search"]
+    path = design_files(design, folder)["search"]
+    controller = space_controller(design)
     prov = read_provenance(path)
     entries = prov["per_condition"]
     if not (isinstance(index, int) and 0 <= index < len(entries)):
