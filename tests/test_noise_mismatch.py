@@ -168,3 +168,18 @@ def test_stored_clean_validation_runs_are_whole_and_of_the_stored_parameter_file
         assert meta["controllers"][label]["sha256"] == want, label
     # C2, the reference of J, is 1 on every schedule
     assert np.allclose(clean[clean["controller"] == "c2"]["J_c2"], 1.0)
+
+
+def test_the_best_controller_is_the_design_chosen_on_the_selection_set():
+    from refrig.paths import REPO_ROOT
+    from refrig.report import noise_designs as nd
+
+    designs = nd.design_table()
+    chosen = designs["selection: mean"].idxmin()
+    name, path = nm.CONTROLLERS[nm.BEST]
+    assert name == designs.loc[chosen, "controller"]
+    assert REPO_ROOT / path == nd.design_files(chosen)["best"]
+    # its mechanisms are taken away from it, the first of them its integral
+    assert nm.MECHANISMS[nm.BEST] == (nm.BEST, {})
+    assert nm.MECHANISMS["  no superheat integral"] == (nm.BEST, {"K_I": (0.0, 0.0)})
+    assert nm.BEST in nm.VALIDATION_CLEAN

@@ -2,8 +2,8 @@
 of :mod:`refrig.benchmark.uncertainty`, stored under :data:`refrig.paths.NOISE_RESULTS_DIR` and
 re-checked at build time.
 
-Regenerate it (9 controllers on the 61 conditions of ``pid2018``, all but the nonlinear MPC on
-the 50 validation scenarios under noise, the noise-designed controller on them clean, and the
+Regenerate it (10 controllers on the 61 conditions of ``pid2018``, all but the nonlinear MPC on
+the 50 validation scenarios under noise, the two stages of the noise design on them clean, and the
 mechanism comparison, the nonlinear MPC's with and without its output biases also on the 50
 variants; about 40 minutes, most of it the nonlinear MPC; run it in the background)::
 
@@ -22,6 +22,7 @@ rows and compares them.
 from __future__ import annotations
 
 __all__ = [
+    "BEST",
     "CONTROLLERS",
     "MECHANISMS",
     "MECHANISMS_FILE",
@@ -79,7 +80,16 @@ CONTROLLERS: dict[str, tuple[str, str | None]] = {
     "nmpc-of": ("nmpc-of", None),
     "ofmpc-adaptive": ("ofmpc-adaptive",
                        str((NOISE_RESULTS_DIR / "ofmpc-adaptive_best.toml").relative_to(REPO_ROOT))),
+    # the two-stage design: ofmpc-adaptive's chosen parameters and the conditional integral on
+    # the superheat searched on top of them (ofmpc-adaptive-ci, space ofmpc-adaptive-ci-superheat)
+    "ofmpc-adaptive-sh": ("ofmpc-adaptive-ci", str(
+        (NOISE_RESULTS_DIR / "ofmpc-adaptive-ci-superheat_best.toml").relative_to(REPO_ROOT))),
 }
+
+#: The study's best controller: the lowest mean J against C2 on the selection set among the
+#: designs for noise (:func:`refrig.report.noise_designs.design_table`), a label of
+#: :data:`CONTROLLERS`.
+BEST = "ofmpc-adaptive-sh"
 
 #: The controllers not run on the 50 validation scenarios under noise: the question of those
 #: scenarios is whether the best linear controller's lead holds on schedules it was not chosen
@@ -89,19 +99,23 @@ NO_VALIDATION = ("nmpc-of",)
 
 #: The controllers also run clean on the 50 validation scenarios: those whose clean runs there
 #: no other stored study has (the other controllers' are the tuning and beyond studies',
-#: :data:`refrig.report.conclusions.CLEAN_VALIDATION`). The noise-designed controller's clean
-#: J on ``pid2018`` is one schedule; these runs say whether its clean price is that schedule's.
-VALIDATION_CLEAN = ("ofmpc-adaptive",)
+#: :data:`refrig.report.conclusions.CLEAN_VALIDATION`): the noise design's two stages. Their
+#: clean J on ``pid2018`` is one schedule; these runs say whether the clean price is that
+#: schedule's.
+VALIDATION_CLEAN = ("ofmpc-adaptive", "ofmpc-adaptive-sh")
 
 #: What each mechanism buys: ``{label: (controller label of CONTROLLERS, changed options)}``,
 #: run on :func:`mechanism_conditions`. The first group takes one mechanism away from the
-#: noise-designed controller at a time; the second adds them to the tuned RMPC one by one.
+#: noise-designed controller at a time (without the integral it is ``ofmpc-adaptive``'s chosen
+#: parameters: ``K_I = (0, 0)`` gives its runs bit for bit); the second adds them to the tuned
+#: RMPC one by one.
 MECHANISMS: dict[str, tuple[str, dict]] = {
-    "ofmpc-adaptive": ("ofmpc-adaptive", {}),
-    "  filter fixed at the sensor σ": ("ofmpc-adaptive", {"noise_window": 0}),
-    "  filter fixed at σ = 0.01": ("ofmpc-adaptive",
+    "ofmpc-adaptive-sh": ("ofmpc-adaptive-sh", {}),
+    "  no superheat integral": ("ofmpc-adaptive-sh", {"K_I": (0.0, 0.0)}),
+    "  filter fixed at the sensor σ": ("ofmpc-adaptive-sh", {"noise_window": 0}),
+    "  filter fixed at σ = 0.01": ("ofmpc-adaptive-sh",
                                    {"noise_window": 0, "sigma_y": (0.01, 0.01)}),
-    "  no move weight": ("ofmpc-adaptive", {"W_du": None}),
+    "  no move weight": ("ofmpc-adaptive-sh", {"W_du": None}),
     "rmpc tuned": ("rmpc tuned", {}),
     "  + Kalman filter": ("rmpc tuned", {"estimator": "kalman"}),
     "  + Kalman filter, filtered condition": ("rmpc tuned",
