@@ -56,6 +56,7 @@ CLEAN_VALIDATION: dict[str, tuple | None] = {
     "ofmpc": ("beyond", "ofmpc"),
     "nmpc-of": None,
     "ofmpc-adaptive": ("noise", "ofmpc-adaptive", "clean"),
+    "ofmpc-adaptive-sh": ("noise", "ofmpc-adaptive-sh", "clean"),
 }
 
 #: The headline controllers: ``{label: (label in the noise study, clean validation source)}``
@@ -64,7 +65,8 @@ HEADLINE: dict[str, tuple[str, tuple | None]] = {
     label: (name, CLEAN_VALIDATION[name]) for label, name in (
         ("C1", "c1"), ("rmpc, the paper's parameters", "rmpc"), ("rmpc, tuned", "rmpc tuned"),
         ("rmpc-sci, tuned", "rmpc-sci tuned"), ("ofmpc", "ofmpc"),
-        ("ofmpc-adaptive", "ofmpc-adaptive"), ("nmpc-of", "nmpc-of"))
+        ("ofmpc-adaptive", "ofmpc-adaptive"), ("ofmpc-adaptive-sh", "ofmpc-adaptive-sh"),
+        ("nmpc-of", "nmpc-of"))
 }
 
 #: The columns of :func:`headline_table`: J against C2 unless said otherwise.

@@ -23,7 +23,8 @@ __all__ = ["CONTROLLERS", "META_FILE", "RUNS_FILE", "final_conditions", "load_st
 
 #: The controllers of the final test, labels of :data:`refrig.report.noise_mismatch.CONTROLLERS`
 #: (their parameter files are the study's): the paper's, the tuned ones and the offset-free ones.
-CONTROLLERS = ("rmpc", "rmpc tuned", "rmpc-sci tuned", "ofmpc", "ofmpc-adaptive")
+CONTROLLERS = ("rmpc", "rmpc tuned", "rmpc-sci tuned", "ofmpc", "ofmpc-adaptive",
+               "ofmpc-adaptive-sh")
 
 RUNS_FILE = FINAL_RESULTS_DIR / "final_runs.csv"
 META_FILE = FINAL_RESULTS_DIR / "final_meta.json"
