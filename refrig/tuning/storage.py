@@ -180,11 +180,7 @@ class SearchSettings:
                 raise SearchError("--plant-params builds the project's plant from a parameter "
                                   f"file; it cannot be combined with --plant {self.plant}")
             object.__setattr__(self, "plant_params", str(self.plant_params))
-            try:
-                digest = file_sha256(self.plant_params)
-            except OSError as exc:
-                raise SearchError(f"--plant-params {self.plant_params}: cannot read it: "
-                                  f"{exc}") from None
+            digest = _digest(self.plant_params, "--plant-params")
         object.__setattr__(self, "plant_params_sha256", digest)
         self._check_conditions()
         self._check_base()
@@ -193,11 +189,7 @@ class SearchSettings:
         digest = None
         if self.base_params is not None:
             object.__setattr__(self, "base_params", str(self.base_params))
-            try:
-                digest = file_sha256(self.base_params)
-            except OSError as exc:
-                raise SearchError(f"--params {self.base_params}: cannot read it: "
-                                  f"{exc}") from None
+            digest = _digest(self.base_params, "--params")
         object.__setattr__(self, "base_params_sha256", digest)
         self.base()  # refused here, before any storage, if it cannot be used
 
@@ -214,11 +206,7 @@ class SearchSettings:
             return {}
         from refrig.tuning.selection import read_base_params
 
-        try:
-            digest = file_sha256(self.base_params)
-        except OSError as exc:
-            raise SearchError(f"--params {self.base_params}: cannot read it: {exc}") from None
-        if digest != self.base_params_sha256:
+        if _digest(self.base_params, "--params") != self.base_params_sha256:
             raise SearchError(f"--params {self.base_params}: changed since the search's "
                               "settings were made")
         return read_base_params(self.base_params, self.controller, self.space)
@@ -246,12 +234,7 @@ class SearchSettings:
         if len(set(files)) != len(files):
             raise SearchError(f"--plant-params: {next(f for f in files if files.count(f) > 1)} "
                               "is given twice")
-        digests = []
-        for f in files:
-            try:
-                digests.append(file_sha256(f))
-            except OSError as exc:
-                raise SearchError(f"--plant-params {f}: cannot read it: {exc}") from None
+        digests = [_digest(f, "--plant-params") for f in files]
         check_training_plant_files(files)
         object.__setattr__(self, "plant_files", files)
         object.__setattr__(self, "plant_files_sha256", tuple(digests))
@@ -297,6 +280,14 @@ class SearchSettings:
         if self.base_params is not None:
             d["base_params"] = {"path": self.base_params, "sha256": self.base_params_sha256}
         return d
+
+
+def _digest(path: str, option: str) -> str:
+    """SHA-256 of a file a search's settings name, or one line naming the option and the file."""
+    try:
+        return file_sha256(path)
+    except OSError as exc:
+        raise SearchError(f"{option} {path}: cannot read it: {exc}") from None
 
 
 def open_storage(path: str | Path | None):
