@@ -334,13 +334,13 @@ _FAULTS = {
     "js_error": ("<script>undefinedFunction();</script>", "JavaScript error"),
     "too_wide": ('<pre style="white-space: pre">' + "x" * 400 + "</pre>", "scrolls sideways"),
     "network": ('<script src="http://127.0.0.1:9/x.js"></script>', "network request"),
-    "stderr_output": ('<div class="cell_output"><div class="output stderr"><pre>x.py:3: '
-                      'RuntimeWarning: bad</pre></div></div>', "warning or error in an output"),
-    "warning_text": ('<div class="cell_output"><div class="output text_plain"><pre>'
-                     'UserWarning: something</pre></div></div>', "warning or error in an output"),
+    "stderr_output": (('<div class="cell_output"><div class="output stderr"><pre>x.py:3: '
+                      'RuntimeWarning: bad</pre></div></div>'), "warning or error in an output"),
+    "warning_text": (('<div class="cell_output"><div class="output text_plain"><pre>'
+                     'UserWarning: something</pre></div></div>'), "warning or error in an output"),
     "machine_path": ("<p>Stored in /home/user/x.csv.</p>", "machine path"),
-    "nan_cell": ('<table id="tbl-nan"><caption><span class="caption-number">Table 3 </span>'
-                 "Missing.</caption><tr><td>NaN</td></tr></table>", "NaN in a table"),
+    "nan_cell": (('<table id="tbl-nan"><caption><span class="caption-number">Table 3 </span>'
+                 "Missing.</caption><tr><td>NaN</td></tr></table>"), "NaN in a table"),
     "uncaptioned_table": ("<table><tr><td>1</td></tr></table>",
                           "table or figure without a numbered caption"),
     "uncaptioned_image": ('<p><img src="dot.png" alt="bare"></p>',
