@@ -87,7 +87,7 @@ def test_a_fixed_parameter_that_is_searched_is_refused(files):
 
 def test_a_file_whose_parameters_the_controller_lacks_is_refused(files):
     rmpc = files["root"] / "rmpc.toml"
-    rmpc.write_text(params_toml("rmpc", {"observer_poles": (-1.0, -2.0, -3.0, -4.0)},
+    rmpc.write_text(params_toml("rmpc", {"observer_poles": (-1.5, -2.5, -3.5, -4.5)},
                                 controller_options("rmpc")))
     with pytest.raises(SearchError, match=r"unknown field params\.observer_poles for "
                                           "ofmpc-adaptive-ci"):
@@ -107,7 +107,10 @@ def test_a_fixed_file_edited_after_the_settings_is_refused(files, tmp_path):
 
 def test_every_trial_runs_the_fixed_parameters_with_its_point(files):
     staged = settings(files, base_params=str(files["base"]))
-    pool = ThreadPoolExecutor(2)
+    # one thread, as tests/test_tune_plant_params.py: in CI, two threads' first runs (each
+    # building its own plant, on a cold cache) ended with a non-finite plant state; the runs
+    # are the same in any executor
+    pool = ThreadPoolExecutor(1)
     study = run_search(staged, 2, executor=pool, cache=False, progress=False)
     done = [t for t in study.get_trials() if t.state == optuna.trial.TrialState.COMPLETE]
     assert len(done) == 2
@@ -154,7 +157,7 @@ def test_cli_tune_select_runs_the_fixed_parameters_with_each_candidate(files, tm
 
     csv = tmp_path / "trials.csv"
     points = [{"K_I_2": 0.1, "e_th_2": 1.0, "ci_filter_s": 5.0},
-              {"K_I_2": 0.2, "e_th_2": 0.5, "ci_filter_s": 0.0}]
+              {"K_I_2": 0.35, "e_th_2": 0.5, "ci_filter_s": 0.0}]
     pd.DataFrame([{"number": n, "state": "COMPLETE", **p, "value": 0.5 + n}
                   for n, p in enumerate(points)]).to_csv(csv, index=False)
     seen = []
@@ -176,7 +179,7 @@ def test_cli_tune_select_runs_the_fixed_parameters_with_each_candidate(files, tm
         assert params == {**BASE, **to_params(points[n], SPACE)}
     best = tomllib.loads((tmp_path / "best.toml").read_text())
     assert best["provenance"]["trial"] == 1 and best["params"]["N_u"] == BASE["N_u"]
-    assert best["params"]["K_I"] == [0.0, 0.2]
+    assert best["params"]["K_I"] == [0.0, 0.35]
     assert best["provenance"]["base_params"]["path"] == str(files["base"])
     # a fixed file that fixes a searched parameter: one line, nothing written
     (tmp_path / "best.toml").unlink()

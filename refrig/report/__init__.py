@@ -39,7 +39,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "plant_variants": ("variant_starts_table", "variation_table"),
     # its CONTROLLERS, RUNS_FILE, META_FILE and RECHECK_* share their names with beyond's and
     # are reached as noise_mismatch.RUNS_FILE, ...
-    "noise_mismatch": ("MECHANISMS", "MECHANISMS_FILE", "NO_VALIDATION", "VALIDATION_CLEAN",
+    "noise_mismatch": ("BEST", "MECHANISMS", "MECHANISMS_FILE", "NO_VALIDATION", "VALIDATION_CLEAN",
                        "VALIDATION_CLEAN_FILE", "VARIANTS_FILE", "VARIANT_MECHANISMS",
                        "controller_params", "ended_at_s", "j_contributions", "j_table",
                        "load_stored", "mechanism_conditions", "mechanism_table",
