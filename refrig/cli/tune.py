@@ -40,8 +40,8 @@ conditions, on the true outputs. ``--params FILE.toml`` fixes the options a para
 (another controller's too, if its options are the searched controller's) and searches the
 space's on top: a staged search, e.g. the chosen ``ofmpc-adaptive`` and the integral of
 ``ofmpc-adaptive-ci`` over it (``--space ofmpc-adaptive-ci-superheat``); ``--out`` holds both,
-and the provenance the file (path and SHA-256). A condition a plant file cannot hold is left out of J and
-reported. The seeds the judged sets use (the benchmark's 1-1000, the validation family's
+and the provenance the file (path and SHA-256). A condition a plant file cannot hold is left out
+of J and reported. The seeds the judged sets use (the benchmark's 1-1000, the validation family's
 1001-1050) are refused. The best file's provenance records the noise, the seeds, the plant
 files (path and SHA-256) and the best trial's J in every condition (``per_condition``).
 """
@@ -216,7 +216,7 @@ def run(args: argparse.Namespace) -> int:
         "seed": settings.seed, "batch_size": settings.batch_size,
         "objective": settings.objective, "aggregate": settings.aggregate,
         "scenarios": list(settings.scenarios),
-        "plant": settings.plant, **_plant_provenance(settings), **_base_provenance(settings),
+        "plant": settings.plant, **_file_provenance(settings),
         settings.objective: best.user_attrs[settings.objective],
         "search_space": space_reference(settings.space),
     }
@@ -279,20 +279,11 @@ def _unreachable(plant, scenarios, command: str) -> bool:
     return any(start_or_report(plant, load_scenario(s), command) is None for s in scenarios)
 
 
-def _plant_provenance(settings) -> dict:
-    """``plant_params = {path, sha256}`` of a search on a plant file, else nothing."""
-    if settings.plant_params is None:
-        return {}
-    return {"plant_params": {"path": settings.plant_params,
-                             "sha256": settings.plant_params_sha256}}
-
-
-def _base_provenance(settings) -> dict:
-    """``base_params = {path, sha256}`` of a search with fixed parameters, else nothing."""
-    if settings.base_params is None:
-        return {}
-    return {"base_params": {"path": settings.base_params,
-                            "sha256": settings.base_params_sha256}}
+def _file_provenance(settings) -> dict:
+    """``plant_params`` and ``base_params`` as ``{path, sha256}``, each only if the search has
+    it: the entries of the study's settings (:meth:`~refrig.tuning.storage.SearchSettings.attrs`)."""
+    attrs = settings.attrs()
+    return {k: attrs[k] for k in ("plant_params", "base_params") if k in attrs}
 
 
 def _conditions_provenance(settings, per: list) -> dict:

@@ -77,12 +77,11 @@ def design_files(design: str, folder: str | Path = NOISE_RESULTS_DIR) -> dict[st
     if design not in DESIGNS:
         raise ValueError(f"design {design!r} is not a design for noise (designs: "
                          f"{', '.join(DESIGNS)})")
-    controller = design
     folder = Path(folder)
-    return {"search": folder / f"{controller}_search.toml",
-            "trials": folder / f"{controller}_trials.csv",
-            "selection": folder / f"{controller}_selection.csv",
-            "best": folder / f"{controller}_best.toml"}
+    return {"search": folder / f"{design}_search.toml",
+            "trials": folder / f"{design}_trials.csv",
+            "selection": folder / f"{design}_selection.csv",
+            "best": folder / f"{design}_best.toml"}
 
 
 def design_table(folder: str | Path = NOISE_RESULTS_DIR) -> pd.DataFrame:
@@ -111,8 +110,8 @@ def design_table(folder: str | Path = NOISE_RESULTS_DIR) -> pd.DataFrame:
     from refrig.tuning.space import space_controller, space_dimensions
 
     rows = {}
-    for controller in DESIGNS:
-        files = design_files(controller, folder)
+    for design in DESIGNS:
+        files = design_files(design, folder)
         search, best = read_provenance(files["search"]), read_provenance(files["best"])
         selection = pd.read_csv(files["selection"])
         chosen = int(best["trial"])
@@ -129,8 +128,8 @@ def design_table(folder: str | Path = NOISE_RESULTS_DIR) -> pd.DataFrame:
                 raise ValueError(f"{files['search']}: its fixed parameters {fixed['path']} have "
                                  "changed since the search (SHA-256 differs): run it again")
             fixed_n = len(space_dimensions(read_provenance(base)["space"]))
-        rows[controller] = {
-            "controller": space_controller(controller),
+        rows[design] = {
+            "controller": space_controller(design),
             "searched quantities": len(space_dimensions(best["space"])),
             "fixed quantities": fixed_n,
             "trials": int(search["trials"]), "training: best J": float(search["J_c2"]),
